@@ -1,0 +1,47 @@
+"""tmaze: one ROS 2 (ament_python) package, also installable with pip into a plain venv."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "tmaze"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    description="Evolving recurrent-network e-puck controllers in a triple T-maze (MuJoCo + ROS 2)",
+    packages=find_packages(include=["tmaze_*"]),
+    python_requires=">=3.11,<3.13",
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+    ],
+    install_requires=[
+        "ros-jazzy-rclpy[fastrtps]>=7.1,<8",
+        "ros-jazzy-common-interfaces>=5.3,<6",
+        "mujoco>=4.0,<5",
+        "numpy>=2.0,<3",
+        "mcap>=1.2,<2",
+        "mcap-ros2-support>=0.5,<1",
+        "rosbags>=0.10,<1",
+        "scipy>=1.11,<2",
+        "matplotlib>=3.8,<4",
+        "tqdm>=4.66,<5",
+        "pyyaml>=6",
+    ],
+    extras_require={
+        "test": ["pytest>=8", "ruff>=0.6", "colcon-common-extensions>=0.3"],
+    },
+    zip_safe=True,
+    maintainer="tmaze maintainers",
+    maintainer_email="maintainers@tmaze-robotics.org",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "tmaze = tmaze_cli.main:main",
+        ],
+    },
+)

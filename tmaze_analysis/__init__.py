@@ -1,0 +1,1 @@
+"""MCAP recording and reading, decoding analyses, figures and the report."""

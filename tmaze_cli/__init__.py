@@ -1,0 +1,1 @@
+"""The `tmaze` command line and the environment defaults every entry point applies."""

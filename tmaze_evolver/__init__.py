@@ -1,0 +1,1 @@
+"""Genetic algorithm (ask/tell), evaluation back-ends, checkpoints and the evolver node."""
