@@ -1,0 +1,190 @@
+"""N independent trials of the task stepped together on all cores.
+
+    sim = BatchSimulator(n=250, max_steps=5000)
+    obs = sim.reset(seeds)                 # (N,) trial seeds
+    while not sim.done.all():
+        obs = sim.step(wheel_speeds)       # (N, 2) rad/s; finished trials are left alone
+
+Each control step runs 4 physics substeps of 16 ms on `mujoco.batch.Batch` for the trials
+still running, then casts their sensor rays in one batched call and applies the task's rules.
+A trial's results depend only on its seed and its commands: not on N, on the thread count or
+on which trials share the batch (MuJoCo's batch is bit-identical to a loop over one MjData,
+and noise is counter-based). A single trial is N = 1 of the same code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from mujoco.batch import Batch
+
+from . import robot as epuck
+from .maze import DEFAULT_MAZE, Maze
+from .mjcf import OPEN_DOOR_DEPTH, SENSED_GROUP, build_model
+from .sensing import CH_START, CameraModel, RayLayout, accelerometer, counter_uniform, ir_distances
+from .task import DoorLogic, TaskState
+
+START_JITTER_XY = 0.005  # m, uniform in +-
+START_JITTER_YAW = 0.05  # rad, uniform in +-
+
+
+@dataclass
+class Readings:
+    """What the robot's sensors read at one control step, per trial (as the ROS messages carry
+    them): IR distances (N, 8) float32 m (+inf: nothing in range), accelerometer (N, 3) m/s^2,
+    camera (N, 8, 10) uint8; plus ground truth: pose (N, 3) x, y, yaw and twist (N, 2) v, w."""
+
+    ranges: np.ndarray
+    accel: np.ndarray
+    image: np.ndarray
+    pose: np.ndarray
+    twist: np.ndarray
+
+
+def wheel_speeds_to_twist(wheels: np.ndarray) -> np.ndarray:
+    """(N, 2) left/right wheel speeds in rad/s -> (N, 2) forward speed m/s, turn rate rad/s."""
+    r, axle = epuck.WHEEL_RADIUS, epuck.AXLE_LENGTH
+    return np.column_stack(
+        [r * (wheels[:, 0] + wheels[:, 1]) / 2, r * (wheels[:, 1] - wheels[:, 0]) / axle]
+    )
+
+
+class BatchSimulator:
+    """See module docstring. `nthread=0` uses every core."""
+
+    def __init__(
+        self, n: int, max_steps: int = 5000, maze: Maze = DEFAULT_MAZE, nthread: int = 0
+    ) -> None:
+        self.n = n
+        self.maze = maze
+        self.model = build_model(maze)
+        self.batch = Batch(self.model, nsim=n, nthread=nthread)
+        self._qpos = self.batch.bind("qpos")
+        self._qvel = self.batch.bind("qvel")
+        self._ctrl = self.batch.bind("ctrl")
+        self._mocap = self.batch.bind("mocap_pos")
+        self._initial = self._mocap[0].copy() if n else None
+        self.rays = RayLayout()
+        self.camera = self._camera_model()
+        self._body = self.model.body("epuck").id
+        self._groups = np.zeros(mujoco.mjNGROUP, np.uint8)
+        self._groups[SENSED_GROUP] = 1
+        self._door_rows = np.array([self.model.body(d).mocapid[0] for d in maze.door_names])
+        self._door_z = np.array([d.center[2] for d in maze.doors])
+        self.logic = DoorLogic(maze)
+        self.task = TaskState(n, self.logic, max_steps)
+        self.seeds = np.zeros(n, np.int64)
+        self._prev_velocity = np.zeros((n, 2))
+        self.readings: Readings | None = None
+
+    def _camera_model(self) -> CameraModel:
+        m, s = self.model, self.maze.spec
+        grey = m.geom_rgba[:, 0] * 255.0
+        zrange = np.tile([0.0, s.wall_height], (m.ngeom, 1))
+        for p in self.maze.panels:
+            zrange[m.geom(p.name).id] = (p.center[2] - p.half[2], p.center[2] + p.half[2])
+        return CameraModel(grey, zrange, s.wall_grey, s.floor_grey, s.wall_height)
+
+    # --- state -----------------------------------------------------------------------------
+    @property
+    def pose(self) -> np.ndarray:
+        """(N, 3) x, y, yaw."""
+        return self._qpos.copy()
+
+    @property
+    def done(self) -> np.ndarray:
+        return self.task.done.copy()
+
+    @property
+    def active(self) -> np.ndarray:
+        return np.flatnonzero(~self.task.done)
+
+    def start_pose(self, seeds: np.ndarray) -> np.ndarray:
+        """Home, facing north, with a small seeded jitter."""
+        u = counter_uniform(seeds, np.full(len(seeds), -1), CH_START, 3) * 2 - 1
+        hx, hy = self.maze.spec.home
+        return np.column_stack(
+            [
+                hx + START_JITTER_XY * u[:, 0],
+                hy + START_JITTER_XY * u[:, 1],
+                np.pi / 2 + START_JITTER_YAW * u[:, 2],
+            ]
+        )
+
+    def reset(self, seeds: np.ndarray, ids: np.ndarray | None = None) -> Readings:
+        """Start new trials with these seeds (all trials, or `ids`); returns step-0 readings."""
+        ids = np.arange(self.n) if ids is None else np.asarray(ids)
+        seeds = np.asarray(seeds, np.int64).reshape(-1)
+        if len(seeds) != len(ids):
+            raise ValueError(
+                f"reset needs one seed per trial: {len(ids)} trials, {len(seeds)} seeds"
+            )
+        self.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE.value)
+        self.seeds[ids] = seeds
+        self._qpos[ids] = self.start_pose(seeds)
+        self._qvel[ids] = 0.0
+        self._ctrl[ids] = 0.0
+        self._prev_velocity[ids] = 0.0
+        self.task.reset(ids)
+        self._place_doors(ids)
+        self.readings = self._empty_readings() if self.readings is None else self.readings
+        self._sense(ids)
+        return self.readings
+
+    def step(self, wheel_speeds: np.ndarray) -> tuple[Readings, list[tuple[int, dict]]]:
+        """Advance every running trial by one control step under wheel speeds (N, 2) rad/s
+        (rows of finished trials are ignored); returns the new readings and task events."""
+        ids = self.active
+        if ids.size == 0:
+            return self.readings, []
+        w = np.asarray(wheel_speeds, float)[ids]
+        if not np.isfinite(w).all():
+            raise ValueError("wheel speeds must be finite")
+        w = np.clip(w, epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX)
+        twist = wheel_speeds_to_twist(w)
+        self._ctrl[ids, 0] = twist[:, 0]
+        self._ctrl[ids, 1] = 0.0
+        self._ctrl[ids, 2] = twist[:, 1]
+        self._prev_velocity[ids] = self._qvel[ids, :2]
+        self.batch.step(ids, nstep=epuck.SUBSTEPS)
+        events = self.task.update(ids, self._qpos[ids, :2])
+        self._place_doors(ids)
+        self._sense(ids)
+        return self.readings, events
+
+    # --- internals -------------------------------------------------------------------------
+    def _place_doors(self, ids: np.ndarray) -> None:
+        closed = self.task.door_closed[ids]
+        z = np.where(closed, self._door_z[None], OPEN_DOOR_DEPTH)
+        rows = self._mocap[ids]
+        rows[:, self._door_rows, 2] = z
+        self._mocap[ids] = rows
+
+    def _empty_readings(self) -> Readings:
+        n = self.n
+        return Readings(
+            ranges=np.full((n, 8), np.inf, np.float32),
+            accel=np.zeros((n, 3)),
+            image=np.zeros((n, 8, 10), np.uint8),
+            pose=np.zeros((n, 3)),
+            twist=np.zeros((n, 2)),
+        )
+
+    def _sense(self, ids: np.ndarray) -> None:
+        pose = self._qpos[ids]
+        vel = self._qvel[ids]
+        pnt, vec = self.rays.world_rays(pose)
+        dist, geom = self.batch.ray(
+            pnt, vec, geomgroup=self._groups, bodyexclude=self._body, ids=ids
+        )
+        seeds, steps = self.seeds[ids], self.task.steps[ids]
+        r = self.readings
+        n_ir = self.rays.n_ir
+        r.ranges[ids] = ir_distances(dist[:, :n_ir], seeds, steps)
+        r.image[ids] = self.camera.image(dist[:, n_ir:], geom[:, n_ir:], seeds, steps)
+        r.accel[ids] = accelerometer(vel[:, :2], self._prev_velocity[ids], pose[:, 2], seeds, steps)
+        r.pose[ids] = pose
+        c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+        r.twist[ids] = np.column_stack([c * vel[:, 0] + s * vel[:, 1], vel[:, 2]])

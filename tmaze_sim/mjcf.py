@@ -1,0 +1,129 @@
+"""MJCF of the maze world and the e-puck, generated from the maze description.
+
+The e-puck moves on three planar joints (x, y, yaw). Its differential drive acts through
+velocity actuators on a site in its own frame: the forward speed r (wl + wr) / 2 and turn rate
+r (wr - wl) / axle follow the commanded wheel speeds, and the lateral speed is held at zero, as
+wheels that do not skid. (Wheel-floor friction contacts at 16 ms substeps creep and gain energy
+in MuJoCo, so the no-slip rolling constraint is imposed this way instead.) Collisions are real:
+the chassis, a sphere as wide as the e-puck, touches walls and doors, and the drive's force
+limits let a wall stop it. Static geometry never collides with itself.
+
+Doors are mocap bodies: their pose is per-simulation state, so a closed door (on the floor)
+and an open one (lowered under it) differ per trial in one batch.
+"""
+
+from __future__ import annotations
+
+from xml.sax.saxutils import quoteattr
+
+import mujoco
+
+from . import robot as R  # noqa: N812
+from .maze import DEFAULT_MAZE, Box, Maze
+
+# contype/conaffinity bits: the robot collides with walls and doors, nothing else collides
+_ROBOT, _WALL = 1, 1
+# Drive gains: a 0.15 kg robot reaches its commanded speed with a time constant of about
+# 30 ms (kv = m / tau); the force limit (about 2 g of acceleration) lets a wall stop it.
+DRIVE_KV, DRIVE_FORCE = 5.0, 3.0
+TURN_KV, TURN_TORQUE = 0.003, 0.02
+# geom groups: 0 = what sensors see, 1 = the robot, 2 = markers
+SENSED_GROUP, ROBOT_GROUP, MARKER_GROUP = 0, 1, 2
+OPEN_DOOR_DEPTH = -0.5  # z of an open door: under the floor, out of every ray's and contact's way
+
+
+def _grey(value: int) -> str:
+    g = value / 255
+    return f"{g:.4f} {g:.4f} {g:.4f} 1"
+
+
+def _box_geom(box: Box, grey: int, contype: int, conaffinity: int, pos: bool = True) -> str:
+    p = f'pos="{box.center[0]:.6f} {box.center[1]:.6f} {box.center[2]:.6f}" ' if pos else ""
+    return (
+        f"<geom name={quoteattr(box.name)} type='box' {p}"
+        f'size="{box.half[0]:.6f} {box.half[1]:.6f} {box.half[2]:.6f}" rgba="{_grey(grey)}" '
+        f'contype="{contype}" conaffinity="{conaffinity}" group="{SENSED_GROUP}"/>'
+    )
+
+
+def _robot_xml() -> str:
+    """The e-puck on three planar joints, driven through its own frame (see module docstring)."""
+    return f"""
+    <body name="epuck" pos="0 0 0">
+      <joint name="x" type="slide" axis="1 0 0"/>
+      <joint name="y" type="slide" axis="0 1 0"/>
+      <joint name="yaw" type="hinge" axis="0 0 1"/>
+      <geom name="chassis" type="sphere" size="{R.BODY_RADIUS}" pos="0 0 0.03"
+            mass="{R.BODY_MASS}" contype="{_ROBOT}" conaffinity="0" friction="0.1 0.005 0.0001"
+            group="{ROBOT_GROUP}" rgba="0.2 0.7 0.3 1"/>
+      <geom name="left_wheel" type="cylinder" size="{R.WHEEL_RADIUS} 0.003" zaxis="0 1 0"
+            pos="0 {R.AXLE_LENGTH / 2} {R.WHEEL_RADIUS}" mass="0" contype="0" conaffinity="0"
+            group="{MARKER_GROUP}" rgba="0.1 0.1 0.1 1"/>
+      <geom name="right_wheel" type="cylinder" size="{R.WHEEL_RADIUS} 0.003" zaxis="0 1 0"
+            pos="0 {-R.AXLE_LENGTH / 2} {R.WHEEL_RADIUS}" mass="0" contype="0" conaffinity="0"
+            group="{MARKER_GROUP}" rgba="0.1 0.1 0.1 1"/>
+      <site name="base" pos="0 0 0"/>
+    </body>"""
+
+
+def maze_mjcf(maze: Maze = DEFAULT_MAZE) -> str:
+    """The MJCF text of the world: floor, walls, landmark panels, doors, home, rewards, robot."""
+    s = maze.spec
+    walls = "\n    ".join(_box_geom(w, s.wall_grey, 0, _WALL) for w in maze.walls)
+    panels = "\n    ".join(
+        _box_geom(p, lm.grey, 0, 0) for p, lm in zip(maze.panels, s.landmarks, strict=True)
+    )
+    doors = "\n    ".join(
+        f'<body name={quoteattr(d.name)} mocap="true" pos="{d.center[0]:.6f} {d.center[1]:.6f} '
+        f'{d.center[2]:.6f}">{_box_geom(d, s.door_grey, 0, _WALL, pos=False)}</body>'
+        for d in maze.doors
+    )
+    markers = "\n    ".join(
+        [
+            f'<site name="home" pos="{s.home[0]} {s.home[1]} 0.001" size="0.02" '
+            f'rgba="0 0 0 1" group="{MARKER_GROUP}"/>',
+            *(
+                f'<site name="reward{k + 1}" pos="{x} {y} 0.001" size="0.06 0.001" type="cylinder" '
+                f'rgba="1 0 0 0.3" group="{MARKER_GROUP}"/>'
+                for k, (x, y) in enumerate(s.rewards)
+            ),
+        ]
+    )
+    cx, cy = s.size[0] / 2, s.size[1] / 2
+    return f"""<mujoco model="tmaze">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{R.PHYSICS_TIMESTEP}" integrator="implicitfast" gravity="0 0 -{R.GRAVITY}"
+          cone="pyramidal" jacobian="dense">
+    <flag energy="disable"/>
+  </option>
+  <size memory="2M"/>
+  <default>
+    <geom solref="0.032 1" solimp="0.95 0.99 0.001"/>
+  </default>
+  <worldbody>
+    <light pos="{cx} {cy} 3" dir="0 0 -1" directional="true"/>
+    <geom name="floor" type="plane" pos="{cx} {cy} 0" size="{cx + 0.1} {cy + 0.1} 0.1"
+          rgba="{_grey(s.floor_grey)}" contype="0" conaffinity="0" group="{SENSED_GROUP}"/>
+    {walls}
+    {panels}
+    {markers}
+    {doors}
+    {_robot_xml()}
+  </worldbody>
+  <actuator>
+    <!-- body-frame drive: forward speed and turn rate follow the wheels; lateral speed is held
+         at zero (wheels do not skid sideways); force limits let walls win -->
+    <velocity name="drive_forward" site="base" gear="1 0 0 0 0 0" kv="{DRIVE_KV}"
+              forcerange="-{DRIVE_FORCE} {DRIVE_FORCE}"/>
+    <velocity name="drive_lateral" site="base" gear="0 1 0 0 0 0" kv="{DRIVE_KV}"
+              forcerange="-{DRIVE_FORCE} {DRIVE_FORCE}"/>
+    <velocity name="drive_turn" site="base" gear="0 0 0 0 0 1" kv="{TURN_KV}"
+              forcerange="-{TURN_TORQUE} {TURN_TORQUE}"/>
+  </actuator>
+</mujoco>
+"""
+
+
+def build_model(maze: Maze = DEFAULT_MAZE) -> mujoco.MjModel:
+    """Compile the world; raises mujoco's ValueError with MuJoCo's message on a bad model."""
+    return mujoco.MjModel.from_xml_string(maze_mjcf(maze))

@@ -1,0 +1,62 @@
+"""The e-puck as SPEC 3 describes it: dimensions, sensor placement and the IR response table.
+
+Everything here is plain data; `mjcf.py` turns it into MuJoCo bodies and `sensing.py` into rays.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+BODY_RADIUS = 0.037
+BODY_HEIGHT = 0.05
+BODY_MASS = 0.15
+WHEEL_RADIUS = 0.02
+AXLE_LENGTH = 0.052
+WHEEL_SPEED_MIN, WHEEL_SPEED_MAX = -3.14, 6.28  # rad/s, the paper's range
+
+CONTROL_PERIOD = 0.064  # s
+PHYSICS_TIMESTEP = 0.016  # s; SPEC 3: substeps of at most 16 ms
+SUBSTEPS = round(CONTROL_PERIOD / PHYSICS_TIMESTEP)
+GRAVITY = 9.81
+
+IR_HEIGHT = 0.033
+IR_YAW_DEG = np.array([-17.2, -45.9, -90.0, -151.5, 151.2, 90.0, 45.8, 17.1])
+IR_POSITIONS = np.array(
+    [
+        [0.030, -0.010],
+        [0.022, -0.025],
+        [0.000, -0.031],
+        [-0.030, -0.015],
+        [-0.030, 0.015],
+        [0.000, 0.031],
+        [0.022, 0.025],
+        [0.030, 0.010],
+    ]
+)
+IR_MAX_RANGE = 0.07  # m; the table is flat beyond its last point
+
+CAMERA_POSITION = np.array([0.03, 0.0, 0.028])
+CAMERA_HFOV = 0.84  # rad
+CAMERA_WIDTH, CAMERA_HEIGHT = 10, 8
+
+
+def camera_ray_directions() -> np.ndarray:
+    """(80, 3) unit directions of the camera's pixel rays in the body frame, row-major from the
+    top-left pixel; a pinhole camera looking along +x, with square pixels."""
+    f = (CAMERA_WIDTH / 2) / np.tan(CAMERA_HFOV / 2)
+    u = np.arange(CAMERA_WIDTH) + 0.5 - CAMERA_WIDTH / 2  # left to right: +y to -y
+    v = np.arange(CAMERA_HEIGHT) + 0.5 - CAMERA_HEIGHT / 2  # top to bottom: +z to -z
+    vv, uu = np.meshgrid(v, u, indexing="ij")
+    d = np.stack([np.full(uu.shape, f), -uu, -vv], axis=-1).reshape(-1, 3)
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def ir_ray_directions() -> np.ndarray:
+    """(8, 3) unit directions of the IR sensors in the body frame (horizontal)."""
+    yaw = np.deg2rad(IR_YAW_DEG)
+    return np.stack([np.cos(yaw), np.sin(yaw), np.zeros(8)], axis=1)
+
+
+def ir_ray_origins() -> np.ndarray:
+    """(8, 3) IR sensor positions in the body frame (z above the floor)."""
+    return np.column_stack([IR_POSITIONS, np.full(8, IR_HEIGHT)])

@@ -1,0 +1,165 @@
+"""What the e-puck's sensors read, computed once per control step for a whole batch.
+
+Rays: 8 IR rays at sensor height and 10 horizontal camera column rays, cast together with
+`mujoco.batch.Batch.ray`. The maze is made of vertical boxes on a flat floor, so one
+horizontal ray per camera column fixes every pixel of that column: a pixel sees the floor if
+its ray reaches the floor first, the wall (or the panel or door on it) the column ray hit if
+its ray meets that surface within its height, and the dark background above the walls. That
+is 18 rays instead of 88 for the same image (see `tmaze bench`).
+
+Noise is counter-based (a hash of trial seed, step and channel), so a trial's readings do not
+depend on which other trials share the batch, nor on the order they are computed in.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import robot as R  # noqa: N812
+
+BACKGROUND_GREY = 0.0  # above the walls: a dark room
+SHADING_LENGTH = 1.0  # m; grey falls to half at this distance (simple distance shading)
+IR_NOISE_REL, IR_NOISE_ABS = 0.03, 0.0005  # distance noise: 3 % plus 0.5 mm
+ACCEL_NOISE = 0.05  # m/s^2
+PIXEL_NOISE = 2.0  # grey levels
+
+# noise channels: separate streams of the counter-based generator
+CH_IR, CH_ACCEL, CH_PIXEL, CH_START = 1, 2, 3, 4
+
+
+def _splitmix64(x: np.ndarray) -> np.ndarray:
+    """The splitmix64 finaliser: a bijective 64-bit mix (wrapping arithmetic is intended)."""
+    x = (x + np.uint64(0x9E3779B97F4A7C15)) & np.uint64(0xFFFFFFFFFFFFFFFF)
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return x ^ (x >> np.uint64(31))
+
+
+def counter_uniform(seed: np.ndarray, step: np.ndarray, channel: int, n: int) -> np.ndarray:
+    """(N, n) uniforms in (0, 1), a pure function of (seed, step, channel, index)."""
+    with np.errstate(over="ignore"):
+        key = _splitmix64(np.asarray(seed, np.uint64) * np.uint64(0x632BE59BD9B4E019))
+        key = _splitmix64(key ^ (np.asarray(step, np.int64).astype(np.uint64) + np.uint64(1)))
+        key = _splitmix64(key ^ np.uint64(channel << 32))
+        idx = np.arange(n, dtype=np.uint64)
+        bits = _splitmix64(key[:, None] + idx[None, :] * np.uint64(0xD1B54A32D192ED03))
+    return ((bits >> np.uint64(11)).astype(np.float64) + 0.5) / float(1 << 53)
+
+
+def counter_normal(seed: np.ndarray, step: np.ndarray, channel: int, n: int) -> np.ndarray:
+    """(N, n) standard normals by Box-Muller over `counter_uniform`."""
+    u = counter_uniform(seed, step, channel, 2 * n)
+    return np.sqrt(-2.0 * np.log(u[:, :n])) * np.cos(2.0 * np.pi * u[:, n:])
+
+
+def _camera_columns() -> tuple[np.ndarray, np.ndarray]:
+    """Per column its horizontal unit direction (10, 2); per pixel tan(elevation) (8, 10)."""
+    f = (R.CAMERA_WIDTH / 2) / np.tan(R.CAMERA_HFOV / 2)
+    u = np.arange(R.CAMERA_WIDTH) + 0.5 - R.CAMERA_WIDTH / 2
+    v = np.arange(R.CAMERA_HEIGHT) + 0.5 - R.CAMERA_HEIGHT / 2
+    h = np.hypot(f, u)  # horizontal extent of each column's pixel rays
+    directions = np.stack([f / h, -u / h], axis=1)
+    tan_elevation = -v[:, None] / h[None, :]
+    return directions, tan_elevation
+
+
+class RayLayout:
+    """Body-frame origins and directions of the 18 rays, and the tables to shade pixels."""
+
+    def __init__(self) -> None:
+        col_dir, _ = _camera_columns()
+        self.n_ir = 8
+        self.origins = np.vstack(
+            [R.ir_ray_origins(), np.tile(R.CAMERA_POSITION, (R.CAMERA_WIDTH, 1))]
+        )
+        self.directions = np.vstack(
+            [R.ir_ray_directions(), np.column_stack([col_dir, np.zeros(R.CAMERA_WIDTH)])]
+        )
+
+    def world_rays(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Ray origins and directions (N, 18, 3) for robots at pose (N, 3) = x, y, yaw."""
+        c, s = np.cos(pose[:, 2])[:, None], np.sin(pose[:, 2])[:, None]
+        o, d = self.origins, self.directions
+        pnt = np.empty((len(pose), len(o), 3))
+        pnt[..., 0] = pose[:, None, 0] + c * o[:, 0] - s * o[:, 1]
+        pnt[..., 1] = pose[:, None, 1] + s * o[:, 0] + c * o[:, 1]
+        pnt[..., 2] = o[:, 2]
+        vec = np.empty_like(pnt)
+        vec[..., 0] = c * d[:, 0] - s * d[:, 1]
+        vec[..., 1] = s * d[:, 0] + c * d[:, 1]
+        vec[..., 2] = 0.0
+        return pnt, vec
+
+
+def ir_distances(ray_dist: np.ndarray, seed: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """(N, 8) noisy IR distances in metres as float32 (what a Range message carries); +inf when
+    nothing is within the sensor's range, as REP 117 asks."""
+    d = np.where(ray_dist < 0, np.inf, ray_dist)
+    noise = counter_normal(seed, step, CH_IR, 8)
+    d = np.maximum(d * (1.0 + IR_NOISE_REL * noise) + IR_NOISE_ABS * noise, 0.0)
+    return np.where(d > R.IR_MAX_RANGE, np.inf, d).astype(np.float32)
+
+
+class CameraModel:
+    """Shades the (8, 10) image from the column rays; see module docstring.
+
+    geom_grey (ngeom,) and geom_zrange (ngeom, 2) describe the surfaces rays can hit; a pixel
+    whose height on the hit surface lies outside that surface's z range (a landmark panel is
+    shorter than the wall it hangs on) sees `backing_grey`, the wall behind it.
+    """
+
+    def __init__(
+        self,
+        geom_grey: np.ndarray,
+        geom_zrange: np.ndarray,
+        backing_grey: float,
+        floor_grey: float,
+        wall_height: float,
+    ) -> None:
+        _, tan_e = _camera_columns()
+        self.tan_elevation = tan_e[None]  # (1, 8, 10)
+        self.cos_elevation = 1.0 / np.sqrt(1.0 + tan_e**2)
+        with np.errstate(divide="ignore"):
+            # horizontal distance at which each pixel's ray meets the floor
+            self.floor_reach = np.where(tan_e < 0, R.CAMERA_POSITION[2] / -tan_e, np.inf)[None]
+        self.geom_grey = np.asarray(geom_grey, float)
+        self.geom_zrange = np.asarray(geom_zrange, float)
+        self.backing_grey = backing_grey
+        self.floor_grey = floor_grey
+        self.wall_height = wall_height
+
+    def image(
+        self, col_dist: np.ndarray, col_geom: np.ndarray, seed: np.ndarray, step: np.ndarray
+    ) -> np.ndarray:
+        """(N, 8, 10) uint8 image from column-ray distances and geoms (N, 10)."""
+        hit = (col_dist >= 0)[:, None, :]
+        s = np.where(hit, col_dist[:, None, :], np.inf)  # (N, 1, 10)
+        z = R.CAMERA_POSITION[2] + s * self.tan_elevation  # height where the pixel meets it
+        g = np.where(col_geom >= 0, col_geom, 0)
+        zr = self.geom_zrange[g][:, None, :, :]
+        on_surface = (z >= zr[..., 0]) & (z <= zr[..., 1])
+        surface = np.where(on_surface, self.geom_grey[g][:, None, :], self.backing_grey)
+        sees_floor = self.floor_reach < s
+        visible = hit & (z <= self.wall_height)
+        grey = np.where(sees_floor, self.floor_grey, np.where(visible, surface, BACKGROUND_GREY))
+        reach = np.where(sees_floor, self.floor_reach, np.where(visible, s, 0.0))
+        shaded = grey / (1.0 + reach / self.cos_elevation / SHADING_LENGTH)
+        noise = counter_normal(seed, step, CH_PIXEL, 80).reshape(-1, 8, 10)
+        return np.clip(np.rint(shaded + PIXEL_NOISE * noise), 0, 255).astype(np.uint8)
+
+
+def accelerometer(
+    velocity: np.ndarray,
+    previous_velocity: np.ndarray,
+    yaw: np.ndarray,
+    seed: np.ndarray,
+    step: np.ndarray,
+) -> np.ndarray:
+    """(N, 3) body-frame specific force in m/s^2: the control step's mean acceleration rotated
+    into the body frame, plus the reaction to gravity (+9.81 on z at rest), plus noise."""
+    a_world = (velocity - previous_velocity) / R.CONTROL_PERIOD
+    c, s = np.cos(yaw), np.sin(yaw)
+    ax = c * a_world[:, 0] + s * a_world[:, 1]
+    ay = -s * a_world[:, 0] + c * a_world[:, 1]
+    acc = np.column_stack([ax, ay, np.full_like(ax, R.GRAVITY)])
+    return acc + ACCEL_NOISE * counter_normal(seed, step, CH_ACCEL, 3)

@@ -1,0 +1,209 @@
+"""The task's rules (SPEC 4), for N trials at once: doors, reward visits, routes, fitness.
+
+A lap runs H -> stem -> T1 -> T2 -> reward vertical k -> T3_k -> nearer return -> H. Doors
+make it one-way: past a junction the branch's door closes behind the robot; past T3_k every
+reward vertical's top door and the top corridor's far side close, and the home door on the
+return side opens; back at H both home doors close; leaving H northward starts the next lap
+with every outbound door open again. A door asked to close waits until the robot is clear of
+it, so no door ever closes onto the robot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from . import robot as epuck
+from .maze import DIRECTIONS, Maze
+
+REWARD_RADIUS = 0.06  # m: a visit is the robot's centre within this of a reward site
+HOME_RADIUS = 0.06  # m: reaching home, likewise
+N_ARMS = 4
+
+
+class Phase(IntEnum):
+    HOME = 0
+    OUTBOUND = 1
+    RETURN = 2
+
+
+def trial_fitness(
+    rewards: np.ndarray,
+    routes_completed: np.ndarray,
+    reward_visits: np.ndarray,
+    repeats: np.ndarray,
+) -> np.ndarray:
+    """Paper eq. 3: distinct rewards + completed routes / reward visits (0 without a visit)
+    - 0.2 x repeats."""
+    visits = np.asarray(reward_visits, float)
+    portion = np.divide(routes_completed, visits, out=np.zeros_like(visits), where=visits > 0)
+    return np.asarray(rewards, float) + portion - 0.2 * np.asarray(repeats, float)
+
+
+@dataclass
+class DoorLogic:
+    """Which doors each rule touches, derived once from the maze."""
+
+    maze: Maze
+    names: tuple[str, ...] = field(init=False)
+    pass_distance: float = field(init=False)
+
+    def __post_init__(self) -> None:
+        m = self.maze
+        self.names = m.door_names
+        self.pass_distance = m.door_pass_distance(epuck.BODY_RADIUS)
+        idx = {n: i for i, n in enumerate(self.names)}
+        s = m.spec
+        # outbound junctions: door on each branch closes behind a robot that passed into it
+        self.behind: list[tuple[int, tuple[float, float], tuple[float, float]]] = []
+        self.top_doors, self.far_door, self.t3_x = [], [], []
+        for j in s.junctions:
+            if j.name.startswith("T3_"):
+                self.top_doors.append(idx[f"{j.name}_S"])
+                far = next(b for b in j.door_branches if b != "S")
+                self.far_door.append(idx[f"{j.name}_{far}"])
+                # the robot must go away from the far side; home's door on that side opens
+                self.t3_x.append(j.center[0])
+                continue
+            for b in j.door_branches:
+                self.behind.append((idx[f"{j.name}_{b}"], j.center, DIRECTIONS[b]))
+        far_branches = [
+            next(b for b in j.door_branches if b != "S") for j in s.junctions if j.name[:3] == "T3_"
+        ]
+        opposite = {"E": "W", "W": "E"}
+        self.home_door_for_arm = np.array([idx[f"H_{opposite[b]}"] for b in far_branches])
+        self.home_doors = np.array([idx[f"H_{b}"] for b in s.home_doors])
+        self.top_doors = np.array(self.top_doors)
+        self.far_door = np.array(self.far_door)
+        self.t3_x = np.array(self.t3_x)
+        self.top_y = s.junctions[-1].center[1]
+        self.stem_x, self.home = s.home[0], np.array(s.home)
+        self.half_width = m.half_width
+        self.boxes = m.doors
+
+
+class TaskState:
+    """Task state of N trials; `update` advances it by one control step."""
+
+    def __init__(self, n: int, logic: DoorLogic, max_steps: int) -> None:
+        self.logic = logic
+        self.max_steps = max_steps
+        self.n = n
+        d = len(logic.names)
+        self.phase = np.zeros(n, np.int64)
+        self.lap_arm = np.full(n, -1)
+        self.visited = np.zeros((n, N_ARMS), bool)
+        self.visited_lap = np.zeros((n, N_ARMS), bool)
+        self.rewards = np.zeros(n, np.int64)
+        self.reward_visits = np.zeros(n, np.int64)
+        self.repeats = np.zeros(n, np.int64)
+        self.routes_completed = np.zeros(n, np.int64)
+        self.steps = np.zeros(n, np.int64)
+        self.done = np.zeros(n, bool)
+        self.door_wanted = np.zeros((n, d), bool)
+        self.door_closed = np.zeros((n, d), bool)
+        self.reward_sequence: list[list[int]] = [[] for _ in range(n)]
+
+    def reset(self, ids: np.ndarray) -> None:
+        """Start trials `ids` at home: only the two home doors closed."""
+        for a in (self.phase, self.steps, self.rewards, self.reward_visits, self.repeats):
+            a[ids] = 0
+        self.routes_completed[ids] = 0
+        self.lap_arm[ids] = -1
+        self.visited[ids] = False
+        self.visited_lap[ids] = False
+        self.done[ids] = False
+        self.door_wanted[ids] = False
+        self.door_wanted[np.ix_(ids, self.logic.home_doors)] = True
+        self.door_closed[ids] = self.door_wanted[ids]
+        for i in np.atleast_1d(ids):
+            self.reward_sequence[i] = []
+
+    @property
+    def fitness(self) -> np.ndarray:
+        return trial_fitness(self.rewards, self.routes_completed, self.reward_visits, self.repeats)
+
+    def update(self, ids: np.ndarray, xy: np.ndarray) -> list[tuple[int, dict]]:
+        """Apply one control step's rules to trials `ids` at positions xy (len(ids), 2);
+        returns (trial, event) pairs in order."""
+        L = self.logic
+        events: list[tuple[int, dict]] = []
+        self.steps[ids] += 1
+        x, y = xy[:, 0], xy[:, 1]
+        phase = self.phase[ids]
+
+        # leaving home northward starts a lap: every outbound door opens again
+        lap = (phase == Phase.HOME) & (np.abs(x - L.stem_x) < L.half_width)
+        lap &= y > L.home[1] + L.pass_distance
+        for i in ids[lap]:
+            self.phase[i] = Phase.OUTBOUND
+            self.lap_arm[i] = -1
+            self.visited_lap[i] = False
+            self.door_wanted[i] = False
+            self.door_wanted[i, L.home_doors] = True
+            events.append((int(i), {"event": "lap_start", "step": int(self.steps[i])}))
+        phase = self.phase[ids]
+
+        # a door closes behind a robot that got past the junction into its branch
+        out = phase == Phase.OUTBOUND
+        for door, (cx, cy), (ux, uy) in L.behind:
+            along = (x - cx) * ux + (y - cy) * uy
+            across = np.abs((x - cx) * uy - (y - cy) * ux)
+            passed = out & (along > L.pass_distance) & (across < L.half_width)
+            self.door_wanted[ids[passed], door] = True
+
+        # reward visits: entering a site's radius, once per lap
+        d = np.linalg.norm(xy[:, None, :] - L.maze.reward_sites[None], axis=2)
+        entering = (d < REWARD_RADIUS) & ~self.visited_lap[ids]
+        for row, arm in zip(*np.nonzero(entering), strict=True):
+            i = ids[row]
+            repeat = bool(self.visited[i, arm])
+            self.visited_lap[i, arm] = True
+            self.visited[i, arm] = True
+            self.lap_arm[i] = arm
+            self.reward_visits[i] += 1
+            self.repeats[i] += repeat
+            self.rewards[i] += not repeat
+            self.reward_sequence[i].append(int(arm) + 1)
+            ev = {"event": "reward", "step": int(self.steps[i]), "arm": int(arm) + 1}
+            events.append((int(i), {**ev, "repeat": repeat}))
+
+        # past T3_k: tops of all reward verticals and the far side close, home opens this side
+        top = out & (y > L.top_y - 0.01)
+        arm = np.abs(x[:, None] - L.t3_x[None]).argmin(axis=1)
+        for row in np.flatnonzero(top):
+            i, k = ids[row], arm[row]
+            self.phase[i] = Phase.RETURN
+            self.door_wanted[i, L.top_doors] = True
+            self.door_wanted[i, L.far_door[k]] = True
+            self.door_wanted[i, L.home_door_for_arm[k]] = False
+
+        # home again: a route is complete if the lap had a visit; home's doors close
+        home = (self.phase[ids] == Phase.RETURN) & (
+            np.linalg.norm(xy - L.home[None], axis=1) < HOME_RADIUS
+        )
+        for i in ids[home]:
+            self.phase[i] = Phase.HOME
+            self.door_wanted[i, L.home_doors] = True
+            if self.lap_arm[i] >= 0:
+                self.routes_completed[i] += 1
+                events.append((int(i), {"event": "route_completed", "step": int(self.steps[i])}))
+            if self.rewards[i] == N_ARMS:
+                self.done[i] = True
+
+        self.done[ids] |= self.steps[ids] >= self.max_steps
+        self._move_doors(ids, x, y)
+        return events
+
+    def _move_doors(self, ids: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+        """Open at once; close once the robot is clear of the door."""
+        wanted = self.door_wanted[ids]
+        closed = self.door_closed[ids]
+        pending = wanted & ~closed
+        if pending.any():
+            for d in np.flatnonzero(pending.any(axis=0)):
+                clear = ~self.logic.boxes[d].contains_disk(x, y, epuck.BODY_RADIUS + 0.002)
+                closed[:, d] |= pending[:, d] & clear
+        self.door_closed[ids] = closed & wanted
