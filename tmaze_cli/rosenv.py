@@ -12,7 +12,7 @@ LOCALHOST = "LOCALHOST"
 
 
 def apply_defaults(environ: dict[str, str] | None = None) -> None:
-    """Default ROS_AUTOMATIC_DISCOVERY_RANGE to LOCALHOST and put this prefix on AMENT_PREFIX_PATH."""
+    """Default discovery to LOCALHOST and put this prefix on AMENT_PREFIX_PATH."""
     env = os.environ if environ is None else environ
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", LOCALHOST)
     marker = Path(sys.prefix) / "share" / "ament_index" / "resource_index" / "packages" / "tmaze"

@@ -23,7 +23,18 @@ from mujoco.batch import Batch
 from . import robot as epuck
 from .maze import DEFAULT_MAZE, Maze
 from .mjcf import OPEN_DOOR_DEPTH, SENSED_GROUP, build_model
-from .sensing import CH_START, CameraModel, RayLayout, accelerometer, counter_uniform, ir_distances
+from .sensing import (
+    ACCEL_NOISE_COLS,
+    CH_START,
+    IR_NOISE,
+    PIXEL_NOISE_COLS,
+    CameraModel,
+    RayLayout,
+    accelerometer,
+    counter_uniform,
+    ir_distances,
+    sensor_noise,
+)
 from .task import DoorLogic, TaskState
 
 START_JITTER_XY = 0.005  # m, uniform in +-
@@ -179,12 +190,13 @@ class BatchSimulator:
         dist, geom = self.batch.ray(
             pnt, vec, geomgroup=self._groups, bodyexclude=self._body, ids=ids
         )
-        seeds, steps = self.seeds[ids], self.task.steps[ids]
+        noise = sensor_noise(self.seeds[ids], self.task.steps[ids])
         r = self.readings
         n_ir = self.rays.n_ir
-        r.ranges[ids] = ir_distances(dist[:, :n_ir], seeds, steps)
-        r.image[ids] = self.camera.image(dist[:, n_ir:], geom[:, n_ir:], seeds, steps)
-        r.accel[ids] = accelerometer(vel[:, :2], self._prev_velocity[ids], pose[:, 2], seeds, steps)
+        r.ranges[ids] = ir_distances(dist[:, :n_ir], noise[:, IR_NOISE])
+        r.image[ids] = self.camera.image(dist[:, n_ir:], geom[:, n_ir:], noise[:, PIXEL_NOISE_COLS])
+        prev = self._prev_velocity[ids]
+        r.accel[ids] = accelerometer(vel[:, :2], prev, pose[:, 2], noise[:, ACCEL_NOISE_COLS])
         r.pose[ids] = pose
         c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
         r.twist[ids] = np.column_stack([c * vel[:, 0] + s * vel[:, 1], vel[:, 2]])

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import robot as epuck
+from .batch import Readings
 from .maze import DEFAULT_MAZE, Maze
 
 WAYPOINT_TOLERANCE = 0.02  # m
@@ -36,9 +37,15 @@ class OraclePolicy:
         self.paths = [np.array([p for a in o for p in lap_waypoints(maze, a)]) for o in orders]
         self.index = np.zeros(len(orders), np.int64)
 
-    def __call__(self, pose: np.ndarray) -> np.ndarray:
-        out = np.zeros((len(pose), 2))
-        for i, (path, (x, y, yaw)) in enumerate(zip(self.paths, pose, strict=True)):
+    def reset(self, ids: np.ndarray) -> None:
+        self.index[ids] = 0
+
+    def __call__(self, readings: Readings, ids: np.ndarray) -> np.ndarray:
+        """Wheel speeds (len(ids), 2) for robots `ids` from their ground-truth poses."""
+        out = np.zeros((len(ids), 2))
+        for row, i in enumerate(ids):
+            x, y, yaw = readings.pose[i]
+            path = self.paths[i]
             while (
                 self.index[i] < len(path)
                 and np.hypot(*(path[self.index[i]] - (x, y))) < WAYPOINT_TOLERANCE
@@ -49,7 +56,6 @@ class OraclePolicy:
             tx, ty = path[self.index[i]]
             err = np.angle(np.exp(1j * (np.arctan2(ty - y, tx - x) - yaw)))
             v = MAX_FORWARD * max(0.0, np.cos(err)) ** 4
-            w = TURN_GAIN * err
-            half = w * epuck.AXLE_LENGTH / 2
-            out[i] = ((v - half) / epuck.WHEEL_RADIUS, (v + half) / epuck.WHEEL_RADIUS)
+            half = TURN_GAIN * err * epuck.AXLE_LENGTH / 2
+            out[row] = ((v - half) / epuck.WHEEL_RADIUS, (v + half) / epuck.WHEEL_RADIUS)
         return np.clip(out, epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX)

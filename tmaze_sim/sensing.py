@@ -24,7 +24,14 @@ ACCEL_NOISE = 0.05  # m/s^2
 PIXEL_NOISE = 2.0  # grey levels
 
 # noise channels: separate streams of the counter-based generator
-CH_IR, CH_ACCEL, CH_PIXEL, CH_START = 1, 2, 3, 4
+CH_SENSORS, CH_START = 1, 2
+# one step's sensor noise is one (N, 91) block of standard normals, in input order
+IR_NOISE, ACCEL_NOISE_COLS, PIXEL_NOISE_COLS = slice(0, 8), slice(8, 11), slice(11, 91)
+
+
+def sensor_noise(seed: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """(N, 91) standard normals for one control step's readings of N trials."""
+    return counter_normal(seed, step, CH_SENSORS, 91)
 
 
 def _splitmix64(x: np.ndarray) -> np.ndarray:
@@ -35,21 +42,36 @@ def _splitmix64(x: np.ndarray) -> np.ndarray:
     return x ^ (x >> np.uint64(31))
 
 
+def _trial_keys(seed: np.ndarray, step: np.ndarray, channel: int) -> np.ndarray:
+    """(N,) 64-bit stream keys, one per trial, step and channel."""
+    key = _splitmix64(np.asarray(seed, np.int64).astype(np.uint64) * np.uint64(0x632BE59BD9B4E019))
+    key = _splitmix64(key ^ (np.asarray(step, np.int64).astype(np.uint64) + np.uint64(1)))
+    return _splitmix64(key ^ np.uint64(channel << 32))
+
+
+def _bits(seed: np.ndarray, step: np.ndarray, channel: int, n: int) -> np.ndarray:
+    idx = np.arange(n, dtype=np.uint64) * np.uint64(0xD1B54A32D192ED03)
+    return _splitmix64(_trial_keys(seed, step, channel)[:, None] + idx[None, :])
+
+
 def counter_uniform(seed: np.ndarray, step: np.ndarray, channel: int, n: int) -> np.ndarray:
     """(N, n) uniforms in (0, 1), a pure function of (seed, step, channel, index)."""
     with np.errstate(over="ignore"):
-        key = _splitmix64(np.asarray(seed, np.uint64) * np.uint64(0x632BE59BD9B4E019))
-        key = _splitmix64(key ^ (np.asarray(step, np.int64).astype(np.uint64) + np.uint64(1)))
-        key = _splitmix64(key ^ np.uint64(channel << 32))
-        idx = np.arange(n, dtype=np.uint64)
-        bits = _splitmix64(key[:, None] + idx[None, :] * np.uint64(0xD1B54A32D192ED03))
+        bits = _bits(seed, step, channel, n)
     return ((bits >> np.uint64(11)).astype(np.float64) + 0.5) / float(1 << 53)
 
 
 def counter_normal(seed: np.ndarray, step: np.ndarray, channel: int, n: int) -> np.ndarray:
-    """(N, n) standard normals by Box-Muller over `counter_uniform`."""
-    u = counter_uniform(seed, step, channel, 2 * n)
-    return np.sqrt(-2.0 * np.log(u[:, :n])) * np.cos(2.0 * np.pi * u[:, n:])
+    """(N, n) standard normals, a pure function of (seed, step, channel, index): Box-Muller on
+    the two 32-bit halves of one hash per pair of normals."""
+    with np.errstate(over="ignore"):
+        bits = _bits(seed, step, channel, (n + 1) // 2)
+    scale = 1.0 / 4294967296.0
+    u1 = ((bits >> np.uint64(32)).astype(np.float64) + 0.5) * scale
+    u2 = ((bits & np.uint64(0xFFFFFFFF)).astype(np.float64) + 0.5) * scale
+    r = np.sqrt(-2.0 * np.log(u1))
+    theta = 2.0 * np.pi * u2
+    return np.concatenate([r * np.cos(theta), r * np.sin(theta)], axis=1)[:, :n]
 
 
 def _camera_columns() -> tuple[np.ndarray, np.ndarray]:
@@ -91,11 +113,10 @@ class RayLayout:
         return pnt, vec
 
 
-def ir_distances(ray_dist: np.ndarray, seed: np.ndarray, step: np.ndarray) -> np.ndarray:
-    """(N, 8) noisy IR distances in metres as float32 (what a Range message carries); +inf when
-    nothing is within the sensor's range, as REP 117 asks."""
+def ir_distances(ray_dist: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    """(N, 8) noisy IR distances in metres as float32 (what a Range message carries); +inf
+    when nothing is within the sensor's range, as REP 117 asks. noise: (N, 8) normals."""
     d = np.where(ray_dist < 0, np.inf, ray_dist)
-    noise = counter_normal(seed, step, CH_IR, 8)
     d = np.maximum(d * (1.0 + IR_NOISE_REL * noise) + IR_NOISE_ABS * noise, 0.0)
     return np.where(d > R.IR_MAX_RANGE, np.inf, d).astype(np.float32)
 
@@ -128,10 +149,9 @@ class CameraModel:
         self.floor_grey = floor_grey
         self.wall_height = wall_height
 
-    def image(
-        self, col_dist: np.ndarray, col_geom: np.ndarray, seed: np.ndarray, step: np.ndarray
-    ) -> np.ndarray:
-        """(N, 8, 10) uint8 image from column-ray distances and geoms (N, 10)."""
+    def image(self, col_dist: np.ndarray, col_geom: np.ndarray, noise: np.ndarray) -> np.ndarray:
+        """(N, 8, 10) uint8 image from column-ray distances and geoms (N, 10), with (N, 80)
+        standard-normal pixel noise."""
         hit = (col_dist >= 0)[:, None, :]
         s = np.where(hit, col_dist[:, None, :], np.inf)  # (N, 1, 10)
         z = R.CAMERA_POSITION[2] + s * self.tan_elevation  # height where the pixel meets it
@@ -144,16 +164,15 @@ class CameraModel:
         grey = np.where(sees_floor, self.floor_grey, np.where(visible, surface, BACKGROUND_GREY))
         reach = np.where(sees_floor, self.floor_reach, np.where(visible, s, 0.0))
         shaded = grey / (1.0 + reach / self.cos_elevation / SHADING_LENGTH)
-        noise = counter_normal(seed, step, CH_PIXEL, 80).reshape(-1, 8, 10)
-        return np.clip(np.rint(shaded + PIXEL_NOISE * noise), 0, 255).astype(np.uint8)
+        noisy = shaded + PIXEL_NOISE * noise.reshape(-1, 8, 10)
+        return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
 
 
 def accelerometer(
     velocity: np.ndarray,
     previous_velocity: np.ndarray,
     yaw: np.ndarray,
-    seed: np.ndarray,
-    step: np.ndarray,
+    noise: np.ndarray,
 ) -> np.ndarray:
     """(N, 3) body-frame specific force in m/s^2: the control step's mean acceleration rotated
     into the body frame, plus the reaction to gravity (+9.81 on z at rest), plus noise."""
@@ -162,4 +181,4 @@ def accelerometer(
     ax = c * a_world[:, 0] + s * a_world[:, 1]
     ay = -s * a_world[:, 0] + c * a_world[:, 1]
     acc = np.column_stack([ax, ay, np.full_like(ax, R.GRAVITY)])
-    return acc + ACCEL_NOISE * counter_normal(seed, step, CH_ACCEL, 3)
+    return acc + ACCEL_NOISE * noise

@@ -1,0 +1,237 @@
+"""The simulated world and the task's rules (no ROS)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tmaze_sim import robot as epuck
+from tmaze_sim.batch import BatchSimulator
+from tmaze_sim.maze import DEFAULT_MAZE as MAZE
+from tmaze_sim.oracle import OraclePolicy
+from tmaze_sim.rollout import run_trials
+from tmaze_sim.task import trial_fitness
+
+
+# --- geometry ------------------------------------------------------------------------------
+def test_corridors_leave_room_for_the_robot():
+    assert MAZE.spec.corridor_width > 2 * epuck.BODY_RADIUS + 0.02
+    # every corridor centre line is free with the robot's radius to spare
+    for c in MAZE.spec.corridors:
+        t = np.linspace(0, 1, 50)[:, None]
+        pts = np.asarray(c.start) * (1 - t) + np.asarray(c.end) * t
+        assert MAZE.in_free_space(pts[:, 0], pts[:, 1], clearance=epuck.BODY_RADIUS).all(), c.name
+
+
+def test_walls_do_not_intrude_into_corridors():
+    for c in MAZE.spec.corridors:
+        t = np.linspace(0, 1, 50)[:, None]
+        pts = np.asarray(c.start) * (1 - t) + np.asarray(c.end) * t
+        for w in MAZE.walls:
+            assert not w.contains_disk(pts[:, 0], pts[:, 1], 0.05).any(), (c.name, w.name)
+
+
+def test_seven_junctions_four_rewards_about_a_hundred_bins():
+    assert len(MAZE.spec.junctions) == 7
+    assert {j.name for j in MAZE.spec.junctions} == {
+        "T1",
+        "T2L",
+        "T2R",
+        "T3_1",
+        "T3_2",
+        "T3_3",
+        "T3_4",
+    }
+    assert MAZE.reward_sites.shape == (4, 2)
+    assert np.all(np.diff(MAZE.reward_sites[:, 0]) > 0)  # west to east
+    assert 100 <= len(MAZE.bin_centers) <= 115
+    assert MAZE.in_free_space(MAZE.bin_centers[:, 0], MAZE.bin_centers[:, 1]).all()
+
+
+@pytest.mark.parametrize(
+    ("name", "x", "ylo", "yhi"),
+    [
+        ("seg1", 0.80, 0.06, 0.57),
+        ("seg3-1", 0.44, 0.57, 0.88),
+        ("seg3-2", 1.16, 0.57, 0.88),
+        ("seg8-1", 0.06, 0.06, 1.19),
+        ("seg8-2", 1.54, 0.06, 1.19),
+    ],
+)
+def test_named_segments_lie_where_the_spec_puts_them(name, x, ylo, yhi):
+    bins = MAZE.segment_bins[name]
+    assert len(bins) > 0
+    c = MAZE.bin_centers[bins]
+    assert np.all(np.abs(c[:, 0] - x) < MAZE.half_width)
+    assert np.all((c[:, 1] > ylo) & (c[:, 1] < yhi))
+
+
+def test_bin_index_maps_points_to_their_bins():
+    assert (MAZE.bin_index(MAZE.bin_centers) == np.arange(len(MAZE.bin_centers))).all()
+    assert MAZE.bin_index(np.array([[0.3, 0.3]]))[0] == -1  # inside a wall block
+
+
+# --- sensors -------------------------------------------------------------------------------
+def _sim_at(pose, steps=0, seed=0):
+    sim = BatchSimulator(1, max_steps=5000, nthread=1)
+    sim.reset([seed])
+    sim._qpos[0] = pose
+    sim._sense(np.array([0]))
+    r = sim.readings
+    for _ in range(steps):
+        r, _ = sim.step(np.zeros((1, 2)))
+    return sim, r
+
+
+def test_accelerometer_at_rest_reads_gravity():
+    _, r = _sim_at((0.80, 0.06, np.pi / 2), steps=10)
+    assert np.allclose(r.accel[0], (0, 0, 9.81), atol=0.25)
+
+
+def test_ir_reads_a_wall_at_its_distance():
+    # facing north in the stem, 0.05 m short of the T1 north wall face (y = 0.625)
+    y = 0.625 - 0.03 - 0.05  # ps0/ps7 sit 0.03 m ahead of the centre
+    _, r = _sim_at((0.80, y, np.pi / 2))
+    front = r.ranges[0, [0, 7]]
+    expected = 0.05 / np.cos(np.deg2rad(17.15))
+    assert np.allclose(front, expected, rtol=0.12), front
+    assert r.ranges.dtype == np.float32
+    assert np.isinf(r.ranges[0, 3:5]).all()  # rear sensors see nothing within 7 cm
+
+
+def test_camera_sees_a_landmark_grey_level_when_facing_it():
+    lm = next(m for m in MAZE.spec.landmarks if m.name == "lm_t1")  # grey 250 on T1's north wall
+    _, r = _sim_at((0.80, 0.50, np.pi / 2))
+    centre = r.image[0, 3:5, 4:6].astype(float)
+    wall = MAZE.spec.wall_grey
+    assert abs(centre.mean() - lm.grey) < abs(centre.mean() - wall)
+    assert centre.mean() > 200
+    assert r.image[0, 7].mean() < 100  # bottom row: the dark floor
+
+
+# --- doors and rules -----------------------------------------------------------------------
+class Drive:
+    """Constant wheel speeds, then (optionally) other speeds after `switch` steps."""
+
+    def __init__(self, first, then=None, switch=10**9):
+        self.first, self.then, self.switch, self.k = first, then, switch, 0
+
+    def reset(self, ids):
+        self.k = 0
+
+    def __call__(self, readings, ids):
+        self.k += 1
+        return np.tile(self.first if self.k <= self.switch else self.then, (len(ids), 1))
+
+
+def test_a_closed_door_stops_the_robot():
+    sim, _ = _sim_at((0.80, 0.06, np.pi))  # facing west at home: H_W is closed
+    for _ in range(150):
+        r, _ = sim.step(np.array([[6.0, 6.0]]))
+    door = MAZE.door("H_W")
+    assert r.pose[0, 0] > door.center[0] + door.half[0] + epuck.BODY_RADIUS - 0.003
+
+
+def test_turning_back_after_t1_cannot_reach_the_other_arm():
+    sim = BatchSimulator(1, max_steps=600, nthread=1)
+    oracle = OraclePolicy([[1]])
+    r = sim.reset([0])
+    oracle.reset(np.array([0]))
+    while r.pose[0, 0] > 0.60:  # up the stem and into T1's west arm
+        r, _ = sim.step(oracle(r, np.array([0])))
+    assert sim.task.door_closed[0, MAZE.door_names.index("T1_W")]
+    # turn around and drive east as hard as possible
+    while abs(np.angle(np.exp(1j * r.pose[0, 2]))) > 0.1:
+        r, _ = sim.step(np.array([[3.0, -3.0]]))
+    for _ in range(200):
+        r, _ = sim.step(np.array([[6.28, 6.28]]))
+    assert r.pose[0, 0] < 0.80 - MAZE.half_width
+    assert sim.task.rewards[0] == 0
+
+
+def test_fitness_arithmetic():
+    f = trial_fitness(
+        np.array([4, 2, 0, 3]),
+        np.array([4, 1, 0, 2]),
+        np.array([4, 3, 0, 5]),
+        np.array([0, 1, 0, 2]),
+    )
+    assert np.allclose(f, [5.0, 2 + 1 / 3 - 0.2, 0.0, 3 + 2 / 5 - 0.4])
+
+
+def test_unfinished_return_scores_no_route():
+    sim = BatchSimulator(1, max_steps=400, nthread=1)
+    out = run_trials(sim, OraclePolicy([[2]]), np.array([3]))[0]
+    assert out["rewards"] == 1 and out["reward_visits"] == 1 and out["routes_completed"] == 0
+    assert out["fitness"] == pytest.approx(1.0)
+    assert out["steps"] == 400
+
+
+# --- whole trials --------------------------------------------------------------------------
+def _tmaze(*args):
+    cmd = [sys.executable, "-m", "tmaze_cli.main", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+
+
+def test_trial_command_perfect_route_is_reproducible():
+    a = json.loads(_tmaze("trial", "--policy", "route:1,4,3,2", "--seed", "1", "--json"))
+    b = json.loads(_tmaze("trial", "--policy", "route:1,4,3,2", "--seed", "1", "--json"))
+    assert a == b
+    assert a["rewards"] == 4 and a["repeats"] == 0 and a["fitness"] == 5.0
+    assert a["steps"] < 5000 and a["reward_sequence"] == [1, 4, 3, 2]
+
+
+def test_trial_command_counts_a_repeat():
+    out = json.loads(_tmaze("trial", "--policy", "route:1,1,2,3,4", "--seed", "1", "--json"))
+    assert out["repeats"] == 1 and out["reward_visits"] == 5 and out["rewards"] == 4
+    assert out["fitness"] == trial_fitness(4, out["routes_completed"], 5, 1)
+    assert out["routes_completed"] == 5
+
+
+class Wanderer:
+    """A sensor-driven policy (so that noise matters): steer away from the nearer side."""
+
+    def reset(self, ids):
+        pass
+
+    def __call__(self, readings, ids):
+        d = np.minimum(readings.ranges[ids].astype(float), 0.07)
+        turn = 40.0 * (d[:, 1] + d[:, 2] - d[:, 5] - d[:, 6])
+        base = 2.0 + 40.0 * (d[:, 0] + d[:, 7])
+        return np.column_stack([base + turn, base - turn])
+
+
+def test_a_batch_equals_single_trials_bit_for_bit():
+    seeds = np.array([5, 6, 7])
+    trajectories = {}
+
+    def recorder(key):
+        def hook(step, ids, readings, wheels, events):
+            for row, i in enumerate(ids):
+                rec = trajectories.setdefault((key, i), [])
+                rec.append(
+                    (
+                        readings.pose[row].tobytes(),
+                        readings.ranges[row].tobytes(),
+                        readings.image[row].tobytes(),
+                        readings.accel[row].tobytes(),
+                    )
+                )
+
+        return hook
+
+    batch = run_trials(
+        BatchSimulator(3, max_steps=150, nthread=2), Wanderer(), seeds, on_step=recorder("batch")
+    )
+    for i, s in enumerate(seeds):
+        single = run_trials(
+            BatchSimulator(1, max_steps=150, nthread=1),
+            Wanderer(),
+            np.array([s]),
+            on_step=recorder(("single", i)),
+        )
+        assert single[0] == batch[i]
+        assert trajectories[(("single", i), 0)] == trajectories[("batch", i)]
+    assert trajectories[("batch", 0)] != trajectories[("batch", 1)]  # seeds do differ

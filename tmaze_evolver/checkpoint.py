@@ -1,0 +1,164 @@
+"""Evolution checkpoints: ``checkpoint.npz`` (arrays) + ``checkpoint.json`` (everything else).
+
+No pickle: arrays are read with allow_pickle=False and the rest is plain JSON, so a checkpoint
+from an untrusted source cannot run code. Each file is written to a temporary file and moved
+into place with os.replace, so a process killed at any moment leaves the previous checkpoint
+or the new one, never half a file. The JSON records the SHA-256 of the .npz it belongs to, so a
+pair torn apart (killed between the two renames) is detected instead of silently mixed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import tempfile
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ARRAYS_FILE = "checkpoint.npz"
+META_FILE = "checkpoint.json"
+FORMAT = "tmaze-evolution-checkpoint"
+VERSION = 1
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint is missing, unreadable, corrupt or inconsistent."""
+
+
+class ConfigMismatchError(CheckpointError):
+    """A checkpoint (or run directory) belongs to a different configuration."""
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """A loaded checkpoint: the run configuration, the caller's state and its arrays."""
+
+    config: dict[str, Any]
+    state: dict[str, Any]
+    arrays: dict[str, np.ndarray]
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write data to path via a temporary file in the same directory and os.replace."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp's 0600 would hide results from other users
+        os.replace(tmp, path)
+    except BaseException:
+        # BaseException: a KeyboardInterrupt mid-write must not leave temporary files behind.
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def json_bytes(obj: Any) -> bytes:
+    """Strict JSON (NaN and infinity refused: they are not JSON), indented for humans."""
+    return (json.dumps(obj, indent=2, allow_nan=False) + "\n").encode()
+
+
+def config_differences(stored: Mapping[str, Any], expected: Mapping[str, Any]) -> list[str]:
+    """Keys whose values differ between two configurations (missing keys count), sorted."""
+    # A JSON round trip makes tuples lists and keys strings, as they are once stored.
+    expected = json.loads(json.dumps(dict(expected)))
+    missing = object()
+    return sorted(
+        key
+        for key in set(stored) | set(expected)
+        if stored.get(key, missing) != expected.get(key, missing)
+    )
+
+
+def describe_differences(stored: Mapping[str, Any], expected: Mapping[str, Any]) -> str:
+    """'key: stored -> expected' for each differing key, for error messages."""
+    return ", ".join(
+        f"{key}: {stored.get(key, '<absent>')!r} -> {expected.get(key, '<absent>')!r}"
+        for key in config_differences(stored, expected)
+    )
+
+
+def has_checkpoint(run_dir: Path) -> bool:
+    """Whether run_dir holds a checkpoint (its JSON file is the commit record)."""
+    return (Path(run_dir) / META_FILE).is_file()
+
+
+def save_checkpoint(
+    run_dir: Path,
+    config: Mapping[str, Any],
+    state: Mapping[str, Any],
+    arrays: Mapping[str, np.ndarray],
+) -> None:
+    """Write arrays to checkpoint.npz, then config and (JSON-able) state to checkpoint.json."""
+    run_dir = Path(run_dir)
+    buffer = io.BytesIO()
+    np.savez(buffer, allow_pickle=False, **{k: np.asarray(v) for k, v in arrays.items()})
+    npz = buffer.getvalue()
+    meta = {
+        "format": FORMAT,
+        "version": VERSION,
+        "arrays_sha256": hashlib.sha256(npz).hexdigest(),
+        "config": dict(config),
+        "state": dict(state),
+    }
+    # Encode before writing anything, so that a non-serialisable state leaves the old pair intact.
+    meta_bytes = json_bytes(meta)
+    atomic_write_bytes(run_dir / ARRAYS_FILE, npz)
+    atomic_write_bytes(run_dir / META_FILE, meta_bytes)
+
+
+def load_checkpoint(run_dir: Path, expected_config: Mapping[str, Any]) -> Checkpoint:
+    """Load the checkpoint in run_dir, refusing one written for a different configuration."""
+    run_dir = Path(run_dir)
+    meta_path, npz_path = run_dir / META_FILE, run_dir / ARRAYS_FILE
+    meta = _read_meta(meta_path)
+    differing = config_differences(meta["config"], expected_config)
+    if differing:
+        raise ConfigMismatchError(
+            f"checkpoint {meta_path} was written for a different configuration; differing keys: "
+            f"{describe_differences(meta['config'], expected_config)}. Resume with the original "
+            "configuration, or start the new one in another output directory."
+        )
+    try:
+        npz = npz_path.read_bytes()
+    except OSError as exc:
+        raise CheckpointError(f"cannot read checkpoint arrays {npz_path}: {exc}") from exc
+    if hashlib.sha256(npz).hexdigest() != meta["arrays_sha256"]:
+        raise CheckpointError(
+            f"checkpoint arrays {npz_path} do not match {meta_path} (corrupt, or a write was "
+            "interrupted between the two files)"
+        )
+    try:
+        with np.load(io.BytesIO(npz), allow_pickle=False) as archive:
+            arrays = {name: archive[name] for name in archive.files}
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise CheckpointError(f"corrupt checkpoint arrays {npz_path}: {exc}") from exc
+    return Checkpoint(config=meta["config"], state=meta["state"], arrays=arrays)
+
+
+def _read_meta(meta_path: Path) -> dict[str, Any]:
+    try:
+        meta = json.loads(meta_path.read_text())
+    except FileNotFoundError as exc:
+        raise CheckpointError(f"no checkpoint: {meta_path} does not exist") from exc
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"corrupt checkpoint file {meta_path}: {exc}") from exc
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise CheckpointError(f"{meta_path} is not a {FORMAT} file")
+    if meta.get("version") != VERSION:
+        raise CheckpointError(
+            f"{meta_path} has checkpoint version {meta.get('version')!r}; this code reads {VERSION}"
+        )
+    for key in ("arrays_sha256", "config", "state"):
+        if key not in meta:
+            raise CheckpointError(f"corrupt checkpoint file {meta_path}: no {key!r}")
+    return meta

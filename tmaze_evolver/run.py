@@ -1,0 +1,484 @@
+"""The evolution run driver: ask -> evaluate -> tell per generation, logged, checkpointed.
+
+Layout of an output directory, one folder per independent run k::
+
+    out_dir/run_<k>/config.json        the full configuration of this run (incl. its seed)
+                    generations.csv    one row per generation (see CSV_COLUMNS)
+                    checkpoint.npz     GA arrays after the last finished generation
+                    checkpoint.json    config, generation, GA state (rng included), best so far
+                    best_genome.npy    best-so-far genome (tmaze_controller.genome.save_genome)
+                    best_genome.json   the same as a tmaze-genome v1 document, plus "fitness"
+                                       and "generation"; both load with load_genome
+
+A run is a pure function of its configuration: the GA's generator is seeded from the run seed and
+the trial seeds from (run seed, generation), so a resumed run writes the same generations.csv
+(timing columns aside) as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from tmaze_controller.genome import (
+    GENOME_LENGTH,
+    JSON_FORMAT,
+    JSON_LAYOUT,
+    JSON_VERSION,
+    save_genome,
+)
+from tmaze_evolver.checkpoint import (
+    ConfigMismatchError,
+    atomic_write_bytes,
+    config_differences,
+    describe_differences,
+    has_checkpoint,
+    json_bytes,
+    load_checkpoint,
+    save_checkpoint,
+)
+from tmaze_evolver.evaluation import EvaluationResult, Evaluator, trial_seeds_for_generation
+from tmaze_evolver.ga import GAConfig, GeneticAlgorithm
+
+# SPEC section 11: the fast evaluator's target throughput on the 2-core machine.
+DEFAULT_STEPS_PER_S = 25_000.0
+
+CSV_NAME = "generations.csv"
+CONFIG_NAME = "config.json"
+BEST_NPY_NAME = "best_genome.npy"
+BEST_JSON_NAME = "best_genome.json"
+TIMING_COLUMNS = ("elapsed_s", "time_s")
+
+# Keeps run seeds apart from any other SeedSequence built from the same base seed.
+_RUN_SPAWN_KEY = 0x72756E  # "run"
+
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@dataclass(frozen=True)
+class EvolutionConfig:
+    """Everything that determines an evolution; the defaults are the paper's (SPEC section 6)."""
+
+    runs: int = 5
+    generations: int = 200
+    population: int = 50
+    trials: int = 5
+    max_steps: int = 5000
+    seed: int = 0
+    elite_fraction: float = 0.1
+    mutation_rate: float = 0.06
+    mutation_std0: float = 0.3
+    selection_pressure: float = 1.5
+    crossover_rate: float = 1.0
+    init_scale: float = 0.3
+
+    def __post_init__(self) -> None:
+        for name in ("runs", "generations", "trials", "max_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        self.ga_config()  # validates the GA parameters now rather than at the first generation
+
+    def ga_config(self) -> GAConfig:
+        """The genetic-algorithm part of this configuration, for controller genomes (SPEC 5)."""
+        ga_names = {f.name for f in fields(GAConfig)}
+        params = {k: v for k, v in asdict(self).items() if k in ga_names}
+        return GAConfig(genome_length=GENOME_LENGTH, **params)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable form."""
+        return asdict(self)
+
+    @property
+    def max_control_steps(self) -> int:
+        """Upper bound on robot control steps: runs x generations x population x trials x steps."""
+        return self.runs * self.generations * self.population * self.trials * self.max_steps
+
+
+# A generation costs population x trials x max_steps control steps at most (trials that finish
+# all four rewards end early, which early in evolution is rare, so the bound is close).
+PRESETS: dict[str, EvolutionConfig] = {
+    # 1 x 2 x 6 x 2 x 100 = 2,400 steps: plumbing check, well under a second of simulation.
+    "smoke": EvolutionConfig(runs=1, generations=2, population=6, trials=2, max_steps=100),
+    # 1 x 40 x 50 x 3 x 2000 = 12.0 M steps = 480 s (8 min) at 25,000 steps/s, 12 s/generation.
+    # A lap is about 3.7-4.2 m, 30-50 s at e-puck speeds, so 2000 steps (128 s) allow two or
+    # three rewards with returns: enough headroom for the curve to climb, at 40 % of the paper's
+    # trial length; 3 trials keep the noise of the mean down at 60 % of the paper's cost.
+    "quick": EvolutionConfig(runs=1, generations=40, population=50, trials=3, max_steps=2000),
+    # 5 x 200 x 50 x 5 x 5000 = 1.25 G steps = 50,000 s (13.9 h) at 25,000 steps/s.
+    "paper": EvolutionConfig(),
+}
+
+
+@dataclass(frozen=True)
+class GenerationRecord:
+    """One row of generations.csv (run_index aside), also passed to the on_generation hook.
+
+    best/mean/median: over the population's genome fitness (mean over trials) this generation.
+    best_so_far: highest genome fitness ever evaluated in the run (elites are re-evaluated, so a
+    generation's best can drop below it). mean_steps_best: the generation's best genome's steps,
+    mean over its trials. elapsed_s: run time so far, across resumes. time_s: this generation.
+    """
+
+    run_index: int
+    generation: int
+    best: float
+    mean: float
+    median: float
+    best_so_far: float
+    mean_steps_best: float
+    elapsed_s: float
+    time_s: float
+
+    def csv_row(self) -> list[str]:
+        """Values for CSV_COLUMNS; repr() floats round-trip exactly, so reruns compare as text."""
+        timing = [f"{getattr(self, name):.3f}" for name in TIMING_COLUMNS]
+        values = [self.best, self.mean, self.median, self.best_so_far, self.mean_steps_best]
+        return [str(self.generation), *map(repr, values), *timing]
+
+
+CSV_COLUMNS = (
+    "generation",
+    "best",
+    "mean",
+    "median",
+    "best_so_far",
+    "mean_steps_best",
+    *TIMING_COLUMNS,
+)
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """How one run ended: completed, or stopped at a checkpoint (generations_done of the total)."""
+
+    run_index: int
+    run_seed: int
+    run_dir: Path
+    generations_done: int
+    best_fitness: float | None
+    best_generation: int | None
+    completed: bool
+
+
+def derive_run_seed(seed: int, run_index: int) -> int:
+    """Seed of run k: a hash of (seed, k), so runs are independent and each reproducible alone.
+
+    Below 2**32, so that SeedSequence([run_seed, generation]) is two unambiguous words.
+    """
+    sequence = np.random.SeedSequence([seed, run_index], spawn_key=(_RUN_SPAWN_KEY,))
+    return int(sequence.generate_state(1, dtype=np.uint32)[0])
+
+
+def run_config(config: EvolutionConfig, run_index: int) -> dict[str, Any]:
+    """The full configuration of one run, as written to config.json and checked on resume."""
+    return {
+        **config.to_dict(),
+        "run_index": run_index,
+        "run_seed": derive_run_seed(config.seed, run_index),
+    }
+
+
+def estimate_duration(config: EvolutionConfig, steps_per_s: float = DEFAULT_STEPS_PER_S) -> float:
+    """Upper bound in seconds on the evolution's evaluation time at steps_per_s control steps/s."""
+    if steps_per_s <= 0:
+        raise ValueError(f"steps_per_s must be > 0, got {steps_per_s}")
+    return config.max_control_steps / steps_per_s
+
+
+def format_duration(seconds: float) -> str:
+    """Human duration: '45 s', '12.5 min', '13.9 h'."""
+    if seconds < 60:
+        return f"{seconds:.0f} s"
+    if seconds < 3600:
+        return f"{seconds / 60:.1f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def run_evolution(
+    config: EvolutionConfig,
+    out_dir: Path | str,
+    evaluator: Evaluator,
+    resume: bool = False,
+    progress: bool = True,
+    *,
+    stop: threading.Event | None = None,
+    on_generation: Callable[[GenerationRecord], None] | None = None,
+) -> list[RunSummary]:
+    """Run config.runs independent evolutions into out_dir/run_<k>/, one after another.
+
+    resume=True continues every run from its last checkpoint (finished runs are skipped, runs
+    not yet started begin afresh); without it, existing run directories are refused.
+    SIGINT/SIGTERM (main thread only) or setting stop ends the evolution after the current
+    generation is checkpointed; a second signal abandons the generation (the previous checkpoint
+    stands). Either way the summaries say how far each run got, and how to resume is printed.
+    on_generation is called after each checkpointed generation (e.g. to publish progress).
+    Returns one summary per run reached, in order.
+    """
+    out_dir = Path(out_dir)
+    run_dirs = [out_dir / f"run_{k}" for k in range(config.runs)]
+    if not resume:
+        taken = [str(d) for d in run_dirs if d.is_dir() and any(d.iterdir())]
+        if taken:
+            raise FileExistsError(
+                f"run directories already exist: {', '.join(taken)}; pass resume=True "
+                "(tmaze evolve --resume) to continue them, or choose another output directory"
+            )
+    if progress:
+        _print_estimate(config)
+    summaries = []
+    with _stop_on_signals() as signalled:
+
+        def should_stop() -> bool:
+            return signalled.is_set() or (stop is not None and stop.is_set())
+
+        for k, run_dir in enumerate(run_dirs):
+            summary = _run_one(
+                config, k, run_dir, evaluator, resume, progress, should_stop, on_generation
+            )
+            summaries.append(summary)
+            if not summary.completed:
+                print(
+                    f"Stopped run {k} after generation {summary.generations_done} of "
+                    f"{config.generations}; its checkpoint is in {run_dir}. To resume, rerun the "
+                    f"same configuration into {out_dir} with resume=True (tmaze evolve --resume).",
+                    file=sys.stderr,
+                )
+                break
+    return summaries
+
+
+def _run_one(
+    config: EvolutionConfig,
+    run_index: int,
+    run_dir: Path,
+    evaluator: Evaluator,
+    resume: bool,
+    progress: bool,
+    should_stop: Callable[[], bool],
+    on_generation: Callable[[GenerationRecord], None] | None,
+) -> RunSummary:
+    """One run from its start or last checkpoint until done or asked to stop."""
+    this_run = run_config(config, run_index)
+    run_seed = this_run["run_seed"]
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if resume and has_checkpoint(run_dir):
+        checkpoint = load_checkpoint(run_dir, this_run)
+        ga = GeneticAlgorithm.from_state(
+            config.ga_config(), checkpoint.arrays, checkpoint.state["ga"]
+        )
+        elapsed = float(checkpoint.state["elapsed_s"])
+        _truncate_csv(run_dir / CSV_NAME, ga.generation)
+    else:
+        _check_config_file(run_dir / CONFIG_NAME, this_run)
+        atomic_write_bytes(run_dir / CONFIG_NAME, json_bytes(this_run))
+        atomic_write_bytes(run_dir / CSV_NAME, _csv_line(list(CSV_COLUMNS)).encode())
+        ga = GeneticAlgorithm(config.ga_config(), run_seed)
+        elapsed = 0.0
+
+    bar = tqdm(
+        total=config.generations,
+        initial=ga.generation,
+        desc=f"run {run_index}",
+        unit="gen",
+        disable=not progress,
+        dynamic_ncols=True,
+    )
+    # What the last checkpoint holds, for the summary if a generation is abandoned midway.
+    done = (ga.generation, ga.best_fitness, ga.best_generation)
+    try:
+        while ga.generation < config.generations and not should_stop():
+            started = time.perf_counter()
+            generation = ga.generation
+            result = _evaluate(evaluator, ga.ask(), config, run_seed, generation)
+            ga.tell(result.genome_fitness)
+            time_s = time.perf_counter() - started
+            elapsed += time_s
+            record = _generation_record(run_index, generation, result, ga, elapsed, time_s)
+            with open(run_dir / CSV_NAME, "a", newline="") as f:
+                f.write(_csv_line(record.csv_row()))
+            if ga.best_generation == generation:
+                _save_best_genome(run_dir, ga)
+            arrays, ga_state = ga.state_dict()
+            save_checkpoint(run_dir, this_run, {"ga": ga_state, "elapsed_s": elapsed}, arrays)
+            done = (ga.generation, ga.best_fitness, ga.best_generation)
+            bar.set_postfix_str(_postfix(record), refresh=False)  # update() redraws once
+            bar.update(1)
+            if on_generation is not None:
+                on_generation(record)
+    except KeyboardInterrupt:
+        # Reached through the second stop signal: the generation is abandoned and the previous
+        # checkpoint stands, so the run is resumable as it is.
+        pass
+    finally:
+        bar.close()
+    generations_done, best_fitness, best_generation = done
+    return RunSummary(
+        run_index=run_index,
+        run_seed=run_seed,
+        run_dir=run_dir,
+        generations_done=generations_done,
+        best_fitness=best_fitness,
+        best_generation=best_generation,
+        completed=generations_done >= config.generations,
+    )
+
+
+def _evaluate(
+    evaluator: Evaluator,
+    population: np.ndarray,
+    config: EvolutionConfig,
+    run_seed: int,
+    generation: int,
+) -> EvaluationResult:
+    """Evaluate one generation on its trial seeds and check the result's shape."""
+    seeds = trial_seeds_for_generation(run_seed, generation, config.trials)
+    result = evaluator.evaluate(population, seeds, config.max_steps)
+    expected = (config.population, config.trials)
+    if (result.n_genomes, result.n_trials) != expected:
+        raise ValueError(
+            f"{type(evaluator).__name__}.evaluate returned {result.n_genomes} x "
+            f"{result.n_trials} results for {expected[0]} genomes x {expected[1]} trials"
+        )
+    return result
+
+
+def _generation_record(
+    run_index: int,
+    generation: int,
+    result: EvaluationResult,
+    ga: GeneticAlgorithm,
+    elapsed: float,
+    time_s: float,
+) -> GenerationRecord:
+    fitness = result.genome_fitness
+    best = int(np.argmax(fitness))
+    assert ga.best_fitness is not None  # set by the tell() that preceded this call
+    return GenerationRecord(
+        run_index=run_index,
+        generation=generation,
+        best=float(fitness[best]),
+        mean=float(np.mean(fitness)),
+        median=float(np.median(fitness)),
+        best_so_far=ga.best_fitness,
+        mean_steps_best=float(result.genome_steps[best]),
+        elapsed_s=elapsed,
+        time_s=time_s,
+    )
+
+
+def _postfix(record: GenerationRecord) -> str:
+    return (
+        f"gen {record.generation} best {record.best:.3f} mean {record.mean:.3f} "
+        f"best-so-far {record.best_so_far:.3f} steps {record.mean_steps_best:.0f} "
+        f"{record.time_s:.1f} s/gen"
+    )
+
+
+def _csv_line(values: list[str]) -> str:
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerow(values)
+    return buffer.getvalue()
+
+
+def _truncate_csv(path: Path, generations_done: int) -> None:
+    """Drop rows the checkpoint does not cover (written just before a kill), keeping the header."""
+    lines = path.read_text().splitlines(keepends=True) if path.is_file() else []
+    if not lines or lines[0].rstrip("\n").split(",") != list(CSV_COLUMNS):
+        raise ValueError(f"{path} is missing or has an unexpected header; cannot resume into it")
+    kept = [lines[0]]
+    for line in lines[1:]:
+        # Rows before the checkpoint's generation were complete when it was written.
+        generation = line.split(",", 1)[0]
+        if generation.isdigit() and int(generation) < generations_done:
+            kept.append(line)
+    atomic_write_bytes(path, "".join(kept).encode())
+
+
+def _check_config_file(path: Path, this_run: dict[str, Any]) -> None:
+    """Refuse to overwrite config.json of a different configuration (resume before generation 1)."""
+    if not path.is_file():
+        return
+    try:
+        stored = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"cannot read {path}: {exc}") from exc
+    if config_differences(stored, this_run):
+        raise ConfigMismatchError(
+            f"{path} belongs to a different configuration; differing keys: "
+            f"{describe_differences(stored, this_run)}. Use the original configuration or "
+            "another output directory."
+        )
+
+
+def _save_best_genome(run_dir: Path, ga: GeneticAlgorithm) -> None:
+    """best_genome.npy and best_genome.json (tmaze-genome v1, with fitness and generation)."""
+    assert ga.best_genome is not None
+    save_genome(run_dir / BEST_NPY_NAME, ga.best_genome)
+    # save_genome's JSON has no room for fitness and generation; load_genome ignores extra keys.
+    document = {
+        "format": JSON_FORMAT,
+        "version": JSON_VERSION,
+        "layout": JSON_LAYOUT,
+        "genome": ga.best_genome.tolist(),
+        "fitness": ga.best_fitness,
+        "generation": ga.best_generation,
+    }
+    atomic_write_bytes(run_dir / BEST_JSON_NAME, json.dumps(document).encode())
+
+
+def _print_estimate(config: EvolutionConfig) -> None:
+    print(
+        f"Evolution: {config.runs} run(s) x {config.generations} generations x "
+        f"{config.population} genomes x {config.trials} trials x <= {config.max_steps} steps = "
+        f"{config.max_control_steps:,} control steps at most; about "
+        f"{format_duration(estimate_duration(config))} at {DEFAULT_STEPS_PER_S:,.0f} steps/s.",
+        file=sys.stderr,
+    )
+
+
+@contextmanager
+def _stop_on_signals() -> Iterator[threading.Event]:
+    """Turn SIGINT/SIGTERM into a stop request for the duration; a second one interrupts.
+
+    Signal handlers can only be installed from the main thread; elsewhere (e.g. a ROS executor
+    thread) the event simply never fires and the caller's stop event is the way to stop.
+    """
+    requested = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield requested
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        if requested.is_set():
+            raise KeyboardInterrupt
+        requested.set()
+        tqdm.write(
+            f"{signal.Signals(signum).name}: stopping after the current generation "
+            "(send it again to abandon the generation)",
+            file=sys.stderr,
+        )
+
+    # getsignal is None for handlers installed outside Python; SIG_DFL is the best restore then.
+    previous = {sig: signal.getsignal(sig) or signal.SIG_DFL for sig in _STOP_SIGNALS}
+    for sig in _STOP_SIGNALS:
+        signal.signal(sig, handler)
+    try:
+        yield requested
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
