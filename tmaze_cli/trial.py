@@ -13,8 +13,8 @@ def make_policy(route: list[int] | None, genome: str | None, n: int = 1) -> Poli
     """The oracle on `route`, or the RNN controller with the genome in file `genome`."""
     if route is not None:
         return OraclePolicy([route] * n)
-    from tmaze_controller.controller import RNNPolicy
     from tmaze_controller.genome import load_genome
+    from tmaze_evolver.fast import RNNPolicy
 
     return RNNPolicy(np.repeat(load_genome(genome)[None], n, axis=0))
 

@@ -1,1 +1,1 @@
-"""The paper's recurrent network, sensor preprocessing, obstacle avoidance and the controller node."""
+"""The paper's recurrent network, sensor preprocessing, obstacle avoidance, controller node."""

@@ -23,10 +23,12 @@ from .maze import DEFAULT_MAZE, Box, Maze
 
 # contype/conaffinity bits: the robot collides with walls and doors, nothing else collides
 _ROBOT, _WALL = 1, 1
-# Drive gains: a 0.15 kg robot reaches its commanded speed with a time constant of about
-# 30 ms (kv = m / tau); the force limit (about 2 g of acceleration) lets a wall stop it.
-DRIVE_KV, DRIVE_FORCE = 5.0, 3.0
-TURN_KV, TURN_TORQUE = 0.003, 0.02
+# Drive gains: stiff, like the e-puck's stepper motors (time constant m / kv = 10 ms); the
+# force limits are what two wheels can push (about 1.5 N each): forward 3 N, and a turning
+# torque of 2 x 1.5 N x half the axle, enough to turn while scraping a wall, while a wall
+# still stops the robot.
+DRIVE_KV, DRIVE_FORCE = 15.0, 3.0
+TURN_KV, TURN_TORQUE = 0.008, 0.078
 # geom groups: 0 = what sensors see, 1 = the robot, 2 = markers
 SENSED_GROUP, ROBOT_GROUP, MARKER_GROUP = 0, 1, 2
 OPEN_DOOR_DEPTH = -0.5  # z of an open door: under the floor, out of every ray's and contact's way

@@ -1,0 +1,95 @@
+"""Evolution curves (paper Fig. evolved trend): best-so-far fitness and its steps per generation,
+mean over runs with a 70 % band.
+
+The band is the t-based 70 % confidence interval of the mean over runs (mean +- t * sem), the
+reading of the paper's "70 % confidence level"; a generation with fewer than two runs has none
+(NaN). Runs of different length are aligned on the generation column; each generation averages
+the runs that reached it.
+
+Steps of the best-so-far agent: `generations.csv` gives the mean steps of each generation's best
+genome (`mean_steps_best`); the best-so-far agent's steps are those of the generation in which
+the best-so-far fitness was last raised, carried forward until it is raised again.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+BAND_LEVEL = 0.70
+COLUMNS = (
+    "generation",
+    "best",
+    "mean",
+    "median",
+    "best_so_far",
+    "mean_steps_best",
+    "elapsed_s",
+    "time_s",
+)
+
+
+def read_generations(run_dir: Path) -> dict[str, np.ndarray]:
+    """The columns of a run's generations.csv as float arrays."""
+    with (Path(run_dir) / "generations.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    missing = set(COLUMNS) - set(rows[0] if rows else ())
+    if missing:
+        raise ValueError(f"{run_dir}/generations.csv lacks columns {sorted(missing)}")
+    return {c: np.array([float(r[c]) for r in rows]) for c in COLUMNS}
+
+
+def best_so_far_steps(best_so_far: np.ndarray, steps_best: np.ndarray) -> np.ndarray:
+    """Steps of the best-so-far agent: taken where best-so-far rises, carried forward."""
+    raised = np.r_[True, np.diff(best_so_far) > 0]
+    return steps_best[np.maximum.accumulate(np.where(raised, np.arange(len(raised)), 0))]
+
+
+def aligned(runs: Sequence[dict[str, np.ndarray]], values: Sequence[np.ndarray]) -> np.ndarray:
+    """(runs, generations) array of per-run values placed by generation, NaN where absent."""
+    gens = [r["generation"].astype(np.int64) for r in runs]
+    out = np.full((len(runs), max(int(g.max()) for g in gens) + 1), np.nan)
+    for i, (g, v) in enumerate(zip(gens, values, strict=True)):
+        out[i, g] = v
+    return out
+
+
+def t_band(values: np.ndarray, level: float = BAND_LEVEL) -> dict[str, list[float]]:
+    """Per column: mean over rows (NaN ignored), t-based CI bounds and the number of rows."""
+    n = np.sum(~np.isnan(values), axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.nansum(values, axis=0) / n
+        sd = np.sqrt(np.nansum((values - mean) ** 2, axis=0) / (n - 1))
+        half = stats.t.ppf((1 + level) / 2, np.maximum(n - 1, 1)) * sd / np.sqrt(n)
+    half = np.where(n >= 2, half, np.nan)
+    return {
+        "mean": mean.tolist(),
+        "lo": (mean - half).tolist(),
+        "hi": (mean + half).tolist(),
+        "n": n.tolist(),
+    }
+
+
+def evolution_curves(run_dirs: Sequence[Path], level: float = BAND_LEVEL) -> dict[str, Any]:
+    """Mean best-so-far fitness and steps per generation over runs, with bands and final values."""
+    if not run_dirs:
+        raise ValueError("no run directories")
+    runs = [read_generations(d) for d in run_dirs]
+    fitness = aligned(runs, [r["best_so_far"] for r in runs])
+    steps = aligned(runs, [best_so_far_steps(r["best_so_far"], r["mean_steps_best"]) for r in runs])
+    fit_band, step_band = t_band(fitness, level), t_band(steps, level)
+    return {
+        "generation": list(range(fitness.shape[1])),
+        "fitness": fit_band,
+        "steps": step_band,
+        "band_level": level,
+        "n_runs": len(runs),
+        "final_fitness": fit_band["mean"][-1],
+        "final_steps": step_band["mean"][-1],
+        "runs": [str(d) for d in run_dirs],
+    }

@@ -1,0 +1,211 @@
+"""Spatial decoding of the robot's bin from RNN population activity (SPEC 9, paper Methods).
+
+Per trial, a bins x neurons matrix of mean activity; the reference is the mean over the first
+`n_train` trials of an agent; every visited bin of a later (test) trial is decoded as the
+reference row nearest in Euclidean distance. The error is the distance between the true and the
+predicted bin in bin units (`Maze.bin_distance`: Euclidean over grid columns and rows).
+
+Interpretation choices:
+- Reference bins never visited in any training trial are NaN rows and cannot be predicted;
+  test bins never visited in training are still decoded (they can never be exact) and counted
+  in `n_unreferenced`, so a sparse training set lowers the score rather than hiding bins.
+- Chance is that of a decoder that picks uniformly among the referenced bins; it is the exact
+  expectation of decoding with the reference rows' bin labels permuted at random, computed
+  analytically (no random draws): per test bin, P(exact) = 1/K if its bin is referenced, and
+  the expected error is the mean distance from its bin to the K referenced bins.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
+from typing import Any, Protocol
+
+import numpy as np
+from scipy.spatial.distance import cdist
+
+from tmaze_sim.maze import DEFAULT_MAZE, Maze
+
+
+class Trial(Protocol):
+    """What the analyses read from one recorded trial (a `records.TrialArrays`, duck-typed)."""
+
+    seed: int | None
+    bin: np.ndarray  # (T,) analysis bin per control step, -1 off the corridors
+    pose: np.ndarray  # (T, 3) x, y, yaw
+    activity: np.ndarray  # (T, N) neuron activities, NaN rows where no message was recorded
+    events: list[dict[str, Any]]  # each with "event" and "step" (row index)
+    reward_sequence: list[int]
+    fitness: float | None  # None for an episode without its episode_end event
+
+
+def bin_activity_matrix(bins: np.ndarray, activity: np.ndarray, n_bins: int) -> np.ndarray:
+    """(n_bins, N) mean activity over the steps spent in each bin; NaN rows for unvisited bins.
+
+    Steps off the corridors (bin -1) or without recorded activity (NaN row) are ignored.
+    """
+    bins = np.asarray(bins)
+    activity = np.asarray(activity, float)
+    on = (bins >= 0) & np.isfinite(activity).all(axis=1)
+    bins, activity = bins[on], activity[on]
+    counts = np.bincount(bins, minlength=n_bins).astype(float)
+    sums = np.zeros((n_bins, activity.shape[1]))
+    np.add.at(sums, bins, activity)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return sums / counts[:, None]
+
+
+def reference_matrix(matrices: Sequence[np.ndarray]) -> np.ndarray:
+    """Mean over trials' bin matrices, ignoring unvisited bins (NaN where no trial visited)."""
+    with warnings.catch_warnings():
+        # all-NaN rows (bins no training trial visited) are expected and stay NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(np.stack(matrices), axis=0)
+
+
+def visited_rows(matrix: np.ndarray) -> np.ndarray:
+    """Indices of the rows of a bin matrix that hold data (not NaN)."""
+    return np.flatnonzero(~np.isnan(matrix).any(axis=1))
+
+
+def nearest_rows(queries: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Index of the visited reference row nearest (Euclidean) to each query row."""
+    candidates = visited_rows(reference)
+    if candidates.size == 0:
+        raise ValueError("the reference has no visited bin")
+    return candidates[cdist(queries, reference[candidates]).argmin(axis=1)]
+
+
+def decode_bins(test_matrix: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """(B,) predicted bin for each visited test bin (nearest reference row), -1 where unvisited."""
+    predicted = np.full(len(test_matrix), -1, np.int64)
+    visited = visited_rows(test_matrix)
+    if visited.size:
+        predicted[visited] = nearest_rows(test_matrix[visited], reference)
+    return predicted
+
+
+def trial_matrices(trials: Sequence[Trial], n_bins: int) -> list[np.ndarray]:
+    """The bin activity matrix of each trial."""
+    return [bin_activity_matrix(t.bin, t.activity, n_bins) for t in trials]
+
+
+def split_train_test(
+    trials: Sequence[Trial], n_train: int
+) -> tuple[Sequence[Trial], Sequence[Trial]]:
+    """The first `n_train` trials build references, the rest are tested (at least one each)."""
+    if not 0 < n_train < len(trials):
+        raise ValueError(f"need more than n_train={n_train} trials, got {len(trials)}")
+    return trials[:n_train], trials[n_train:]
+
+
+@dataclass(frozen=True)
+class DecodingOutcome:
+    """One prediction per (test trial, visited bin), with the chance expectation of each."""
+
+    true: np.ndarray
+    predicted: np.ndarray
+    chance_exact: np.ndarray
+    chance_error: np.ndarray
+    referenced: np.ndarray  # whether the true bin was visited in training
+
+    @staticmethod
+    def concat(outcomes: Sequence[DecodingOutcome]) -> DecodingOutcome:
+        """All outcomes' predictions, in order."""
+        names = [f.name for f in fields(DecodingOutcome)]
+        return DecodingOutcome(
+            **{n: np.concatenate([getattr(o, n) for o in outcomes]) for n in names}
+        )
+
+
+def uniform_chance(
+    true: np.ndarray, candidates: np.ndarray, maze: Maze
+) -> tuple[np.ndarray, np.ndarray]:
+    """P(exact) and expected error of a uniform pick among `candidates`, per true bin."""
+    exact = np.isin(true, candidates) / len(candidates)
+    error = maze.bin_distance(true[:, None], candidates[None, :]).mean(axis=1)
+    return exact, error
+
+
+def decode_agent(
+    trials: Sequence[Trial], n_train: int = 15, maze: Maze = DEFAULT_MAZE
+) -> DecodingOutcome:
+    """Decode every visited bin of an agent's test trials against its training reference."""
+    n_bins = len(maze.bin_centers)
+    train, test = split_train_test(trials, n_train)
+    reference = reference_matrix(trial_matrices(train, n_bins))
+    candidates = visited_rows(reference)
+    outcomes = []
+    for matrix in trial_matrices(test, n_bins):
+        predicted = decode_bins(matrix, reference)
+        true = np.flatnonzero(predicted >= 0)
+        chance_exact, chance_error = uniform_chance(true, candidates, maze)
+        outcomes.append(
+            DecodingOutcome(
+                true, predicted[true], chance_exact, chance_error, np.isin(true, candidates)
+            )
+        )
+    return DecodingOutcome.concat(outcomes)
+
+
+def per_bin_mean(bins: np.ndarray, values: np.ndarray, n_bins: int) -> np.ndarray:
+    """Mean of `values` grouped by bin; NaN for bins without values."""
+    counts = np.bincount(bins, minlength=n_bins)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.bincount(bins, weights=values, minlength=n_bins) / counts
+
+
+def mean_or_nan(values: np.ndarray) -> float:
+    """Mean of an array, NaN (not a warning) when it is empty."""
+    return float(np.mean(values)) if len(values) else float("nan")
+
+
+def summarise_decoding(outcome: DecodingOutcome, maze: Maze = DEFAULT_MAZE) -> dict[str, Any]:
+    """Percent exact, mean error (bins and metres), per-bin mean error, counts and chance."""
+    n_bins = len(maze.bin_centers)
+    error = maze.bin_distance(outcome.true, outcome.predicted)
+    error_m = np.linalg.norm(
+        maze.bin_centers[outcome.true] - maze.bin_centers[outcome.predicted], axis=1
+    )
+    return {
+        "percent_exact": 100 * mean_or_nan(error == 0),
+        "mean_error_bins": mean_or_nan(error),
+        "mean_error_m": mean_or_nan(error_m),
+        "chance_percent_exact": 100 * mean_or_nan(outcome.chance_exact),
+        "chance_mean_error_bins": mean_or_nan(outcome.chance_error),
+        "n_predictions": len(outcome.true),
+        "n_unreferenced": int(np.count_nonzero(~outcome.referenced)),
+        "n_bins_tested": int(np.unique(outcome.true).size),
+        "per_bin_mean_error": per_bin_mean(outcome.true, error, n_bins).tolist(),
+        "per_bin_n": np.bincount(outcome.true, minlength=n_bins).tolist(),
+    }
+
+
+def spatial_decoding(
+    trials: Sequence[Trial], n_train: int = 15, maze: Maze = DEFAULT_MAZE
+) -> dict[str, Any]:
+    """Spatial decoding summary of one agent's trials (the first `n_train` are references)."""
+    summary = summarise_decoding(decode_agent(trials, n_train, maze), maze)
+    return {**summary, "n_train_trials": n_train, "n_test_trials": len(trials) - n_train}
+
+
+def spatial_decoding_by_agent(
+    trials_by_agent: Mapping[str, Sequence[Trial]], n_train: int = 15, maze: Maze = DEFAULT_MAZE
+) -> dict[str, Any]:
+    """Per-agent summaries and the pooled one over all agents' test trials (the paper's 25).
+
+    Each agent is decoded against its own reference (its own network); the pooled numbers
+    weigh every test prediction equally.
+    """
+    outcomes = {a: decode_agent(trials, n_train, maze) for a, trials in trials_by_agent.items()}
+    agents = {
+        a: {**summarise_decoding(o, maze), "n_test_trials": len(trials_by_agent[a]) - n_train}
+        for a, o in outcomes.items()
+    }
+    pooled = summarise_decoding(DecodingOutcome.concat(list(outcomes.values())), maze)
+    n_test = sum(s["n_test_trials"] for s in agents.values())
+    return {
+        "pooled": {**pooled, "n_test_trials": n_test, "n_train_trials_per_agent": n_train},
+        "agents": agents,
+    }

@@ -1,0 +1,682 @@
+"""The analysis pipeline and its report: every result beside the paper's number (SPEC 12).
+
+`analyze` runs every analysis on {agent: trials}, draws the figures and writes `results.json`
+and the report (markdown, and HTML with the figures embedded). In `results.json` every value is
+plain JSON: NaN and +-inf, which mean "undefined" here (no data for a bin, a t statistic of
+zero-variance correctness, a band from a single run), are written as null.
+
+Verdicts: for a metric where more is better (fitness, % exact, route correctness) or less is
+better (steps, errors, bins off), "similar" when within the metric's tolerance of the paper,
+else "better" or "worse". Ablations are compared by effect size, the change from no ablation:
+"similar", "larger effect", "smaller effect" or "opposite direction"; significance by
+"agrees"/"differs". Qualitative findings (prospective above chance, retrospective not, one
+route order per agent) get "agrees"/"differs".
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import os
+import re
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tmaze_analysis.ablation_stats import (
+    LABELS,
+    ablation_caption,
+    ablation_cells,
+    ablation_table,
+    write_ablation_csv,
+    write_ablation_json,
+    write_ablation_markdown,
+)
+from tmaze_analysis.curves import evolution_curves
+from tmaze_analysis.decoding import (
+    Trial,
+    reference_matrix,
+    spatial_decoding_by_agent,
+    trial_matrices,
+)
+from tmaze_analysis.figures import (
+    plot_ablation_bars,
+    plot_activity_heatmaps,
+    plot_bin_error_map,
+    plot_evolution_curves,
+    plot_trajectory,
+    plot_transition_diagrams,
+)
+from tmaze_analysis.order import order_effects
+from tmaze_analysis.trajectory import SEGMENT_ROUTES, trajectory_coding
+from tmaze_sim.maze import DEFAULT_MAZE
+
+N_TRAIN = 15
+
+# The paper's numbers (SPEC 12). Ablation: (mean, 95 % CI) over 5 agents x 20 trials, and the
+# metrics the paper marks significant.
+PAPER: dict[str, Any] = {
+    "evolution": {"final_fitness": 5.0, "final_steps": 3500.0},
+    "ablation": {
+        "none": {"fitness": (3.65, 0.14), "steps": (4644, 169), "significant": ()},
+        "proximity": {"fitness": (3.29, 0.16), "steps": (4774, 128), "significant": ()},
+        "accelerometer": {"fitness": (3.49, 0.16), "steps": (4640, 131), "significant": ()},
+        "vision": {"fitness": (3.21, 0.17), "steps": (4785, 67), "significant": ()},
+        "input_weights": {"fitness": (2.93, 0.085), "steps": (4981, 16), "significant": ("steps",)},
+        "recurrent_weights": {
+            "fitness": (2.95, 0.11),
+            "steps": (4946, 43),
+            "significant": ("fitness", "steps"),
+        },
+        "output_weights": {
+            "fitness": (2.84, 0.10),
+            "steps": (4978, 22),
+            "significant": ("fitness", "steps"),
+        },
+    },
+    "spatial_decoding": {"percent_exact": 58.0, "mean_error_bins": 3.1, "mean_error_m": 0.25},
+    "trajectory_coding": {
+        "seg1": {"correct_percent": 41.0, "bins_off": 0.9, "above_chance": True},
+        "seg3-1": {"correct_percent": 77.0, "bins_off": 0.2, "above_chance": True},
+        "seg3-2": {"correct_percent": 69.0, "bins_off": 0.2, "above_chance": True},
+        "seg8-1": {"correct_percent": 47.0, "bins_off": 2.0, "above_chance": False},
+        "seg8-2": {"correct_percent": 55.0, "bins_off": 2.0, "above_chance": False},
+    },
+    "order_effects": {"one_order_per_agent": True, "perfect_trial_order": (1, 4, 3, 2)},
+}
+
+
+@dataclass(frozen=True)
+class Metric:
+    """How a number is compared with the paper's: which way is better, what counts as similar."""
+
+    label: str
+    higher_is_better: bool
+    tolerance: float
+    decimals: int
+
+
+METRICS: dict[str, Metric] = {
+    "final_fitness": Metric("best-so-far fitness, last generation", True, 0.1, 2),
+    "final_steps": Metric("steps of best-so-far, last generation (paper: below)", False, 150, 0),
+    "percent_exact": Metric("% bins exactly right", True, 5.0, 1),
+    "mean_error_bins": Metric("mean error (bins)", False, 0.3, 2),
+    "mean_error_m": Metric("mean error (m)", False, 0.03, 3),
+    "correct_percent": Metric("route correctness (%)", True, 5.0, 1),
+    "bins_off": Metric("bins off", False, 0.2, 2),
+    "fitness": Metric("fitness", True, 0.1, 2),
+    "steps": Metric("steps", False, 100, 0),
+}
+
+
+# --- JSON ----------------------------------------------------------------------------------
+def jsonable(obj: Any) -> Any:
+    """Plain JSON data: numpy to Python, tuples to lists, paths to str, NaN and inf to None."""
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple | np.ndarray):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return jsonable(obj.item())
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, Path):
+        return str(obj)
+    if obj is None or isinstance(obj, bool | int | str):
+        return obj
+    raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")
+
+
+# --- verdicts ------------------------------------------------------------------------------
+def verdict(ours: float | None, paper: float, metric: Metric) -> str:
+    """'similar' within tolerance, else 'better' or 'worse' in the metric's direction."""
+    if ours is None or not math.isfinite(ours):
+        return "n/a"
+    if abs(ours - paper) <= metric.tolerance:
+        return "similar"
+    return "better" if (ours > paper) == metric.higher_is_better else "worse"
+
+
+def effect_verdict(ours: float | None, paper: float, tolerance: float) -> str:
+    """Compare two effect sizes (change from no ablation)."""
+    if ours is None or not math.isfinite(ours):
+        return "n/a"
+    if abs(ours - paper) <= tolerance:
+        return "similar"
+    if np.sign(ours) != np.sign(paper):
+        return "opposite direction"
+    return "larger effect" if abs(ours) > abs(paper) else "smaller effect"
+
+
+def agreement(ours: Any, paper: Any) -> str:
+    """'agrees' or 'differs' for qualitative findings."""
+    return "agrees" if ours == paper else "differs"
+
+
+def fmt(value: float | None, decimals: int) -> str:
+    """A number for the report; undefined values as 'n/a'."""
+    return "n/a" if value is None or not math.isfinite(value) else f"{value:.{decimals}f}"
+
+
+Row = list[str]
+
+
+def metric_row(section: str, key: str, ours: float | None, paper: float) -> Row:
+    """Section, metric, ours, paper, verdict."""
+    m = METRICS[key]
+    return [
+        section,
+        m.label,
+        fmt(ours, m.decimals),
+        fmt(paper, m.decimals),
+        verdict(ours, paper, m),
+    ]
+
+
+def evolution_rows(evo: Mapping[str, Any]) -> list[Row]:
+    """Last-generation fitness and steps against the paper's plateau."""
+    paper = PAPER["evolution"]
+    return [metric_row("evolution", k, evo[k], paper[k]) for k in ("final_fitness", "final_steps")]
+
+
+def spatial_rows(pooled: Mapping[str, Any]) -> list[Row]:
+    """Pooled spatial decoding against the paper's."""
+    paper = PAPER["spatial_decoding"]
+    return [metric_row("spatial decoding", k, pooled[k], v) for k, v in paper.items()]
+
+
+def trajectory_rows(traj: Mapping[str, Any]) -> list[Row]:
+    """Per segment: correctness, bins off and whether above chance."""
+    rows = []
+    for seg, paper in PAPER["trajectory_coding"].items():
+        ours = traj[seg]
+        section = f"trajectory {seg} ({ours['kind']})"
+        rows += [metric_row(section, k, ours[k], paper[k]) for k in ("correct_percent", "bins_off")]
+        rows.append(
+            [
+                section,
+                "above chance (one-sided t-test, p < 0.05)",
+                "yes" if ours["above_chance"] else "no",
+                "yes" if paper["above_chance"] else "no",
+                agreement(ours["above_chance"], paper["above_chance"]),
+            ]
+        )
+    return rows
+
+
+def ablation_rows(table: Mapping[str, Any]) -> list[Row]:
+    """Baseline performance, then each ablation's effect size and significance."""
+    cells = {(r["condition"], r["metric"]): r for r in table["rows"]}
+    paper = PAPER["ablation"]
+    rows = []
+    for metric in ("fitness", "steps"):
+        if ("none", metric) in cells:
+            rows.append(
+                metric_row(
+                    "ablation: none",
+                    metric,
+                    cells["none", metric]["mean"],
+                    paper["none"][metric][0],
+                )
+            )
+    for cond, p in paper.items():
+        if cond == "none":
+            continue
+        for metric in ("fitness", "steps"):
+            ours = cells.get((cond, metric))
+            if ours is None:
+                continue
+            m = METRICS[metric]
+            paper_delta = p[metric][0] - paper["none"][metric][0]
+            section = f"ablation: {LABELS[cond]}"
+            rows.append(
+                [
+                    section,
+                    f"{metric} change from none",
+                    fmt(ours["delta"], m.decimals),
+                    fmt(paper_delta, m.decimals),
+                    effect_verdict(ours["delta"], paper_delta, m.tolerance),
+                ]
+            )
+            paper_sig = metric in p["significant"]
+            rows.append(
+                [
+                    section,
+                    f"{metric} significant",
+                    "yes" if ours["significant"] else "no",
+                    "yes" if paper_sig else "no",
+                    agreement(ours["significant"], paper_sig),
+                ]
+            )
+    return rows
+
+
+def order_rows(order: Mapping[str, Any]) -> list[Row]:
+    """Idiosyncratic orders and the orders of perfect trials."""
+    n_agents = len(order["agents"])
+    distinct = order["n_distinct_orders"]
+    perfect = Counter(tuple(s) for a in order["agents"].values() for s in a["perfect_orders"])
+    top = ", ".join(map(str, perfect.most_common(1)[0][0])) if perfect else ""
+    paper = PAPER["order_effects"]
+    return [
+        [
+            "order effects",
+            "agents with their own most common route order",
+            f"{distinct} of {n_agents}",
+            "each agent",
+            agreement(distinct == n_agents, paper["one_order_per_agent"]),
+        ],
+        [
+            "order effects",
+            "perfect trials (fitness 5): count, most common order",
+            f"{perfect.total()}; {top}" if perfect else "none",
+            ", ".join(map(str, paper["perfect_trial_order"])),
+            "—",
+        ],
+    ]
+
+
+def comparison_rows(results: Mapping[str, Any]) -> list[Row]:
+    """Every compared number of the results, section by section."""
+    rows = []
+    if "evolution" in results:
+        rows += evolution_rows(results["evolution"])
+    if "ablation" in results:
+        rows += ablation_rows(results["ablation"])
+    rows += spatial_rows(results["spatial_decoding"]["pooled"])
+    rows += trajectory_rows(results["trajectory_coding"])
+    rows += order_rows(results["order_effects"])
+    return rows
+
+
+# --- document ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Heading:
+    """A section title."""
+
+    text: str
+    level: int = 2
+
+
+@dataclass(frozen=True)
+class Paragraph:
+    """A paragraph of text."""
+
+    text: str  # may use **bold**
+
+
+@dataclass(frozen=True)
+class Table:
+    """A table of text cells."""
+
+    header: Row
+    rows: list[Row]
+
+
+@dataclass(frozen=True)
+class FigureBlock:
+    """A figure (PNG) with its caption."""
+
+    path: Path
+    caption: str
+
+
+Block = Heading | Paragraph | Table | FigureBlock
+
+CAPTIONS = {
+    "bin_error_map": "Mean spatial-decoding error per bin over the test trials (grey: untested).",
+    "activity_heatmaps": "Mean activity of each neuron per bin, training trials of the top agent.",
+    "transitions": "Reward-arm transition probabilities per agent (arrows above 0.33).",
+    "trajectory": "The best trial's path coloured by time; stars mark reward visits in order.",
+    "evolution": "Best-so-far fitness and its steps per generation: mean over runs, 70 % t band.",
+    "ablation": "Ablations: mean ± 95 % CI; diamonds are the paper's means; * significant.",
+}
+VERDICT_STYLE = {
+    "better": "good",
+    "agrees": "good",
+    "similar": "neutral",
+    "worse": "bad",
+    "differs": "bad",
+    "opposite direction": "bad",
+    "larger effect": "neutral",
+    "smaller effect": "neutral",
+}
+
+
+SPATIAL_COLUMNS = (  # header, key, decimals
+    ("% exact", "percent_exact", 1),
+    ("mean error (bins)", "mean_error_bins", 2),
+    ("mean error (m)", "mean_error_m", 3),
+    ("chance % exact", "chance_percent_exact", 1),
+    ("chance error (bins)", "chance_mean_error_bins", 2),
+)
+
+
+def spatial_row(name: str, summary: Mapping[str, Any]) -> Row:
+    """One line of the spatial decoding table."""
+    values = [fmt(summary.get(key), d) for _, key, d in SPATIAL_COLUMNS]
+    return [name, *values, str(summary.get("n_predictions", "")), str(summary["n_test_trials"])]
+
+
+def spatial_blocks(spatial: Mapping[str, Any], figures: Mapping[str, Path]) -> list[Block]:
+    """Per-agent and pooled decoding table, error map and heat maps."""
+    pooled = spatial["pooled"]
+    header = ["agent", *(h for h, _, _ in SPATIAL_COLUMNS), "predictions", "test trials"]
+    rows = [spatial_row(a, s) for a, s in spatial["agents"].items()]
+    rows.append(spatial_row("**pooled**", pooled))
+    rows.append(spatial_row("paper", {**PAPER["spatial_decoding"], "n_test_trials": 25}))
+    return [
+        Heading("Spatial decoding"),
+        Paragraph(
+            "Each agent's test bins are decoded against the mean bin-activity matrix of its "
+            f"first {pooled['n_train_trials_per_agent']} trials (nearest row, Euclidean). "
+            "Chance: a uniform pick among the bins visited in training (the expectation of a "
+            f"label-shuffled reference). {pooled['n_unreferenced']} test predictions fell on "
+            "bins never visited in training."
+        ),
+        Table(header, rows),
+        *figure_blocks(figures, ("bin_error_map", "activity_heatmaps")),
+    ]
+
+
+def trajectory_blocks(traj: Mapping[str, Any]) -> list[Block]:
+    """A Table-2-like table: a column per segment."""
+    segs = list(SEGMENT_ROUTES)
+    paper = PAPER["trajectory_coding"]
+    lines = [
+        ("coding", lambda s: traj[s]["kind"]),
+        ("correctness (%)", lambda s: fmt(traj[s]["correct_percent"], 1)),
+        ("paper correctness (%)", lambda s: fmt(paper[s]["correct_percent"], 0)),
+        ("bins off", lambda s: fmt(traj[s]["bins_off"], 2)),
+        ("paper bins off", lambda s: fmt(paper[s]["bins_off"], 1)),
+        ("chance (%)", lambda s: fmt(traj[s]["chance_percent"], 1)),
+        ("most frequent route (%)", lambda s: fmt(traj[s]["majority_percent"], 1)),
+        ("t", lambda s: fmt(traj[s]["t"], 2)),
+        ("p (one-sided)", lambda s: fmt(traj[s]["p"], 4)),
+        ("above chance", lambda s: "yes" if traj[s]["above_chance"] else "no"),
+        ("test laps", lambda s: str(traj[s]["n_laps"])),
+    ]
+    return [
+        Heading("Trajectory coding"),
+        Paragraph(
+            "Per segment, the route of each test lap is predicted from per-route references of "
+            "the training laps (mean per-bin Euclidean distance over the bins both visited). "
+            "Prospective: the route about to be taken; retrospective: the route just taken. "
+            "Bins off: distance from each visited bin to the best-matching bin of the predicted "
+            "route's reference."
+        ),
+        Table(["", *segs], [[name, *(get(s) for s in segs)] for name, get in lines]),
+    ]
+
+
+def order_blocks(order: Mapping[str, Any], figures: Mapping[str, Path]) -> list[Block]:
+    """Per-agent orders and strong transitions, with the diagrams and a trajectory."""
+    rows = []
+    for agent, a in order["agents"].items():
+        strong = ", ".join(f"{t['from']}→{t['to']} ({t['p']:.2f})" for t in a["strong_transitions"])
+        rows.append(
+            [
+                agent,
+                ", ".join(map(str, a["most_common_order"])) or "—",
+                f"{a['most_common_order_trials']} of {a['n_trials']}",
+                strong or "—",
+                str(len(a["perfect_orders"])),
+            ]
+        )
+    header = ["agent", "most common order", "trials", "transitions > 0.33", "perfect trials"]
+    return [
+        Heading("Order effects"),
+        Table(header, rows),
+        *figure_blocks(figures, ("transitions", "trajectory")),
+    ]
+
+
+def evolution_blocks(evo: Mapping[str, Any], figures: Mapping[str, Path]) -> list[Block]:
+    """Final values and the curves."""
+    return [
+        Heading("Evolution"),
+        Paragraph(
+            f"{evo['n_runs']} runs; last generation: best-so-far fitness "
+            f"{fmt(evo['final_fitness'], 2)}, steps {fmt(evo['final_steps'], 0)} "
+            "(paper: plateau close to 5, steps below 3500)."
+        ),
+        *figure_blocks(figures, ("evolution",)),
+    ]
+
+
+def ablation_blocks(table: Mapping[str, Any], figures: Mapping[str, Path]) -> list[Block]:
+    """The paper-style ablation table and the bar chart."""
+    return [
+        Heading("Ablation"),
+        Table(*ablation_cells(table)),
+        Paragraph(ablation_caption(table)),
+        *figure_blocks(figures, ("ablation",)),
+    ]
+
+
+def figure_blocks(figures: Mapping[str, Path], names: Sequence[str]) -> list[Block]:
+    """The named figures that exist, with their captions."""
+    return [FigureBlock(Path(figures[n]), CAPTIONS.get(n, n)) for n in names if n in figures]
+
+
+def report_blocks(results: Mapping[str, Any], figures: Mapping[str, Path]) -> list[Block]:
+    """The whole report as a list of blocks, rendered to markdown and to HTML alike."""
+    meta = results.get("meta", {})
+    counts = ", ".join(f"{a} ({n})" for a, n in meta.get("trials_per_agent", {}).items())
+    blocks: list[Block] = [
+        Heading("tmaze analysis report", 1),
+        Paragraph(
+            f"Agents (trials): {counts}; the first {meta.get('n_train', N_TRAIN)} trials of each "
+            "agent build the references, the rest are tested. Paper: Zou et al. 2021."
+        ),
+        Heading("Comparison with the paper"),
+        Paragraph(
+            "Verdicts: **better/worse/similar** in the metric's direction (more fitness, % exact "
+            "and correctness is better; fewer steps, smaller errors and bins off are better), "
+            "similar within a tolerance per metric; ablations by effect size (change from no "
+            "ablation) and "
+            "by agreement of significance."
+        ),
+        Table(["section", "metric", "ours", "paper", "verdict"], comparison_rows(results)),
+    ]
+    if "evolution" in results:
+        blocks += evolution_blocks(results["evolution"], figures)
+    if "ablation" in results:
+        blocks += ablation_blocks(results["ablation"], figures)
+    blocks += spatial_blocks(results["spatial_decoding"], figures)
+    blocks += trajectory_blocks(results["trajectory_coding"])
+    blocks += order_blocks(results["order_effects"], figures)
+    return blocks
+
+
+# --- rendering -----------------------------------------------------------------------------
+def markdown(blocks: Sequence[Block], out_dir: Path) -> str:
+    """Markdown; figures linked relative to the report's folder."""
+    parts = []
+    for b in blocks:
+        if isinstance(b, Heading):
+            parts.append(f"{'#' * b.level} {b.text}")
+        elif isinstance(b, Paragraph):
+            parts.append(b.text)
+        elif isinstance(b, Table):
+            lines = ["| " + " | ".join(b.header) + " |", "|" + "---|" * len(b.header)]
+            lines += ["| " + " | ".join(r) + " |" for r in b.rows]
+            parts.append("\n".join(lines))
+        else:
+            rel = Path(os.path.relpath(b.path, out_dir)).as_posix()
+            caption = b.caption.replace("*", "\\*")
+            parts.append(f"![{caption}]({rel})\n\n*{caption}*")
+    return "\n\n".join(parts) + "\n"
+
+
+def inline_html(text: str) -> str:
+    """Escape text, keeping the markdown subset the report uses (**bold**, \\*)."""
+    escaped = html.escape(text).replace("\\*", "&#42;")
+    return re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", escaped)
+
+
+def html_cell(text: str, tag: str = "td") -> str:
+    """A table cell, verdicts coloured by class."""
+    style = VERDICT_STYLE.get(text)
+    cls = f' class="{style}"' if style else ""
+    return f"<{tag}{cls}>{inline_html(text)}</{tag}>"
+
+
+def embedded_png(path: Path) -> str:
+    """A data: URI of a PNG, so the HTML stands alone."""
+    return "data:image/png;base64," + base64.b64encode(Path(path).read_bytes()).decode("ascii")
+
+
+CSS = """
+body { font-family: -apple-system, "Segoe UI", Roboto, Helvetica, Arial, sans-serif;
+       max-width: 1150px; margin: 2em auto; padding: 0 1em; color: #222; line-height: 1.45; }
+h1 { border-bottom: 2px solid #1f4fb4; padding-bottom: .2em; }
+h2 { margin-top: 2em; color: #1f4fb4; }
+table { border-collapse: collapse; margin: 1em 0; font-size: .92em; }
+th, td { border: 1px solid #d0d0d0; padding: .3em .6em; text-align: left; }
+th { background: #f0f3fa; }
+tr:nth-child(even) td { background: #fafafa; }
+td.good { color: #17702b; font-weight: 600; }
+td.bad { color: #b01c1c; font-weight: 600; }
+td.neutral { color: #555; }
+figure { margin: 1.5em 0; }
+figure img { max-width: 100%; border: 1px solid #e0e0e0; }
+figcaption { font-size: .9em; color: #555; }
+"""
+
+
+def html_page(blocks: Sequence[Block]) -> str:
+    """A self-contained HTML page (inline CSS, figures as base64 PNG)."""
+    body = []
+    for b in blocks:
+        if isinstance(b, Heading):
+            body.append(f"<h{b.level}>{inline_html(b.text)}</h{b.level}>")
+        elif isinstance(b, Paragraph):
+            body.append(f"<p>{inline_html(b.text)}</p>")
+        elif isinstance(b, Table):
+            head = "".join(html_cell(h, "th") for h in b.header)
+            rows = "".join("<tr>" + "".join(html_cell(c) for c in r) + "</tr>" for r in b.rows)
+            body.append(f"<table><thead><tr>{head}</tr></thead><tbody>{rows}</tbody></table>")
+        else:
+            alt = html.escape(b.caption, quote=True)
+            body.append(
+                f'<figure><img src="{embedded_png(b.path)}" alt="{alt}">'
+                f"<figcaption>{inline_html(b.caption)}</figcaption></figure>"
+            )
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f"<title>tmaze analysis report</title><style>{CSS}</style></head><body>\n"
+        + "\n".join(body)
+        + "\n</body></html>\n"
+    )
+
+
+def build_report(
+    results: Mapping[str, Any], figures: Mapping[str, Path], out_dir: Path
+) -> tuple[Path, Path]:
+    """Write report.md and report.html into out_dir; returns their paths."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    blocks = report_blocks(results, figures)
+    md, page = out_dir / "report.md", out_dir / "report.html"
+    md.write_text(markdown(blocks, out_dir), encoding="utf-8")
+    page.write_text(html_page(blocks), encoding="utf-8")
+    return md, page
+
+
+# --- pipeline ------------------------------------------------------------------------------
+def mean_fitness(trials: Sequence[Trial]) -> float:
+    """Mean fitness over an agent's complete trials (-inf if none)."""
+    values = [t.fitness for t in trials if t.fitness is not None]
+    return float(np.mean(values)) if values else -math.inf
+
+
+def best_trial(trials_by_agent: Mapping[str, Sequence[Trial]]) -> tuple[str, Trial]:
+    """The agent and trial of the highest fitness, fewest steps breaking ties."""
+    candidates = [(a, t) for a, trials in trials_by_agent.items() for t in trials]
+    return max(
+        candidates,
+        key=lambda at: (-math.inf if at[1].fitness is None else at[1].fitness, -len(at[1].bin)),
+    )
+
+
+def paper_ablation_means() -> dict[str, dict[str, float]]:
+    """The paper's ablation means, {condition: {metric: mean}}."""
+    return {c: {m: v[m][0] for m in ("fitness", "steps")} for c, v in PAPER["ablation"].items()}
+
+
+def analyze(
+    trials_by_agent: Mapping[str, Sequence[Trial]],
+    out_dir: Path,
+    run_dirs: Sequence[Path] | None = None,
+    ablation: Mapping[str, Mapping[str, Any]] | None = None,
+    n_train: int = N_TRAIN,
+) -> dict[str, Any]:
+    """Run every analysis, write figures, results.json and the report; return the results.
+
+    `ablation`: {condition: {"fitness": values, "steps": values}}. Returns the JSON-ready
+    results exactly as written to results.json.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fig_dir = out_dir / "figures"
+    n_bins = len(DEFAULT_MAZE.bin_centers)
+    results: dict[str, Any] = {
+        "meta": {
+            "agents": list(trials_by_agent),
+            "trials_per_agent": {a: len(t) for a, t in trials_by_agent.items()},
+            "n_train": n_train,
+            "null_means": "undefined: not a number or infinite (e.g. no data)",
+        },
+        "spatial_decoding": spatial_decoding_by_agent(trials_by_agent, n_train),
+        "trajectory_coding": trajectory_coding(trials_by_agent, n_train),
+        "order_effects": order_effects(trials_by_agent),
+    }
+    top = max(trials_by_agent, key=lambda a: mean_fitness(trials_by_agent[a]))
+    reference = reference_matrix(trial_matrices(trials_by_agent[top][:n_train], n_bins))
+    agent, trial = best_trial(trials_by_agent)
+    figures = {
+        "bin_error_map": plot_bin_error_map(
+            results["spatial_decoding"]["pooled"]["per_bin_mean_error"],
+            fig_dir / "bin_error_map.png",
+        ),
+        "activity_heatmaps": plot_activity_heatmaps(reference, fig_dir / "activity_heatmaps.png"),
+        "transitions": plot_transition_diagrams(
+            {a: np.asarray(v["matrix"]) for a, v in results["order_effects"]["agents"].items()},
+            fig_dir / "transitions.png",
+        ),
+        "trajectory": plot_trajectory(trial, fig_dir / "trajectory.png"),
+    }
+    results["meta"].update(heatmap_agent=top, trajectory_agent=agent, trajectory_seed=trial.seed)
+    if run_dirs:
+        results["evolution"] = evolution_curves(run_dirs)
+        figures["evolution"] = plot_evolution_curves(
+            results["evolution"],
+            fig_dir / "evolution.png",
+            references={
+                "fitness": PAPER["evolution"]["final_fitness"],
+                "steps": PAPER["evolution"]["final_steps"],
+            },
+        )
+    if ablation:
+        table = ablation_table(ablation)
+        results["ablation"] = table
+        write_ablation_csv(table, out_dir / "ablation.csv")
+        write_ablation_json(table, out_dir / "ablation.json")
+        write_ablation_markdown(table, out_dir / "ablation.md")
+        figures["ablation"] = plot_ablation_bars(
+            table, fig_dir / "ablation.png", paper_ablation_means()
+        )
+    results["figures"] = {
+        k: Path(os.path.relpath(p, out_dir)).as_posix() for k, p in figures.items()
+    }
+    clean = jsonable(results)
+    (out_dir / "results.json").write_text(json.dumps(clean, indent=2, allow_nan=False))
+    build_report(clean, figures, out_dir)
+    return clean

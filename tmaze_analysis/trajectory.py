@@ -1,0 +1,255 @@
+"""Trajectory-dependent (route) coding on the named segments (SPEC 9, paper Table 2).
+
+A lap runs from one `lap_start` event to the next (or to the end of the trial); its route is
+the arm of its first reward event. Laps without a reward (a trial that timed out mid-lap) have
+no route and are left out. On seg1, seg3-1 and seg3-2 the route is the one about to be taken
+(prospective); on seg8-1 and seg8-2 it is the one just taken (retrospective); both are the same
+lap's route, because a lap passes its reward between the two.
+
+Per agent and segment, the reference of route r is the mean over the agent's training laps of
+route r of each lap's segment bins x neurons mean-activity matrix. A test lap is assigned the
+route whose reference is nearest: the Euclidean distance between the lap's and the reference's
+activity vector of each segment bin both visited, averaged over those bins (averaging, not
+concatenating, because a lap need not visit every bin of the segment). Ties go to the lower
+route; only routes with a reference can be predicted.
+
+"Bins off" (the paper gives no formula): for each segment bin the test lap visited, the
+distance in bins (`Maze.bin_distance`) between it and the bin of the predicted route's
+reference whose activity is nearest, averaged over the lap's bins, then over laps. It measures
+how well the route's reference also places the robot along the segment.
+
+Chance is 1 / (routes possible on the segment) as in the paper; the one-sample t-test of
+per-lap correctness (1 or 0) against it is one-sided (greater), the paper's question being
+whether the code is above chance. Because agents take routes with unequal frequencies, the
+accuracy of always answering an agent's most frequent training route is reported beside it.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from tmaze_analysis.decoding import (
+    Trial,
+    bin_activity_matrix,
+    mean_or_nan,
+    nearest_rows,
+    reference_matrix,
+    split_train_test,
+    visited_rows,
+)
+from tmaze_sim.maze import DEFAULT_MAZE, Maze
+
+# Routes that pass each segment, and whether the segment lies before (prospective) or after
+# (retrospective) the reward: a fact of the maze's one-way flow (SPEC 2).
+SEGMENT_ROUTES: dict[str, tuple[int, ...]] = {
+    "seg1": (1, 2, 3, 4),
+    "seg3-1": (1, 2),
+    "seg3-2": (3, 4),
+    "seg8-1": (1, 2),
+    "seg8-2": (3, 4),
+}
+SEGMENT_KIND: dict[str, str] = {
+    "seg1": "prospective",
+    "seg3-1": "prospective",
+    "seg3-2": "prospective",
+    "seg8-1": "retrospective",
+    "seg8-2": "retrospective",
+}
+SIGNIFICANCE = 0.05
+
+
+@dataclass(frozen=True)
+class Lap:
+    """Steps [start, stop) of one lap and its route (None when it earned no reward)."""
+
+    start: int
+    stop: int
+    route: int | None
+
+
+def event_steps(trial: Trial, name: str) -> list[int]:
+    """Steps of a trial's events of one kind, in order."""
+    return sorted(int(e["step"]) for e in trial.events if e["event"] == name)
+
+
+def trial_laps(trial: Trial) -> list[Lap]:
+    """The laps of a trial, each with the arm of its first reward as route."""
+    starts = event_steps(trial, "lap_start")
+    stops = [*starts[1:], len(trial.bin)]
+    rewards = sorted(
+        (int(e["step"]), int(e["arm"])) for e in trial.events if e["event"] == "reward"
+    )
+    laps = []
+    for start, stop in zip(starts, stops, strict=True):
+        arms = [arm for step, arm in rewards if start <= step < stop]
+        laps.append(Lap(start, stop, arms[0] if arms else None))
+    return laps
+
+
+@dataclass(frozen=True)
+class LapMatrix:
+    """A lap's route and its bins x neurons mean-activity matrix over the whole maze."""
+
+    route: int
+    matrix: np.ndarray
+
+
+def lap_matrices(trials: Sequence[Trial], n_bins: int) -> list[LapMatrix]:
+    """The activity matrix of every lap with a route, over a sequence of trials."""
+    out = []
+    for trial in trials:
+        for lap in trial_laps(trial):
+            if lap.route is not None:
+                window = slice(lap.start, lap.stop)
+                m = bin_activity_matrix(trial.bin[window], trial.activity[window], n_bins)
+                out.append(LapMatrix(lap.route, m))
+    return out
+
+
+def route_references(
+    laps: Sequence[LapMatrix], segment_bins: np.ndarray, routes: Sequence[int]
+) -> dict[int, np.ndarray]:
+    """Per route, the mean segment matrix of the training laps of that route that visited it."""
+    refs = {}
+    for r in routes:
+        mats = [lm.matrix[segment_bins] for lm in laps if lm.route == r]
+        mats = [m for m in mats if visited_rows(m).size]
+        if mats:
+            refs[r] = reference_matrix(mats)
+    return refs
+
+
+def mean_row_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Euclidean distance between rows of a and b, averaged over rows visited in both."""
+    both = np.intersect1d(visited_rows(a), visited_rows(b))
+    return float(np.linalg.norm(a[both] - b[both], axis=1).mean()) if both.size else np.inf
+
+
+def predict_route(segment_matrix: np.ndarray, refs: Mapping[int, np.ndarray]) -> int | None:
+    """The route whose reference is nearest to a lap's segment matrix; None if none overlaps."""
+    distances = {r: mean_row_distance(segment_matrix, ref) for r, ref in sorted(refs.items())}
+    best = min(distances, key=distances.__getitem__, default=None)
+    return None if best is None or not np.isfinite(distances[best]) else best
+
+
+def bins_off(
+    segment_matrix: np.ndarray, ref: np.ndarray, segment_bins: np.ndarray, maze: Maze
+) -> float:
+    """Mean distance (bins) from each visited segment bin to the reference's best-matching bin."""
+    visited = visited_rows(segment_matrix)
+    matched = nearest_rows(segment_matrix[visited], ref)
+    return float(maze.bin_distance(segment_bins[visited], segment_bins[matched]).mean())
+
+
+@dataclass(frozen=True)
+class LapPrediction:
+    """The outcome of decoding the route of one test lap on one segment."""
+
+    agent: str
+    route: int
+    predicted: int
+    bins_off: float
+    majority: int | None  # the agent's most frequent training route with a reference
+
+
+def segment_predictions(
+    agent: str,
+    train: Sequence[LapMatrix],
+    test: Sequence[LapMatrix],
+    segment: str,
+    maze: Maze,
+) -> tuple[list[LapPrediction], int]:
+    """Predictions for an agent's test laps on one segment, and how many could not be decoded."""
+    seg_bins = maze.segment_bins[segment]
+    routes = SEGMENT_ROUTES[segment]
+    refs = route_references(train, seg_bins, routes)
+    counts = {r: sum(lm.route == r for lm in train) for r in refs}
+    majority = max(counts, key=counts.__getitem__, default=None)
+    out, undecodable = [], 0
+    for lm in test:
+        m = lm.matrix[seg_bins]
+        if lm.route not in routes or not visited_rows(m).size:
+            continue
+        predicted = predict_route(m, refs)
+        if predicted is None:
+            undecodable += 1
+            continue
+        off = bins_off(m, refs[predicted], seg_bins, maze)
+        out.append(LapPrediction(agent, lm.route, predicted, off, majority))
+    return out, undecodable
+
+
+def ttest_above_chance(correct: np.ndarray, chance: float) -> tuple[float, float]:
+    """One-sided one-sample t-test of per-lap correctness against chance: (t, p).
+
+    Constant correctness gives t = +-inf (p 0 or 1) or NaN when it equals chance, as scipy
+    does; fewer than two laps give NaN.
+    """
+    if len(correct) < 2:
+        return float("nan"), float("nan")
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        # zero-variance samples (every lap right) are legitimate here, not a precision problem
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = stats.ttest_1samp(correct, chance, alternative="greater")
+    return float(res.statistic), float(res.pvalue)
+
+
+def confusion(preds: Sequence[LapPrediction], routes: Sequence[int]) -> list[list[int]]:
+    """Counts of laps by true route (rows) and predicted route (columns)."""
+    index = {r: i for i, r in enumerate(routes)}
+    table = np.zeros((len(routes), len(routes)), np.int64)
+    for p in preds:
+        table[index[p.route], index[p.predicted]] += 1
+    return table.tolist()
+
+
+def summarise_segment(preds: Sequence[LapPrediction], routes: Sequence[int]) -> dict[str, Any]:
+    """Correctness, bins off, chance and t-test over a set of lap predictions."""
+    correct = np.array([p.predicted == p.route for p in preds], float)
+    chance = 1 / len(routes)
+    t, p = ttest_above_chance(correct, chance)
+    return {
+        "correct_percent": 100 * mean_or_nan(correct),
+        "bins_off": mean_or_nan(np.array([p.bins_off for p in preds])),
+        "chance_percent": 100 * chance,
+        "majority_percent": 100 * mean_or_nan(np.array([q.majority == q.route for q in preds])),
+        "n_laps": len(preds),
+        "t": t,
+        "p": p,
+        "above_chance": bool(p < SIGNIFICANCE),
+        "confusion": confusion(preds, routes),
+    }
+
+
+def trajectory_coding(
+    trials_by_agent: Mapping[str, Sequence[Trial]], n_train: int = 15, maze: Maze = DEFAULT_MAZE
+) -> dict[str, Any]:
+    """Route decoding per segment, pooled over agents' test laps, with per-agent breakdowns.
+
+    References are built per agent (each agent has its own network), predictions pooled.
+    """
+    n_bins = len(maze.bin_centers)
+    laps = {}
+    for agent, trials in trials_by_agent.items():
+        train, test = split_train_test(trials, n_train)
+        laps[agent] = (lap_matrices(train, n_bins), lap_matrices(test, n_bins))
+    out: dict[str, Any] = {}
+    for segment, routes in SEGMENT_ROUTES.items():
+        per_agent = {
+            a: segment_predictions(a, tr, te, segment, maze) for a, (tr, te) in laps.items()
+        }
+        pooled = [p for preds, _ in per_agent.values() for p in preds]
+        out[segment] = {
+            "kind": SEGMENT_KIND[segment],
+            "routes": list(routes),
+            **summarise_segment(pooled, routes),
+            "n_undecodable": sum(n for _, n in per_agent.values()),
+            "agents": {a: summarise_segment(preds, routes) for a, (preds, _) in per_agent.items()},
+        }
+    return out

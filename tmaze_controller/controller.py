@@ -1,0 +1,107 @@
+"""One control step for N robots: inputs -> ablation -> network -> avoidance -> wheel command.
+
+The fast evaluator (N = hundreds of trials) and the controller node (N = 1) both run this class,
+so a trial gives the same commands and activities bit for bit on either path.
+"""
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from tmaze_controller.ablation import (
+    SENSOR_GROUPS,
+    Ablation,
+    ablation_rngs,
+    apply_input_ablation,
+    apply_weight_ablation,
+    parse_ablation,
+)
+from tmaze_controller.avoidance import avoidance_wheel_speeds, motor_command
+from tmaze_controller.genome import N_NEURONS
+from tmaze_controller.network import rnn_step, unpack_genomes
+from tmaze_controller.sensors import controller_inputs
+
+CONTROL_PERIOD = 0.064  # s (SPEC 4)
+WHEEL_RADIUS = 0.02  # m, e-puck
+WHEEL_DISTANCE = 0.05685  # m, the e-puck driver's default (epuck_ros2)
+
+
+def twist_from_wheel_speeds(
+    wheel_speeds: np.ndarray,
+    wheel_radius: float = WHEEL_RADIUS,
+    wheel_distance: float = WHEEL_DISTANCE,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Differential drive: (..., 2) wheel speeds (rad/s) -> linear (m/s), angular (rad/s) speed.
+
+    linear = r (wl + wr) / 2, angular = r (wr - wl) / L (counter-clockwise positive).
+    """
+    w = np.asarray(wheel_speeds, dtype=np.float64)
+    left, right = w[..., 0], w[..., 1]
+    return wheel_radius * (left + right) / 2.0, wheel_radius * (right - left) / wheel_distance
+
+
+class Controller:
+    """The RNN controllers of N batch rows, with their state R(t-1) and ablation generators.
+
+    genomes: one genome (7150,) or G genomes (G, 7150); with rows_per_genome = T the batch has
+    N = G * T rows, genome-major. trial_seeds (one per row, default 0..N-1) seed the ablation
+    shuffles together with ablation_seed, so a row's run depends only on its genome and seeds.
+    """
+
+    def __init__(
+        self,
+        genomes: object,
+        rows_per_genome: int = 1,
+        ablation: str | Ablation = Ablation.NONE,
+        ablation_seed: int = 0,
+        trial_seeds: Sequence[int] | None = None,
+    ) -> None:
+        """Unpack the genomes and start every row at R(0) = 0."""
+        array = np.asarray(genomes, dtype=np.float64)
+        self.weights = unpack_genomes(array[None] if array.ndim == 1 else array, rows_per_genome)
+        self.ablation = parse_ablation(ablation)
+        self.ablation_seed = int(ablation_seed)
+        self._trial_seeds = list(range(self.n_rows))
+        self.reset(trial_seeds)
+
+    @property
+    def n_rows(self) -> int:
+        """N, the number of rows each step takes and returns."""
+        return self.weights.n_rows
+
+    @property
+    def activities(self) -> np.ndarray:
+        """Copy of the current activities R(t) (N, 50)."""
+        return self._r.copy()
+
+    def reset(self, trial_seeds: Sequence[int] | None = None) -> None:
+        """Zero R and restart the ablation generators (new trial seeds, else the previous ones)."""
+        if trial_seeds is not None:
+            seeds = [int(s) for s in trial_seeds]
+            if len(seeds) != self.n_rows:
+                raise ValueError(f"need one trial seed per row ({self.n_rows}), got {len(seeds)}")
+            self._trial_seeds = seeds
+        self._r = np.zeros((self.n_rows, N_NEURONS))
+        self._rngs = (
+            []
+            if self.ablation is Ablation.NONE
+            else ablation_rngs(self.ablation_seed, self._trial_seeds)
+        )
+
+    def step(
+        self, proximity: np.ndarray, accelerometer: np.ndarray, camera: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Preprocessed inputs (N, 8), (N, 3), (N, 80) -> wheel speeds (N, 2), activities (N, 50).
+
+        The avoidance reflex reads the true proximity values: ablation studies what the network
+        takes from its sensors, not the hard-wired reflex that keeps the robot off the walls.
+        """
+        x = controller_inputs(proximity, accelerometer, camera)
+        x_net = apply_input_ablation(x, self.ablation, self._rngs)
+        # SPEC 9: a weight ablation reshuffles its matrix at every step, like the sensor groups.
+        weights = apply_weight_ablation(self.weights, self.ablation, self._rngs)
+        self._r, y = rnn_step(weights, x_net, self._r)
+        wheel_speeds = motor_command(
+            y, avoidance_wheel_speeds(x[:, SENSOR_GROUPS[Ablation.PROXIMITY]])
+        )
+        return wheel_speeds, self._r.copy()

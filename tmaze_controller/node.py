@@ -1,0 +1,472 @@
+"""Controller node `tmaze_controller`: a thin ROS 2 adapter over tmaze_controller.controller.
+
+Subscribes ps0..ps7 (sensor_msgs/Range), imu (sensor_msgs/Imu), camera/image_raw
+(sensor_msgs/Image) and task/events (std_msgs/String, JSON); publishes wheel_velocities
+(sensor_msgs/JointState) or cmd_vel (geometry_msgs/Twist), and rnn/activity (sensor_msgs/JointState,
+position = the 50 activities, stamped with the sensor stamp they answer). Service ~/reset
+(std_srvs/Trigger) zeroes the network state, as does every "episode_start" task event.
+
+Parameters
+  genome            double[7150]; hot-swappable, validated (a bad one is refused, the old one kept)
+  genome_file       path to a .npy or .json genome; hot-swappable likewise. At start-up `genome`
+                    is applied after `genome_file`; afterwards the last one set wins; an empty
+                    value changes nothing. Loading a genome zeroes the state (an old network's
+                    activity means nothing to a new one).
+  lockstep          (read-only) true: compute once per complete sensor set (8 ranges, imu, image
+                    with one header.stamp), as the simulator's lockstep mode expects; false: a timer
+                    every 64 ms computes from the latest readings (a real robot, whose sensors carry
+                    their own stamps), skipping ticks without any new reading so that a stalled
+                    sensor stream lets the robot's stale-command watchdog stop the wheels.
+  command_interface (read-only) wheel_velocities | cmd_vel
+  wheel_radius, wheel_distance  (m, defaults 0.02, 0.05685) for cmd_vel:
+                    linear.x = r (wl + wr) / 2, angular.z = r (wr - wl) / L
+  ablation, ablation_seed       SPEC 9 ablations; shuffles are seeded from (ablation_seed, the
+                    episode's trial seed) exactly as in the fast evaluator.
+Without a genome the node publishes nothing and warns once.
+
+rclpy is imported only once `main` has applied the tmaze ROS environment defaults.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections import OrderedDict, deque
+from dataclasses import dataclass, field
+from functools import cache
+from types import SimpleNamespace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from tmaze_cli.rosenv import apply_defaults
+from tmaze_controller.ablation import Ablation, parse_ablation
+from tmaze_controller.controller import (
+    CONTROL_PERIOD,
+    WHEEL_DISTANCE,
+    WHEEL_RADIUS,
+    Controller,
+    twist_from_wheel_speeds,
+)
+from tmaze_controller.genome import N_NEURONS, GenomeError, load_genome, validate_genome
+from tmaze_controller.sensors import (
+    N_PROXIMITY,
+    accelerometer_input,
+    camera_input,
+    image_to_grey,
+    proximity_input,
+)
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+NODE_NAME = "tmaze_controller"
+COMMAND_INTERFACES = ("wheel_velocities", "cmd_vel")
+WHEEL_JOINTS = ("left_wheel_joint", "right_wheel_joint")
+NEURON_NAMES = tuple(f"n{i:02d}" for i in range(N_NEURONS))
+RANGE_TOPICS = tuple(f"ps{i}" for i in range(N_PROXIMITY))
+QUEUE_DEPTH = 10
+# Partial sensor sets kept while waiting for the rest of a stamp; older ones were lost messages.
+MAX_PENDING_SETS = 8
+ANSWERED_MEMORY = 16  # stamps already answered, so a duplicate message cannot trigger a 2nd step
+
+
+@cache
+def _ros() -> SimpleNamespace:
+    """rclpy and the message types, imported on first use: after main's apply_defaults()."""
+    from geometry_msgs.msg import Twist
+    from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import Image, Imu, JointState, Range
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    return SimpleNamespace(
+        Image=Image,
+        Imu=Imu,
+        JointState=JointState,
+        Node=Node,
+        Parameter=Parameter,
+        ParameterDescriptor=ParameterDescriptor,
+        Range=Range,
+        SetParametersResult=SetParametersResult,
+        String=String,
+        Trigger=Trigger,
+        Twist=Twist,
+    )
+
+
+@dataclass
+class SensorSet:
+    """Preprocessed readings of one stamp (lockstep) or the latest of each (free-running)."""
+
+    distances: list[float | None] = field(default_factory=lambda: [None] * N_PROXIMITY)
+    acceleration: np.ndarray | None = None
+    grey: np.ndarray | None = None
+    stamps: dict[str, tuple[int, int]] = field(default_factory=dict)
+
+    def complete(self) -> bool:
+        """Whether every sensor has contributed a reading."""
+        return (
+            self.acceleration is not None
+            and self.grey is not None
+            and all(d is not None for d in self.distances)
+        )
+
+    def inputs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Network inputs (1, 8), (1, 3), (1, 80) for the controller."""
+        return (
+            proximity_input(np.array(self.distances, dtype=np.float64))[None],
+            accelerometer_input(self.acceleration)[None],
+            camera_input(self.grey)[None],
+        )
+
+
+def _stamp_key(stamp: object) -> tuple[int, int]:
+    """(sec, nanosec) of a builtin_interfaces/Time, orderable and hashable."""
+    return (int(stamp.sec), int(stamp.nanosec))
+
+
+def _event_name_and_seed(data: str) -> tuple[str | None, int | None]:
+    """The "event" and integer "seed" of a JSON task event; (None, None) if it is not one."""
+    try:
+        event = json.loads(data)
+    except json.JSONDecodeError:
+        return None, None
+    if not isinstance(event, dict):
+        return None, None
+    seed = event.get("seed")
+    valid_seed = isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0
+    return event.get("event"), seed if valid_seed else None
+
+
+def _positive_length(name: str, value: float) -> float:
+    """A finite, positive length in metres, or a ValueError naming the parameter."""
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"{name} must be a positive length in metres, got {value}")
+    return float(value)
+
+
+class ControllerNode:
+    """The `tmaze_controller` node; `.node` is the rclpy Node to add to an executor."""
+
+    def __init__(
+        self,
+        *,
+        context: Context | None = None,
+        parameter_overrides: Sequence[Parameter] | None = None,
+        node_name: str = NODE_NAME,
+    ) -> None:
+        """Create the node, declare and apply its parameters, and wire topics and services."""
+        ros = _ros()
+        self.node = ros.Node(node_name, context=context, parameter_overrides=parameter_overrides)
+        self._controller: Controller | None = None
+        self._genome: np.ndarray | None = None
+        self._ablation = Ablation.NONE
+        self._ablation_seed = 0
+        self._trial_seed = 0
+        self._wheel_radius = WHEEL_RADIUS
+        self._wheel_distance = WHEEL_DISTANCE
+        self._warned_no_genome = False
+        self._pending: OrderedDict[tuple[int, int], SensorSet] = OrderedDict()
+        self._answered: deque[tuple[int, int]] = deque(maxlen=ANSWERED_MEMORY)
+        self._latest = SensorSet()
+        self._fresh = False
+        try:
+            self._declare_parameters()
+        except Exception:
+            self.node.destroy_node()  # a refused start-up parameter must not leak a live node
+            raise
+        self._create_interfaces()
+        if self._controller is None:
+            self._warn_no_genome()
+
+    def _declare_parameters(self) -> None:
+        """Declare every parameter; start-up values pass the same callback as later changes."""
+        ros = _ros()
+        self.node.add_on_set_parameters_callback(self._on_set_parameters)
+        read_only = ros.ParameterDescriptor(read_only=True)
+        self.lockstep = bool(self.node.declare_parameter("lockstep", True, read_only).value)
+        self.command_interface = str(
+            self.node.declare_parameter("command_interface", COMMAND_INTERFACES[0], read_only).value
+        )
+        for name, default in (
+            ("wheel_radius", WHEEL_RADIUS),
+            ("wheel_distance", WHEEL_DISTANCE),
+            ("ablation", Ablation.NONE.value),
+            ("ablation_seed", 0),
+            ("genome_file", ""),
+        ):
+            self.node.declare_parameter(name, default)
+        # Declared after genome_file, so a start-up `genome` wins over a start-up file.
+        self.node.declare_parameter(
+            "genome",
+            ros.Parameter.Type.DOUBLE_ARRAY,
+            ros.ParameterDescriptor(description="7150 genes: W_xr 91x50, W_rr 50x50, W_ry 50x2"),
+        )
+
+    def _create_interfaces(self) -> None:
+        """Publishers, subscriptions, the reset service and (free-running) the control timer."""
+        ros = _ros()
+        if self.command_interface == "cmd_vel":
+            self._command_publisher = self.node.create_publisher(ros.Twist, "cmd_vel", QUEUE_DEPTH)
+        else:
+            self._command_publisher = self.node.create_publisher(
+                ros.JointState, "wheel_velocities", QUEUE_DEPTH
+            )
+        self._activity_publisher = self.node.create_publisher(
+            ros.JointState, "rnn/activity", QUEUE_DEPTH
+        )
+        # Events first: when an episode start and its first sensors are ready together, the
+        # executor serves the earlier-created subscription first and resets before stepping.
+        self.node.create_subscription(ros.String, "task/events", self._on_event, QUEUE_DEPTH)
+        for index, topic in enumerate(RANGE_TOPICS):
+            self.node.create_subscription(
+                ros.Range, topic, lambda msg, i=index: self._on_range(i, msg), QUEUE_DEPTH
+            )
+        self.node.create_subscription(ros.Imu, "imu", self._on_imu, QUEUE_DEPTH)
+        self.node.create_subscription(ros.Image, "camera/image_raw", self._on_image, QUEUE_DEPTH)
+        self.node.create_service(ros.Trigger, "~/reset", self._on_reset)
+        if not self.lockstep:
+            self.node.create_timer(CONTROL_PERIOD, self._on_timer)
+
+    @property
+    def controller(self) -> Controller | None:
+        """The core controller in use (None until a genome is set)."""
+        return self._controller
+
+    def destroy(self) -> None:
+        """Destroy the underlying rclpy node."""
+        self.node.destroy_node()
+
+    # --- parameters ----------------------------------------------------------------------------
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> object:
+        """Validate every parameter of one request; apply all of them or none."""
+        genome, ablation, seed = self._genome, self._ablation, self._ablation_seed
+        radius, distance = self._wheel_radius, self._wheel_distance
+        try:
+            for parameter in parameters:
+                name, value = parameter.name, parameter.value
+                if name == "genome" and value is not None and len(value) > 0:
+                    genome = validate_genome(value)
+                elif name == "genome_file" and value:
+                    genome = load_genome(value)
+                elif name == "ablation":
+                    ablation = parse_ablation(value)
+                elif name == "ablation_seed":
+                    if value < 0:
+                        raise ValueError(f"ablation_seed must be non-negative, got {value}")
+                    seed = int(value)
+                elif name == "wheel_radius":
+                    radius = _positive_length(name, value)
+                elif name == "wheel_distance":
+                    distance = _positive_length(name, value)
+                elif name == "command_interface" and value not in COMMAND_INTERFACES:
+                    raise ValueError(f"command_interface must be one of {COMMAND_INTERFACES}")
+        except (GenomeError, ValueError, TypeError) as error:
+            self.node.get_logger().error(f"parameter refused: {error}")
+            return _ros().SetParametersResult(successful=False, reason=str(error))
+        rebuild = (
+            genome is not self._genome or ablation != self._ablation or seed != self._ablation_seed
+        )
+        self._genome, self._ablation, self._ablation_seed = genome, ablation, seed
+        self._wheel_radius, self._wheel_distance = radius, distance
+        if rebuild and genome is not None:
+            self._controller = Controller(
+                genome, ablation=ablation, ablation_seed=seed, trial_seeds=[self._trial_seed]
+            )
+            self._warned_no_genome = False
+            self.node.get_logger().info(
+                f"controller ready (ablation {ablation.value}, ablation_seed {seed}); state zeroed"
+            )
+        return _ros().SetParametersResult(successful=True)
+
+    # --- resets --------------------------------------------------------------------------------
+
+    def reset(self, trial_seed: int | None = None) -> None:
+        """Zero the network state, forget buffered readings; optionally take a new trial seed."""
+        if trial_seed is not None:
+            self._trial_seed = trial_seed
+        if self._controller is not None:
+            self._controller.reset([self._trial_seed])
+        self._pending.clear()
+        self._answered.clear()  # a new episode may restart the clock and reuse old stamps
+        self._latest = SensorSet()
+        self._fresh = False
+
+    def _on_reset(self, request: object, response: object) -> object:
+        """~/reset service: zero the state."""
+        self.reset()
+        response.success = True
+        response.message = "controller state zeroed"
+        return response
+
+    def _on_event(self, msg: object) -> None:
+        """task/events: reset on episode_start, taking its trial seed for the ablation shuffles."""
+        event, seed = _event_name_and_seed(msg.data)
+        if event == "episode_start":
+            self.reset(seed)
+
+    # --- sensors -------------------------------------------------------------------------------
+
+    def _record(self, source: str, stamp: object, store: Callable[[SensorSet], None]) -> None:
+        """File one reading under its stamp (lockstep) or as the latest (free-running)."""
+        key = _stamp_key(stamp)
+        if not self.lockstep:
+            store(self._latest)
+            self._latest.stamps[source] = key
+            self._fresh = True
+            return
+        if key in self._answered:
+            return
+        if key not in self._pending and len(self._pending) >= MAX_PENDING_SETS:
+            self._pending.popitem(last=False)
+        readings = self._pending.setdefault(key, SensorSet())
+        store(readings)
+        if readings.complete():
+            # Sets begun before this one can no longer complete in order: a message was lost.
+            while next(iter(self._pending)) != key:
+                self._pending.popitem(last=False)
+            del self._pending[key]
+            self._answered.append(key)
+            self._step(readings, stamp)
+
+    def _on_range(self, index: int, msg: object) -> None:
+        """ps<index>: the distance reading, converted through the IR table at step time."""
+
+        def store(readings: SensorSet) -> None:
+            readings.distances[index] = float(msg.range)
+
+        self._record(RANGE_TOPICS[index], msg.header.stamp, store)
+
+    def _on_imu(self, msg: object) -> None:
+        """imu: the linear acceleration (m/s^2, gravity included)."""
+        a = msg.linear_acceleration
+
+        def store(readings: SensorSet) -> None:
+            readings.acceleration = np.array([a.x, a.y, a.z], dtype=np.float64)
+
+        self._record("imu", msg.header.stamp, store)
+
+    def _on_image(self, msg: object) -> None:
+        """camera/image_raw: reduced to 10 x 8 grey at once (a 640 x 480 frame is large)."""
+        try:
+            grey = image_to_grey(msg.data, msg.width, msg.height, msg.encoding, msg.step)
+        except ValueError as error:
+            self.node.get_logger().warning(
+                f"camera image ignored: {error}", throttle_duration_sec=5.0
+            )
+            return
+
+        def store(readings: SensorSet) -> None:
+            readings.grey = grey
+
+        self._record("camera", msg.header.stamp, store)
+
+    def _on_timer(self) -> None:
+        """Free-running: one step from the latest readings, if any arrived since the last one."""
+        if not (self._fresh and self._latest.complete()):
+            return
+        self._fresh = False
+        sec, nanosec = max(self._latest.stamps.values())
+        stamp = _ros().JointState().header.stamp
+        stamp.sec, stamp.nanosec = sec, nanosec
+        self._step(self._latest, stamp)
+
+    # --- control step --------------------------------------------------------------------------
+
+    def _warn_no_genome(self) -> None:
+        """Say once, until a genome arrives, why nothing is published."""
+        if not self._warned_no_genome:
+            self._warned_no_genome = True
+            self.node.get_logger().warning(
+                "no genome: set parameter 'genome' (7150 doubles) or 'genome_file' (.npy/.json); "
+                "publishing nothing until then"
+            )
+
+    def _step(self, readings: SensorSet, stamp: object) -> None:
+        """Run the core controller on one sensor set and publish command and activity."""
+        if self._controller is None:
+            self._warn_no_genome()
+            return
+        wheel_speeds, activity = self._controller.step(*readings.inputs())
+        if self.command_interface == "cmd_vel":
+            command = _ros().Twist()
+            linear, angular = twist_from_wheel_speeds(
+                wheel_speeds[0], self._wheel_radius, self._wheel_distance
+            )
+            command.linear.x, command.angular.z = float(linear), float(angular)
+        else:
+            command = _ros().JointState()
+            command.header.stamp = stamp
+            command.name = list(WHEEL_JOINTS)
+            command.velocity = [float(v) for v in wheel_speeds[0]]
+        self._command_publisher.publish(command)
+        state = _ros().JointState()
+        state.header.stamp = stamp
+        state.name = list(NEURON_NAMES)
+        state.position = activity[0].tolist()
+        self._activity_publisher.publish(state)
+
+
+def _parser() -> argparse.ArgumentParser:
+    """Command line of the controller node; ROS arguments follow --ros-args."""
+    parser = argparse.ArgumentParser(
+        prog="controller_node",
+        description="tmaze RNN controller node (ROS 2 node name 'tmaze_controller').",
+        epilog="Everything from --ros-args on goes to ROS, e.g. "
+        "--ros-args -p genome_file:=best.npy -p lockstep:=false -p ablation:=vision",
+    )
+    parser.add_argument("--genome-file", help="genome .npy or .json (sets genome_file)")
+    parser.add_argument(
+        "--command-interface", choices=COMMAND_INTERFACES, help="sets command_interface"
+    )
+    parser.add_argument(
+        "--free-running", action="store_true", help="timer-driven instead of lockstep"
+    )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console entry point: parse arguments, then start ROS and spin the node until shut down."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    args = _parser().parse_args(argv[:split])
+
+    apply_defaults()
+    import rclpy
+    from rclpy.exceptions import InvalidParameterValueException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    overrides = []
+    if args.genome_file:
+        overrides.append(Parameter("genome_file", value=args.genome_file))
+    if args.command_interface:
+        overrides.append(Parameter("command_interface", value=args.command_interface))
+    if args.free_running:
+        overrides.append(Parameter("lockstep", value=False))
+    rclpy.init(args=["controller_node", *argv[split:]])
+    try:
+        controller_node = ControllerNode(parameter_overrides=overrides)
+    except InvalidParameterValueException as error:
+        print(f"controller_node: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        executor = SingleThreadedExecutor()
+        executor.add_node(controller_node.node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        controller_node.destroy()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,112 @@
+"""The fast in-process evaluator: a whole population's trials on one batch simulator.
+
+Rows are genome-major (row = genome * trials + trial); each row's trial runs until it ends on
+its own, and the RNN of every row is stepped together (`tmaze_controller.Controller`), on the
+same physics, task and network code the ROS nodes use.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tmaze_controller.ablation import Ablation
+from tmaze_controller.controller import Controller
+from tmaze_controller.genome import validate_genomes
+from tmaze_controller.sensors import accelerometer_input, camera_input, proximity_input
+from tmaze_sim.batch import BatchSimulator, Readings
+from tmaze_sim.rollout import StepHook, run_trials
+
+from .evaluation import EvaluationResult
+
+
+class RNNPolicy:
+    """The evolved controller as a rollout policy: sensor readings -> wheel speeds.
+
+    `activities` holds the last step's (N, 50) neuron activities, for recording."""
+
+    def __init__(
+        self,
+        genomes: np.ndarray,
+        rows_per_genome: int = 1,
+        ablation: str | Ablation = Ablation.NONE,
+        ablation_seed: int = 0,
+    ) -> None:
+        self.controller = Controller(
+            genomes, rows_per_genome=rows_per_genome, ablation=ablation, ablation_seed=ablation_seed
+        )
+        self.activities = np.zeros((self.controller.n_rows, 50))
+        self.trial_seeds: np.ndarray | None = None
+
+    def reset(self, ids: np.ndarray) -> None:
+        seeds = None if self.trial_seeds is None else [int(s) for s in self.trial_seeds]
+        self.controller.reset(seeds)
+
+    def __call__(self, readings: Readings, ids: np.ndarray) -> np.ndarray:
+        wheels, self.activities = self.controller.step(
+            proximity_input(readings.ranges),
+            accelerometer_input(readings.accel),
+            camera_input(readings.image),
+        )
+        return wheels[ids]
+
+
+class FastEvaluator:
+    """`Evaluator` back-end (see evaluation.py) on all cores of this machine."""
+
+    def __init__(self, nthread: int = 0, ablation: str | Ablation = Ablation.NONE) -> None:
+        self.nthread = nthread
+        self.ablation = ablation
+        self._sims: dict[int, BatchSimulator] = {}
+
+    def simulator(self, n: int, max_steps: int) -> BatchSimulator:
+        """A batch simulator of n rows, built once and reused across generations."""
+        if n not in self._sims:
+            self._sims = {n: BatchSimulator(n, max_steps=max_steps, nthread=self.nthread)}
+        sim = self._sims[n]
+        sim.task.max_steps = max_steps
+        return sim
+
+    def run(
+        self,
+        genomes: np.ndarray,
+        trial_seeds: np.ndarray,
+        max_steps: int,
+        on_step: StepHook | None = None,
+        ablation_seed: int = 0,
+    ) -> tuple[list[dict], RNNPolicy]:
+        """Run every genome on every trial seed; per-row outcomes (genome-major) and the policy."""
+        genomes = validate_genomes(genomes)
+        seeds = np.asarray(trial_seeds, np.int64).reshape(-1)
+        if max_steps < 1:
+            raise ValueError(f"max_steps must be at least 1, got {max_steps}")
+        p, t = len(genomes), len(seeds)
+        policy = RNNPolicy(genomes, rows_per_genome=t, ablation=self.ablation,
+                           ablation_seed=ablation_seed)
+        row_seeds = np.tile(seeds, p)
+        policy.trial_seeds = row_seeds
+        outcomes = run_trials(self.simulator(p * t, max_steps), policy, row_seeds, on_step)
+        return outcomes, policy
+
+    def evaluate(
+        self, genomes: np.ndarray, trial_seeds: np.ndarray, max_steps: int
+    ) -> EvaluationResult:
+        outcomes, _ = self.run(genomes, trial_seeds, max_steps)
+        return result_from_outcomes(outcomes, len(np.atleast_2d(genomes)), len(trial_seeds))
+
+
+def result_from_outcomes(outcomes: list[dict], n_genomes: int, n_trials: int) -> EvaluationResult:
+    """Genome-major per-trial outcome dicts -> (P, T) arrays."""
+
+    def grid(key: str, dtype: type) -> np.ndarray:
+        return np.array([o[key] for o in outcomes], dtype).reshape(n_genomes, n_trials)
+
+    seqs = [o["reward_sequence"] for o in outcomes]
+    return EvaluationResult(
+        fitness=grid("fitness", float),
+        steps=grid("steps", np.int64),
+        rewards=grid("rewards", np.int64),
+        repeats=grid("repeats", np.int64),
+        reward_visits=grid("reward_visits", np.int64),
+        routes_completed=grid("routes_completed", np.int64),
+        reward_sequences=[seqs[g * n_trials : (g + 1) * n_trials] for g in range(n_genomes)],
+    )
