@@ -23,7 +23,7 @@ setup(
         "ros-jazzy-common-interfaces>=5.3,<6",
         "mujoco>=4.0,<5",
         "numpy>=2.0,<3",
-        "mcap>=1.2,<2",
+        "mcap>=1.6,<2",
         "mcap-ros2-support>=0.5,<1",
         "rosbags>=0.10,<1",
         "scipy>=1.11,<2",

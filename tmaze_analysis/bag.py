@@ -1,0 +1,944 @@
+"""rosbag2-compatible MCAP bags (Jazzy, metadata version 9), written and read without ROS.
+
+A bag is a directory ``<name>/`` holding ``<name>_0.mcap`` (profile ``ros2``, ``cdr`` messages,
+``ros2msg`` schemas with every dependency's definition appended, rosbag2's channel metadata) and
+``metadata.yaml``. rosbags provides the types, CDR serialisation, schema text and type hashes;
+mcap writes the file. The writer flushes its open chunk and rewrites metadata.yaml every
+``flush_period_s`` of wall time, so a killed process loses at most that much; the reader reads
+such a footerless file up to its last complete chunk.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import shutil
+import threading
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass
+from functools import cache
+from importlib.metadata import version
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Self
+
+import numpy as np
+import yaml
+from mcap.reader import NonSeekingReader
+from mcap.writer import CompressionType, Writer
+from rosbags.rosbag2 import Reader, ReaderError
+from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.store import Typestore
+
+from tmaze_analysis import topics as tp
+from tmaze_analysis.records import TrialArrays, TrialRecord
+from tmaze_analysis.topics import TOPICS, TopicSpec
+
+_log = logging.getLogger(__name__)
+
+METADATA_FILE = "metadata.yaml"
+_METADATA_TMP = "metadata.yaml.tmp"
+# The chunk size of rosbag2's MCAP writer (mcap C++ default): bounds memory and what a crash loses.
+CHUNK_SIZE = 768 * 1024
+FLUSH_PERIOD_S = 0.5
+# libyaml when present: metadata.yaml is rewritten every flush, under the writer's lock.
+_YAML_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+_LIBRARY = f"tmaze (mcap-python {version('mcap')}, rosbags {version('rosbags')})"
+
+BinIndex = Callable[[np.ndarray], np.ndarray]
+
+
+class BagError(Exception):
+    """A bag that cannot be written or read; the message names the file and what was readable."""
+
+
+@cache
+def typestore() -> Typestore:
+    """The ROS 2 Jazzy message types (rosbags), used for every (de)serialisation here."""
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+@cache
+def _schema(msgtype: str) -> tuple[bytes, str]:
+    """ros2msg schema text (the type, then each dependency after a ``MSG:`` rule), RIHS01 hash."""
+    text, _ = typestore().generate_msgdef(msgtype, ros_version=2)
+    return text.encode(), typestore().hash_rihs01(msgtype)
+
+
+# --------------------------------------------------------------------------------------- writing
+
+
+def _prepare_directory(path: Path, overwrite: bool) -> None:
+    """Create the bag directory, removing an existing bag only when asked to."""
+    if path.exists() or path.is_symlink():
+        if not overwrite:
+            raise BagError(f"{path} exists; refusing to overwrite it (pass overwrite=True)")
+        if not path.is_dir() or path.is_symlink():
+            raise BagError(f"{path} exists and is not a bag directory; not removing it")
+        # Only ever delete what a bag consists of, never a directory that merely has its name.
+        foreign = [
+            p.name
+            for p in path.iterdir()
+            if not (
+                p.is_file() and (p.suffix == ".mcap" or p.name in {METADATA_FILE, _METADATA_TMP})
+            )
+        ]
+        if foreign:
+            raise BagError(f"{path} is not a bag (it holds {sorted(foreign)[:5]}); not removing it")
+        shutil.rmtree(path)
+    path.mkdir(parents=True)
+
+
+def _topic_specs(topics: Iterable[str | TopicSpec]) -> list[TopicSpec]:
+    specs = []
+    for topic in topics:
+        if isinstance(topic, TopicSpec):
+            specs.append(topic)
+        elif topic in TOPICS:
+            specs.append(TOPICS[topic])
+        else:
+            raise BagError(f"unknown topic {topic!r}: pass a TopicSpec for topics outside TOPICS")
+    names = [s.name for s in specs]
+    if len(set(names)) != len(names):
+        raise BagError(f"topics declared twice: {sorted({n for n in names if names.count(n) > 1})}")
+    return specs
+
+
+class BagWriter:
+    """Write a rosbag2 MCAP bag, one ``<name>_0.mcap`` file; use as a context manager.
+
+    ``write`` stores already-serialised CDR bytes as they are (what a recorder receives);
+    ``write_message`` serialises a rosbags message object first. Messages go into zstd chunks of
+    at most about ``chunk_size`` bytes. A background thread flushes the open chunk and rewrites
+    metadata.yaml every ``flush_period_s`` seconds of wall time while there is news, so a process
+    killed at any moment leaves a bag whose last complete chunk is at most that old.
+    ``custom_data`` (str -> str) goes to metadata.yaml as rosbag2's custom_data.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        topics: Iterable[str | TopicSpec],
+        overwrite: bool = False,
+        *,
+        custom_data: Mapping[str, str] | None = None,
+        flush_period_s: float = FLUSH_PERIOD_S,
+        chunk_size: int = CHUNK_SIZE,
+    ) -> None:
+        """Create the bag directory and the MCAP file, and declare every topic."""
+        self.path = Path(path)
+        specs = _topic_specs(topics)
+        self._custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
+        _prepare_directory(self.path, overwrite)
+        self._file_name = f"{self.path.name}_0.mcap"
+        self._stream = (self.path / self._file_name).open("xb")
+        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="ros2", library=_LIBRARY)
+        self._specs: dict[str, TopicSpec] = {}
+        self._channels: dict[str, int] = {}
+        self._counts: dict[str, int] = {}
+        schema_ids: dict[str, int] = {}
+        for spec in specs:
+            text, type_hash = _schema(spec.msgtype)
+            if spec.msgtype not in schema_ids:
+                schema_ids[spec.msgtype] = self._writer.register_schema(
+                    spec.msgtype, "ros2msg", text
+                )
+            metadata = {
+                "offered_qos_profiles": spec.qos.rosbag2_yaml(),
+                "topic_type_hash": type_hash,
+            }
+            self._channels[spec.name] = self._writer.register_channel(
+                spec.name, "cdr", schema_ids[spec.msgtype], metadata
+            )
+            self._specs[spec.name] = spec
+            self._counts[spec.name] = 0
+        self._start_ns: int | None = None
+        self._end_ns = 0
+        self._lock = threading.Lock()
+        self._dirty = False
+        self._closed = False
+        self._error: BaseException | None = None
+        self._write_metadata()
+        self._stop = threading.Event()
+        self._flusher = threading.Thread(
+            target=self._flush_periodically,
+            args=(flush_period_s,),
+            name=f"bag flush {self.path.name}",
+            daemon=True,
+        )
+        self._flusher.start()
+
+    def __enter__(self) -> Self:
+        """Return the open writer."""
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        """Close the bag, also after an error: what was written so far stays readable."""
+        self.close()
+
+    @property
+    def message_counts(self) -> dict[str, int]:
+        """Messages written so far, per topic."""
+        with self._lock:
+            return dict(self._counts)
+
+    def write(
+        self,
+        topic: str,
+        serialized_cdr: bytes | memoryview,
+        log_time_ns: int,
+        publish_time_ns: int | None = None,
+    ) -> None:
+        """Append one serialised message; ``log_time_ns`` is the receive (or simulation) time."""
+        with self._lock:
+            self._check_open()
+            channel = self._channels.get(topic)
+            if channel is None:
+                raise BagError(
+                    f"{self.path}: topic {topic!r} was not declared when opening the bag"
+                )
+            self._append(channel, topic, serialized_cdr, log_time_ns, publish_time_ns)
+
+    def write_message(
+        self, topic: str, msg: object, log_time_ns: int, publish_time_ns: int | None = None
+    ) -> None:
+        """Serialise a rosbags message object (of the topic's type) to CDR and append it."""
+        spec = self._specs.get(topic)
+        if spec is None:
+            raise BagError(f"{self.path}: topic {topic!r} was not declared when opening the bag")
+        data = typestore().serialize_cdr(msg, spec.msgtype, little_endian=True)
+        self.write(topic, data, log_time_ns, publish_time_ns)
+
+    def _write_many(self, items: list[tuple[str, bytes]], log_time_ns: int) -> None:
+        """Append several messages with one log time under one lock (the trial writer's path)."""
+        with self._lock:
+            self._check_open()
+            add = self._writer.add_message
+            for topic, data in items:
+                add(self._channels[topic], log_time_ns, data, log_time_ns)
+                self._counts[topic] += 1
+            if items:
+                self._note_time(log_time_ns)
+
+    def _append(
+        self,
+        channel: int,
+        topic: str,
+        data: bytes | memoryview,
+        log_time_ns: int,
+        publish_time_ns: int | None,
+    ) -> None:
+        publish = log_time_ns if publish_time_ns is None else publish_time_ns
+        self._writer.add_message(channel, log_time_ns, data, publish)
+        self._counts[topic] += 1
+        self._note_time(log_time_ns)
+
+    def _note_time(self, log_time_ns: int) -> None:
+        if self._start_ns is None or log_time_ns < self._start_ns:
+            self._start_ns = log_time_ns
+        self._end_ns = max(self._end_ns, log_time_ns)
+        self._dirty = True
+
+    def flush(self) -> None:
+        """Write the open chunk and an up-to-date metadata.yaml now."""
+        with self._lock:
+            self._check_open()
+            self._flush_locked()
+
+    def close(self) -> None:
+        """Finish the MCAP file (summary, footer, rosbag2 metadata record) and metadata.yaml."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        self._stop.set()
+        self._flusher.join()
+        with self._lock:
+            self._writer.flush()
+            serialized = yaml.dump(self._bag_information(), Dumper=_YAML_DUMPER, sort_keys=False)
+            # rosbag2's MCAP plugin keeps the bag metadata in the file too (`ros2 bag reindex`).
+            self._writer.add_metadata("rosbag2", {"serialized_metadata": serialized})
+            self._writer.finish()
+            self._stream.close()
+            self._write_metadata()
+        if self._error is not None:
+            raise BagError(f"{self.path}: a background flush failed") from self._error
+
+    def _check_open(self) -> None:
+        if self._error is not None:
+            raise BagError(f"{self.path}: a background flush failed") from self._error
+        if self._closed:
+            raise BagError(f"{self.path}: the bag is closed")
+
+    def _flush_locked(self) -> None:
+        self._writer.flush()
+        self._write_metadata()
+        self._dirty = False
+
+    def _flush_periodically(self, period_s: float) -> None:
+        while not self._stop.wait(period_s):
+            with self._lock:
+                if not self._dirty or self._closed:
+                    continue
+                try:
+                    self._flush_locked()
+                except Exception as exc:  # kept for the writer's next call, which raises it
+                    self._error = exc
+                    return
+
+    def _bag_information(self) -> dict[str, Any]:
+        """``rosbag2_bagfile_information`` (version 9), keys in the order rosbag2 writes them."""
+        total = sum(self._counts.values())
+        start = self._start_ns if self._start_ns is not None else 0
+        duration = self._end_ns - start if total else 0
+        return {
+            "version": 9,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": total,
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": spec.name,
+                        "type": spec.msgtype,
+                        "serialization_format": "cdr",
+                        "offered_qos_profiles": spec.qos.rosbag2_profiles(),
+                        "type_description_hash": _schema(spec.msgtype)[1],
+                    },
+                    "message_count": self._counts[spec.name],
+                }
+                for spec in self._specs.values()
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [self._file_name],
+            "files": [
+                {
+                    "path": self._file_name,
+                    "starting_time": {"nanoseconds_since_epoch": start},
+                    "duration": {"nanoseconds": duration},
+                    "message_count": total,
+                }
+            ],
+            "custom_data": dict(self._custom_data) or None,
+            "ros_distro": "jazzy",
+        }
+
+    def _write_metadata(self) -> None:
+        # Written aside and renamed, so a crash never leaves a half-written metadata.yaml.
+        tmp = self.path / _METADATA_TMP
+        text = yaml.dump(
+            {"rosbag2_bagfile_information": self._bag_information()},
+            Dumper=_YAML_DUMPER,
+            sort_keys=False,
+        )
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(self.path / METADATA_FILE)
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """A fixed-size message serialised once, and where the fields that change per step lie.
+
+    All messages of one topic in a trial have the same size (fixed frame ids, names and array
+    lengths), so a trial's messages are the template repeated, with the changing fields written
+    column-wise by numpy instead of serialising every message.
+    """
+
+    template: np.ndarray  # uint8, including the 4-byte CDR encapsulation header
+    fields: Mapping[str, tuple[int, np.dtype, int]]  # name -> byte offset, dtype, element count
+
+    def fill(self, n: int, **columns: np.ndarray) -> list[bytes]:
+        """The n serialised messages whose patched fields take the given per-step values."""
+        if set(columns) != set(self.fields):
+            raise ValueError(f"fill needs exactly the fields {sorted(self.fields)}")
+        buf = np.tile(self.template, (n, 1))
+        for name, values in columns.items():
+            offset, dtype, count = self.fields[name]
+            block = np.ascontiguousarray(values, dtype=dtype).reshape(n, count)
+            buf[:, offset : offset + count * dtype.itemsize] = block.view(np.uint8)
+        size = buf.shape[1]
+        flat = buf.tobytes()
+        return [flat[i : i + size] for i in range(0, n * size, size)]
+
+
+def _layout(
+    msgtype: str,
+    build: Callable[[dict[str, np.ndarray]], object],
+    fields: Mapping[str, tuple[str, int]],
+) -> _Layout:
+    """Locate each field by serialising the message with random sentinel values in them."""
+    rng = np.random.default_rng(20210604)
+    sentinels: dict[str, np.ndarray] = {}
+    for name, (dtype, count) in fields.items():
+        kind = np.dtype(dtype)
+        if kind.kind == "f":
+            values = rng.uniform(1000.0, 2000.0, count)
+        else:
+            high = min(int(np.iinfo(kind).max), 999_999_999)  # nanosec must stay below 1e9
+            values = rng.integers(high // 4, high, count)
+        sentinels[name] = values.astype(kind)
+    raw = bytes(typestore().serialize_cdr(build(sentinels), msgtype, little_endian=True))
+    located = {}
+    for name, values in sentinels.items():
+        pattern = values.tobytes()
+        offset = raw.find(pattern)
+        if offset < 0 or raw.find(pattern, offset + 1) >= 0:
+            raise RuntimeError(f"cannot place field {name!r} in the CDR layout of {msgtype}")
+        located[name] = (offset, values.dtype, values.size)
+    return _Layout(np.frombuffer(raw, dtype=np.uint8), located)
+
+
+_STAMP = {"sec": ("<i4", 1), "nanosec": ("<u4", 1)}
+
+
+def _header(v: dict[str, np.ndarray], frame_id: str) -> object:
+    t = typestore().types
+    stamp = t["builtin_interfaces/msg/Time"](sec=int(v["sec"][0]), nanosec=int(v["nanosec"][0]))
+    return t["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
+
+
+@cache
+def _range_layout(frame_id: str) -> _Layout:
+    def build(v: dict[str, np.ndarray]) -> object:
+        return typestore().types["sensor_msgs/msg/Range"](
+            header=_header(v, frame_id),
+            radiation_type=tp.RANGE_RADIATION_TYPE,
+            field_of_view=tp.RANGE_FIELD_OF_VIEW,
+            min_range=tp.RANGE_MIN,
+            max_range=tp.RANGE_MAX,
+            range=float(v["range"][0]),
+            variance=0.0,
+        )
+
+    return _layout("sensor_msgs/msg/Range", build, {**_STAMP, "range": ("<f4", 1)})
+
+
+@cache
+def _imu_layout() -> _Layout:
+    t = typestore().types
+
+    def build(v: dict[str, np.ndarray]) -> object:
+        unknown = np.zeros(9)
+        unknown[0] = -1.0  # covariance[0] = -1: this estimate is not provided
+        accel = v["accel"]
+        return t["sensor_msgs/msg/Imu"](
+            header=_header(v, tp.BASE_FRAME),
+            orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            orientation_covariance=unknown,
+            angular_velocity=t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+            angular_velocity_covariance=unknown.copy(),
+            linear_acceleration=t["geometry_msgs/msg/Vector3"](
+                x=float(accel[0]), y=float(accel[1]), z=float(accel[2])
+            ),
+            linear_acceleration_covariance=np.zeros(9),
+        )
+
+    return _layout("sensor_msgs/msg/Imu", build, {**_STAMP, "accel": ("<f8", 3)})
+
+
+@cache
+def _image_layout() -> _Layout:
+    def build(v: dict[str, np.ndarray]) -> object:
+        return typestore().types["sensor_msgs/msg/Image"](
+            header=_header(v, tp.CAMERA_FRAME),
+            height=tp.IMAGE_HEIGHT,
+            width=tp.IMAGE_WIDTH,
+            encoding=tp.IMAGE_ENCODING,
+            is_bigendian=0,
+            step=tp.IMAGE_WIDTH,
+            data=v["data"],
+        )
+
+    size = tp.IMAGE_WIDTH * tp.IMAGE_HEIGHT
+    return _layout("sensor_msgs/msg/Image", build, {**_STAMP, "data": ("u1", size)})
+
+
+@cache
+def _odom_layout() -> _Layout:
+    t = typestore().types
+
+    def build(v: dict[str, np.ndarray]) -> object:
+        xy, zw = v["xy"], v["zw"]
+        vec = t["geometry_msgs/msg/Vector3"]
+        pose = t["geometry_msgs/msg/Pose"](
+            position=t["geometry_msgs/msg/Point"](x=float(xy[0]), y=float(xy[1]), z=0.0),
+            orientation=t["geometry_msgs/msg/Quaternion"](
+                x=0.0, y=0.0, z=float(zw[0]), w=float(zw[1])
+            ),
+        )
+        twist = t["geometry_msgs/msg/Twist"](
+            linear=vec(x=float(v["v"][0]), y=0.0, z=0.0),
+            angular=vec(x=0.0, y=0.0, z=float(v["w"][0])),
+        )
+        return t["nav_msgs/msg/Odometry"](
+            header=_header(v, tp.ODOM_FRAME),
+            child_frame_id=tp.BASE_FRAME,
+            pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+            twist=t["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=np.zeros(36)),
+        )
+
+    fields = {**_STAMP, "xy": ("<f8", 2), "zw": ("<f8", 2), "v": ("<f8", 1), "w": ("<f8", 1)}
+    return _layout("nav_msgs/msg/Odometry", build, fields)
+
+
+@cache
+def _clock_layout() -> _Layout:
+    def build(v: dict[str, np.ndarray]) -> object:
+        t = typestore().types
+        stamp = t["builtin_interfaces/msg/Time"](sec=int(v["sec"][0]), nanosec=int(v["nanosec"][0]))
+        return t["rosgraph_msgs/msg/Clock"](clock=stamp)
+
+    return _layout("rosgraph_msgs/msg/Clock", build, _STAMP)
+
+
+@cache
+def _joint_layout(names: tuple[str, ...], field: str) -> _Layout:
+    """JointState with the given joint names and one array field (position or velocity) filled."""
+
+    def build(v: dict[str, np.ndarray]) -> object:
+        arrays = {"position": np.zeros(0), "velocity": np.zeros(0), "effort": np.zeros(0)}
+        arrays[field] = v[field]
+        return typestore().types["sensor_msgs/msg/JointState"](
+            header=_header(v, ""), name=list(names), **arrays
+        )
+
+    return _layout("sensor_msgs/msg/JointState", build, {**_STAMP, field: ("<f8", len(names))})
+
+
+def _json_default(value: Any) -> Any:
+    """Let events carry numpy scalars and arrays."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"event value {value!r} is not JSON serialisable")
+
+
+def _event_bytes(event: Mapping[str, Any]) -> bytes:
+    msg = typestore().types["std_msgs/msg/String"](data=json.dumps(event, default=_json_default))
+    return bytes(typestore().serialize_cdr(msg, "std_msgs/msg/String", little_endian=True))
+
+
+def write_trial_bag(
+    path: str | os.PathLike[str], trial: TrialRecord, overwrite: bool = False
+) -> Path:
+    """Write one trial to a bag with every topic of ``TOPICS``, all on the simulation clock.
+
+    Step k's messages carry header stamp and log time ``t0_ns + k * dt``, in the order the live
+    graph publishes them: /clock, an ``episode_start`` event of that step, the sensors, /odom, the
+    controller's /wheel_velocities and /rnn/activity, then the step's other events. Events past
+    the last step follow at their own step's time. Returns the bag directory.
+    """
+    n = trial.n_steps
+    dt_ns = round(trial.dt * 1e9)
+    sec, nanosec = np.divmod(trial.t0_ns + dt_ns * np.arange(n, dtype=np.int64), 1_000_000_000)
+    stamp = {"sec": sec, "nanosec": nanosec}
+    yaw = np.asarray(trial.pose[:, 2], dtype=np.float64)
+    zw = np.stack([np.sin(yaw / 2.0), np.cos(yaw / 2.0)], axis=1)
+    per_topic: dict[str, list[bytes]] = {
+        tp.CLOCK_TOPIC: _clock_layout().fill(n, **stamp),
+        **{
+            topic: _range_layout(frame).fill(n, **stamp, range=trial.ranges[:, i])
+            for i, (topic, frame) in enumerate(zip(tp.RANGE_TOPICS, tp.RANGE_FRAMES, strict=True))
+        },
+        tp.IMU_TOPIC: _imu_layout().fill(n, **stamp, accel=trial.accel),
+        tp.CAMERA_TOPIC: _image_layout().fill(n, **stamp, data=trial.images.reshape(n, -1)),
+        tp.ODOM_TOPIC: _odom_layout().fill(
+            n, **stamp, xy=trial.pose[:, :2], zw=zw, v=trial.twist[:, 0], w=trial.twist[:, 1]
+        ),
+        tp.WHEEL_TOPIC: _joint_layout(tp.WHEEL_JOINTS, "velocity").fill(
+            n, **stamp, velocity=trial.wheel
+        ),
+        tp.ACTIVITY_TOPIC: _joint_layout(tp.NEURON_NAMES, "position").fill(
+            n, **stamp, position=trial.activity
+        ),
+    }
+    before = [tp.CLOCK_TOPIC]
+    after = [t for t in TOPICS if t not in (tp.CLOCK_TOPIC, tp.EVENTS_TOPIC)]
+    events: dict[int, list[Mapping[str, Any]]] = {}
+    for event in trial.events:
+        events.setdefault(int(event["step"]), []).append(event)
+
+    def event_items(step: int, starts: bool) -> list[tuple[str, bytes]]:
+        return [
+            (tp.EVENTS_TOPIC, _event_bytes(e))
+            for e in events.get(step, ())
+            if (e.get("event") == "episode_start") == starts
+        ]
+
+    custom = {
+        str(k): json.dumps(v, default=_json_default) for k, v in (trial.metadata or {}).items()
+    }
+    with BagWriter(path, TOPICS, overwrite=overwrite, custom_data=custom) as bag:
+        for k in range(n):
+            items = [(t, per_topic[t][k]) for t in before]
+            items += event_items(k, starts=True)
+            items += [(t, per_topic[t][k]) for t in after]
+            items += event_items(k, starts=False)
+            bag._write_many(items, trial.t0_ns + k * dt_ns)
+        for step in sorted(s for s in events if s >= n):
+            items = event_items(step, starts=True) + event_items(step, starts=False)
+            bag._write_many(items, trial.t0_ns + step * dt_ns)
+    return Path(path)
+
+
+# --------------------------------------------------------------------------------------- reading
+
+# The per-step topics the analysis needs, plus the events that delimit episodes.
+_READ_TOPICS = frozenset({tp.ODOM_TOPIC, tp.ACTIVITY_TOPIC, tp.WHEEL_TOPIC, tp.EVENTS_TOPIC})
+
+
+class _RawMessages:
+    """Serialised messages of some topics of one .mcap file, in log-time (file) order.
+
+    rosbags reads an intact file through its index. A file without a summary or footer (a crash)
+    or that rosbags otherwise refuses is streamed record by record by mcap instead, up to the end
+    of its last complete chunk; ``truncated`` then tells whether the file ended mid-record.
+    """
+
+    def __init__(self, file: Path, topics: frozenset[str]) -> None:
+        self.file = file
+        self.topics = topics
+        self.truncated = False
+
+    def __iter__(self) -> Iterator[tuple[str, str, bytes]]:
+        """Yield (topic, ROS type name, CDR bytes)."""
+        try:
+            reader = Reader(self.file)
+            reader.open()
+        except (ReaderError, OSError) as exc:
+            _log.debug("%s: rosbags cannot open it (%s); streaming it instead", self.file, exc)
+            yield from self._stream(str(exc))
+            return
+        count = 0
+        try:
+            connections = [c for c in reader.connections if c.topic in self.topics]
+            if connections:
+                for connection, _, data in reader.messages(connections):
+                    count += 1
+                    yield connection.topic, connection.msgtype, data
+        except Exception as exc:  # any failure of the library while decoding the file
+            raise BagError(
+                f"{self.file}: corrupt; {count} messages of {sorted(self.topics)} read before "
+                f"that: {exc}"
+            ) from exc
+        finally:
+            reader.close()
+
+    def _stream(self, why: str) -> Iterator[tuple[str, str, bytes]]:
+        total = 0
+        with self.file.open("rb") as stream:
+            size = os.fstat(stream.fileno()).st_size
+            reader = NonSeekingReader(stream, validate_crcs=True)
+            try:
+                for schema, channel, message in reader.iter_messages(log_time_order=False):
+                    total += 1
+                    if channel.topic in self.topics:
+                        yield channel.topic, schema.name if schema else "", message.data
+            except Exception as exc:  # a record cut off by the end of the file, or a corrupt one
+                # mcap reports a cut-off record variously (EndOfFile, short struct or chunk);
+                # what tells truncation from corruption is that the failing read hit the end.
+                if stream.tell() < size:
+                    raise BagError(
+                        f"{self.file}: corrupt or not MCAP at byte {stream.tell()} of {size} "
+                        f"({exc!r}); {total} messages readable before it (rosbags: {why})"
+                    ) from exc
+                if total == 0:
+                    raise BagError(
+                        f"{self.file}: ends before its first complete chunk ({exc!r}); "
+                        f"no message readable (rosbags: {why})"
+                    ) from exc
+                self.truncated = True
+                _log.warning(
+                    "%s: cut short (%s); read %d messages, up to its last complete chunk",
+                    self.file,
+                    why,
+                    total,
+                )
+
+
+class _Rows:
+    """Append-only (stamp, values) table that grows by doubling: no per-message objects kept."""
+
+    def __init__(self) -> None:
+        self.stamps = np.empty(0, dtype=np.int64)
+        self.values: np.ndarray | None = None
+        self.n = 0
+
+    def append(self, stamp: int, values: np.ndarray, what: str) -> None:
+        if self.values is None:
+            self.values = np.empty((256, len(values)))
+            self.stamps = np.empty(256, dtype=np.int64)
+        elif len(values) != self.values.shape[1]:
+            raise BagError(
+                f"{what}: {len(values)} values where earlier messages had {self.values.shape[1]}"
+            )
+        if self.n == len(self.stamps):
+            self.stamps = np.resize(self.stamps, 2 * self.n)
+            self.values = np.resize(self.values, (2 * self.n, self.values.shape[1]))
+        self.stamps[self.n] = stamp
+        self.values[self.n] = values
+        self.n += 1
+
+    def aligned(self, stamps: np.ndarray, width: int) -> np.ndarray:
+        """Values at the given sorted stamps; NaN rows where no message has that stamp.
+
+        ``width`` is the row width when no message was read at all.
+        """
+        if self.values is not None:
+            width = self.values.shape[1]
+        out = np.full((len(stamps), width), np.nan)
+        if self.values is None or not len(stamps):
+            return out
+        mine = self.stamps[: self.n]
+        pos = np.minimum(np.searchsorted(stamps, mine), len(stamps) - 1)
+        hit = stamps[pos] == mine
+        out[pos[hit]] = self.values[: self.n][hit]
+        return out
+
+
+def _stamp_ns(header: Any) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+class _Episode:
+    """The messages of one episode, from its episode_start event on."""
+
+    def __init__(self, start: dict[str, Any], source: Path) -> None:
+        self.seed = start.get("seed")
+        self.events = [start]
+        self.source = source
+        self.odom = _Rows()
+        self.activity = _Rows()
+        self.wheel = _Rows()
+        self.end: dict[str, Any] | None = None
+        self.truncated = False
+
+    @property
+    def first_stamp(self) -> int | None:
+        return int(self.odom.stamps[0]) if self.odom.n else None
+
+    def result(self, bin_index: BinIndex, metadata: dict[str, Any]) -> TrialArrays:
+        stamps, first = np.unique(self.odom.stamps[: self.odom.n], return_index=True)
+        odom = self.odom.values[: self.odom.n][first] if self.odom.values is not None else None
+        if odom is None:
+            odom = np.empty((0, 5))
+        pose = odom[:, :3]
+        end = self.end or {}
+        if "reward_sequence" in end:
+            sequence = [int(a) for a in end["reward_sequence"]]
+        else:
+            sequence = [
+                int(e["arm"])
+                for e in self.events
+                if e.get("event") == "reward" and not e.get("repeat") and "arm" in e
+            ]
+
+        def summary(key: str, kind: type) -> Any:
+            return kind(end[key]) if end.get(key) is not None else None
+
+        return TrialArrays(
+            seed=int(self.seed) if self.seed is not None else None,
+            time=(stamps - stamps[0]) / 1e9 if len(stamps) else np.empty(0),
+            stamp_ns=stamps,
+            pose=pose,
+            twist=odom[:, 3:5],
+            bin=(
+                np.asarray(bin_index(pose[:, :2]), dtype=np.int64)
+                if len(stamps)
+                else np.empty(0, dtype=np.int64)
+            ),
+            activity=self.activity.aligned(stamps, tp.N_NEURONS),
+            wheel=self.wheel.aligned(stamps, 2),
+            events=self.events,
+            reward_sequence=sequence,
+            fitness=summary("fitness", float),
+            rewards=summary("rewards", int),
+            repeats=summary("repeats", int),
+            reward_visits=summary("reward_visits", int),
+            routes_completed=summary("routes_completed", int),
+            complete=self.end is not None,
+            truncated=self.truncated,
+            source=str(self.source),
+            metadata=metadata,
+        )
+
+
+class _EpisodeSplitter:
+    """Cuts a bag's message stream into episodes at ``episode_start`` events.
+
+    /odom defines an episode's steps: from its episode_start up to its episode_end. The
+    controller's messages answer a sensor stamp and may arrive after the sim has moved on, so one
+    older than the current episode's first step still goes to the previous episode; rows are then
+    matched by header stamp. Messages before the first episode_start belong to no episode.
+    """
+
+    def __init__(self) -> None:
+        self.episodes: list[_Episode] = []
+        self.orphans = 0  # /odom messages outside every episode
+
+    def add(self, topic: str, msg: Any, source: Path) -> None:
+        current = self.episodes[-1] if self.episodes else None
+        if topic == tp.EVENTS_TOPIC:
+            try:
+                event = json.loads(msg.data)
+            except json.JSONDecodeError:
+                _log.warning("%s: skipping a %s message that is not JSON", source, topic)
+                return
+            if not isinstance(event, dict):
+                _log.warning("%s: skipping a %s message that is not a JSON object", source, topic)
+            elif event.get("event") == "episode_start":
+                self.episodes.append(_Episode(event, source))
+            elif current is not None:
+                current.events.append(event)
+                if event.get("event") == "episode_end":
+                    current.end = event
+            return
+        if current is None:
+            if topic == tp.ODOM_TOPIC:
+                self.orphans += 1
+            return
+        stamp = _stamp_ns(msg.header)
+        where = f"{source} {topic}"
+        if topic == tp.ODOM_TOPIC:
+            if current.end is None:
+                p = msg.pose.pose
+                q = p.orientation
+                yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+                t = msg.twist.twist
+                current.odom.append(
+                    stamp,
+                    np.array([p.position.x, p.position.y, yaw, t.linear.x, t.angular.z]),
+                    where,
+                )
+            else:
+                self.orphans += 1
+            return
+        episode = current
+        first = current.first_stamp
+        if len(self.episodes) > 1 and (first is None or stamp < first):
+            episode = self.episodes[-2]
+        if topic == tp.ACTIVITY_TOPIC:
+            episode.activity.append(stamp, msg.position, where)
+        elif topic == tp.WHEEL_TOPIC:
+            episode.wheel.append(stamp, msg.velocity, where)
+
+
+def _maze_bin_index(xy: np.ndarray) -> np.ndarray:
+    # Imported on first use: reading a bag needs the maze only for its bins.
+    from tmaze_sim.maze import DEFAULT_MAZE
+
+    return DEFAULT_MAZE.bin_index(xy)
+
+
+def _decode_custom_data(custom: Mapping[str, Any] | None) -> dict[str, Any]:
+    """custom_data values are strings; tmaze writes JSON, other tools may not."""
+    decoded: dict[str, Any] = {}
+    for key, value in (custom or {}).items():
+        try:
+            decoded[str(key)] = json.loads(value)
+        except (TypeError, json.JSONDecodeError):
+            decoded[str(key)] = value
+    return decoded
+
+
+def _bag_files(path: Path) -> tuple[list[Path], dict[str, Any]]:
+    """The .mcap files of a bag (directory or single file) in order, and its custom_data."""
+    if path.is_file():
+        return [path], {}
+    if not path.is_dir():
+        raise BagError(f"{path}: no such bag")
+    listed: list[Path] = []
+    custom: dict[str, Any] = {}
+    meta = path / METADATA_FILE
+    if meta.exists():
+        try:
+            info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+            listed = [path / Path(p).name for p in info["relative_file_paths"]]
+            custom = _decode_custom_data(info.get("custom_data"))
+        except (yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError) as exc:
+            _log.warning("%s: unreadable (%s); reading the .mcap files beside it", meta, exc)
+        if missing := [p.name for p in listed if not p.exists()]:
+            raise BagError(f"{path}: {METADATA_FILE} lists missing files {missing}")
+    extra = [p for p in sorted(path.glob("*.mcap")) if p not in listed]
+    files = listed + extra
+    if not files:
+        raise BagError(f"{path}: no .mcap file in this bag directory")
+    return files, custom
+
+
+def read_bag(
+    path: str | os.PathLike[str], *, bin_index: BinIndex | None = None
+) -> list[TrialArrays]:
+    """Read the episodes of one bag (a rosbag2 directory or a single .mcap file).
+
+    ``bin_index`` maps (T, 2) positions to analysis bins; the default is
+    ``tmaze_sim.maze.DEFAULT_MAZE.bin_index``. Memory stays proportional to the episodes' arrays:
+    only /odom, /rnn/activity, /wheel_velocities and /task/events are decoded, one at a time.
+    """
+    path = Path(path)
+    files, custom = _bag_files(path)
+    ts = typestore()
+    splitter = _EpisodeSplitter()
+    for file in files:
+        messages = _RawMessages(file, _READ_TOPICS)
+        for topic, msgtype, data in messages:
+            expected = TOPICS[topic].msgtype
+            if msgtype != expected:
+                raise BagError(f"{file}: {topic} has type {msgtype!r}, expected {expected!r}")
+            try:
+                msg = ts.deserialize_cdr(data, msgtype)
+            except Exception as exc:  # rosbags' SerdeError and the struct errors beneath it
+                raise BagError(f"{file}: undecodable {topic} message: {exc}") from exc
+            splitter.add(topic, msg, file)
+        if messages.truncated and splitter.episodes:
+            splitter.episodes[-1].truncated = True
+    if splitter.orphans:
+        _log.warning(
+            "%s: %d /odom messages lie outside every episode (no episode_start before them, "
+            "or after an episode_end); they are not read",
+            path,
+            splitter.orphans,
+        )
+    bins = bin_index if bin_index is not None else _maze_bin_index
+    return [episode.result(bins, custom) for episode in splitter.episodes]
+
+
+def _is_bag(path: Path) -> bool:
+    if path.is_file():
+        return path.suffix == ".mcap"
+    return path.is_dir() and ((path / METADATA_FILE).exists() or any(path.glob("*.mcap")))
+
+
+def read_bags(
+    paths_or_dirs: str | os.PathLike[str] | Iterable[str | os.PathLike[str]],
+    *,
+    bin_index: BinIndex | None = None,
+) -> list[TrialArrays]:
+    """Read the episodes of several bags; a directory that is not a bag contributes each of its
+    subdirectories that is one (holding metadata.yaml or a .mcap file), in name order."""
+    if isinstance(paths_or_dirs, str | os.PathLike):
+        paths_or_dirs = [paths_or_dirs]
+    trials: list[TrialArrays] = []
+    for path in map(Path, paths_or_dirs):
+        if _is_bag(path):
+            bags = [path]
+        elif path.is_dir():
+            bags = [d for d in sorted(path.iterdir()) if d.is_dir() and _is_bag(d)]
+            if not bags:
+                raise BagError(f"{path}: neither a bag nor a directory of bags")
+        else:
+            raise BagError(f"{path}: no such bag")
+        for bag in bags:
+            trials.extend(read_bag(bag, bin_index=bin_index))
+    return trials
