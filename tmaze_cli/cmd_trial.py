@@ -1,0 +1,65 @@
+"""`tmaze trial`: one trial of the oracle or of an evolved genome."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from tmaze_sim.batch import BatchSimulator
+from tmaze_sim.oracle import OraclePolicy
+from tmaze_sim.rollout import Policy, run_trials
+
+
+def make_policy(route: list[int] | None, genome: str | None, n: int = 1) -> Policy:
+    """The oracle on `route`, or the RNN controller with the genome in file `genome`."""
+    if route is not None:
+        return OraclePolicy([route] * n)
+    from tmaze_controller.genome import load_genome
+    from tmaze_evolver.fast import RNNPolicy
+
+    return RNNPolicy(np.repeat(load_genome(genome)[None], n, axis=0))
+
+
+def run_trial(
+    policy: list[int] | None = None, genome: str | None = None, seed: int = 0, steps: int = 5000
+) -> dict:
+    """Outcome of one trial (see tmaze_sim.rollout.trial_outcomes) with the policy named."""
+    if steps < 1:
+        raise ValueError(f"--steps must be at least 1, got {steps}")
+    sim = BatchSimulator(1, max_steps=steps, nthread=1)
+    outcome = run_trials(sim, make_policy(policy, genome), np.array([seed]))[0]
+    name = f"route:{','.join(map(str, policy))}" if policy is not None else f"genome:{genome}"
+    return {"policy": name, **outcome}
+
+
+def _route(text: str) -> list[int]:
+    kind, _, arms = text.partition(":")
+    if kind != "route" or not arms:
+        raise argparse.ArgumentTypeError(f"policy must look like route:1,4,3,2, got {text!r}")
+    try:
+        return [int(a) for a in arms.split(",")]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"bad arm list in {text!r}") from exc
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    t = sub.add_parser("trial", help="run one trial and report its outcome")
+    src = t.add_mutually_exclusive_group(required=True)
+    src.add_argument("--policy", type=_route, help="oracle route, e.g. route:1,4,3,2")
+    src.add_argument("--genome", help="genome file (.npy or .json)")
+    t.add_argument("--seed", type=int, default=0, help="trial seed (default 0)")
+    t.add_argument("--steps", type=int, default=5000, help="timeout in control steps (5000)")
+    t.add_argument("--json", action="store_true", help="print one JSON object")
+    t.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    result = run_trial(policy=args.policy, genome=args.genome, seed=args.seed, steps=args.steps)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for k, v in result.items():
+            print(f"{k:18s} {v}")
+    return 0
