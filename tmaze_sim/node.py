@@ -1,0 +1,298 @@
+"""`sim_node` (ROS node `tmaze_sim`): the batch simulator with N = 1 behind e-puck topics.
+
+Publishes, after every control step, `ps0`..`ps7` (Range), `imu`, `camera/image_raw` (mono8),
+`odom` (ground truth), `/clock` and task events on `task/events` (std_msgs/String, JSON), and
+drives the wheels from `wheel_velocities` (JointState) or `cmd_vel` (Twist), as epuck_ros2.
+
+Episodes: `~/reset_episode` (std_srvs/Trigger) starts one with the `trial_seed` parameter (set
+it first with SetParameters), publishing `episode_start`, then the step-0 readings; the
+episode ends with an `episode_end` event carrying the outcome, and the node idles until the
+next reset. Sim time runs on across episodes.
+
+Lockstep (`lockstep:=true`, default): the simulator advances exactly when the command
+answering the last readings arrives (a JointState whose header stamp equals theirs; any
+cmd_vel). Free-running: a timer steps at `real_time_factor` x real time with the latest
+command, and wheels stop when the last command is older than `command_timeout` (0.5 s of sim
+time). A NaN, infinite or wrong-length command is refused with a warning and stops the wheels;
+in lockstep the step then runs with the wheels stopped, so an episode never hangs on it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from tmaze_analysis import topics as T  # noqa: N812
+from tmaze_cli.rosenv import apply_defaults
+
+from . import robot as epuck
+from .batch import BatchSimulator, Readings
+from .rollout import trial_outcomes
+
+CONTROL_PERIOD_NS = round(epuck.CONTROL_PERIOD * 1e9)
+LOCKSTEP_RESEND_S = 0.5  # wall time without an answer before the readings are sent again
+
+
+def wheel_speeds_from_twist(linear: float, angular: float) -> np.ndarray:
+    """Body velocity -> (2,) wheel speeds of the simulated e-puck (rad/s)."""
+    half = angular * epuck.AXLE_LENGTH / 2
+    return np.array([linear - half, linear + half]) / epuck.WHEEL_RADIUS
+
+
+def command_problem(names: Sequence[str], velocity: Sequence[float]) -> str | None:
+    """Why a JointState wheel command is unusable, or None."""
+    if len(velocity) != 2:
+        return f"needs 2 wheel velocities, got {len(velocity)}"
+    if names and list(names) != list(T.WHEEL_JOINTS):
+        return f"joint names must be {list(T.WHEEL_JOINTS)}, got {list(names)}"
+    if not np.isfinite(np.asarray(velocity, float)).all():
+        return f"wheel velocities must be finite, got {list(velocity)}"
+    return None
+
+
+class SimNode:
+    """The simulator node; `.node` is the rclpy Node to spin."""
+
+    def __init__(self, *, context: object = None, parameter_overrides: list | None = None) -> None:
+        from nav_msgs.msg import Odometry
+        from rclpy.node import Node
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import Image, Imu, JointState, Range
+        from std_msgs.msg import String
+        from std_srvs.srv import Trigger
+
+        self.msg = {
+            "Range": Range,
+            "Imu": Imu,
+            "Image": Image,
+            "Odometry": Odometry,
+            "Clock": Clock,
+            "String": String,
+        }
+        self.node = Node(
+            "tmaze_sim", context=context, parameter_overrides=parameter_overrides or []
+        )
+        n = self.node
+        self.lockstep = bool(n.declare_parameter("lockstep", True).value)
+        self.real_time_factor = float(n.declare_parameter("real_time_factor", 1.0).value)
+        n.declare_parameter("trial_seed", 0)
+        self.max_steps = int(n.declare_parameter("max_steps", 5000).value)
+        self.command_timeout = float(n.declare_parameter("command_timeout", 0.5).value)
+        autostart = bool(n.declare_parameter("autostart", True).value)
+        if self.real_time_factor <= 0:
+            raise ValueError(f"real_time_factor must be positive, got {self.real_time_factor}")
+
+        depth = 10
+        self.pub_events = n.create_publisher(String, "task/events", depth)
+        self.pub_ranges = [n.create_publisher(Range, f"ps{i}", depth) for i in range(8)]
+        self.pub_imu = n.create_publisher(Imu, "imu", depth)
+        self.pub_image = n.create_publisher(Image, "camera/image_raw", depth)
+        self.pub_odom = n.create_publisher(Odometry, "odom", depth)
+        clock_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.pub_clock = n.create_publisher(Clock, "/clock", clock_qos)
+        n.create_subscription(JointState, "wheel_velocities", self._on_wheels, depth)
+        from geometry_msgs.msg import Twist
+
+        n.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, depth)
+        n.create_service(Trigger, "~/reset_episode", self._on_reset)
+        n.create_service(Trigger, "~/stop_episode", self._on_stop)
+
+        self.sim = BatchSimulator(1, max_steps=self.max_steps, nthread=1)
+        self.time_ns = 0  # sim time, monotonic across episodes
+        self.running = False
+        self.readings: Readings | None = None
+        self.command = np.zeros(2)
+        self.command_time_ns = -(10**18)
+        self.episodes = 0
+        self.last_outcome: dict | None = None
+        if self.lockstep:
+            # a controller that joined late (or lost a message) gets the readings again
+            self._last_publish = 0.0
+            n.create_timer(LOCKSTEP_RESEND_S, self._on_resend_timer)
+        else:
+            n.create_timer(epuck.CONTROL_PERIOD / self.real_time_factor, self._on_timer)
+        if autostart:
+            self.start_episode(int(n.get_parameter("trial_seed").value))
+
+    # --- episodes ------------------------------------------------------------------------
+    def start_episode(self, seed: int) -> None:
+        """Reset the world with this trial seed and publish step 0."""
+        self.sim.task.max_steps = int(self.node.get_parameter("max_steps").value)
+        self.readings = self.sim.reset(np.array([seed]))
+        self.command[:] = 0.0
+        self.running = True
+        self.episodes += 1
+        self.episode_start_ns = self.time_ns
+        self._event(
+            {"event": "episode_start", "step": 0, "seed": int(seed), "stamp_ns": self.time_ns}
+        )
+        # the controller resets on this event: let it arrive before the readings it precedes
+        from rclpy.duration import Duration
+
+        self.pub_events.wait_for_all_acked(Duration(seconds=1.0))
+        self._publish_readings()
+
+    def _finish(self) -> None:
+        out = trial_outcomes(self.sim)[0]
+        self.last_outcome = out
+        self.running = False
+        self._event({"event": "episode_end", "step": out["steps"], **out})
+
+    def _on_reset(self, request: object, response: object) -> object:
+        seed = int(self.node.get_parameter("trial_seed").value)
+        self.start_episode(seed)
+        response.success, response.message = True, f"episode {self.episodes} started, seed {seed}"
+        return response
+
+    def _on_stop(self, request: object, response: object) -> object:
+        was = self.running
+        if was:
+            self._finish()
+        response.success, response.message = was, "stopped" if was else "no episode running"
+        return response
+
+    # --- commands ------------------------------------------------------------------------
+    def _on_wheels(self, msg: object) -> None:
+        problem = command_problem(msg.name, msg.velocity)
+        stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        if problem:
+            self.node.get_logger().warning(f"wheel_velocities refused ({problem}): wheels stopped")
+            self._command(np.zeros(2), stamp)
+            return
+        self._command(np.asarray(msg.velocity, float), stamp)
+
+    def _on_cmd_vel(self, msg: object) -> None:
+        v, w = msg.linear.x, msg.angular.z
+        if not (np.isfinite(v) and np.isfinite(w)):
+            self.node.get_logger().warning(
+                f"cmd_vel refused (not finite: {v}, {w}): wheels stopped"
+            )
+            self._command(np.zeros(2), None)
+            return
+        self._command(wheel_speeds_from_twist(v, w), None)
+
+    def _command(self, wheels: np.ndarray, stamp_ns: int | None) -> None:
+        """Store a command; in lockstep, one answering the current readings steps the world."""
+        self.command = wheels
+        self.command_time_ns = self.time_ns
+        if self.lockstep and self.running and stamp_ns in (None, self.time_ns):
+            self._advance(wheels)
+
+    def _on_resend_timer(self) -> None:
+        if self.running and time.monotonic() - self._last_publish > LOCKSTEP_RESEND_S:
+            self._publish_readings()
+
+    def _on_timer(self) -> None:
+        if not self.running:
+            return
+        stale = self.time_ns - self.command_time_ns > self.command_timeout * 1e9
+        self._advance(np.zeros(2) if stale else self.command)
+
+    # --- stepping and publishing ---------------------------------------------------------
+    def _advance(self, wheels: np.ndarray) -> None:
+        self.readings, events = self.sim.step(wheels[None])
+        self.time_ns += CONTROL_PERIOD_NS
+        self._publish_readings()
+        for _, ev in events:
+            self._event(ev)
+        if self.sim.done[0]:
+            self._finish()
+
+    def _event(self, event: dict) -> None:
+        self.pub_events.publish(self.msg["String"](data=json.dumps(event)))
+
+    def _publish_readings(self) -> None:
+        from builtin_interfaces.msg import Time
+
+        r = self.readings
+        self._last_publish = time.monotonic()
+        stamp = Time(sec=self.time_ns // 10**9, nanosec=self.time_ns % 10**9)
+        self.pub_clock.publish(self.msg["Clock"](clock=stamp))
+        for i, pub in enumerate(self.pub_ranges):
+            m = self.msg["Range"]()
+            m.header.stamp, m.header.frame_id = stamp, T.RANGE_FRAMES[i]
+            m.radiation_type, m.field_of_view = T.RANGE_RADIATION_TYPE, T.RANGE_FIELD_OF_VIEW
+            m.min_range, m.max_range = T.RANGE_MIN, T.RANGE_MAX
+            m.range = float(r.ranges[0, i])
+            pub.publish(m)
+        imu = self.msg["Imu"]()
+        imu.header.stamp, imu.header.frame_id = stamp, T.BASE_FRAME
+        imu.orientation_covariance[0] = -1.0
+        imu.angular_velocity_covariance[0] = -1.0
+        a = r.accel[0]
+        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = (
+            float(a[0]),
+            float(a[1]),
+            float(a[2]),
+        )
+        self.pub_imu.publish(imu)
+        img = self.msg["Image"]()
+        img.header.stamp, img.header.frame_id = stamp, T.CAMERA_FRAME
+        img.height, img.width, img.encoding = T.IMAGE_HEIGHT, T.IMAGE_WIDTH, T.IMAGE_ENCODING
+        img.step = T.IMAGE_WIDTH
+        img.data = r.image[0].tobytes()
+        self.pub_image.publish(img)
+        odom = self.msg["Odometry"]()
+        odom.header.stamp, odom.header.frame_id = stamp, T.ODOM_FRAME
+        odom.child_frame_id = T.BASE_FRAME
+        x, y, yaw = r.pose[0]
+        odom.pose.pose.position.x, odom.pose.pose.position.y = float(x), float(y)
+        odom.pose.pose.orientation.z = float(np.sin(yaw / 2))
+        odom.pose.pose.orientation.w = float(np.cos(yaw / 2))
+        odom.twist.twist.linear.x, odom.twist.twist.angular.z = (
+            float(r.twist[0, 0]),
+            float(r.twist[0, 1]),
+        )
+        self.pub_odom.publish(odom)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="sim_node",
+        description="tmaze MuJoCo simulator node (ROS 2 node name 'tmaze_sim').",
+        epilog="Everything from --ros-args on goes to ROS, e.g. --ros-args -p lockstep:=false "
+        "-p real_time_factor:=5.0 -p trial_seed:=3",
+    )
+    p.add_argument("--free-running", action="store_true", help="timer-driven, not lockstep")
+    p.add_argument("--real-time-factor", type=float, help="sets real_time_factor")
+    p.add_argument("--seed", type=int, help="sets trial_seed")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console entry point: parse arguments, start ROS, spin until shut down."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    args = _parser().parse_args(argv[:split])
+    apply_defaults()
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    overrides = []
+    if args.free_running:
+        overrides.append(Parameter("lockstep", value=False))
+    if args.real_time_factor is not None:
+        overrides.append(Parameter("real_time_factor", value=args.real_time_factor))
+    if args.seed is not None:
+        overrides.append(Parameter("trial_seed", value=args.seed))
+    rclpy.init(args=["sim_node", *argv[split:]])
+    try:
+        sim = SimNode(parameter_overrides=overrides)
+        executor = SingleThreadedExecutor()
+        executor.add_node(sim.node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        print(f"sim_node: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        rclpy.try_shutdown()
+    return 0
