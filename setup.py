@@ -42,6 +42,8 @@ setup(
     entry_points={
         "console_scripts": [
             "tmaze = tmaze_cli.main:main",
+            "sim_node = tmaze_sim.node:main",
+            "controller_node = tmaze_controller.node:main",
         ],
     },
 )
