@@ -13,7 +13,7 @@ import sys
 
 from .rosenv import apply_defaults
 
-COMMANDS = ("doctor", "trial")
+COMMANDS = ("doctor", "trial", "bench", "demo")
 
 
 def build_parser() -> argparse.ArgumentParser:
