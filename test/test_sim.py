@@ -235,3 +235,22 @@ def test_a_batch_equals_single_trials_bit_for_bit():
         assert single[0] == batch[i]
         assert trajectories[(("single", i), 0)] == trajectories[("batch", i)]
     assert trajectories[("batch", 0)] != trajectories[("batch", 1)]  # seeds do differ
+
+
+def test_leaving_a_reward_arm_the_far_side_is_closed_at_once():
+    """A robot that turns toward the far return as it leaves reward arm 2 is stopped by the
+    door on that side: it must take the nearer (west) return."""
+    sim = BatchSimulator(1, max_steps=1500, nthread=1)
+    oracle = OraclePolicy([[2]])
+    r = sim.reset([0])
+    oracle.reset(np.array([0]))
+    top_y = MAZE.junction("T3_2").center[1]
+    while r.pose[0, 1] < top_y - MAZE.half_width + 0.005:
+        r, _ = sim.step(oracle(r, np.array([0])))
+    while abs(np.angle(np.exp(1j * r.pose[0, 2]))) > 0.1:  # face east
+        r, _ = sim.step(np.array([[3.0, -3.0]]))
+    for _ in range(200):
+        r, _ = sim.step(np.array([[6.28, 6.28]]))
+    door = MAZE.door("T3_2_E")
+    assert sim.task.door_closed[0, MAZE.door_names.index("T3_2_E")]
+    assert r.pose[0, 0] < door.center[0] - door.half[0] - epuck.BODY_RADIUS + 0.003

@@ -170,8 +170,9 @@ class TaskState:
             ev = {"event": "reward", "step": int(self.steps[i]), "arm": int(arm) + 1}
             events.append((int(i), {**ev, "repeat": repeat}))
 
-        # past T3_k: tops of all reward verticals and the far side close, home opens this side
-        top = out & (y > L.top_y - 0.01)
+        # into T3_k's square: tops of all reward verticals and the far side close (before the
+        # robot can reach the far door), home's door on the return side opens
+        top = out & (y > L.top_y - L.half_width)
         arm = np.abs(x[:, None] - L.t3_x[None]).argmin(axis=1)
         for row in np.flatnonzero(top):
             i, k = ids[row], arm[row]
