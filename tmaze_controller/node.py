@@ -133,17 +133,24 @@ def _stamp_key(stamp: object) -> tuple[int, int]:
     return (int(stamp.sec), int(stamp.nanosec))
 
 
-def _event_name_and_seed(data: str) -> tuple[str | None, int | None]:
-    """The "event" and integer "seed" of a JSON task event; (None, None) if it is not one."""
+def _non_negative_int(value: object) -> int | None:
+    ok = isinstance(value, int) and not isinstance(value, bool) and value >= 0
+    return value if ok else None
+
+
+def _event_fields(data: str) -> tuple[str | None, int | None, int | None]:
+    """The "event", integer "seed" and "stamp_ns" of a JSON task event (None where absent)."""
     try:
         event = json.loads(data)
     except json.JSONDecodeError:
-        return None, None
+        return None, None, None
     if not isinstance(event, dict):
-        return None, None
-    seed = event.get("seed")
-    valid_seed = isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0
-    return event.get("event"), seed if valid_seed else None
+        return None, None, None
+    return (
+        event.get("event"),
+        _non_negative_int(event.get("seed")),
+        _non_negative_int(event.get("stamp_ns")),
+    )
 
 
 def _positive_length(name: str, value: float) -> float:
@@ -178,6 +185,7 @@ class ControllerNode:
         self._answered: deque[tuple[int, int]] = deque(maxlen=ANSWERED_MEMORY)
         self._latest = SensorSet()
         self._fresh = False
+        self._last_stamp_ns: int | None = None  # stamp of the last readings answered
         try:
             self._declare_parameters()
         except Exception:
@@ -309,10 +317,23 @@ class ControllerNode:
         return response
 
     def _on_event(self, msg: object) -> None:
-        """task/events: reset on episode_start, taking its trial seed for the ablation shuffles."""
-        event, seed = _event_name_and_seed(msg.data)
-        if event == "episode_start":
-            self.reset(seed)
+        """task/events: reset on episode_start, taking its trial seed for the ablation shuffles.
+
+        Events and readings travel on different topics; an episode_start that arrives after the
+        episode's first readings were answered is ignored (resetting then would zero the state
+        mid-episode): whoever needs that guarantee calls ~/reset before starting the episode,
+        as the evolver's ROS back-end does."""
+        event, seed, stamp_ns = _event_fields(msg.data)
+        if event != "episode_start":
+            return
+        if stamp_ns is not None and self._last_stamp_ns is not None and (
+            self._last_stamp_ns >= stamp_ns
+        ):
+            self.node.get_logger().warning(
+                "episode_start arrived after its first readings were answered; not resetting"
+            )
+            return
+        self.reset(seed)
 
     # --- sensors -------------------------------------------------------------------------------
 
@@ -396,6 +417,7 @@ class ControllerNode:
         if self._controller is None:
             self._warn_no_genome()
             return
+        self._last_stamp_ns = stamp.sec * 10**9 + stamp.nanosec
         wheel_speeds, activity = self._controller.step(*readings.inputs())
         if self.command_interface == "cmd_vel":
             command = _ros().Twist()

@@ -128,14 +128,11 @@ class SimNode:
         self.command[:] = 0.0
         self.running = True
         self.episodes += 1
-        self.episode_start_ns = self.time_ns
+        # a fresh stamp: a late answer to the last episode's final readings cannot count here
+        self.time_ns += CONTROL_PERIOD_NS
         self._event(
             {"event": "episode_start", "step": 0, "seed": int(seed), "stamp_ns": self.time_ns}
         )
-        # the controller resets on this event: let it arrive before the readings it precedes
-        from rclpy.duration import Duration
-
-        self.pub_events.wait_for_all_acked(Duration(seconds=1.0))
         self._publish_readings()
 
     def _finish(self) -> None:

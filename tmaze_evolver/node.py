@@ -1,0 +1,336 @@
+"""`evolver_node` (ROS node `tmaze_evolver`): evolution runs behind start and stop services.
+
+Services (std_srvs/Trigger): `~/start` reads the run parameters and starts `run_evolution` in a
+worker thread (refused while one runs); `~/stop` asks it to stop after the current generation's
+checkpoint, so the run can be resumed (`resume:=true`, then `~/start`). Bad parameters refuse
+the start; what only the run finds (runs already in out_dir without resume, a ROS node missing
+for the ros back-end) ends it with a "failed" progress event and an error in the log.
+
+Topic `~/progress` (std_msgs/String, JSON): after every generation {"event": "generation", run,
+generation, generations, best, mean, best_so_far, mean_steps, elapsed}; when the worker ends,
+one {"event": "finished" | "stopped", "runs": [per-run summary]} or {"event": "failed", "error"}.
+
+Parameters
+  preset            smoke | quick | paper (tmaze_evolver.run.PRESETS), default quick
+  runs, generations, population, trials, max_steps, seed
+                    integers overriding the preset's values; unset = the preset's
+  out_dir           output directory (required); one run_<k> folder per run
+  resume            continue from the checkpoints in out_dir
+  backend           fast (in-process FastEvaluator, all cores) | ros (RosEvaluator: each trial
+                    an episode of the running `tmaze_sim` and `tmaze_controller` nodes)
+  autostart         start at once, as if ~/start were called
+
+The worker thread never touches the node's executor; with the ros back-end its evaluator spins
+its own node. rclpy is imported only once `main` has applied the tmaze ROS environment defaults.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import threading
+from collections.abc import Mapping, Sequence
+from functools import cache
+from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any
+
+from tmaze_cli.rosenv import apply_defaults
+
+from .evaluation import Evaluator
+from .fast import FastEvaluator
+from .run import PRESETS, EvolutionConfig, GenerationRecord, RunSummary, run_evolution
+
+if TYPE_CHECKING:
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+NODE_NAME = "tmaze_evolver"
+BACKENDS = ("fast", "ros")
+DEFAULT_PRESET = "quick"
+# Integer parameters that override the preset's value when set.
+OVERRIDES = ("runs", "generations", "population", "trials", "max_steps", "seed")
+PROGRESS_DEPTH = 100  # a subscriber that lags a few generations still sees every one
+
+
+@cache
+def _ros() -> SimpleNamespace:
+    """rclpy and the interfaces, imported on first use: after main's apply_defaults()."""
+    from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    return SimpleNamespace(
+        Node=Node,
+        Parameter=Parameter,
+        ParameterDescriptor=ParameterDescriptor,
+        String=String,
+        Trigger=Trigger,
+    )
+
+
+def evolution_config(preset: str, overrides: Mapping[str, int | None]) -> EvolutionConfig:
+    """The preset with every override that is not None; ValueError for a bad preset or value."""
+    if preset not in PRESETS:
+        raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
+    changes = {name: int(value) for name, value in overrides.items() if value is not None}
+    return dataclasses.replace(PRESETS[preset], **changes)
+
+
+def progress_message(record: GenerationRecord, generations: int) -> dict[str, Any]:
+    """The ~/progress document of one finished generation."""
+    return {
+        "event": "generation",
+        "run": record.run_index,
+        "generation": record.generation,
+        "generations": generations,
+        "best": record.best,
+        "mean": record.mean,
+        "best_so_far": record.best_so_far,
+        "mean_steps": record.mean_steps_best,
+        "elapsed": record.elapsed_s,
+    }
+
+
+def _summary(summary: RunSummary) -> dict[str, Any]:
+    return {
+        "run": summary.run_index,
+        "run_dir": str(summary.run_dir),
+        "generations_done": summary.generations_done,
+        "best_fitness": summary.best_fitness,
+        "completed": summary.completed,
+    }
+
+
+class EvolverNode:
+    """The `tmaze_evolver` node; `.node` is the rclpy Node to add to an executor."""
+
+    def __init__(
+        self,
+        *,
+        context: Context | None = None,
+        parameter_overrides: Sequence[Parameter] | None = None,
+    ) -> None:
+        """Create the node, declare its parameters and services; start if autostart."""
+        ros = _ros()
+        self.node = ros.Node(NODE_NAME, context=context, parameter_overrides=parameter_overrides)
+        n, describe = self.node, ros.ParameterDescriptor
+        n.declare_parameter("preset", DEFAULT_PRESET, describe(description=str(sorted(PRESETS))))
+        for name in OVERRIDES:
+            n.declare_parameter(
+                name, ros.Parameter.Type.INTEGER, describe(description="unset: the preset's")
+            )
+        n.declare_parameter("out_dir", "", describe(description="output directory (required)"))
+        n.declare_parameter("resume", False)
+        n.declare_parameter("backend", BACKENDS[0], describe(description=" | ".join(BACKENDS)))
+        autostart = bool(n.declare_parameter("autostart", False).value)
+        self._progress = n.create_publisher(ros.String, "~/progress", PROGRESS_DEPTH)
+        n.create_service(ros.Trigger, "~/start", self._on_start)
+        n.create_service(ros.Trigger, "~/stop", self._on_stop)
+        self._lock = threading.Lock()  # start/stop arrive on executor threads, destroy on another
+        self._worker: threading.Thread | None = None
+        self._stop = threading.Event()
+        if autostart:
+            ok, message = self.start()
+            if not ok:
+                n.get_logger().error(f"autostart refused: {message}")
+
+    # --- control -------------------------------------------------------------------------------
+
+    @property
+    def running(self) -> bool:
+        """Whether an evolution is in progress."""
+        return self._worker is not None and self._worker.is_alive()
+
+    def start(self) -> tuple[bool, str]:
+        """Start an evolution from the current parameters; (accepted, why)."""
+        with self._lock:
+            if self.running:
+                return False, "an evolution is already running; call ~/stop first"
+            try:
+                config, out_dir, resume, backend = self._request()
+            except ValueError as error:
+                return False, str(error)
+            self._stop = threading.Event()
+            self._worker = threading.Thread(
+                target=self._work,
+                args=(config, out_dir, resume, backend, self._stop),
+                name="tmaze_evolver_run",
+                daemon=True,  # a second Ctrl-C must end the process; checkpoints are atomic
+            )
+            self._worker.start()
+        message = (
+            f"{'resuming' if resume else 'started'}: {config.runs} run(s) x "
+            f"{config.generations} generations x {config.population} genomes x {config.trials} "
+            f"trials x <= {config.max_steps} steps, seed {config.seed}, {backend} back-end, "
+            f"into {out_dir}"
+        )
+        self.node.get_logger().info(message)
+        return True, message
+
+    def stop(self) -> tuple[bool, str]:
+        """Ask the running evolution to stop after its current generation; (accepted, why)."""
+        with self._lock:
+            if not self.running:
+                return False, "no evolution is running"
+            self._stop.set()
+        return True, "stopping after the current generation's checkpoint"
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait for the worker to end; whether it has."""
+        worker = self._worker
+        if worker is not None:
+            worker.join(timeout)
+        return not self.running
+
+    def destroy(self) -> None:
+        """Stop any evolution at its next checkpoint, wait for it, destroy the node."""
+        if self.stop()[0]:
+            self.node.get_logger().info("stopping the evolution after the current generation")
+            try:
+                self.wait()
+            except KeyboardInterrupt:
+                self.node.get_logger().warning(
+                    "generation abandoned; the previous checkpoint stands (resume from it)"
+                )
+        self.node.destroy_node()
+
+    def _request(self) -> tuple[EvolutionConfig, str, bool, str]:
+        """The run the parameters describe, or a ValueError saying what is wrong."""
+        get = self.node.get_parameter
+        overrides = {name: self.node.get_parameter_or(name).value for name in OVERRIDES}
+        config = evolution_config(str(get("preset").value), overrides)
+        out_dir = str(get("out_dir").value)
+        if not out_dir:
+            raise ValueError("parameter out_dir is empty: set it to the output directory")
+        backend = str(get("backend").value)
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        return config, out_dir, bool(get("resume").value), backend
+
+    # --- worker --------------------------------------------------------------------------------
+
+    def _evaluator(self, backend: str) -> Evaluator:
+        if backend == "ros":
+            from .ros_backend import RosEvaluator
+
+            return RosEvaluator(self.node.context, node_name=f"{NODE_NAME}_episodes")
+        return FastEvaluator()
+
+    def _work(
+        self,
+        config: EvolutionConfig,
+        out_dir: str,
+        resume: bool,
+        backend: str,
+        stop: threading.Event,
+    ) -> None:
+        """The worker thread: one evolution, its end announced on ~/progress either way."""
+
+        def on_generation(record: GenerationRecord) -> None:
+            self._publish(progress_message(record, config.generations))
+
+        try:
+            evaluator = self._evaluator(backend)
+            try:
+                summaries = run_evolution(
+                    config,
+                    out_dir,
+                    evaluator,
+                    resume=resume,
+                    progress=False,
+                    stop=stop,
+                    on_generation=on_generation,
+                )
+            finally:
+                close = getattr(evaluator, "close", None)
+                if close is not None:
+                    close()
+        except Exception as error:  # the thread's only way to report: log and publish it
+            self.node.get_logger().error(f"evolution failed: {type(error).__name__}: {error}")
+            self._publish({"event": "failed", "error": f"{type(error).__name__}: {error}"})
+            return
+        completed = len(summaries) == config.runs and all(s.completed for s in summaries)
+        self.node.get_logger().info(
+            f"evolution {'finished' if completed else 'stopped at a checkpoint'} in {out_dir}"
+        )
+        self._publish(
+            {
+                "event": "finished" if completed else "stopped",
+                "runs": list(map(_summary, summaries)),
+            }
+        )
+
+    def _publish(self, document: dict[str, Any]) -> None:
+        if not self.node.context.ok():  # shut down under a running worker: nobody to tell
+            return
+        self._progress.publish(_ros().String(data=json.dumps(document)))
+
+    def _on_start(self, request: object, response: object) -> object:
+        response.success, response.message = self.start()
+        return response
+
+    def _on_stop(self, request: object, response: object) -> object:
+        response.success, response.message = self.stop()
+        return response
+
+
+def _parser() -> argparse.ArgumentParser:
+    """Command line of the evolver node; ROS arguments follow --ros-args."""
+    p = argparse.ArgumentParser(
+        prog="evolver_node",
+        description="tmaze evolution node (ROS 2 node name 'tmaze_evolver'): services ~/start and "
+        "~/stop, progress on ~/progress.",
+        epilog="Everything from --ros-args on goes to ROS, e.g. --ros-args -p preset:=paper "
+        "-p out_dir:=runs/paper -p backend:=ros -p autostart:=true",
+    )
+    p.add_argument("--preset", choices=sorted(PRESETS), help="sets preset")
+    p.add_argument("--out", help="sets out_dir")
+    p.add_argument("--backend", choices=BACKENDS, help="sets backend")
+    p.add_argument("--resume", action="store_true", help="sets resume")
+    p.add_argument("--start", action="store_true", help="sets autostart")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console entry point: parse arguments, start ROS, spin until shut down."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    args = _parser().parse_args(argv[:split])
+    apply_defaults()
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    P = _ros().Parameter
+    overrides = [
+        P(name, value=value)
+        for name, value in (
+            ("preset", args.preset),
+            ("out_dir", args.out),
+            ("backend", args.backend),
+            ("resume", args.resume or None),
+            ("autostart", args.start or None),
+        )
+        if value is not None
+    ]
+    rclpy.init(args=["evolver_node", *argv[split:]])
+    evolver = None
+    try:
+        evolver = EvolverNode(parameter_overrides=overrides)
+        executor = SingleThreadedExecutor()
+        executor.add_node(evolver.node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if evolver is not None:
+            evolver.destroy()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
