@@ -32,18 +32,21 @@ setup(
         "pyyaml>=6",
     ],
     extras_require={
-        "test": ["pytest>=8", "ruff>=0.6", "colcon-common-extensions>=0.3"],
+        # Ray back-end (tmaze evolve --backend ray); in the test extra so CI exercises it.
+        "ray": ["ray>=2.61,<3"],
+        "test": ["pytest>=8", "ruff>=0.6", "colcon-common-extensions>=0.3", "ray>=2.61,<3"],
     },
     zip_safe=True,
     maintainer="tmaze maintainers",
     maintainer_email="maintainers@tmaze-robotics.org",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "tmaze = tmaze_cli.main:main",
             "sim_node = tmaze_sim.node:main",
             "controller_node = tmaze_controller.node:main",
+            "evolver_node = tmaze_evolver.node:main",
+            "recorder_node = tmaze_analysis.recorder_node:main",
         ],
     },
 )

@@ -1,22 +1,53 @@
 """Test isolation: every test session gets its own ROS_DOMAIN_ID and localhost-only discovery.
 
 Set at import time, before any test imports rclpy, and inherited by every subprocess a test starts.
+The domain is held with a lock file for the whole session, so test sessions running side by side
+on one machine never share a domain.
 """
 
+import fcntl
 import os
 import random
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, TYPE_CHECKING
 
 import pytest
 
+if TYPE_CHECKING:
+    from rclpy.context import Context
+
 # Domain IDs 1..100 stay clear of 0 (the default) and of the port ranges above 101 on Linux.
-os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 100))
+DOMAIN_IDS = range(1, 101)
+
+
+def claim_domain_id() -> tuple[int, IO[bytes]]:
+    """A domain ID no other test session on this machine holds, and the open lock that holds
+    it (released when this process ends)."""
+    ids = list(DOMAIN_IDS)
+    random.SystemRandom().shuffle(ids)
+    for domain in ids:
+        lock = (Path(tempfile.gettempdir()) / f"tmaze-ros-domain-{domain}.lock").open("ab")
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.close()
+            continue
+        return domain, lock
+    raise RuntimeError(f"every ROS domain in {DOMAIN_IDS} is held by another test session")
+
+
+DOMAIN_ID, _DOMAIN_LOCK = claim_domain_id()
+os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.pop("ROS_STATIC_PEERS", None)
+for name in ("ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY", "ROS_DISCOVERY_SERVER"):
+    os.environ.pop(name, None)
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
 @pytest.fixture
-def ros_context():
+def ros_context() -> Iterator["Context"]:
     """A private rclpy context, initialised for one test and shut down after it."""
     import rclpy
     from rclpy.context import Context

@@ -728,8 +728,18 @@ class _Episode:
     def first_stamp(self) -> int | None:
         return int(self.odom.stamps[0]) if self.odom.n else None
 
+    @property
+    def steps(self) -> int | None:
+        """The number of commands the episode ran, its episode_end's ``steps``, if stated."""
+        steps = (self.end or {}).get("steps")
+        return (
+            steps if isinstance(steps, int) and not isinstance(steps, bool) and steps >= 0 else None
+        )
+
     def result(self, bin_index: BinIndex, metadata: dict[str, Any]) -> TrialArrays:
         stamps, first = np.unique(self.odom.stamps[: self.odom.n], return_index=True)
+        if self.steps is not None:  # the readings after the last command answer no command
+            stamps, first = stamps[: self.steps], first[: self.steps]
         odom = self.odom.values[: self.odom.n][first] if self.odom.values is not None else None
         if odom is None:
             odom = np.empty((0, 5))
@@ -777,10 +787,14 @@ class _Episode:
 class _EpisodeSplitter:
     """Cuts a bag's message stream into episodes at ``episode_start`` events.
 
-    /odom defines an episode's steps: from its episode_start up to its episode_end. The
-    controller's messages answer a sensor stamp and may arrive after the sim has moved on, so one
-    older than the current episode's first step still goes to the previous episode; rows are then
-    matched by header stamp. Messages before the first episode_start belong to no episode.
+    /odom defines an episode's steps: from its episode_start up to its episode_end, at most as
+    many as the episode_end's ``steps`` (its commands; see ``tmaze_analysis.demo``). The live
+    simulator also publishes the readings after the last command, which no command answers: at
+    the end's log time, so they may be recorded just before or just after episode_end; either
+    way they are read and then dropped. The controller's messages answer a sensor stamp and may
+    arrive after the sim has moved on, so one older than the current episode's first step still
+    goes to the previous episode; rows are then matched by header stamp. Messages before the
+    first episode_start belong to no episode.
     """
 
     def __init__(self) -> None:
@@ -811,7 +825,8 @@ class _EpisodeSplitter:
         stamp = _stamp_ns(msg.header)
         where = f"{source} {topic}"
         if topic == tp.ODOM_TOPIC:
-            if current.end is None:
+            steps = current.steps
+            if current.end is None or (steps is not None and current.odom.n <= steps):
                 p = msg.pose.pose
                 q = p.orientation
                 yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))

@@ -81,7 +81,7 @@ def event_steps(trial: Trial, name: str) -> list[int]:
 def trial_laps(trial: Trial) -> list[Lap]:
     """The laps of a trial, each with the arm of its first reward as route."""
     starts = event_steps(trial, "lap_start")
-    stops = [*starts[1:], len(trial.bin)]
+    stops = [*starts[1:], len(trial.bin)] if starts else []
     rewards = sorted(
         (int(e["step"]), int(e["arm"])) for e in trial.events if e["event"] == "reward"
     )

@@ -10,10 +10,25 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 MIN_FREE_DISK = 2 * 1024**3  # a paper-preset study writes about a GiB of bags
+DDS_TIMEOUT = 10.0  # s for discovery, one message and one service call
+# rcl's accepted values; unset means SUBNET.
+DISCOVERY_RANGES = {
+    "LOCALHOST": "this machine only",
+    "SUBNET": "the local network, by multicast",
+    "SYSTEM_DEFAULT": "the middleware's own settings",
+    "OFF": "no discovery, not even on this machine",
+}
+MAX_DOMAIN_ID = 232  # Fast DDS maps larger IDs past the UDP port range
+DDS_FIX = (
+    "Fast DDS needs the loopback interface up (ip link set lo up), UDP on it not firewalled "
+    "and a writable /dev/shm; check ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE"
+)
 
 
 @dataclass
 class Check:
+    """The outcome of one check: a one-line detail and, for a failure, how to fix it."""
+
     name: str
     ok: bool
     detail: str
@@ -21,6 +36,7 @@ class Check:
 
 
 def check_python() -> Check:
+    """A Python the ROS 2 Jazzy wheels exist for."""
     v = sys.version_info
     ok = (3, 11) <= (v.major, v.minor) <= (3, 12)
     return Check(
@@ -31,73 +47,109 @@ def check_python() -> Check:
     )
 
 
-def check_dds() -> Check:
-    """Two nodes in two separate contexts (two DDS participants) exchange a message and a
-    service call."""
-    try:
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from std_msgs.msg import String
-        from std_srvs.srv import Trigger
-    except ImportError as exc:  # pragma: no cover - depends on the install
-        return Check(
-            "rclpy",
-            False,
-            f"rclpy does not import: {exc}",
-            "reinstall: pip install 'ros-jazzy-rclpy[fastrtps]' ros-jazzy-common-interfaces",
-        )
+def exchange(timeout: float = DDS_TIMEOUT) -> tuple[bool, bool, str]:
+    """Two nodes in two contexts (two DDS participants) exchange a message and a service call:
+    (message received, service answered, the rmw implementation)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.utilities import get_rmw_implementation_identifier
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    def answer(_request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success = True
+        return response
+
     contexts = [Context(), Context()]
-    for c in contexts:
-        rclpy.init(context=c)
     try:
+        for c in contexts:
+            rclpy.init(context=c)
         a = rclpy.create_node("tmaze_doctor_a", context=contexts[0])
         b = rclpy.create_node("tmaze_doctor_b", context=contexts[1])
         got: list[str] = []
         b.create_subscription(String, "tmaze_doctor/ping", lambda m: got.append(m.data), 10)
-        b.create_service(
-            Trigger, "tmaze_doctor/check", lambda _req, res: setattr(res, "success", True) or res
-        )
+        b.create_service(Trigger, "tmaze_doctor/check", answer)
         pub = a.create_publisher(String, "tmaze_doctor/ping", 10)
         client = a.create_client(Trigger, "tmaze_doctor/check")
-        execs = [SingleThreadedExecutor(context=c) for c in contexts]
-        execs[0].add_node(a)
-        execs[1].add_node(b)
+        executors = [SingleThreadedExecutor(context=c) for c in contexts]
+        executors[0].add_node(a)
+        executors[1].add_node(b)
         future = None
-        deadline = time.monotonic() + 10.0
+        deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and not (got and future and future.done()):
             if not got:
                 pub.publish(String(data="ping"))
             if future is None and client.service_is_ready():
                 future = client.call_async(Trigger.Request())
-            for e in execs:
+            for e in executors:
                 e.spin_once(timeout_sec=0.02)
-        ok = bool(got) and future is not None and future.done() and future.result().success
-        detail = (
-            "rclpy: two nodes exchanged a message and a service call over DDS"
-            if ok
-            else f"rclpy: message {'received' if got else 'not received'}, "
-            f"service {'answered' if future and future.done() else 'not answered'} in 10 s"
-        )
-        return Check(
-            "dds",
-            ok,
-            detail,
-            "check ROS_DOMAIN_ID / ROS_AUTOMATIC_DISCOVERY_RANGE; "
-            "a firewall or a full /dev/shm can block Fast DDS",
-        )
+        answered = future is not None and future.done() and future.result().success
+        return bool(got), answered, get_rmw_implementation_identifier()
     finally:
         for c in contexts:
             c.try_shutdown()
 
 
-def check_discovery_range() -> Check:
-    rng = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "(unset: SUBNET)")
-    domain = os.environ.get("ROS_DOMAIN_ID", "0")
-    return Check("discovery", True, f"DDS discovery range {rng}, ROS_DOMAIN_ID {domain}")
+def check_dds() -> Check:
+    """rclpy imports, and a message and a service call go through DDS on this machine."""
+    start = time.monotonic()
+    try:
+        got, answered, rmw = exchange()
+    except ImportError as exc:
+        return Check(
+            "dds",
+            False,
+            f"rclpy does not import: {exc}",
+            "reinstall: pip install 'ros-jazzy-rclpy[fastrtps]' ros-jazzy-common-interfaces",
+        )
+    except Exception as exc:  # rcl refuses to start (bad environment, no transport)
+        return Check("dds", False, f"rclpy does not start: {exc}", DDS_FIX)
+    if got and answered:
+        return Check(
+            "dds",
+            True,
+            f"rclpy ({rmw}): two nodes exchanged a message and a service call "
+            f"in {time.monotonic() - start:.1f} s",
+        )
+    return Check(
+        "dds",
+        False,
+        f"rclpy ({rmw}): message {'received' if got else 'not received'}, "
+        f"service {'answered' if answered else 'not answered'} in {DDS_TIMEOUT:.0f} s",
+        DDS_FIX,
+    )
+
+
+def check_discovery() -> Check:
+    """The discovery range, domain and static peers in force (tmaze defaults to LOCALHOST)."""
+    rng = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "SUBNET"
+    domain = os.environ.get("ROS_DOMAIN_ID") or "0"
+    peers = os.environ.get("ROS_STATIC_PEERS", "")
+    if rng not in DISCOVERY_RANGES:
+        return Check(
+            "discovery",
+            False,
+            f"ROS_AUTOMATIC_DISCOVERY_RANGE={rng!r} is not a discovery range",
+            f"set it to one of {', '.join(DISCOVERY_RANGES)} (or unset it: tmaze uses LOCALHOST)",
+        )
+    if not (domain.isdigit() and int(domain) <= MAX_DOMAIN_ID):
+        return Check(
+            "discovery",
+            False,
+            f"ROS_DOMAIN_ID={domain!r} is not a domain ID",
+            f"set ROS_DOMAIN_ID to an integer 0..{MAX_DOMAIN_ID} (0..101 is safe on Linux)",
+        )
+    return Check(
+        "discovery",
+        True,
+        f"range {rng} ({DISCOVERY_RANGES[rng]}), ROS_DOMAIN_ID {domain}, "
+        f"static peers {peers or 'none'}",
+    )
 
 
 def check_mujoco() -> Check:
+    """MuJoCo imports and the maze model compiles."""
     try:
         import mujoco
 
@@ -116,6 +168,7 @@ def check_mujoco() -> Check:
 
 
 def check_ament_index() -> Check:
+    """The ament index finds tmaze, as `ros2 run` and launch files need."""
     try:
         from ament_index_python.packages import get_package_prefix
 
@@ -125,13 +178,15 @@ def check_ament_index() -> Check:
             "ament",
             False,
             f"ament index does not see tmaze: {exc}",
-            "install the package (pip install . or colcon build) and source "
-            "install/setup.bash, or add its prefix to AMENT_PREFIX_PATH",
+            "install the package without -e (pip install .; an editable install has no "
+            "share/ files) or colcon build and source install/setup.bash, "
+            "or add its prefix to AMENT_PREFIX_PATH",
         )
     return Check("ament", True, f"ament index sees tmaze at {prefix}")
 
 
 def check_disk(path: str = ".") -> Check:
+    """Room for bags, checkpoints and reports in the working directory."""
     free = shutil.disk_usage(path).free
     return Check(
         "disk",
@@ -143,23 +198,36 @@ def check_disk(path: str = ".") -> Check:
 
 CHECKS: tuple[Callable[[], Check], ...] = (
     check_python,
+    check_discovery,
     check_dds,
-    check_discovery_range,
     check_mujoco,
     check_ament_index,
     check_disk,
 )
 
 
+def run_check(fn: Callable[[], Check]) -> Check:
+    """One check; a check that raises counts as failed, with the exception as its detail."""
+    try:
+        return fn()
+    except Exception as exc:
+        name = fn.__name__.removeprefix("check_")
+        return Check(
+            name,
+            False,
+            f"{type(exc).__name__}: {exc}",
+            "an unexpected error: reinstall (pip install .) and report it if it stays",
+        )
+
+
 def run_doctor() -> int:
     """Print the report; exit status 0 when every check passes."""
     failed = 0
     for fn in CHECKS:
-        c = fn()
+        c = run_check(fn)
         failed += not c.ok
-        print(
-            f"[{' OK ' if c.ok else 'FAIL'}] {c.name:9s} {c.detail}"
-            + ("" if c.ok else f"\n       fix: {c.fix}")
-        )
+        print(f"[{' OK ' if c.ok else 'FAIL'}] {c.name:9s} {c.detail}", flush=True)
+        if not c.ok:
+            print(f"       fix: {c.fix}", flush=True)
     print("doctor: all checks passed" if not failed else f"doctor: {failed} check(s) failed")
     return 1 if failed else 0

@@ -13,7 +13,7 @@ import sys
 
 from .rosenv import apply_defaults
 
-COMMANDS = ("doctor", "trial", "bench", "demo")
+COMMANDS = ("doctor", "trial", "maze", "evolve", "bench", "demo", "ablate", "analyze", "up")
 
 
 def build_parser() -> argparse.ArgumentParser:
