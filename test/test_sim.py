@@ -254,3 +254,21 @@ def test_leaving_a_reward_arm_the_far_side_is_closed_at_once():
     door = MAZE.door("T3_2_E")
     assert sim.task.door_closed[0, MAZE.door_names.index("T3_2_E")]
     assert r.pose[0, 0] < door.center[0] - door.half[0] - epuck.BODY_RADIUS + 0.003
+
+
+def test_a_robot_cannot_go_back_up_the_return():
+    """Past the bottom of a return the door behind the robot closes: driving back toward the
+    return corridor it stays in the bottom corridor."""
+    sim = BatchSimulator(1, max_steps=2000, nthread=1)
+    oracle = OraclePolicy([[1]])
+    r = sim.reset([0])
+    oracle.reset(np.array([0]))
+    x_return = MAZE.corridor("seg8-1").start[0]
+    while not (r.pose[0, 1] < 0.1 and r.pose[0, 0] > x_return + 0.15):
+        r, _ = sim.step(oracle(r, np.array([0])))
+    while abs(np.angle(np.exp(1j * (r.pose[0, 2] - np.pi)))) > 0.1:  # face west
+        r, _ = sim.step(np.array([[-3.0, 3.0]]))
+    for _ in range(200):
+        r, _ = sim.step(np.array([[6.28, 6.28]]))
+    assert sim.task.door_closed[0, MAZE.door_names.index("C8_1_bottom_E")]
+    assert r.pose[0, 0] > x_return + MAZE.half_width

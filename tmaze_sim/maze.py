@@ -84,6 +84,7 @@ class MazeDescription:
     wall_height: float
     corridors: tuple[Corridor, ...]
     junctions: tuple[Junction, ...]
+    corners: tuple[Junction, ...]  # the return path's turns, with a door behind the robot
     home: Point
     home_doors: tuple[str, ...]
     rewards: tuple[Point, ...]  # reward 1..4, west to east
@@ -300,7 +301,8 @@ def _door_box(spec: MazeDescription, name: str, center: Point, branch: str) -> B
 
 
 def _doors(spec: MazeDescription) -> list[Box]:
-    out = [_door_box(spec, j.name, j.center, b) for j in spec.junctions for b in j.door_branches]
+    turns = (*spec.junctions, *spec.corners)
+    out = [_door_box(spec, j.name, j.center, b) for j in turns for b in j.door_branches]
     out += [_door_box(spec, "H", spec.home, b) for b in spec.home_doors]
     return out
 
@@ -367,6 +369,14 @@ def paper_maze_description() -> MazeDescription:
             for k, x in enumerate(xs_reward)
         ),
     )
+    # Down a return and along the bottom corridor a door closes behind the robot at each turn,
+    # so that it cannot go back up the return it came down.
+    corners = (
+        Junction("C8_1_top", (x_w, y_top), ("S",)),
+        Junction("C8_1_bottom", (x_w, y_bottom), ("E",)),
+        Junction("C8_2_top", (x_e, y_top), ("S",)),
+        Junction("C8_2_bottom", (x_e, y_bottom), ("W",)),
+    )
     # West and east halves are mirror images; the panels' grey levels tell them apart.
     landmarks = (
         Landmark("lm_t1", (x_home, y_t1), "N", 250),
@@ -388,6 +398,7 @@ def paper_maze_description() -> MazeDescription:
         wall_height=0.10,
         corridors=corridors,
         junctions=junctions,
+        corners=corners,
         home=(x_home, y_bottom),
         home_doors=("W", "E"),
         rewards=tuple((x, (y_t2 + y_top) / 2) for x in xs_reward),

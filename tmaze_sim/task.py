@@ -1,7 +1,8 @@
 """The task's rules (SPEC 4), for N trials at once: doors, reward visits, routes, fitness.
 
 A lap runs H -> stem -> T1 -> T2 -> reward vertical k -> T3_k -> nearer return -> H. Doors
-make it one-way: past a junction the branch's door closes behind the robot; past T3_k every
+make it one-way: past a junction, or a turn of the return path, the branch's door closes behind
+the robot; past T3_k every
 reward vertical's top door and the top corridor's far side close, and the home door on the
 return side opens; back at H both home doors close; leaving H northward starts the next lap
 with every outbound door open again. A door asked to close waits until the robot is clear of
@@ -56,16 +57,17 @@ class DoorLogic:
         self.pass_distance = m.door_pass_distance(epuck.BODY_RADIUS)
         idx = {n: i for i, n in enumerate(self.names)}
         s = m.spec
-        # outbound junctions: door on each branch closes behind a robot that passed into it
+        # turns whose branch doors close behind a robot that passed into the branch
         self.behind: list[tuple[int, tuple[float, float], tuple[float, float]]] = []
         self.top_doors, self.far_door, self.t3_x = [], [], []
-        for j in s.junctions:
+        for j in (*s.junctions, *s.corners):
             if j.name.startswith("T3_"):
                 self.top_doors.append(idx[f"{j.name}_S"])
                 far = next(b for b in j.door_branches if b != "S")
                 self.far_door.append(idx[f"{j.name}_{far}"])
                 # the robot must go away from the far side; home's door on that side opens
                 self.t3_x.append(j.center[0])
+                self.top_y = j.center[1]
                 continue
             for b in j.door_branches:
                 self.behind.append((idx[f"{j.name}_{b}"], j.center, DIRECTIONS[b]))
@@ -78,7 +80,6 @@ class DoorLogic:
         self.top_doors = np.array(self.top_doors)
         self.far_door = np.array(self.far_door)
         self.t3_x = np.array(self.t3_x)
-        self.top_y = s.junctions[-1].center[1]
         self.stem_x, self.home = s.home[0], np.array(s.home)
         self.half_width = m.half_width
         self.boxes = m.doors
@@ -146,12 +147,13 @@ class TaskState:
             events.append((int(i), {"event": "lap_start", "step": int(self.steps[i])}))
         phase = self.phase[ids]
 
-        # a door closes behind a robot that got past the junction into its branch
+        # a door closes behind a robot that got past a turn into the door's branch
         out = phase == Phase.OUTBOUND
+        away = phase != Phase.HOME
         for door, (cx, cy), (ux, uy) in L.behind:
             along = (x - cx) * ux + (y - cy) * uy
             across = np.abs((x - cx) * uy - (y - cy) * ux)
-            passed = out & (along > L.pass_distance) & (across < L.half_width)
+            passed = away & (along > L.pass_distance) & (across < L.half_width)
             self.door_wanted[ids[passed], door] = True
 
         # reward visits: entering a site's radius, once per lap
