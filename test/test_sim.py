@@ -264,7 +264,7 @@ def test_a_robot_cannot_go_back_up_the_return():
     r = sim.reset([0])
     oracle.reset(np.array([0]))
     x_return = MAZE.corridor("seg8-1").start[0]
-    while not (r.pose[0, 1] < 0.1 and r.pose[0, 0] > x_return + 0.15):
+    while not (sim.task.reward_visits[0] and r.pose[0, 1] < 0.1 and r.pose[0, 0] > x_return + 0.15):
         r, _ = sim.step(oracle(r, np.array([0])))
     while abs(np.angle(np.exp(1j * (r.pose[0, 2] - np.pi)))) > 0.1:  # face west
         r, _ = sim.step(np.array([[-3.0, 3.0]]))
