@@ -13,7 +13,18 @@ import sys
 
 from .rosenv import apply_defaults
 
-COMMANDS = ("doctor", "trial", "maze", "evolve", "bench", "demo", "ablate", "analyze", "up")
+COMMANDS = (
+    "doctor",
+    "trial",
+    "maze",
+    "evolve",
+    "bench",
+    "demo",
+    "ablate",
+    "analyze",
+    "up",
+    "reproduce",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,34 @@
+"""`tmaze reproduce`: evolution, best agents, demo bags, ablations and the report, resumable."""
+
+import argparse
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from .reproduce import STUDY_PRESETS
+
+    p = sub.add_parser(
+        "reproduce",
+        help="the whole study end to end (the main job)",
+        description="Evolve, pick each run's best agent, record 20 demo trials per agent, run the "
+        "ablation study and write the report. A rerun with the same options skips the stages "
+        "that are done and continues the one that is not.",
+    )
+    p.add_argument(
+        "--preset",
+        choices=list(STUDY_PRESETS),
+        default="quick",
+        help="smoke (< 1 min), quick (~20 min), paper (the full protocol)",
+    )
+    p.add_argument("--out", required=True, help="study directory")
+    p.add_argument("--runs", type=int, help="override the preset's number of evolution runs")
+    p.add_argument("--generations", type=int, help="override the preset's generations")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from .reproduce import Study, study_for
+
+    study = study_for(args.preset, runs=args.runs, generations=args.generations)
+    return Study(study, Path(args.out), progress=not args.quiet).run()

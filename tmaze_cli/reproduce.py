@@ -1,0 +1,217 @@
+"""`tmaze reproduce`: the whole study end to end, in resumable stages.
+
+    OUT/study.json                the study's configuration (a rerun must match it)
+    OUT/evolution/run_<k>/        evolution runs (checkpointed every generation)
+    OUT/agents/agent_<k>.npy      the best genome of each run
+    OUT/demo/agent_<k>/trial_<i>/ 20 demo trials per agent, as bags
+    OUT/ablation/                 the seven ablation conditions per agent
+    OUT/report/                   results.json, figures, report.html, report.md
+
+Each stage writes OUT/stages/<stage>.done when it finishes; a rerun skips finished stages and
+continues the unfinished one (evolution from its checkpoint, demos from the first missing bag).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+from tmaze_evolver.run import PRESETS, EvolutionConfig, estimate_duration, format_duration
+
+STAGES = ("evolution", "agents", "demo", "ablation", "report")
+DEMO_TRIALS = 20  # SPEC 9: the first 15 build the references, the last 5 are tested
+DEMO_STEPS_PER_S = 4_000  # recorded control steps per second (simulation + bag writing)
+ABLATION_STEPS_PER_S = 8_000  # weight ablations reshuffle a matrix at every step
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """One study: an evolution preset, then demos and ablations of each run's best agent."""
+
+    evolution: EvolutionConfig
+    demo_trials: int = DEMO_TRIALS
+    demo_steps: int = 5000
+    ablation_trials: int = 20
+    ablation_steps: int = 5000
+    seed: int = 0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+STUDY_PRESETS: dict[str, StudyConfig] = {
+    # plumbing, for CI and a first look: well under a minute
+    "smoke": StudyConfig(PRESETS["smoke"], demo_steps=60, ablation_trials=2, ablation_steps=60),
+    # shows learning on a 2-core machine in about 20 minutes
+    "quick": StudyConfig(
+        PRESETS["quick"], demo_steps=3000, ablation_trials=10, ablation_steps=2000
+    ),
+    # the paper's protocol: 5 runs x 200 generations, 20 demo trials and 20 ablation trials each
+    "paper": StudyConfig(PRESETS["paper"]),
+}
+
+
+def estimate(study: StudyConfig) -> dict[str, float]:
+    """Seconds each stage should take on this machine class (upper bounds: trials may end early)."""
+    agents = study.evolution.runs
+    return {
+        "evolution": estimate_duration(study.evolution),
+        "demo": agents * study.demo_trials * study.demo_steps / DEMO_STEPS_PER_S,
+        "ablation": 7
+        * agents
+        * study.ablation_trials
+        * study.ablation_steps
+        / ABLATION_STEPS_PER_S,
+        "report": 10.0 + 2.0 * agents * study.demo_trials * study.demo_steps / 100_000,
+    }
+
+
+class Study:
+    """The stages of one study in one output directory."""
+
+    def __init__(self, study: StudyConfig, out: Path, progress: bool = True) -> None:
+        self.study, self.out, self.progress = study, Path(out), progress
+        self._check_config()
+
+    def _check_config(self) -> None:
+        path = self.out / "study.json"
+        mine = json.loads(json.dumps(self.study.to_dict()))
+        if path.exists():
+            theirs = json.loads(path.read_text())
+            if theirs != mine:
+                diff = sorted(_differences(theirs, mine))
+                raise ValueError(
+                    f"{self.out} holds a different study ({', '.join(diff)} differ); "
+                    "choose another --out or the same preset and options"
+                )
+        else:
+            self.out.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(mine, indent=2))
+
+    def done(self, stage: str) -> bool:
+        return (self.out / "stages" / f"{stage}.done").exists()
+
+    def _mark(self, stage: str, seconds: float) -> None:
+        d = self.out / "stages"
+        d.mkdir(exist_ok=True)
+        (d / f"{stage}.done").write_text(json.dumps({"seconds": round(seconds, 1)}))
+
+    @property
+    def agent_files(self) -> list[Path]:
+        return [self.out / "agents" / f"agent_{k}.npy" for k in range(self.study.evolution.runs)]
+
+    def run(self) -> int:
+        """Run what is not done yet; 0 when the report is written, 130 when interrupted."""
+        est = estimate(self.study)
+        left = sum(v for s, v in est.items() if not self.done(s))
+        print(
+            f"tmaze reproduce: {self.out} — estimated {format_duration(left)} still to run ("
+            + ", ".join(f"{s} {format_duration(v)}" for s, v in est.items() if not self.done(s))
+            + ")",
+            flush=True,
+        )
+        for stage in STAGES:
+            if self.done(stage):
+                print(f"[{stage}] done already, skipped", flush=True)
+                continue
+            print(f"[{stage}] starting (about {format_duration(est.get(stage, 0.0))})", flush=True)
+            t0 = time.perf_counter()
+            if getattr(self, f"_stage_{stage}")() is False:
+                print(f"[{stage}] interrupted; rerun the same command to continue", file=sys.stderr)
+                return 130
+            self._mark(stage, time.perf_counter() - t0)
+            print(f"[{stage}] finished in {format_duration(time.perf_counter() - t0)}", flush=True)
+        print(f"report: {self.out / 'report' / 'report.html'}")
+        return 0
+
+    # --- stages --------------------------------------------------------------------------
+    def _stage_evolution(self) -> bool:
+        from tmaze_evolver.fast import FastEvaluator
+        from tmaze_evolver.run import run_evolution
+
+        summaries = run_evolution(
+            self.study.evolution,
+            self.out / "evolution",
+            FastEvaluator(),
+            resume=True,
+            progress=self.progress,
+        )
+        return len(summaries) == self.study.evolution.runs and all(s.completed for s in summaries)
+
+    def _stage_agents(self) -> None:
+        (self.out / "agents").mkdir(exist_ok=True)
+        for k, dest in enumerate(self.agent_files):
+            shutil.copyfile(self.out / "evolution" / f"run_{k}" / "best_genome.npy", dest)
+
+    def _stage_demo(self) -> None:
+        from tmaze_analysis.demo import record_demo
+
+        for path in self.agent_files:
+            out = self.out / "demo" / path.stem
+            if (out / "demo.done").exists():
+                continue
+            record_demo(
+                path,
+                self.study.demo_trials,
+                out,
+                max_steps=self.study.demo_steps,
+                seed=self.study.seed,
+                agent=path.stem,
+                overwrite=True,
+                progress=self.progress,
+            )
+            (out / "demo.done").write_text("")
+
+    def _stage_ablation(self) -> None:
+        import numpy as np
+
+        from tmaze_analysis.ablation_run import run_ablations, write_ablation_results
+        from tmaze_controller.genome import load_genome
+
+        genomes = np.stack([load_genome(p) for p in self.agent_files])
+        result = run_ablations(
+            genomes,
+            [p.stem for p in self.agent_files],
+            self.study.ablation_trials,
+            self.study.ablation_steps,
+            self.study.seed,
+            progress=self.progress,
+        )
+        write_ablation_results(result, self.out / "ablation", self.agent_files)
+
+    def _stage_report(self) -> None:
+        from tmaze_analysis.ablation_run import read_ablation_trials, values_by_condition
+        from tmaze_analysis.report import analyze
+        from tmaze_cli.cmd_analyze import load_agents, print_summary
+
+        agents = load_agents(
+            [self.out / "demo" / p.stem for p in self.agent_files],
+            n_train=15,
+            progress=self.progress,
+        )
+        runs = [self.out / "evolution" / f"run_{k}" for k in range(self.study.evolution.runs)]
+        ablation = values_by_condition(read_ablation_trials(self.out / "ablation"))
+        results = analyze(agents, self.out / "report", run_dirs=runs, ablation=ablation)
+        print_summary(results, self.out / "report")
+
+
+def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
+    keys = set(a) | set(b)
+    out = []
+    for k in keys:
+        if isinstance(a.get(k), dict) and isinstance(b.get(k), dict):
+            out += _differences(a[k], b[k], f"{prefix}{k}.")
+        elif a.get(k) != b.get(k):
+            out.append(f"{prefix}{k}")
+    return out
+
+
+def study_for(preset: str, **overrides: int) -> StudyConfig:
+    """A study preset with evolution overrides (runs, generations, ...) applied."""
+    study = STUDY_PRESETS[preset]
+    evo = {k: v for k, v in overrides.items() if v is not None}
+    return replace(study, evolution=replace(study.evolution, **evo)) if evo else study
