@@ -690,6 +690,20 @@ class _Rows:
         self.values[self.n] = values
         self.n += 1
 
+    def take_from(self, stamp: int) -> _Rows:
+        """Remove the rows stamped at or after ``stamp`` and return them, in order."""
+        taken = _Rows()
+        if self.values is None:
+            return taken
+        mine, values = self.stamps[: self.n], self.values[: self.n]
+        late = mine >= stamp
+        if late.any():
+            taken.stamps, taken.values, taken.n = mine[late], values[late], int(late.sum())
+            keep = int(self.n - taken.n)
+            self.stamps[:keep], self.values[:keep] = mine[~late], values[~late]
+            self.n = keep
+        return taken
+
     def aligned(self, stamps: np.ndarray, width: int) -> np.ndarray:
         """Values at the given sorted stamps; NaN rows where no message has that stamp.
 
@@ -722,11 +736,18 @@ class _Episode:
         self.activity = _Rows()
         self.wheel = _Rows()
         self.end: dict[str, Any] | None = None
+        self.odom_at_end = 0  # /odom rows read before the episode_end
         self.truncated = False
 
     @property
     def first_stamp(self) -> int | None:
         return int(self.odom.stamps[0]) if self.odom.n else None
+
+    def claim(self, other: _Episode, stamp: int) -> None:
+        """Take over the rows of ``other`` stamped at or after this episode's start."""
+        self.odom = other.odom.take_from(stamp)
+        self.activity = other.activity.take_from(stamp)
+        self.wheel = other.wheel.take_from(stamp)
 
     @property
     def steps(self) -> int | None:
@@ -736,10 +757,24 @@ class _Episode:
             steps if isinstance(steps, int) and not isinstance(steps, bool) and steps >= 0 else None
         )
 
+    def step_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """The episode's step stamps (sorted, unique) and each one's first /odom row."""
+        steps = self.steps
+        n = min(self.odom_at_end, self.odom.n) if self.end and steps is None else self.odom.n
+        stamps, first = np.unique(self.odom.stamps[:n], return_index=True)
+        if steps is not None:  # the readings after the last command answer no command
+            stamps, first = stamps[:steps], first[:steps]
+        return stamps, first
+
+    @property
+    def surplus(self) -> int:
+        """/odom stamps read with the episode that are neither its steps nor the readings after
+        its last command."""
+        read = len(np.unique(self.odom.stamps[: self.odom.n]))
+        return max(0, read - len(self.step_rows()[0]) - (self.steps is not None))
+
     def result(self, bin_index: BinIndex, metadata: dict[str, Any]) -> TrialArrays:
-        stamps, first = np.unique(self.odom.stamps[: self.odom.n], return_index=True)
-        if self.steps is not None:  # the readings after the last command answer no command
-            stamps, first = stamps[: self.steps], first[: self.steps]
+        stamps, first = self.step_rows()
         odom = self.odom.values[: self.odom.n][first] if self.odom.values is not None else None
         if odom is None:
             odom = np.empty((0, 5))
@@ -791,18 +826,26 @@ class _EpisodeSplitter:
     many as the episode_end's ``steps`` (its commands; see ``tmaze_analysis.demo``). The live
     simulator also publishes the readings after the last command, which no command answers: at
     the end's log time, so they may be recorded just before or just after episode_end; either
-    way they are read and then dropped. The controller's messages answer a sensor stamp and may
-    arrive after the sim has moved on, so one older than the current episode's first step still
-    goes to the previous episode; rows are then matched by header stamp. Messages before the
-    first episode_start belong to no episode.
+    way they are read and then dropped. An episode_start shares its log time with its first
+    readings, which a recorder may have received first: an episode_start with a ``stamp_ns``
+    takes over the rows read before it that are stamped at or after that time. The controller's
+    messages answer a sensor stamp and may arrive after the sim has moved on, so one older than
+    the current episode's first step still goes to the previous episode; rows are then matched
+    by header stamp. Messages before the first episode_start belong to no episode.
     """
 
     def __init__(self) -> None:
         self.episodes: list[_Episode] = []
-        self.orphans = 0  # /odom messages outside every episode
+        self._prologue = _Episode({}, Path())  # rows before the first episode_start
+
+    @property
+    def orphans(self) -> int:
+        """/odom stamps outside every episode: before the first start, or after an end."""
+        before = len(np.unique(self._prologue.odom.stamps[: self._prologue.odom.n]))
+        return before + sum(e.surplus for e in self.episodes)
 
     def add(self, topic: str, msg: Any, source: Path) -> None:
-        current = self.episodes[-1] if self.episodes else None
+        current = self.episodes[-1] if self.episodes else self._prologue
         if topic == tp.EVENTS_TOPIC:
             try:
                 event = json.loads(msg.data)
@@ -812,32 +855,27 @@ class _EpisodeSplitter:
             if not isinstance(event, dict):
                 _log.warning("%s: skipping a %s message that is not a JSON object", source, topic)
             elif event.get("event") == "episode_start":
-                self.episodes.append(_Episode(event, source))
-            elif current is not None:
+                episode = _Episode(event, source)
+                start = event.get("stamp_ns")
+                if isinstance(start, int) and not isinstance(start, bool):
+                    episode.claim(current, start)
+                self.episodes.append(episode)
+            elif self.episodes:
                 current.events.append(event)
-                if event.get("event") == "episode_end":
+                if event.get("event") == "episode_end" and current.end is None:
                     current.end = event
-            return
-        if current is None:
-            if topic == tp.ODOM_TOPIC:
-                self.orphans += 1
+                    current.odom_at_end = current.odom.n
             return
         stamp = _stamp_ns(msg.header)
         where = f"{source} {topic}"
         if topic == tp.ODOM_TOPIC:
-            steps = current.steps
-            if current.end is None or (steps is not None and current.odom.n <= steps):
-                p = msg.pose.pose
-                q = p.orientation
-                yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-                t = msg.twist.twist
-                current.odom.append(
-                    stamp,
-                    np.array([p.position.x, p.position.y, yaw, t.linear.x, t.angular.z]),
-                    where,
-                )
-            else:
-                self.orphans += 1
+            p = msg.pose.pose
+            q = p.orientation
+            yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+            t = msg.twist.twist
+            current.odom.append(
+                stamp, np.array([p.position.x, p.position.y, yaw, t.linear.x, t.angular.z]), where
+            )
             return
         episode = current
         first = current.first_stamp

@@ -184,7 +184,12 @@ def _start_processes(sim_params: dict, ctl_params: dict, record: str | None) -> 
         nodes.append(("tmaze_analysis.recorder_node", {"output": record}))
     return [
         subprocess.Popen(
-            [sys.executable, "-c", f"from {module} import main; main()", *_ros_args(params)]
+            [
+                sys.executable,
+                "-c",
+                f"import sys; from {module} import main; sys.exit(main())",
+                *_ros_args(params),
+            ]
         )
         for module, params in nodes
     ]

@@ -1,0 +1,364 @@
+"""The bag recorder: a lockstep recording equals the demo bag, a SIGKILL loses at most the last
+second, SIGTERM finishes the file, and an existing bag is not overwritten unless asked."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.duration import Duration  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
+from rosbags.rosbag2 import Reader  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+
+from tmaze_analysis import topics as tp  # noqa: E402
+from tmaze_analysis.bag import (  # noqa: E402
+    BagError,
+    BagWriter,
+    read_bag,
+    typestore,
+    write_trial_bag,
+)
+from tmaze_analysis.demo import run_demo_trials  # noqa: E402
+from tmaze_analysis.recorder_node import (  # noqa: E402
+    DEFAULT_TOPICS,
+    LogTime,
+    Recorder,
+    SimClock,
+    log_time_kind,
+    topic_specs,
+)
+from tmaze_controller.node import ControllerNode  # noqa: E402
+from tmaze_evolver.ga import initial_population  # noqa: E402
+from tmaze_sim.node import SimNode  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+DT_NS = 64_000_000
+RECORDER = "import sys; from tmaze_analysis.recorder_node import main; sys.exit(main())"
+
+
+def spin_until(executor, predicate, timeout=10.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not predicate():
+        executor.spin_once(timeout_sec=0.02)
+    return predicate()
+
+
+def start_recorder(output: Path, *params: str) -> subprocess.Popen:
+    args = [sys.executable, "-c", RECORDER, "--ros-args", "-p", f"output:={output}"]
+    for p in params:
+        args += ["-p", p]
+    return subprocess.Popen(
+        args,
+        cwd=REPO,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def log_times(bag: Path) -> dict[str, list[int]]:
+    """Every message's log time per topic, in file order."""
+    times: dict[str, list[int]] = {}
+    with Reader(bag) as reader:
+        for connection, t, _ in reader.messages():
+            times.setdefault(connection.topic, []).append(t)
+    return times
+
+
+def test_lockstep_recording_equals_the_demo_bag(ros_context, tmp_path):
+    """SimNode + ControllerNode + Recorder in lockstep against ``tmaze demo``'s bag of the same
+    genome, seed and steps: the same arrays and events, and the same log times, except that the
+    live simulator also publishes the readings after the last command (and the controller
+    answers them), one extra message per per-step topic at the end, which the reader drops."""
+    genome = initial_population(1, 7150, np.random.default_rng(8), scale=0.5)[0]
+    seed, steps = 7, 120  # this genome leaves home (a lap_start event) at step 35
+    demo = run_demo_trials(genome, np.array([seed]), steps, nthread=1, progress=False)
+    demo_bag = write_trial_bag(tmp_path / "demo", demo.trial(0))
+
+    sim = SimNode(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter("trial_seed", value=seed),
+            Parameter("max_steps", value=steps),
+            Parameter("autostart", value=False),
+        ],
+    )
+    ctl = ControllerNode(
+        context=ros_context, parameter_overrides=[Parameter("genome", value=genome.tolist())]
+    )
+    recorder = Recorder(ros_context, str(tmp_path / "live"))
+    ex = SingleThreadedExecutor(context=ros_context)
+    for n in (sim.node, ctl.node, recorder.node):
+        ex.add_node(n)
+    try:
+        matched = lambda: (  # noqa: E731
+            sim.node.count_subscribers("ps0") >= 2
+            and sim.node.count_subscribers("/task/events") >= 2
+            and sim.node.count_subscribers("/clock") >= 1
+            and ctl.node.count_subscribers("/rnn/activity") >= 1
+            and ctl.node.count_subscribers("/wheel_velocities") >= 2
+        )
+        assert spin_until(ex, matched)
+        t0 = time.perf_counter()
+        sim.start_episode(seed)
+        assert spin_until(ex, lambda: not sim.running, timeout=30)
+        # the controller's answer to the last readings, then stop
+        answered = lambda: recorder.message_counts[tp.ACTIVITY_TOPIC] == steps + 1  # noqa: E731
+        assert spin_until(ex, answered, timeout=5)
+        print(f"live: {steps} steps in {time.perf_counter() - t0:.2f} s")
+    finally:
+        recorder.close()
+        ex.shutdown()
+        ctl.destroy()
+        sim.node.destroy_node()
+
+    (live,) = read_bag(tmp_path / "live")
+    (want,) = read_bag(demo_bag)
+    assert live.n_steps == want.n_steps == steps and live.complete
+    for name in ("time", "pose", "twist", "bin", "activity", "wheel"):
+        assert np.array_equal(getattr(live, name), getattr(want, name)), name
+    # Sim time runs on across the live graph's episodes; a demo episode starts at 0.
+    start = live.events[0]["stamp_ns"]
+    assert np.array_equal(live.stamp_ns, want.stamp_ns + start) and live.stamp_ns[0] == start
+    assert [e["event"] for e in want.events] == ["episode_start", "lap_start", "episode_end"]
+    assert live.events == [{**want.events[0], "stamp_ns": start}, *want.events[1:]]
+    assert (live.fitness, live.reward_sequence) == (want.fitness, want.reward_sequence)
+
+    live_times, want_times = log_times(tmp_path / "live"), log_times(demo_bag)
+    assert live_times.pop("/cmd_vel", []) == []
+    assert live_times.keys() == want_times.keys()
+    for topic, times in want_times.items():
+        shifted = [t + start for t in times]
+        if topic != tp.EVENTS_TOPIC:  # the readings after the last command, and their answer
+            shifted.append(start + steps * DT_NS)
+        assert live_times[topic] == shifted, topic
+
+
+def test_the_reader_does_not_depend_on_arrival_order_at_a_shared_log_time(tmp_path, caplog):
+    """A recorder may receive an episode's first readings before its episode_start, and the
+    readings after its last command after its episode_end: the episodes read the same."""
+
+    def odom(stamp: int, x: float) -> bytes:
+        msg = Odometry()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
+        msg.pose.pose.position.x = x
+        msg.pose.pose.orientation.w = 1.0
+        return serialize_message(msg)
+
+    def event(**e) -> bytes:
+        return serialize_message(String(data=json.dumps(e)))
+
+    def write(path: Path, readings_first: bool) -> Path:
+        with BagWriter(path, [tp.ODOM_TOPIC, tp.EVENTS_TOPIC]) as bag:
+            for episode, t0 in enumerate((DT_NS, 5 * DT_NS)):
+                start = event(event="episode_start", step=0, seed=episode, stamp_ns=t0)
+                first = odom(t0, 10.0 * episode)
+                order = [(tp.ODOM_TOPIC, first), (tp.EVENTS_TOPIC, start)]
+                for topic, msg in order if readings_first else order[::-1]:
+                    bag.write(topic, msg, t0)
+                bag.write(tp.ODOM_TOPIC, odom(t0 + DT_NS, 10.0 * episode + 1), t0 + DT_NS)
+                end = event(event="episode_end", step=2, steps=2, seed=episode)
+                last = odom(t0 + 2 * DT_NS, -1.0)  # the readings after the 2nd (last) command
+                order = [(tp.EVENTS_TOPIC, end), (tp.ODOM_TOPIC, last)]
+                for topic, msg in order if readings_first else order[::-1]:
+                    bag.write(topic, msg, t0 + 2 * DT_NS)
+        return path
+
+    for readings_first in (True, False):
+        episodes = read_bag(write(tmp_path / f"bag{readings_first}", readings_first))
+        assert [e.pose[:, 0].tolist() for e in episodes] == [[0.0, 1.0], [10.0, 11.0]]
+        assert [e.stamp_ns[0] for e in episodes] == [DT_NS, 5 * DT_NS]
+    assert "outside every episode" not in caplog.text
+
+
+class Publisher:
+    """A test node that plays a simulator: /clock, /odom and /task/events, step by step."""
+
+    def __init__(self, context):
+        self.node = rclpy.create_node("fake_sim", context=context)
+        self.clock = self.node.create_publisher(
+            Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        )
+        self.odom = self.node.create_publisher(Odometry, "/odom", 100)
+        self.events = self.node.create_publisher(String, "/task/events", 100)
+        self.ex = SingleThreadedExecutor(context=context)
+        self.ex.add_node(self.node)
+
+    def matched(self) -> bool:
+        pubs = (self.clock, self.odom, self.events)
+        return all(p.get_subscription_count() >= 1 for p in pubs)
+
+    def event(self, **event) -> None:
+        self.events.publish(String(data=json.dumps(event)))
+
+    def start_episode(self) -> None:
+        """The event, with no wait: the recorder may get step 0's readings first."""
+        self.event(event="episode_start", step=0, seed=3, stamp_ns=0)
+
+    def step(self, k: int) -> None:
+        t = k * DT_NS
+        clock = Clock()
+        clock.clock.sec, clock.clock.nanosec = divmod(t, 10**9)
+        self.clock.publish(clock)
+        odom = Odometry()
+        odom.header.stamp = clock.clock
+        odom.pose.pose.position.x = float(k)
+        odom.pose.pose.orientation.w = 1.0
+        self.odom.publish(odom)
+
+    def destroy(self) -> None:
+        self.ex.shutdown()
+        self.node.destroy_node()
+
+
+SIM_TOPICS = "topics:=['/clock', '/odom', '/task/events']"
+
+
+@pytest.fixture
+def publisher(ros_context):
+    pub = Publisher(ros_context)
+    yield pub
+    pub.destroy()
+
+
+def test_sigkill_loses_at_most_the_last_second(publisher, tmp_path):
+    recorder = start_recorder(tmp_path / "killed", SIM_TOPICS)
+    try:
+        assert spin_until(publisher.ex, publisher.matched, timeout=15), recorder.stderr
+        publisher.start_episode()
+        sent = []  # wall time of each step's publication
+        start = time.monotonic()
+        while time.monotonic() - start < 3.0:
+            publisher.step(len(sent))
+            sent.append(time.monotonic())
+            time.sleep(0.004)
+        recorder.send_signal(signal.SIGKILL)
+        killed = time.monotonic()
+        assert recorder.wait(5) == -signal.SIGKILL
+    finally:
+        recorder.kill()
+        recorder.wait()
+
+    (episode,) = read_bag(tmp_path / "killed")
+    assert not episode.complete
+    n = episode.n_steps
+    assert episode.pose[:, 0].tolist() == [float(k) for k in range(n)]
+    assert np.array_equal(episode.stamp_ns, DT_NS * np.arange(n))
+    older = sum(t < killed - 1.0 for t in sent)  # published more than a second before the kill
+    lost_s = killed - sent[n - 1] if n else float("inf")
+    print(f"{len(sent)} steps sent, {n} recorded; lost the last {lost_s:.2f} s")
+    assert older <= n <= len(sent)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_sigint_and_sigterm_finish_the_bag(publisher, tmp_path, sig):
+    recorder = start_recorder(tmp_path / "bag", SIM_TOPICS)
+    try:
+        assert spin_until(publisher.ex, publisher.matched, timeout=15), recorder.stderr
+        publisher.start_episode()
+        for k in range(50):
+            publisher.step(k)
+        publisher.event(event="episode_end", step=50, steps=50, seed=3)
+        assert publisher.odom.wait_for_all_acked(Duration(seconds=5))
+        assert publisher.events.wait_for_all_acked(Duration(seconds=5))
+        spin_until(publisher.ex, lambda: False, timeout=0.5)  # taken by the recorder's executor
+        recorder.send_signal(sig)
+        assert recorder.wait(10) == 0, recorder.stderr.read()
+    finally:
+        recorder.kill()
+        recorder.wait()
+
+    with Reader(tmp_path / "bag") as reader:  # indexed: summary and footer written
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts["/odom"] == 50 and counts["/task/events"] == 2
+    (episode,) = read_bag(tmp_path / "bag")
+    assert episode.complete and not episode.truncated and episode.n_steps == 50
+
+
+def test_an_existing_bag_is_kept_unless_overwrite(ros_context, tmp_path):
+    existing = tmp_path / "old"
+    with BagWriter(existing, [tp.ODOM_TOPIC]):
+        pass
+    before = sorted((p.name, p.read_bytes()) for p in existing.iterdir())
+    refused = subprocess.run(
+        [sys.executable, "-c", RECORDER, "--output", str(existing)],
+        cwd=REPO,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert refused.returncode == 2
+    assert "refusing to overwrite" in refused.stderr and str(existing) in refused.stderr
+    assert sorted((p.name, p.read_bytes()) for p in existing.iterdir()) == before
+
+    with pytest.raises(BagError, match="refusing to overwrite"):
+        Recorder(ros_context, str(existing))
+    with Recorder(ros_context, str(existing), ["/odom", "clock"], overwrite=True) as recorder:
+        assert recorder.node.get_name() == "tmaze_recorder"
+    with Reader(existing) as reader:
+        assert sorted(c.topic for c in reader.connections) == ["/clock", "/odom"]
+
+
+def test_help_needs_no_ros():
+    code = (
+        "import sys\nfrom tmaze_analysis.recorder_node import main\n"
+        "try:\n    main(['--help'])\nexcept SystemExit as e:\n    assert e.code == 0\n"
+        "assert 'rclpy' not in sys.modules"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=REPO,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "--ros-args" in done.stdout and "/task/events" in done.stdout
+
+
+def test_log_times_are_simulation_time_whatever_the_arrival_order():
+    """Stamps from the CDR bytes, events at their step's time, the rest at the latest time."""
+    ts = typestore()
+    t = ts.types
+
+    def cdr(msg, msgtype, little=True):
+        return bytes(ts.serialize_cdr(msg, msgtype, little_endian=little))
+
+    def event(**e):
+        return cdr(t["std_msgs/msg/String"](data=json.dumps(e)), "std_msgs/msg/String")
+
+    specs = {s.name: s for s in topic_specs(DEFAULT_TOPICS)}
+    assert next(iter(specs)) == tp.EVENTS_TOPIC  # subscribed first
+    kinds = {name: log_time_kind(spec) for name, spec in specs.items()}
+    assert kinds[tp.EVENTS_TOPIC] is LogTime.EVENT and kinds["/cmd_vel"] is LogTime.LATEST
+    assert {kinds[n] for n in specs if n not in (tp.EVENTS_TOPIC, "/cmd_vel")} == {LogTime.STAMP}
+
+    clock = SimClock()
+    stamp = t["builtin_interfaces/msg/Time"](sec=3, nanosec=200_000_000)
+    for little in (True, False):
+        data = cdr(t["rosgraph_msgs/msg/Clock"](clock=stamp), "rosgraph_msgs/msg/Clock", little)
+        assert clock.log_time(LogTime.STAMP, data) == 3_200_000_000
+    start = event(event="episode_start", step=0, stamp_ns=1_000_000_000)
+    assert clock.log_time(LogTime.EVENT, start) == 1_000_000_000
+    assert clock.log_time(LogTime.EVENT, event(event="reward", step=5)) == 1_320_000_000
+    assert clock.log_time(LogTime.EVENT, event(event="other")) == 3_200_000_000
+    assert clock.log_time(LogTime.LATEST, b"") == 3_200_000_000
+    with pytest.raises(ValueError, match="cannot record"):
+        topic_specs(["/nonsense"])

@@ -1,0 +1,346 @@
+"""`recorder_node` (ROS node `tmaze_recorder`): the live graph's topics into a rosbag2 MCAP bag.
+
+Parameters
+  topics     string[]; the topics to record (absolute names; a missing leading ``/`` is added).
+             Default: everything the simulator and controller publish, the ``TOPICS`` table
+             (/clock and /task/events included) and /cmd_vel (declared in the bag even when no
+             controller publishes it, since a bag's topics are fixed when it is opened).
+  output     the bag directory to create (required).
+  overwrite  false (default): refuse an existing bag, and exit with status 2.
+
+In-process (``tmaze up --record DIR``): ``Recorder(node_or_context, output, topics, overwrite)``
+subscribes on a given node, or on a `tmaze_recorder` node of its own in a given context, and
+``close()`` finishes the bag.
+
+Messages are subscribed raw and written as the serialised CDR bytes that arrive, never decoded
+and re-encoded, with each topic's QoS as ``TOPICS`` states it (/clock best-effort, the rest
+reliable). The bag's writer flushes every 0.5 s of wall time, so a SIGKILL loses at most about
+the last second; SIGINT and SIGTERM finish the file (summary, footer, metadata.yaml).
+
+Log times are simulation time, chosen so that a lockstep recording has exactly the log times of
+a ``tmaze demo`` bag (see ``tmaze_analysis.demo``), whatever order the recorder happens to
+receive the topics in:
+
+- a message whose first field is a header or a time (sensors, /odom, /clock, the controller's
+  /wheel_velocities and /rnn/activity): that stamp, read from the CDR bytes;
+- a /task/events event: the simulation time of its step, i.e. its ``stamp_ns`` if it has one
+  (``episode_start``), else the last episode start plus ``step`` control periods;
+- anything else (/cmd_vel, an event without a step): the latest simulation time received.
+
+Nothing is filtered: the readings the live simulator publishes after an episode's last command
+are recorded too, and the reader drops them (see ``tmaze_analysis.bag``). The publishers keep
+their last 10 messages (``TOPICS``), so a recorder starved of CPU for more than 10 messages of
+a topic loses the older ones, as any subscriber would.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import signal
+import struct
+import sys
+from collections.abc import Iterable, Mapping, Sequence
+from enum import Enum
+from functools import partial
+from types import MappingProxyType, TracebackType
+from typing import TYPE_CHECKING, Any, Self
+
+from tmaze_analysis import topics as tp
+from tmaze_analysis.bag import BagError, BagWriter, typestore
+from tmaze_analysis.topics import TOPICS, TopicSpec
+from tmaze_cli.rosenv import apply_defaults
+from tmaze_sim.robot import CONTROL_PERIOD
+
+if TYPE_CHECKING:
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from rclpy.subscription import Subscription
+
+NODE_NAME = "tmaze_recorder"
+CMD_VEL_TOPIC = "/cmd_vel"
+RECORDABLE: Mapping[str, TopicSpec] = MappingProxyType(
+    {**TOPICS, CMD_VEL_TOPIC: TopicSpec(CMD_VEL_TOPIC, "geometry_msgs/msg/Twist")}
+)
+"""Every topic the recorder knows the type and QoS of."""
+DEFAULT_TOPICS: tuple[str, ...] = tuple(RECORDABLE)
+CONTROL_PERIOD_NS = round(CONTROL_PERIOD * 1e9)
+# Reader-side history per topic: about 3 s of a free-running sim at 20x real time, so a recorder
+# that stalls briefly (a chunk being compressed) loses nothing.
+SUBSCRIPTION_DEPTH = 1000
+_STAMP_TYPES = frozenset({"std_msgs/msg/Header", "builtin_interfaces/msg/Time"})
+
+
+class LogTime(Enum):
+    """How a topic's messages get their log time (see the module docstring)."""
+
+    STAMP = "stamp"
+    EVENT = "event"
+    LATEST = "latest"
+
+
+def log_time_kind(spec: TopicSpec) -> LogTime:
+    """STAMP for types that begin with a header or a time, EVENT for task events, else LATEST."""
+    if spec.name == tp.EVENTS_TOPIC:
+        return LogTime.EVENT
+    _, fields = typestore().fielddefs[spec.msgtype]
+    first = fields[0][1][1] if fields else None
+    return LogTime.STAMP if first in _STAMP_TYPES else LogTime.LATEST
+
+
+def cdr_stamp_ns(data: bytes | memoryview) -> int:
+    """The leading builtin_interfaces/Time of a CDR message (after its encapsulation header)."""
+    little = data[1] & 1  # CDR_LE = 0x0001, CDR_BE = 0x0000
+    sec, nanosec = struct.unpack_from("<iI" if little else ">iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+class SimClock:
+    """The simulation-time log time of each received message; ROS-free, fed the CDR bytes."""
+
+    def __init__(self, control_period_ns: int = CONTROL_PERIOD_NS) -> None:
+        """Start before any simulation time is known (0)."""
+        self.control_period_ns = control_period_ns
+        self.latest_ns = 0
+        self.episode_start_ns: int | None = None
+
+    def log_time(self, kind: LogTime, data: bytes | memoryview) -> int:
+        """Log time of one message of a topic of this kind; advances the latest time seen."""
+        if kind is LogTime.STAMP:
+            t = cdr_stamp_ns(data)
+        elif kind is LogTime.EVENT:
+            t = self._event_time(data)
+        else:
+            return self.latest_ns
+        self.latest_ns = max(self.latest_ns, t)
+        return t
+
+    def _event_time(self, data: bytes | memoryview) -> int:
+        text = typestore().deserialize_cdr(bytes(data), "std_msgs/msg/String").data
+        try:
+            event = json.loads(text)
+        except json.JSONDecodeError:
+            return self.latest_ns
+        if not isinstance(event, dict):
+            return self.latest_ns
+        stamp, step = event.get("stamp_ns"), event.get("step")
+        if _is_count(stamp):
+            if event.get("event") == "episode_start":
+                self.episode_start_ns = stamp
+            return stamp
+        if _is_count(step) and self.episode_start_ns is not None:
+            return self.episode_start_ns + step * self.control_period_ns
+        return self.latest_ns
+
+
+def _is_count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def topic_specs(topics: Iterable[str]) -> list[TopicSpec]:
+    """The specs of the named topics, /task/events first (see ``Recorder``); ValueError if one
+    is unknown or named twice."""
+    names = [t if t.startswith("/") else f"/{t}" for t in topics]
+    if unknown := [t for t in names if t not in RECORDABLE]:
+        raise ValueError(f"cannot record {unknown}: known topics are {list(RECORDABLE)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"topics named twice: {sorted({t for t in names if names.count(t) > 1})}")
+    if not names:
+        raise ValueError("no topics to record")
+    return sorted((RECORDABLE[t] for t in names), key=lambda s: s.name != tp.EVENTS_TOPIC)
+
+
+def _message_class(msgtype: str) -> type:
+    package, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+def _qos(spec: TopicSpec) -> object:
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=SUBSCRIPTION_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE
+        if spec.qos.reliability == "reliable"
+        else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.VOLATILE
+        if spec.qos.durability == "volatile"
+        else DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+
+
+class Recorder:
+    """Records topics to a bag from an rclpy node, or from a node of its own in a context.
+
+    Spin ``recorder.node`` (the given node, or the recorder's `tmaze_recorder`) in an executor;
+    ``close()`` finishes the bag. The /task/events subscription is created first: when an
+    ``episode_start`` and its episode's first readings (same log time) are waiting together,
+    the executor serves it first, so the file has the demo bag's order (the reader copes with
+    the readings arriving first too).
+    """
+
+    def __init__(
+        self,
+        node_or_context: Node | Context | None,
+        output: str | os.PathLike[str],
+        topics: Iterable[str] = DEFAULT_TOPICS,
+        overwrite: bool = False,
+    ) -> None:
+        """Open the bag (BagError if it exists and not ``overwrite``) and subscribe."""
+        from rclpy.node import Node
+
+        specs = topic_specs(topics)
+        self._own_node = not isinstance(node_or_context, Node)
+        self.node: Node = (
+            Node(NODE_NAME, context=node_or_context) if self._own_node else node_or_context
+        )
+        self.clock = SimClock()
+        self._closed = False
+        self._subscriptions: list[Subscription] = []
+        try:
+            self.bag = BagWriter(output, specs, overwrite=overwrite)
+        except BaseException:
+            self._release()
+            raise
+        try:
+            for spec in specs:
+                self._subscriptions.append(
+                    self.node.create_subscription(
+                        _message_class(spec.msgtype),
+                        spec.name,
+                        partial(self._on_message, spec.name, log_time_kind(spec)),
+                        _qos(spec),
+                        raw=True,
+                    )
+                )
+        except BaseException:
+            self.close()
+            raise
+        self.node.get_logger().info(f"recording {len(specs)} topics to {self.bag.path}")
+
+    def __enter__(self) -> Self:
+        """Return the recording recorder."""
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        """Close the recorder."""
+        self.close()
+
+    @property
+    def message_counts(self) -> dict[str, int]:
+        """Messages written so far, per topic."""
+        return self.bag.message_counts
+
+    def _on_message(self, topic: str, kind: LogTime, data: bytes) -> None:
+        try:
+            self.bag.write(topic, data, self.clock.log_time(kind, data))
+        except BagError:
+            if not self._closed:  # a message served while closing is simply not recorded
+                raise
+
+    def close(self) -> None:
+        """Finish the bag, then drop the subscriptions (and the recorder's own node)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self.bag.close()
+        finally:
+            self._release()
+
+    def _release(self) -> None:
+        for subscription in self._subscriptions:
+            self.node.destroy_subscription(subscription)
+        if self._own_node:
+            self.node.destroy_node()
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="recorder_node",
+        description="tmaze bag recorder node (ROS 2 node name 'tmaze_recorder'): records the "
+        "simulator's and controller's topics to a rosbag2 MCAP bag on the simulation clock.",
+        epilog="Everything from --ros-args on goes to ROS, e.g. --ros-args -p output:=run1 "
+        "-p overwrite:=true -p \"topics:=['/odom', '/task/events']\"",
+    )
+    p.add_argument("--output", help="bag directory to create (sets output)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing bag")
+    p.add_argument(
+        "--topics",
+        nargs="+",
+        metavar="TOPIC",
+        help=f"sets topics ({len(RECORDABLE)} by default: " + " ".join(DEFAULT_TOPICS) + ")",
+    )
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console entry point: parse arguments, start ROS, record until SIGINT or SIGTERM."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    args = _parser().parse_args(argv[:split])
+    apply_defaults()
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    overrides = []
+    if args.output is not None:
+        overrides.append(Parameter("output", value=args.output))
+    if args.overwrite:
+        overrides.append(Parameter("overwrite", value=True))
+    if args.topics is not None:
+        overrides.append(Parameter("topics", value=args.topics))
+    # rclpy's handlers shut the context down on SIGINT and SIGTERM alike; with Python's default
+    # SIGINT handler chained behind, a KeyboardInterrupt could also strike mid-write.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    rclpy.init(args=["recorder_node", *argv[split:]])
+    node = recorder = None
+    try:
+        node = Node(NODE_NAME, parameter_overrides=overrides)
+        topics = node.declare_parameter("topics", list(DEFAULT_TOPICS)).value
+        output = str(node.declare_parameter("output", "").value)
+        overwrite = bool(node.declare_parameter("overwrite", False).value)
+        if not output:
+            raise ValueError("no bag directory: set the parameter output (or --output)")
+        recorder = Recorder(node, output, topics, overwrite)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except ExternalShutdownException:
+        pass
+    except (BagError, ParameterException, ValueError) as exc:
+        print(f"recorder_node: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError:
+        # The signal's shutdown can also land between the executor's context check and its wait
+        # set's creation (RCLError "context is not valid"): a shutdown all the same.
+        if rclpy.ok():
+            raise
+    finally:
+        if recorder is not None:
+            recorder.close()
+            counts = recorder.message_counts
+            print(
+                f"recorder_node: {sum(counts.values())} messages on "
+                f"{sum(1 for c in counts.values() if c)} topics in {recorder.bag.path}",
+                file=sys.stderr,
+            )
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
