@@ -14,7 +14,8 @@ seeded from (``--seed``, trial seed).
 Recording convention, which a bag recorded from the live graph must follow to load into the same
 arrays. A trial of S control steps (S commands; S is ``steps`` of ``episode_end``) is recorded as
 the S steps k = 0 .. S-1. Step k, at simulation time k * 0.064 s (header stamps and log times;
-in a demo bag the episode starts at 0, in the live graph at its running sim time), holds the readings published after k commands (after the reset for
+in a demo bag the episode starts at 0, in the live graph at its running sim time), holds the
+readings published after k commands (after the reset for
 k = 0: /clock, ps0..ps7, imu, camera/image_raw, odom), then the wheel command the controller
 answered them with and the 50 activities it computed on the way, both stamped with the readings'
 stamp. The readings after the S-th command are not recorded: the episode has ended, so no command
