@@ -4,9 +4,12 @@ DDS discovery stays on this machine unless the user asked otherwise, and a pip-i
 tmaze registers itself with the ament index so `ros2 run`-style lookups find it.
 """
 
+import argparse
 import os
 import sys
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 LOCALHOST = "LOCALHOST"
 
@@ -19,3 +22,46 @@ def apply_defaults(environ: dict[str, str] | None = None) -> None:
     prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     if marker.exists() and sys.prefix not in prefixes:
         env["AMENT_PREFIX_PATH"] = os.pathsep.join([*prefixes, sys.prefix])
+
+
+def node_main(
+    prog: str,
+    parser: argparse.ArgumentParser,
+    argv: Sequence[str] | None,
+    parameters: Callable[[argparse.Namespace], dict[str, Any]],
+    make: Callable[[list], Any],
+) -> int:
+    """The console entry point every tmaze node shares.
+
+    Options before `--ros-args` go to `parser` (so `--help` needs no ROS); `parameters(args)`
+    maps them to parameter overrides (None: not given); `make(overrides)` builds the node
+    wrapper (with `.node` and `.destroy()`), which is spun until SIGINT/SIGTERM. A bad parameter
+    (ValueError, rclpy's ParameterException) is reported in one line with exit status 2.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    args = parser.parse_args(argv[:split])
+    apply_defaults()
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    overrides = [Parameter(k, value=v) for k, v in parameters(args).items() if v is not None]
+    rclpy.init(args=[prog, *argv[split:]])
+    wrapper = None
+    try:
+        wrapper = make(overrides)
+        executor = SingleThreadedExecutor()
+        executor.add_node(wrapper.node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, ParameterException) as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if wrapper is not None:
+            wrapper.destroy()
+        rclpy.try_shutdown()
+    return 0

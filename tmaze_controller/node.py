@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 from collections import OrderedDict, deque
 from dataclasses import dataclass, field
 from functools import cache
@@ -41,7 +40,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tmaze_cli.rosenv import apply_defaults
+from tmaze_cli.rosenv import node_main
 from tmaze_controller.ablation import Ablation, parse_ablation
 from tmaze_controller.controller import (
     CONTROL_PERIOD,
@@ -326,8 +325,10 @@ class ControllerNode:
         event, seed, stamp_ns = _event_fields(msg.data)
         if event != "episode_start":
             return
-        if stamp_ns is not None and self._last_stamp_ns is not None and (
-            self._last_stamp_ns >= stamp_ns
+        if (
+            stamp_ns is not None
+            and self._last_stamp_ns is not None
+            and (self._last_stamp_ns >= stamp_ns)
         ):
             self.node.get_logger().warning(
                 "episode_start arrived after its first readings were answered; not resetting"
@@ -458,37 +459,14 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console entry point: parse arguments, then start ROS and spin the node until shut down."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
-    args = _parser().parse_args(argv[:split])
-
-    apply_defaults()
-    import rclpy
-    from rclpy.exceptions import InvalidParameterValueException
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-
-    overrides = []
-    if args.genome_file:
-        overrides.append(Parameter("genome_file", value=args.genome_file))
-    if args.command_interface:
-        overrides.append(Parameter("command_interface", value=args.command_interface))
-    if args.free_running:
-        overrides.append(Parameter("lockstep", value=False))
-    rclpy.init(args=["controller_node", *argv[split:]])
-    try:
-        controller_node = ControllerNode(parameter_overrides=overrides)
-    except InvalidParameterValueException as error:
-        print(f"controller_node: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        executor = SingleThreadedExecutor()
-        executor.add_node(controller_node.node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        controller_node.destroy()
-        rclpy.try_shutdown()
-    return 0
+    return node_main(
+        "controller_node",
+        _parser(),
+        argv,
+        lambda a: {
+            "genome_file": a.genome_file or None,
+            "command_interface": a.command_interface,
+            "lockstep": False if a.free_running else None,
+        },
+        lambda overrides: ControllerNode(parameter_overrides=overrides),
+    )

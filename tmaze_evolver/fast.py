@@ -80,8 +80,9 @@ class FastEvaluator:
         if max_steps < 1:
             raise ValueError(f"max_steps must be at least 1, got {max_steps}")
         p, t = len(genomes), len(seeds)
-        policy = RNNPolicy(genomes, rows_per_genome=t, ablation=self.ablation,
-                           ablation_seed=ablation_seed)
+        policy = RNNPolicy(
+            genomes, rows_per_genome=t, ablation=self.ablation, ablation_seed=ablation_seed
+        )
         row_seeds = np.tile(seeds, p)
         policy.trial_seeds = row_seeds
         outcomes = run_trials(self.simulator(p * t, max_steps), policy, row_seeds, on_step)

@@ -36,7 +36,7 @@ from functools import cache
 from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
-from tmaze_cli.rosenv import apply_defaults
+from tmaze_cli.rosenv import node_main
 
 from .evaluation import Evaluator
 from .fast import FastEvaluator
@@ -297,39 +297,19 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console entry point: parse arguments, start ROS, spin until shut down."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
-    args = _parser().parse_args(argv[:split])
-    apply_defaults()
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-
-    P = _ros().Parameter
-    overrides = [
-        P(name, value=value)
-        for name, value in (
-            ("preset", args.preset),
-            ("out_dir", args.out),
-            ("backend", args.backend),
-            ("resume", args.resume or None),
-            ("autostart", args.start or None),
-        )
-        if value is not None
-    ]
-    rclpy.init(args=["evolver_node", *argv[split:]])
-    evolver = None
-    try:
-        evolver = EvolverNode(parameter_overrides=overrides)
-        executor = SingleThreadedExecutor()
-        executor.add_node(evolver.node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if evolver is not None:
-            evolver.destroy()
-        rclpy.try_shutdown()
-    return 0
+    return node_main(
+        "evolver_node",
+        _parser(),
+        argv,
+        lambda a: {
+            "preset": a.preset,
+            "out_dir": a.out,
+            "backend": a.backend,
+            "resume": a.resume or None,
+            "autostart": a.start or None,
+        },
+        lambda overrides: EvolverNode(parameter_overrides=overrides),
+    )
 
 
 if __name__ == "__main__":

@@ -21,14 +21,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from collections.abc import Sequence
 
 import numpy as np
 
 from tmaze_analysis import topics as T  # noqa: N812
-from tmaze_cli.rosenv import apply_defaults
+from tmaze_cli.rosenv import node_main
 
 from . import robot as epuck
 from .batch import BatchSimulator, Readings
@@ -119,6 +118,9 @@ class SimNode:
             n.create_timer(epuck.CONTROL_PERIOD / self.real_time_factor, self._on_timer)
         if autostart:
             self.start_episode(int(n.get_parameter("trial_seed").value))
+
+    def destroy(self) -> None:
+        self.node.destroy_node()
 
     # --- episodes ------------------------------------------------------------------------
     def start_episode(self, seed: int) -> None:
@@ -264,32 +266,14 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console entry point: parse arguments, start ROS, spin until shut down."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
-    args = _parser().parse_args(argv[:split])
-    apply_defaults()
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-
-    overrides = []
-    if args.free_running:
-        overrides.append(Parameter("lockstep", value=False))
-    if args.real_time_factor is not None:
-        overrides.append(Parameter("real_time_factor", value=args.real_time_factor))
-    if args.seed is not None:
-        overrides.append(Parameter("trial_seed", value=args.seed))
-    rclpy.init(args=["sim_node", *argv[split:]])
-    try:
-        sim = SimNode(parameter_overrides=overrides)
-        executor = SingleThreadedExecutor()
-        executor.add_node(sim.node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        print(f"sim_node: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        rclpy.try_shutdown()
-    return 0
+    return node_main(
+        "sim_node",
+        _parser(),
+        argv,
+        lambda a: {
+            "lockstep": False if a.free_running else None,
+            "real_time_factor": a.real_time_factor,
+            "trial_seed": a.seed,
+        },
+        lambda overrides: SimNode(parameter_overrides=overrides),
+    )
