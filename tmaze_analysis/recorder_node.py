@@ -39,7 +39,6 @@ import argparse
 import importlib
 import json
 import os
-import signal
 import struct
 import sys
 from collections.abc import Iterable, Mapping, Sequence
@@ -51,7 +50,7 @@ from typing import TYPE_CHECKING, Any, Self
 from tmaze_analysis import topics as tp
 from tmaze_analysis.bag import BagError, BagWriter, typestore
 from tmaze_analysis.topics import TOPICS, TopicSpec
-from tmaze_cli.rosenv import apply_defaults
+from tmaze_cli.rosenv import node_main
 from tmaze_sim.robot import CONTROL_PERIOD
 
 if TYPE_CHECKING:
@@ -282,64 +281,52 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+class RecorderNode:
+    """The `tmaze_recorder` node of `recorder_node`: parameters in, a Recorder on its node."""
+
+    def __init__(self, parameter_overrides: list) -> None:
+        from rclpy.node import Node
+
+        self.node = Node(NODE_NAME, parameter_overrides=parameter_overrides)
+        try:
+            topics = self.node.declare_parameter("topics", list(DEFAULT_TOPICS)).value
+            output = str(self.node.declare_parameter("output", "").value)
+            overwrite = bool(self.node.declare_parameter("overwrite", False).value)
+            if not output:
+                raise ValueError("no bag directory: set the parameter output (or --output)")
+            self.recorder = Recorder(self.node, output, topics, overwrite)
+        except BagError as exc:
+            self.node.destroy_node()
+            raise ValueError(str(exc)) from exc
+        except BaseException:
+            self.node.destroy_node()
+            raise
+
+    def destroy(self) -> None:
+        """Finish the bag (summary and footer), say what it holds, destroy the node."""
+        self.recorder.close()
+        counts = self.recorder.message_counts
+        print(
+            f"recorder_node: {sum(counts.values())} messages on "
+            f"{sum(1 for c in counts.values() if c)} topics in {self.recorder.bag.path}",
+            file=sys.stderr,
+        )
+        self.node.destroy_node()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Console entry point: parse arguments, start ROS, record until SIGINT or SIGTERM."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
-    args = _parser().parse_args(argv[:split])
-    apply_defaults()
-    import rclpy
-    from rclpy.exceptions import ParameterException
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter
-
-    overrides = []
-    if args.output is not None:
-        overrides.append(Parameter("output", value=args.output))
-    if args.overwrite:
-        overrides.append(Parameter("overwrite", value=True))
-    if args.topics is not None:
-        overrides.append(Parameter("topics", value=args.topics))
-    # rclpy's handlers shut the context down on SIGINT and SIGTERM alike; with Python's default
-    # SIGINT handler chained behind, a KeyboardInterrupt could also strike mid-write.
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    rclpy.init(args=["recorder_node", *argv[split:]])
-    node = recorder = None
-    try:
-        node = Node(NODE_NAME, parameter_overrides=overrides)
-        topics = node.declare_parameter("topics", list(DEFAULT_TOPICS)).value
-        output = str(node.declare_parameter("output", "").value)
-        overwrite = bool(node.declare_parameter("overwrite", False).value)
-        if not output:
-            raise ValueError("no bag directory: set the parameter output (or --output)")
-        recorder = Recorder(node, output, topics, overwrite)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except ExternalShutdownException:
-        pass
-    except (BagError, ParameterException, ValueError) as exc:
-        print(f"recorder_node: {exc}", file=sys.stderr)
-        return 2
-    except RuntimeError:
-        # The signal's shutdown can also land between the executor's context check and its wait
-        # set's creation (RCLError "context is not valid"): a shutdown all the same.
-        if rclpy.ok():
-            raise
-    finally:
-        if recorder is not None:
-            recorder.close()
-            counts = recorder.message_counts
-            print(
-                f"recorder_node: {sum(counts.values())} messages on "
-                f"{sum(1 for c in counts.values() if c)} topics in {recorder.bag.path}",
-                file=sys.stderr,
-            )
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return node_main(
+        "recorder_node",
+        _parser(),
+        argv,
+        lambda a: {
+            "output": a.output,
+            "overwrite": True if a.overwrite else None,
+            "topics": a.topics,
+        },
+        RecorderNode,
+    )
 
 
 if __name__ == "__main__":

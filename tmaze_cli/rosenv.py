@@ -35,28 +35,39 @@ def node_main(
 
     Options before `--ros-args` go to `parser` (so `--help` needs no ROS); `parameters(args)`
     maps them to parameter overrides (None: not given); `make(overrides)` builds the node
-    wrapper (with `.node` and `.destroy()`), which is spun until SIGINT/SIGTERM. A bad parameter
-    (ValueError, rclpy's ParameterException) is reported in one line with exit status 2.
+    wrapper (with `.node` and `.destroy()`), which is spun until SIGINT or SIGTERM, then
+    destroyed. A bad parameter (ValueError, rclpy's ParameterException) is reported in one line
+    with exit status 2.
+
+    The signals are caught here, not by rclpy: its handler can fire while the executor builds
+    its wait set and then never wake it, so the spin polls a flag every 0.1 s instead.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
     args = parser.parse_args(argv[:split])
     apply_defaults()
+    import signal
+    import threading
+
     import rclpy
     from rclpy.exceptions import ParameterException
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     overrides = [Parameter(k, value=v) for k, v in parameters(args).items() if v is not None]
-    rclpy.init(args=[prog, *argv[split:]])
+    rclpy.init(args=[prog, *argv[split:]], signal_handler_options=SignalHandlerOptions.NO)
     wrapper = None
     try:
         wrapper = make(overrides)
         executor = SingleThreadedExecutor()
         executor.add_node(wrapper.node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        executor.shutdown()
     except (ValueError, ParameterException) as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
         return 2
