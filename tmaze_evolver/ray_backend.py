@@ -49,7 +49,7 @@ from .evaluation import EvaluationResult, Evaluator
 from .fast import FastEvaluator, result_from_outcomes
 
 # The per-run loop, estimate and signal handling that run_evolution drives one run at a time.
-from .run import EvolutionConfig, RunSummary, _print_estimate, _run_one, _stop_on_signals
+from .run import EvolutionConfig, RunSummary, prepare_run_dirs, run_one, stop_on_signals
 
 FAULT_ENV = "TMAZE_RAY_FAULT_ONCE"
 
@@ -252,17 +252,7 @@ def run_evolution_concurrently(
     """
     if parallel_runs is not None and parallel_runs < 1:
         raise ValueError(f"parallel_runs must be >= 1, got {parallel_runs}")
-    out_dir = Path(out_dir)
-    run_dirs = [out_dir / f"run_{k}" for k in range(config.runs)]
-    if not resume:
-        taken = [str(d) for d in run_dirs if d.is_dir() and any(d.iterdir())]
-        if taken:
-            raise FileExistsError(
-                f"run directories already exist: {', '.join(taken)}; pass resume=True "
-                "(tmaze evolve --resume) to continue them, or choose another output directory"
-            )
-    if progress:
-        _print_estimate(config)
+    run_dirs = prepare_run_dirs(config, out_dir, resume, progress)
     pending: queue.SimpleQueue[int] = queue.SimpleQueue()
     for k in range(config.runs):
         pending.put(k)
@@ -270,7 +260,7 @@ def run_evolution_concurrently(
     errors: list[BaseException] = []
     failed = threading.Event()
 
-    with _stop_on_signals() as signalled:
+    with stop_on_signals() as signalled:
 
         def should_stop() -> bool:
             return signalled.is_set() or failed.is_set() or (stop is not None and stop.is_set())
@@ -282,7 +272,7 @@ def run_evolution_concurrently(
                         k = pending.get_nowait()
                     except queue.Empty:
                         return
-                    summaries[k] = _run_one(
+                    summaries[k] = run_one(
                         config, k, run_dirs[k], evaluator, resume, progress, should_stop, None
                     )
             except BaseException as exc:

@@ -209,6 +209,25 @@ def format_duration(seconds: float) -> str:
     return f"{seconds / 3600:.1f} h"
 
 
+def prepare_run_dirs(
+    config: EvolutionConfig, out_dir: Path | str, resume: bool, progress: bool
+) -> list[Path]:
+    """The run directories out_dir/run_<k>/; without resume, existing ones are refused. With
+    progress, the duration estimate is printed first."""
+    out_dir = Path(out_dir)
+    run_dirs = [out_dir / f"run_{k}" for k in range(config.runs)]
+    if not resume:
+        taken = [str(d) for d in run_dirs if d.is_dir() and any(d.iterdir())]
+        if taken:
+            raise FileExistsError(
+                f"run directories already exist: {', '.join(taken)}; pass resume=True "
+                "(tmaze evolve --resume) to continue them, or choose another output directory"
+            )
+    if progress:
+        _print_estimate(config)
+    return run_dirs
+
+
 def run_evolution(
     config: EvolutionConfig,
     out_dir: Path | str,
@@ -229,25 +248,15 @@ def run_evolution(
     on_generation is called after each checkpointed generation (e.g. to publish progress).
     Returns one summary per run reached, in order.
     """
-    out_dir = Path(out_dir)
-    run_dirs = [out_dir / f"run_{k}" for k in range(config.runs)]
-    if not resume:
-        taken = [str(d) for d in run_dirs if d.is_dir() and any(d.iterdir())]
-        if taken:
-            raise FileExistsError(
-                f"run directories already exist: {', '.join(taken)}; pass resume=True "
-                "(tmaze evolve --resume) to continue them, or choose another output directory"
-            )
-    if progress:
-        _print_estimate(config)
+    run_dirs = prepare_run_dirs(config, out_dir, resume, progress)
     summaries = []
-    with _stop_on_signals() as signalled:
+    with stop_on_signals() as signalled:
 
         def should_stop() -> bool:
             return signalled.is_set() or (stop is not None and stop.is_set())
 
         for k, run_dir in enumerate(run_dirs):
-            summary = _run_one(
+            summary = run_one(
                 config, k, run_dir, evaluator, resume, progress, should_stop, on_generation
             )
             summaries.append(summary)
@@ -262,7 +271,7 @@ def run_evolution(
     return summaries
 
 
-def _run_one(
+def run_one(
     config: EvolutionConfig,
     run_index: int,
     run_dir: Path,
@@ -452,7 +461,7 @@ def _print_estimate(config: EvolutionConfig) -> None:
 
 
 @contextmanager
-def _stop_on_signals() -> Iterator[threading.Event]:
+def stop_on_signals() -> Iterator[threading.Event]:
     """Turn SIGINT/SIGTERM into a stop request for the duration; a second one interrupts.
 
     Signal handlers can only be installed from the main thread; elsewhere (e.g. a ROS executor
