@@ -8,7 +8,7 @@ zero-variance correctness, a band from a single run), are written as null.
 Verdicts: for a metric where more is better (fitness, % exact, route correctness) or less is
 better (steps, errors, bins off), "similar" when within the metric's tolerance of the paper,
 else "better" or "worse". Ablations are compared by effect size, the change from no ablation:
-"similar", "larger effect", "smaller effect" or "opposite direction"; significance by
+"similar", "no effect", "larger effect", "smaller effect" or "opposite direction"; significance by
 "agrees"/"differs". Qualitative findings (prospective above chance, retrospective not, one
 route order per agent) get "agrees"/"differs".
 """
@@ -149,6 +149,8 @@ def effect_verdict(ours: float | None, paper: float, tolerance: float) -> str:
         return "n/a"
     if abs(ours - paper) <= tolerance:
         return "similar"
+    if abs(ours) <= tolerance:  # no effect of our own to point either way
+        return "no effect"
     if np.sign(ours) != np.sign(paper):
         return "opposite direction"
     return "larger effect" if abs(ours) > abs(paper) else "smaller effect"
@@ -346,6 +348,7 @@ VERDICT_STYLE = {
     "opposite direction": "bad",
     "larger effect": "neutral",
     "smaller effect": "neutral",
+    "no effect": "neutral",
 }
 
 

@@ -1,0 +1,40 @@
+"""`tmaze up`: the graph comes up and drives episodes through its services."""
+
+import re
+import subprocess
+import sys
+
+import numpy as np
+
+from tmaze_controller.genome import save_genome
+from tmaze_evolver.ga import initial_population
+
+
+def _up(*args: str) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "tmaze_cli.main", "up", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+
+
+def test_up_lockstep_runs_episodes_and_prints_their_fitness(tmp_path):
+    genome = save_genome(
+        tmp_path / "g.npy", initial_population(1, 7150, np.random.default_rng(2))[0]
+    )
+    for mode in ([], ["--processes"]):
+        done = _up("--lockstep", "--episodes", "2", "--steps", "80", "--genome", str(genome), *mode)
+        assert done.returncode == 0, done.stderr
+        assert "/tmaze_sim" in done.stdout and "/task/events" in done.stdout
+        fits = re.findall(r"episode (\d)/2: seed (\d+)\s+fitness (\S+)\s+steps (\d+)", done.stdout)
+        assert [(e, s, n) for e, s, _, n in fits] == [("1", "0", "80"), ("2", "1", "80")]
+
+
+def test_up_with_the_bundled_genome(tmp_path):
+    done = _up("--lockstep", "--episodes", "1", "--steps", "60")
+    assert done.returncode == 0, done.stderr
+    assert re.search(r"episode 1/1: seed 0\s+fitness \S+\s+steps 60", done.stdout)
+
+
+def test_up_refuses_a_bad_genome(tmp_path):
+    bad = tmp_path / "bad.npy"
+    np.save(bad, np.zeros(7149))
+    done = _up("--episodes", "1", "--genome", str(bad))
+    assert done.returncode == 2 and "7150" in done.stderr
