@@ -53,8 +53,9 @@ from tmaze_evolver.checkpoint import (
 from tmaze_evolver.evaluation import EvaluationResult, Evaluator, trial_seeds_for_generation
 from tmaze_evolver.ga import GAConfig, GeneticAlgorithm
 
-# SPEC section 11: the fast evaluator's target throughput on the 2-core machine.
-DEFAULT_STEPS_PER_S = 25_000.0
+# The fast evaluator's throughput while evolving on the 2-core machine (measured: evolving
+# robots touch walls more than the random ones of `tmaze bench`, and contacts cost physics).
+DEFAULT_STEPS_PER_S = 16_000.0
 
 CSV_NAME = "generations.csv"
 CONFIG_NAME = "config.json"
@@ -114,12 +115,12 @@ class EvolutionConfig:
 PRESETS: dict[str, EvolutionConfig] = {
     # 1 x 2 x 6 x 2 x 100 = 2,400 steps: plumbing check, well under a second of simulation.
     "smoke": EvolutionConfig(runs=1, generations=2, population=6, trials=2, max_steps=100),
-    # 1 x 40 x 50 x 3 x 2000 = 12.0 M steps = 480 s (8 min) at 25,000 steps/s, 12 s/generation.
+    # 1 x 40 x 50 x 3 x 2000 = 12.0 M steps at most: about 12.5 min at 16,000 steps/s.
     # A lap is about 3.7-4.2 m, 30-50 s at e-puck speeds, so 2000 steps (128 s) allow two or
     # three rewards with returns: enough headroom for the curve to climb, at 40 % of the paper's
     # trial length; 3 trials keep the noise of the mean down at 60 % of the paper's cost.
     "quick": EvolutionConfig(runs=1, generations=40, population=50, trials=3, max_steps=2000),
-    # 5 x 200 x 50 x 5 x 5000 = 1.25 G steps = 50,000 s (13.9 h) at 25,000 steps/s.
+    # 5 x 200 x 50 x 5 x 5000 = 1.25 G steps at most: about 22 h at 16,000 steps/s.
     "paper": EvolutionConfig(),
 }
 
