@@ -14,16 +14,16 @@ import sys
 from .rosenv import apply_defaults
 
 COMMANDS = (
-    "doctor",
-    "trial",
-    "maze",
+    "reproduce",
     "evolve",
-    "bench",
     "demo",
     "ablate",
     "analyze",
+    "trial",
     "up",
-    "reproduce",
+    "bench",
+    "maze",
+    "doctor",
 )
 
 
