@@ -71,6 +71,9 @@ class DoorLogic:
                 continue
             for b in j.door_branches:
                 self.behind.append((idx[f"{j.name}_{b}"], j.center, DIRECTIONS[b]))
+        self.behind_door = np.array([d for d, _, _ in self.behind])
+        self.behind_center = np.array([c for _, c, _ in self.behind], float)
+        self.behind_direction = np.array([u for _, _, u in self.behind], float)
         far_branches = [
             next(b for b in j.door_branches if b != "S") for j in s.junctions if j.name[:3] == "T3_"
         ]
@@ -150,11 +153,16 @@ class TaskState:
         # a door closes behind a robot that got past a turn into the door's branch
         out = phase == Phase.OUTBOUND
         away = phase != Phase.HOME
-        for door, (cx, cy), (ux, uy) in L.behind:
-            along = (x - cx) * ux + (y - cy) * uy
-            across = np.abs((x - cx) * uy - (y - cy) * ux)
-            passed = away & (along > L.pass_distance) & (across < L.half_width)
-            self.door_wanted[ids[passed], door] = True
+        rel = xy[:, None, :] - L.behind_center[None]  # (n, doors, 2)
+        along = (rel * L.behind_direction[None]).sum(axis=2)
+        across = np.abs(
+            rel[..., 0] * L.behind_direction[:, 1] - rel[..., 1] * L.behind_direction[:, 0]
+        )
+        passed = away[:, None] & (along > L.pass_distance) & (across < L.half_width)
+        if passed.any():
+            wanted = self.door_wanted[ids]
+            wanted[:, L.behind_door] |= passed
+            self.door_wanted[ids] = wanted
 
         # reward visits: entering a site's radius, once per lap
         d = np.linalg.norm(xy[:, None, :] - L.maze.reward_sites[None], axis=2)
