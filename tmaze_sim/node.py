@@ -102,6 +102,7 @@ class SimNode:
         n.create_service(Trigger, "~/reset_episode", self._on_reset)
         n.create_service(Trigger, "~/stop_episode", self._on_stop)
 
+        self._message_templates()
         self.sim = BatchSimulator(1, max_steps=self.max_steps, nthread=1)
         self.time_ns = 0  # sim time, monotonic across episodes
         self.running = False
@@ -206,48 +207,58 @@ class SimNode:
     def _event(self, event: dict) -> None:
         self.pub_events.publish(self.msg["String"](data=json.dumps(event)))
 
-    def _publish_readings(self) -> None:
-        from builtin_interfaces.msg import Time
+    def _message_templates(self) -> None:
+        """Messages built once; each step only writes the stamp and the readings into them."""
+        m = self.msg
+        self._ranges = []
+        for frame in T.RANGE_FRAMES:
+            r = m["Range"]()
+            r.header.frame_id, r.radiation_type = frame, T.RANGE_RADIATION_TYPE
+            r.field_of_view, r.min_range, r.max_range = (
+                T.RANGE_FIELD_OF_VIEW,
+                T.RANGE_MIN,
+                T.RANGE_MAX,
+            )
+            self._ranges.append(r)
+        self._imu = m["Imu"]()
+        self._imu.header.frame_id = T.BASE_FRAME
+        self._imu.orientation_covariance[0] = -1.0
+        self._imu.angular_velocity_covariance[0] = -1.0
+        self._image = m["Image"]()
+        self._image.header.frame_id = T.CAMERA_FRAME
+        self._image.height, self._image.width = T.IMAGE_HEIGHT, T.IMAGE_WIDTH
+        self._image.encoding, self._image.step = T.IMAGE_ENCODING, T.IMAGE_WIDTH
+        self._odom = m["Odometry"]()
+        self._odom.header.frame_id, self._odom.child_frame_id = T.ODOM_FRAME, T.BASE_FRAME
+        self._clock = m["Clock"]()
 
+    def _publish_readings(self) -> None:
         r = self.readings
         self._last_publish = time.monotonic()
-        stamp = Time(sec=self.time_ns // 10**9, nanosec=self.time_ns % 10**9)
-        self.pub_clock.publish(self.msg["Clock"](clock=stamp))
-        for i, pub in enumerate(self.pub_ranges):
-            m = self.msg["Range"]()
-            m.header.stamp, m.header.frame_id = stamp, T.RANGE_FRAMES[i]
-            m.radiation_type, m.field_of_view = T.RANGE_RADIATION_TYPE, T.RANGE_FIELD_OF_VIEW
-            m.min_range, m.max_range = T.RANGE_MIN, T.RANGE_MAX
-            m.range = float(r.ranges[0, i])
-            pub.publish(m)
-        imu = self.msg["Imu"]()
-        imu.header.stamp, imu.header.frame_id = stamp, T.BASE_FRAME
-        imu.orientation_covariance[0] = -1.0
-        imu.angular_velocity_covariance[0] = -1.0
-        a = r.accel[0]
-        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = (
-            float(a[0]),
-            float(a[1]),
-            float(a[2]),
-        )
+        stamp = self._clock.clock
+        stamp.sec, stamp.nanosec = self.time_ns // 10**9, self.time_ns % 10**9
+        self.pub_clock.publish(self._clock)
+        for pub, msg, value in zip(
+            self.pub_ranges, self._ranges, r.ranges[0].tolist(), strict=True
+        ):
+            msg.header.stamp = stamp
+            msg.range = value
+            pub.publish(msg)
+        imu = self._imu
+        imu.header.stamp = stamp
+        acc = imu.linear_acceleration
+        acc.x, acc.y, acc.z = r.accel[0].tolist()
         self.pub_imu.publish(imu)
-        img = self.msg["Image"]()
-        img.header.stamp, img.header.frame_id = stamp, T.CAMERA_FRAME
-        img.height, img.width, img.encoding = T.IMAGE_HEIGHT, T.IMAGE_WIDTH, T.IMAGE_ENCODING
-        img.step = T.IMAGE_WIDTH
-        img.data = r.image[0].tobytes()
-        self.pub_image.publish(img)
-        odom = self.msg["Odometry"]()
-        odom.header.stamp, odom.header.frame_id = stamp, T.ODOM_FRAME
-        odom.child_frame_id = T.BASE_FRAME
-        x, y, yaw = r.pose[0]
-        odom.pose.pose.position.x, odom.pose.pose.position.y = float(x), float(y)
-        odom.pose.pose.orientation.z = float(np.sin(yaw / 2))
-        odom.pose.pose.orientation.w = float(np.cos(yaw / 2))
-        odom.twist.twist.linear.x, odom.twist.twist.angular.z = (
-            float(r.twist[0, 0]),
-            float(r.twist[0, 1]),
-        )
+        self._image.header.stamp = stamp
+        self._image.data = r.image[0].tobytes()
+        self.pub_image.publish(self._image)
+        odom = self._odom
+        odom.header.stamp = stamp
+        x, y, yaw = r.pose[0].tolist()
+        pose = odom.pose.pose
+        pose.position.x, pose.position.y = x, y
+        pose.orientation.z, pose.orientation.w = float(np.sin(yaw / 2)), float(np.cos(yaw / 2))
+        odom.twist.twist.linear.x, odom.twist.twist.angular.z = r.twist[0].tolist()
         self.pub_odom.publish(odom)
 
 
