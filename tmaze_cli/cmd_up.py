@@ -1,6 +1,6 @@
 """`tmaze up`: bring up the ROS graph (simulator, controller, optional recorder).
 
-In one process the nodes share a multithreaded executor; with `--processes` each runs as its
+In one process each node spins on a thread of its own; with `--processes` each runs as its
 own process, as `ros2 run tmaze <node>` would start it. With `--episodes N` the command drives
 N episodes through the graph's services (as the evolver's ROS back-end does), prints each
 fitness and exits; without it the graph runs until Ctrl-C.
@@ -136,10 +136,14 @@ def _run_episodes(n: int, seed: int, steps: int) -> None:
 
 
 class _InProcessGraph:
-    """The nodes on one multithreaded executor, spun by a background thread."""
+    """The nodes in this process, each spun by its own executor on its own thread.
+
+    (One rclpy MultiThreadedExecutor for all of them measured about 40 times slower here: a
+    lockstep step took about 250 ms, as its callbacks waited on the nodes' mutually exclusive
+    callback groups.)"""
 
     def __init__(self, sim_params: dict, ctl_params: dict, record: str | None) -> None:
-        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
 
         from tmaze_controller.node import ControllerNode
@@ -148,26 +152,33 @@ class _InProcessGraph:
         def params(d: dict) -> list:
             return [Parameter(k, value=v) for k, v in d.items()]
 
-        self.sim = SimNode(parameter_overrides=params(sim_params))
-        self.controller = ControllerNode(parameter_overrides=params(ctl_params))
-        self.executor = MultiThreadedExecutor(num_threads=3)
-        self.executor.add_node(self.sim.node)
-        self.executor.add_node(self.controller.node)
-        self.recorder = None
+        sim = SimNode(parameter_overrides=params(sim_params))
+        controller = ControllerNode(parameter_overrides=params(ctl_params))
+        parts = [sim, controller]
+        self.closers = [sim.destroy, controller.destroy]
         if record:
             from tmaze_analysis.recorder_node import Recorder
 
-            self.recorder = Recorder(None, record)
-            self.executor.add_node(self.recorder.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+            recorder = Recorder(None, record)
+            parts.append(recorder)
+            self.closers.insert(0, recorder.close)
+        self.executors = []
+        self.threads = []
+        for part in parts:
+            executor = SingleThreadedExecutor()
+            executor.add_node(part.node)
+            thread = threading.Thread(target=executor.spin, daemon=True)
+            thread.start()
+            self.executors.append(executor)
+            self.threads.append(thread)
 
     def close(self) -> None:
-        if self.recorder is not None:
-            self.recorder.close()
-        self.executor.shutdown()
-        self.sim.node.destroy_node()
-        self.controller.destroy()
+        for executor in self.executors:
+            executor.shutdown()
+        for thread in self.threads:
+            thread.join(timeout=5)
+        for close in self.closers:
+            close()
 
 
 def _ros_args(params: dict) -> list[str]:
