@@ -272,3 +272,15 @@ def test_a_robot_cannot_go_back_up_the_return():
         r, _ = sim.step(np.array([[6.28, 6.28]]))
     assert sim.task.door_closed[0, MAZE.door_names.index("C8_1_bottom_E")]
     assert r.pose[0, 0] > x_return + MAZE.half_width
+
+
+def test_sensors_see_a_closed_door_and_not_an_open_one():
+    door = MAZE.door("H_W")
+    x = door.center[0] + door.half[0] + 0.03 + 0.04  # front sensors 4 cm from the door
+    sim, r = _sim_at((x, MAZE.spec.home[1], np.pi))
+    closed = r.ranges[0, [0, 7]].copy()
+    assert np.all(closed < 0.06)
+    sim.task.door_closed[0, MAZE.door_names.index("H_W")] = False
+    sim._place_doors(np.array([0]))
+    sim._sense(np.array([0]))
+    assert np.isinf(sim.readings.ranges[0, [0, 7]]).all()  # the corridor runs on westward

@@ -163,7 +163,7 @@ def check_mujoco() -> Check:
     return Check(
         "mujoco",
         True,
-        f"MuJoCo {mujoco.__version__}: maze model compiles ({m.ngeom} geoms, {m.nmocap} doors)",
+        f"MuJoCo {mujoco.__version__}: maze model compiles ({m.ngeom} geoms)",
     )
 
 

@@ -22,7 +22,7 @@ from mujoco.batch import Batch
 
 from . import robot as epuck
 from .maze import DEFAULT_MAZE, Maze
-from .mjcf import OPEN_DOOR_DEPTH, SENSED_GROUP, build_model
+from .mjcf import SENSED_GROUP, build_model, door_state
 from .sensing import (
     ACCEL_NOISE_COLS,
     CH_START,
@@ -75,15 +75,15 @@ class BatchSimulator:
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
         self._ctrl = self.batch.bind("ctrl")
-        self._mocap = self.batch.bind("mocap_pos")
-        self._initial = self._mocap[0].copy() if n else None
         self.rays = RayLayout()
         self.camera = self._camera_model()
         self._body = self.model.body("epuck").id
         self._groups = np.zeros(mujoco.mjNGROUP, np.uint8)
         self._groups[SENSED_GROUP] = 1
-        self._door_rows = np.array([self.model.body(d).mocapid[0] for d in maze.door_names])
-        self._door_z = np.array([d.center[2] for d in maze.doors])
+        # doors open and close per simulation through their collision bits and geom group
+        self._door_geoms = np.array([self.model.geom(d).id for d in maze.door_names])
+        self._door_conaffinity = self.batch.expand("geom_conaffinity")
+        self._door_group = self.batch.expand("geom_group")
         self.logic = DoorLogic(maze)
         self.task = TaskState(n, self.logic, max_steps)
         self.seeds = np.zeros(n, np.int64)
@@ -167,11 +167,13 @@ class BatchSimulator:
 
     # --- internals -------------------------------------------------------------------------
     def _place_doors(self, ids: np.ndarray) -> None:
-        closed = self.task.door_closed[ids]
-        z = np.where(closed, self._door_z[None], OPEN_DOOR_DEPTH)
-        rows = self._mocap[ids]
-        rows[:, self._door_rows, 2] = z
-        self._mocap[ids] = rows
+        conaffinity, group = door_state(self.task.door_closed[ids])
+        rows = self._door_conaffinity[ids]
+        rows[:, self._door_geoms] = conaffinity
+        self._door_conaffinity[ids] = rows
+        rows = self._door_group[ids]
+        rows[:, self._door_geoms] = group
+        self._door_group[ids] = rows
 
     def _empty_readings(self) -> Readings:
         n = self.n

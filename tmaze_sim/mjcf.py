@@ -8,8 +8,9 @@ in MuJoCo, so the no-slip rolling constraint is imposed this way instead.) Colli
 the chassis, a sphere as wide as the e-puck, touches walls and doors, and the drive's force
 limits let a wall stop it. Static geometry never collides with itself.
 
-Doors are mocap bodies: their pose is per-simulation state, so a closed door (on the floor)
-and an open one (lowered under it) differ per trial in one batch.
+Doors are static boxes of the world, closed as compiled. A batch opens one per simulation by
+clearing its collision bits and moving it to OPEN_DOOR_GROUP, which the sensors' rays leave
+out (`door_state_fields`); static geometry costs MuJoCo far less per step than 20 mocap bodies.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 from xml.sax.saxutils import quoteattr
 
 import mujoco
+import numpy as np
 
 from . import robot as R  # noqa: N812
 from .maze import DEFAULT_MAZE, Box, Maze
@@ -31,7 +33,7 @@ DRIVE_KV, DRIVE_FORCE = 15.0, 3.0
 TURN_KV, TURN_TORQUE = 0.008, 0.078
 # geom groups: 0 = what sensors see, 1 = the robot, 2 = markers
 SENSED_GROUP, ROBOT_GROUP, MARKER_GROUP = 0, 1, 2
-OPEN_DOOR_DEPTH = -0.5  # z of an open door: under the floor, out of every ray's and contact's way
+OPEN_DOOR_GROUP = 3  # geom group of an open door: not sensed, not drawn with the walls
 
 
 def _grey(value: int) -> str:
@@ -39,8 +41,8 @@ def _grey(value: int) -> str:
     return f"{g:.4f} {g:.4f} {g:.4f} 1"
 
 
-def _box_geom(box: Box, grey: int, contype: int, conaffinity: int, pos: bool = True) -> str:
-    p = f'pos="{box.center[0]:.6f} {box.center[1]:.6f} {box.center[2]:.6f}" ' if pos else ""
+def _box_geom(box: Box, grey: int, contype: int, conaffinity: int) -> str:
+    p = f'pos="{box.center[0]:.6f} {box.center[1]:.6f} {box.center[2]:.6f}" '
     return (
         f"<geom name={quoteattr(box.name)} type='box' {p}"
         f'size="{box.half[0]:.6f} {box.half[1]:.6f} {box.half[2]:.6f}" rgba="{_grey(grey)}" '
@@ -75,11 +77,7 @@ def maze_mjcf(maze: Maze = DEFAULT_MAZE) -> str:
     panels = "\n    ".join(
         _box_geom(p, lm.grey, 0, 0) for p, lm in zip(maze.panels, s.landmarks, strict=True)
     )
-    doors = "\n    ".join(
-        f'<body name={quoteattr(d.name)} mocap="true" pos="{d.center[0]:.6f} {d.center[1]:.6f} '
-        f'{d.center[2]:.6f}">{_box_geom(d, s.door_grey, 0, _WALL, pos=False)}</body>'
-        for d in maze.doors
-    )
+    doors = "\n    ".join(_box_geom(d, s.door_grey, 0, _WALL) for d in maze.doors)
     markers = "\n    ".join(
         [
             f'<site name="home" pos="{s.home[0]} {s.home[1]} 0.001" size="0.02" '
@@ -129,3 +127,11 @@ def maze_mjcf(maze: Maze = DEFAULT_MAZE) -> str:
 def build_model(maze: Maze = DEFAULT_MAZE) -> mujoco.MjModel:
     """Compile the world; raises mujoco's ValueError with MuJoCo's message on a bad model."""
     return mujoco.MjModel.from_xml_string(maze_mjcf(maze))
+
+
+def door_state(closed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-simulation (conaffinity, group) of door geoms from a (N, doors) closed mask."""
+    return (
+        np.where(closed, _WALL, 0).astype(np.int32),
+        np.where(closed, SENSED_GROUP, OPEN_DOOR_GROUP).astype(np.int32),
+    )
