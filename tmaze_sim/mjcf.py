@@ -31,7 +31,8 @@ _ROBOT, _WALL = 1, 1
 # still stops the robot.
 DRIVE_KV, DRIVE_FORCE = 15.0, 3.0
 TURN_KV, TURN_TORQUE = 0.008, 0.078
-# geom groups: 0 = what sensors see, 1 = the robot, 2 = markers
+# geom groups: 0 = what the sensor rays test, 1 = the robot, 2 = markers and the floor (the
+# rays are horizontal; the camera's floor pixels are shaded from geometry, see sensing.py)
 SENSED_GROUP, ROBOT_GROUP, MARKER_GROUP = 0, 1, 2
 OPEN_DOOR_GROUP = 3  # geom group of an open door: not sensed, not drawn with the walls
 
@@ -103,7 +104,7 @@ def maze_mjcf(maze: Maze = DEFAULT_MAZE) -> str:
   <worldbody>
     <light pos="{cx} {cy} 3" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" pos="{cx} {cy} 0" size="{cx + 0.1} {cy + 0.1} 0.1"
-          rgba="{_grey(s.floor_grey)}" contype="0" conaffinity="0" group="{SENSED_GROUP}"/>
+          rgba="{_grey(s.floor_grey)}" contype="0" conaffinity="0" group="{MARKER_GROUP}"/>
     {walls}
     {panels}
     {markers}
