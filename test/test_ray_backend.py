@@ -22,8 +22,20 @@ from tmaze_evolver.ray_backend import FAULT_ENV, RayEvaluator, run_evolution_con
 from tmaze_evolver.run import TIMING_COLUMNS, EvolutionConfig, run_evolution
 
 SMALL = EvolutionConfig(runs=2, generations=2, population=6, trials=2, max_steps=60, seed=5)
-CLI_SIZE = ["--runs", "2", "--generations", "2", "--population", "6", "--trials", "2",
-            "--steps", "60", "--seed", "5"]  # SMALL, as flags
+CLI_SIZE = [
+    "--runs",
+    "2",
+    "--generations",
+    "2",
+    "--population",
+    "6",
+    "--trials",
+    "2",
+    "--steps",
+    "60",
+    "--seed",
+    "5",
+]  # SMALL, as flags
 
 
 @pytest.fixture(scope="module")
@@ -73,8 +85,23 @@ def test_evaluate_equals_the_fast_evaluator(ray_evaluator):
 
 def test_cli_ray_backend_writes_the_local_generations_csv(ray_evaluator, local_study, tmp_path):
     out = tmp_path / "ray"
-    assert main(["evolve", "--preset", "smoke", *CLI_SIZE, "--backend", "ray",
-                 "--chunk-size", "2", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "evolve",
+                "--preset",
+                "smoke",
+                *CLI_SIZE,
+                "--backend",
+                "ray",
+                "--chunk-size",
+                "2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert_same_study(out, local_study)
 
 

@@ -21,17 +21,9 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from tmaze_evolver.run import CSV_COLUMNS as COLUMNS
+
 BAND_LEVEL = 0.70
-COLUMNS = (
-    "generation",
-    "best",
-    "mean",
-    "median",
-    "best_so_far",
-    "mean_steps_best",
-    "elapsed_s",
-    "time_s",
-)
 
 
 def read_generations(run_dir: Path) -> dict[str, np.ndarray]:

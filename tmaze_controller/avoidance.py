@@ -16,13 +16,9 @@ Both are wheel-speed terms (rad/s) added to the network's outputs before clippin
 import numpy as np
 
 from tmaze_controller.sensors import IR_RAW_MAX, N_PROXIMITY, raw_to_distance
+from tmaze_sim.robot import IR_YAW_DEG, WHEEL_SPEED_MAX, WHEEL_SPEED_MIN
 
-WHEEL_SPEED_MIN = -3.14
-WHEEL_SPEED_MAX = 6.28
-
-# SPEC 3: sensor yaw, counter-clockwise from forward, ps0..ps7.
-SENSOR_YAW_DEG = np.array([-17.2, -45.9, -90.0, -151.5, 151.2, 90.0, 45.8, 17.1])
-SENSOR_YAW = np.deg2rad(SENSOR_YAW_DEG)
+SENSOR_YAW = np.deg2rad(IR_YAW_DEG)  # SPEC 3, counter-clockwise from forward, ps0..ps7
 
 AVOID_DISTANCE = 0.02  # m; the reflex is silent at and beyond this sensor reading
 AVOID_TURN_GAIN = 6.0  # rad/s wheel-speed difference (each wheel, opposite signs) at contact

@@ -20,10 +20,10 @@ from tmaze_controller.avoidance import avoidance_wheel_speeds, motor_command
 from tmaze_controller.genome import N_NEURONS
 from tmaze_controller.network import rnn_step, unpack_genomes
 from tmaze_controller.sensors import controller_inputs
+from tmaze_sim.robot import WHEEL_RADIUS
+from tmaze_sim.robot import twist_from_wheel_speeds as epuck_twist
 
-CONTROL_PERIOD = 0.064  # s (SPEC 4)
-WHEEL_RADIUS = 0.02  # m, e-puck
-WHEEL_DISTANCE = 0.05685  # m, the e-puck driver's default (epuck_ros2)
+WHEEL_DISTANCE = 0.05685  # m, the e-puck driver's default (epuck_ros2), for cmd_vel
 
 
 def twist_from_wheel_speeds(
@@ -31,13 +31,8 @@ def twist_from_wheel_speeds(
     wheel_radius: float = WHEEL_RADIUS,
     wheel_distance: float = WHEEL_DISTANCE,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Differential drive: (..., 2) wheel speeds (rad/s) -> linear (m/s), angular (rad/s) speed.
-
-    linear = r (wl + wr) / 2, angular = r (wr - wl) / L (counter-clockwise positive).
-    """
-    w = np.asarray(wheel_speeds, dtype=np.float64)
-    left, right = w[..., 0], w[..., 1]
-    return wheel_radius * (left + right) / 2.0, wheel_radius * (right - left) / wheel_distance
+    """The e-puck's differential drive (tmaze_sim.robot), with the real driver's axle."""
+    return epuck_twist(wheel_speeds, wheel_radius, wheel_distance)
 
 
 class Controller:

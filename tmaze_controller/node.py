@@ -42,13 +42,7 @@ import numpy as np
 
 from tmaze_cli.rosenv import node_main
 from tmaze_controller.ablation import Ablation, parse_ablation
-from tmaze_controller.controller import (
-    CONTROL_PERIOD,
-    WHEEL_DISTANCE,
-    WHEEL_RADIUS,
-    Controller,
-    twist_from_wheel_speeds,
-)
+from tmaze_controller.controller import WHEEL_DISTANCE, Controller, twist_from_wheel_speeds
 from tmaze_controller.genome import N_NEURONS, GenomeError, load_genome, validate_genome
 from tmaze_controller.sensors import (
     N_PROXIMITY,
@@ -57,6 +51,7 @@ from tmaze_controller.sensors import (
     image_to_grey,
     proximity_input,
 )
+from tmaze_sim.robot import CONTROL_PERIOD, WHEEL_RADIUS
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence

@@ -54,14 +54,6 @@ class Readings:
     twist: np.ndarray
 
 
-def wheel_speeds_to_twist(wheels: np.ndarray) -> np.ndarray:
-    """(N, 2) left/right wheel speeds in rad/s -> (N, 2) forward speed m/s, turn rate rad/s."""
-    r, axle = epuck.WHEEL_RADIUS, epuck.AXLE_LENGTH
-    return np.column_stack(
-        [r * (wheels[:, 0] + wheels[:, 1]) / 2, r * (wheels[:, 1] - wheels[:, 0]) / axle]
-    )
-
-
 class BatchSimulator:
     """See module docstring. `nthread=0` uses every core."""
 
@@ -154,10 +146,10 @@ class BatchSimulator:
         if not np.isfinite(w).all():
             raise ValueError("wheel speeds must be finite")
         w = np.clip(w, epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX)
-        twist = wheel_speeds_to_twist(w)
-        self._ctrl[ids, 0] = twist[:, 0]
+        linear, angular = epuck.twist_from_wheel_speeds(w)
+        self._ctrl[ids, 0] = linear
         self._ctrl[ids, 1] = 0.0
-        self._ctrl[ids, 2] = twist[:, 1]
+        self._ctrl[ids, 2] = angular
         self._prev_velocity[ids] = self._qvel[ids, :2]
         self.batch.step(ids, nstep=epuck.SUBSTEPS)
         events = self.task.update(ids, self._qpos[ids, :2])

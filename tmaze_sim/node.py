@@ -37,12 +37,6 @@ CONTROL_PERIOD_NS = round(epuck.CONTROL_PERIOD * 1e9)
 LOCKSTEP_RESEND_S = 0.5  # wall time without an answer before the readings are sent again
 
 
-def wheel_speeds_from_twist(linear: float, angular: float) -> np.ndarray:
-    """Body velocity -> (2,) wheel speeds of the simulated e-puck (rad/s)."""
-    half = angular * epuck.AXLE_LENGTH / 2
-    return np.array([linear - half, linear + half]) / epuck.WHEEL_RADIUS
-
-
 def command_problem(names: Sequence[str], velocity: Sequence[float]) -> str | None:
     """Why a JointState wheel command is unusable, or None."""
     if len(velocity) != 2:
@@ -175,7 +169,7 @@ class SimNode:
             )
             self._command(np.zeros(2), None)
             return
-        self._command(wheel_speeds_from_twist(v, w), None)
+        self._command(epuck.wheel_speeds_from_twist(v, w), None)
 
     def _command(self, wheels: np.ndarray, stamp_ns: int | None) -> None:
         """Store a command; in lockstep, one answering the current readings steps the world."""

@@ -56,6 +56,5 @@ class OraclePolicy:
             tx, ty = path[self.index[i]]
             err = np.angle(np.exp(1j * (np.arctan2(ty - y, tx - x) - yaw)))
             v = MAX_FORWARD * max(0.0, np.cos(err)) ** 4
-            half = TURN_GAIN * err * epuck.AXLE_LENGTH / 2
-            out[row] = ((v - half) / epuck.WHEEL_RADIUS, (v + half) / epuck.WHEEL_RADIUS)
+            out[row] = epuck.wheel_speeds_from_twist(v, TURN_GAIN * err)
         return np.clip(out, epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX)

@@ -40,6 +40,26 @@ CAMERA_HFOV = 0.84  # rad
 CAMERA_WIDTH, CAMERA_HEIGHT = 10, 8
 
 
+def twist_from_wheel_speeds(
+    wheel_speeds: np.ndarray, wheel_radius: float = WHEEL_RADIUS, axle: float = AXLE_LENGTH
+) -> tuple[np.ndarray, np.ndarray]:
+    """Differential drive: (..., 2) wheel speeds (rad/s) -> linear (m/s), angular (rad/s) speed.
+
+    linear = r (wl + wr) / 2, angular = r (wr - wl) / L (counter-clockwise positive).
+    """
+    w = np.asarray(wheel_speeds, dtype=np.float64)
+    left, right = w[..., 0], w[..., 1]
+    return wheel_radius * (left + right) / 2.0, wheel_radius * (right - left) / axle
+
+
+def wheel_speeds_from_twist(
+    linear: float, angular: float, wheel_radius: float = WHEEL_RADIUS, axle: float = AXLE_LENGTH
+) -> np.ndarray:
+    """The inverse: body velocity -> (2,) left, right wheel speeds (rad/s)."""
+    half = angular * axle / 2
+    return np.array([linear - half, linear + half]) / wheel_radius
+
+
 def camera_ray_directions() -> np.ndarray:
     """(80, 3) unit directions of the camera's pixel rays in the body frame, row-major from the
     top-left pixel; a pinhole camera looking along +x, with square pixels."""
