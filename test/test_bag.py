@@ -235,6 +235,10 @@ def test_round_trip(bag: Path, trial: TrialRecord) -> None:
     assert np.array_equal(episode.twist, trial.twist)
     assert np.array_equal(episode.activity, trial.activity)
     assert np.array_equal(episode.wheel, trial.wheel)
+    # the sensors as the controller read them: float32 ranges (inf kept), grey images
+    assert np.array_equal(episode.ranges, trial.ranges.astype(np.float32))
+    assert np.array_equal(episode.accel, trial.accel)
+    assert np.array_equal(episode.grey, trial.images)
     assert np.array_equal(episode.stamp_ns, T0_NS + DT_NS * np.arange(n))
     np.testing.assert_allclose(episode.time, 0.064 * np.arange(n), atol=1e-12)
     assert np.array_equal(episode.bin, stub_bins(trial.pose[:, :2]))
@@ -378,6 +382,9 @@ def test_live_bag_with_several_episodes(tmp_path: Path) -> None:
     assert (second.seed, second.complete, second.fitness) == (2, False, None)
     assert second.pose[:, 0].tolist() == [6.0, 7.0, 8.0]
     assert np.isnan(second.activity[2]).all() and np.isnan(second.wheel[2]).all()
+    # a bag without sensor topics reads as sensors missing at every step
+    assert second.ranges.shape == (3, 8) and np.isnan(second.ranges).all()
+    assert second.grey.shape == (3, 8, 10) and np.isnan(second.accel).all()
     np.testing.assert_allclose(second.time, [0.0, 0.064, 0.128])
 
 

@@ -35,6 +35,7 @@ from rosbags.typesys.store import Typestore
 from tmaze_analysis import topics as tp
 from tmaze_analysis.records import TrialArrays, TrialRecord
 from tmaze_analysis.topics import TOPICS, TopicSpec
+from tmaze_controller.sensors import CAMERA_HEIGHT, CAMERA_WIDTH, image_to_grey
 
 _log = logging.getLogger(__name__)
 
@@ -594,8 +595,22 @@ def write_trial_bag(
 
 # --------------------------------------------------------------------------------------- reading
 
+# The sensor topics, each read into one row per message: the readings the controller answered,
+# from which the analyses rebuild the network's inputs (the image reduced to 10 x 8 grey as the
+# controller node reduces it).
+_SENSOR_ROWS: dict[str, Callable[[Any], np.ndarray]] = {
+    **{topic: (lambda msg: np.array([msg.range], np.float64)) for topic in tp.RANGE_TOPICS},
+    tp.IMU_TOPIC: lambda msg: np.array(
+        [msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z]
+    ),
+    tp.CAMERA_TOPIC: lambda msg: image_to_grey(
+        msg.data, msg.width, msg.height, msg.encoding, msg.step
+    ).reshape(-1),
+}
 # The per-step topics the analysis needs, plus the events that delimit episodes.
-_READ_TOPICS = frozenset({tp.ODOM_TOPIC, tp.ACTIVITY_TOPIC, tp.WHEEL_TOPIC, tp.EVENTS_TOPIC})
+_READ_TOPICS = frozenset(
+    {tp.ODOM_TOPIC, tp.ACTIVITY_TOPIC, tp.WHEEL_TOPIC, tp.EVENTS_TOPIC, *_SENSOR_ROWS}
+)
 
 
 class _RawMessages:
@@ -735,6 +750,7 @@ class _Episode:
         self.odom = _Rows()
         self.activity = _Rows()
         self.wheel = _Rows()
+        self.sensors = {topic: _Rows() for topic in _SENSOR_ROWS}
         self.end: dict[str, Any] | None = None
         self.odom_at_end = 0  # /odom rows read before the episode_end
         self.truncated = False
@@ -748,6 +764,7 @@ class _Episode:
         self.odom = other.odom.take_from(stamp)
         self.activity = other.activity.take_from(stamp)
         self.wheel = other.wheel.take_from(stamp)
+        self.sensors = {t: rows.take_from(stamp) for t, rows in other.sensors.items()}
 
     @property
     def steps(self) -> int | None:
@@ -792,6 +809,9 @@ class _Episode:
         def summary(key: str, kind: type) -> Any:
             return kind(end[key]) if end.get(key) is not None else None
 
+        def sensor(topic: str, width: int) -> np.ndarray:
+            return self.sensors[topic].aligned(stamps, width)
+
         return TrialArrays(
             seed=int(self.seed) if self.seed is not None else None,
             time=(stamps - stamps[0]) / 1e9 if len(stamps) else np.empty(0),
@@ -805,6 +825,11 @@ class _Episode:
             ),
             activity=self.activity.aligned(stamps, tp.N_NEURONS),
             wheel=self.wheel.aligned(stamps, 2),
+            ranges=np.hstack([sensor(t, 1) for t in tp.RANGE_TOPICS]),
+            accel=sensor(tp.IMU_TOPIC, 3),
+            grey=sensor(tp.CAMERA_TOPIC, CAMERA_WIDTH * CAMERA_HEIGHT).reshape(
+                -1, CAMERA_HEIGHT, CAMERA_WIDTH
+            ),
             events=self.events,
             reward_sequence=sequence,
             fitness=summary("fitness", float),
@@ -877,6 +902,9 @@ class _EpisodeSplitter:
                 stamp, np.array([p.position.x, p.position.y, yaw, t.linear.x, t.angular.z]), where
             )
             return
+        if topic in _SENSOR_ROWS:  # published with /odom, so split into episodes like it
+            current.sensors[topic].append(stamp, _SENSOR_ROWS[topic](msg), where)
+            return
         episode = current
         first = current.first_stamp
         if len(self.episodes) > 1 and (first is None or stamp < first):
@@ -937,7 +965,8 @@ def read_bag(
 
     ``bin_index`` maps (T, 2) positions to analysis bins; the default is
     ``tmaze_sim.maze.DEFAULT_MAZE.bin_index``. Memory stays proportional to the episodes' arrays:
-    only /odom, /rnn/activity, /wheel_velocities and /task/events are decoded, one at a time.
+    only /odom, the sensors, /rnn/activity, /wheel_velocities and /task/events are decoded, one
+    at a time.
     """
     path = Path(path)
     files, custom = _bag_files(path)

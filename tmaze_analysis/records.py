@@ -66,7 +66,8 @@ class TrialRecord:
 class TrialArrays:
     """One episode read back from a bag, aligned on the control steps of its ``/odom`` stamps.
 
-    ``activity`` and ``wheel`` rows whose step has no message with the same header stamp are NaN.
+    ``activity``, ``wheel`` and sensor rows whose step has no message with the same header stamp
+    are NaN (a NaN range reading reads the same).
     The summary fields (``fitness`` ...) come from the ``episode_end`` event and are None when the
     episode has none (``complete`` False), e.g. a recording cut short.
     """
@@ -79,6 +80,9 @@ class TrialArrays:
     bin: np.ndarray  # (T,) int analysis bin, -1 outside the maze's bins
     activity: np.ndarray  # (T, 50)
     wheel: np.ndarray  # (T, 2)
+    ranges: np.ndarray  # (T, 8) proximity distances [m] as published, inf when nothing in range
+    accel: np.ndarray  # (T, 3) linear acceleration [m/s^2]
+    grey: np.ndarray  # (T, 8, 10) camera image as the controller reduces it, grey 0..255
     events: list[dict[str, Any]]
     reward_sequence: list[int]
     fitness: float | None = None
