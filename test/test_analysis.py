@@ -13,22 +13,38 @@ import pytest
 from scipy import stats
 
 from tmaze_analysis.ablation_stats import ablation_markdown, ablation_table, bonferroni_threshold
+from tmaze_analysis.controls import (
+    control_sources,
+    offline_activity,
+    recorded_inputs,
+    unevolved_genomes,
+)
 from tmaze_analysis.curves import best_so_far_steps, evolution_curves
 from tmaze_analysis.decoding import (
     bin_activity_matrix,
     decode_bins,
+    majority_bin,
     reference_matrix,
     spatial_decoding,
     spatial_decoding_by_agent,
 )
 from tmaze_analysis.order import order_effects, transition_matrix
 from tmaze_analysis.report import analyze, jsonable
-from tmaze_analysis.trajectory import trajectory_coding, trial_laps
+from tmaze_analysis.trajectory import (
+    balanced_accuracy,
+    permutation_p_value,
+    permuted_within,
+    trajectory_coding,
+    trial_laps,
+)
+from tmaze_controller.network import rnn_step, unpack_genomes
 from tmaze_sim.maze import DEFAULT_MAZE as MAZE
 
 N_BINS = len(MAZE.bin_centers)
 N_NEURONS = 50
 STEP = 0.025  # m per control step of the synthetic robot
+# The synthetic camera's image in each bin (the last row, index -1, off the corridors).
+PLACE_VIEW = np.random.default_rng(99).integers(0, 256, (N_BINS + 1, 8, 10)).astype(float)
 
 
 # --- synthetic trials ----------------------------------------------------------------------
@@ -77,6 +93,9 @@ def make_trial(seed: int, arms: list[int], code, rng: np.random.Generator, jitte
     events.append({"event": "episode_end", "step": t - 1, "fitness": fitness, "steps": t})
     yaw = np.zeros((t, 1))
     return SimpleNamespace(
+        ranges=np.full((t, 8), np.inf),  # nothing within range: the IR inputs read far
+        accel=np.tile([0.0, 0.0, 9.81], (t, 1)),
+        grey=PLACE_VIEW[bins],  # the camera sees the place (and nothing of the route)
         seed=seed,
         time=np.arange(t) * 0.064,
         pose=np.hstack([xy_all, yaw]),
@@ -208,6 +227,113 @@ def test_ttest_matches_scipy(route_coded):
     )
     expected = stats.ttest_1samp(correct, 0.5, alternative="greater")
     assert res["p"] == pytest.approx(expected.pvalue)
+
+
+def test_balanced_accuracy_of_a_known_confusion():
+    # route 1: 3 of 4 right, route 2: 1 of 2 right, route 3: no laps (left out of the mean)
+    true = np.array([1, 1, 1, 1, 2, 2])
+    predicted = np.array([1, 1, 1, 2, 2, 1])
+    assert balanced_accuracy(true, predicted, (1, 2, 3)) == pytest.approx((3 / 4 + 1 / 2) / 2)
+    # always answering the frequent route: 4 of 6 right, but balanced accuracy 1 / 2
+    assert balanced_accuracy(true, np.ones(6, int), (1, 2)) == pytest.approx(0.5)
+
+
+def test_permutations_stay_within_agents():
+    labels = np.array([1, 1, 2, 3, 3, 4])
+    groups = np.array(["a", "a", "a", "b", "b", "b"])
+    shuffled = permuted_within(labels, groups, 50, np.random.default_rng(0))
+    for row in shuffled:
+        assert sorted(row[:3]) == [1, 1, 2] and sorted(row[3:]) == [3, 3, 4]
+    assert len({tuple(r) for r in shuffled}) > 1
+
+
+def test_permutation_p_is_uniform_for_labels_unrelated_to_predictions():
+    ps = []
+    for seed in range(200):
+        g = np.random.default_rng(seed)
+        true = g.choice([1, 2, 3, 4], 60, p=[0.4, 0.3, 0.2, 0.1])  # unequal route frequencies
+        predicted = g.choice([1, 2, 3, 4], 60, p=[0.5, 0.2, 0.2, 0.1])
+        groups = np.repeat(["a", "b"], 30)
+        ps.append(permutation_p_value(true, predicted, groups, (1, 2, 3, 4), 500, seed))
+    assert abs(np.mean(ps) - 0.5) < 0.05
+    assert stats.kstest(ps, "uniform").pvalue > 0.01
+    # a perfect decoder reaches the smallest p a permutation test can give
+    perfect = permutation_p_value(true, true, groups, (1, 2, 3, 4), 500, 0)
+    assert perfect == pytest.approx(1 / 501)
+
+
+def test_permutation_p_is_deterministic(route_coded):
+    assert trajectory_coding(route_coded) == trajectory_coding(route_coded)
+
+
+def test_too_few_laps_gives_no_verdict():
+    code = seg1_route_code(4)
+    # five test trials: route 2 in 4 of them (seg3-1 has 4 route-2 laps), route 1 in all five
+    arms = lambda i: [1, 2, 3, 4] if i < 19 else [1, 3, 4]  # noqa: E731
+    res = trajectory_coding({"a": agent_trials(4, code, arms_of=arms)})
+    assert res["seg3-1"]["n_laps_per_route"] == {"1": 5, "2": 4}
+    assert not res["seg3-1"]["enough_laps"] and res["seg3-1"]["coded"] is None
+    assert res["seg1"]["n_laps_per_route"] == {"1": 5, "2": 4, "3": 5, "4": 5}
+    assert res["seg3-2"]["n_laps_per_route"] == {"3": 5, "4": 5}
+    assert res["seg3-2"]["enough_laps"] and res["seg3-2"]["coded"] is not None
+
+
+# --- controls ------------------------------------------------------------------------------
+def test_majority_bin_counts_trials_then_steps():
+    one = SimpleNamespace(bin=np.array([3, 3, 3, 5, -1]))
+    two = SimpleNamespace(bin=np.array([5, 7, 7, 7, 7]))
+    # bins 3 and 7 are each in one trial, 5 in both
+    assert majority_bin([one, two], 10) == 5
+    # a tie in trials goes to the bin with more steps (7: 4 steps against 3's 3)
+    assert majority_bin([one, SimpleNamespace(bin=np.array([7, 7, 7, 7]))], 10) == 7
+
+
+def test_offline_network_skips_rows_without_inputs():
+    genome = unevolved_genomes(1)[0]
+    x = np.random.default_rng(1).uniform(0, 1, (6, 91))
+    gap = x.copy()
+    gap[2] = np.nan
+    full, skipped = offline_activity(genome, [np.delete(x, 2, axis=0), gap])
+    assert np.isnan(skipped[2]).all()
+    assert np.array_equal(np.delete(skipped, 2, axis=0), full)
+    # a trial alone equals the network code stepped by hand
+    weights, r = unpack_genomes(genome[None]), np.zeros((1, 50))
+    for t in range(len(x)):
+        r, _ = rnn_step(weights, x[t : t + 1], r)
+    assert np.array_equal(offline_activity(genome, [x])[0][-1], r[0])
+
+
+def test_unevolved_genomes_are_the_gas_first_draws():
+    genomes = unevolved_genomes(3)
+    assert genomes.shape == (3, 7150) and abs(genomes.std() - 0.3) < 0.01  # GAConfig init_scale
+    assert np.array_equal(unevolved_genomes(60)[:3], genomes)  # more agents, same first draws
+    assert not np.array_equal(unevolved_genomes(3, seed=1), genomes)
+
+
+def test_controls_know_place_from_the_camera_and_route_from_the_network(route_coded):
+    sources = control_sources(route_coded)
+    trial = route_coded["agent0"][0]
+    inputs = recorded_inputs(trial)
+    assert inputs.shape == (len(trial.bin), 91)
+    assert np.array_equal(inputs[:, 11:], trial.grey.reshape(-1, 80) / 255)
+    assert np.array_equal(sources["inputs"]["agent0"][0].activity, inputs)
+    spatial = spatial_decoding_by_agent(route_coded, controls=sources)
+    controls = spatial["controls"]
+    # the synthetic camera sees a fixed image per bin: place decodes perfectly from the inputs
+    assert controls["inputs"]["percent_exact"] == 100.0
+    assert controls["inputs"]["mean_error_bins"] == 0.0
+    assert controls["unevolved"]["percent_exact"] > controls["chance"]["percent_exact"]
+    assert controls["majority"]["percent_exact"] < 10
+    assert controls["chance"]["percent_exact"] == spatial["pooled"]["chance_percent_exact"]
+    traj = trajectory_coding(route_coded, controls=sources)
+    seg1 = traj["seg1"]
+    # the network adds a route vector on seg1; the sensors see only the place
+    assert seg1["balanced_accuracy"] == 100.0 and seg1["coded"]
+    assert seg1["p_permutation"] < 0.001
+    for name in ("inputs", "unevolved"):
+        control = seg1["controls"][name]
+        assert control["n_laps_per_route"] == seg1["n_laps_per_route"]
+        assert control["p_permutation"] > 0.001 and control["balanced_accuracy"] < 60
 
 
 # --- order effects -------------------------------------------------------------------------

@@ -13,6 +13,11 @@ Interpretation choices:
   expectation of decoding with the reference rows' bin labels permuted at random, computed
   analytically (no random draws): per test bin, P(exact) = 1/K if its bin is referenced, and
   the expected error is the mean distance from its bin to the K referenced bins.
+- The majority-bin baseline answers every test bin with the agent's most frequent training bin:
+  the bin visited in the most training trials (the decoder's training data hold one row per
+  visited bin and trial), ties going to the bin with more training steps, then the lower index.
+- Controls (`controls`): the same decoding of other activity sources of the same trials (the
+  network's inputs, an unevolved network), beside the evolved network's.
 """
 
 from __future__ import annotations
@@ -149,6 +154,31 @@ def decode_agent(
     return DecodingOutcome.concat(outcomes)
 
 
+def majority_bin(trials: Sequence[Trial], n_bins: int) -> int:
+    """The bin visited in the most trials, ties to the most steps there, then the lowest index."""
+    visits = np.zeros(n_bins, np.int64)
+    steps = np.zeros(n_bins, np.int64)
+    for t in trials:
+        on = np.asarray(t.bin)[np.asarray(t.bin) >= 0]
+        counts = np.bincount(on, minlength=n_bins)
+        visits += counts > 0
+        steps += counts
+    if not visits.any():
+        raise ValueError("no training trial visited a bin")
+    return int(np.lexsort((-steps, -visits))[0])
+
+
+def constant_outcome(decoded: DecodingOutcome, guess: int) -> DecodingOutcome:
+    """The same test bins as `decoded`, every one answered with `guess`."""
+    return DecodingOutcome(
+        decoded.true,
+        np.full_like(decoded.true, guess),
+        decoded.chance_exact,
+        decoded.chance_error,
+        decoded.referenced,
+    )
+
+
 def per_bin_mean(bins: np.ndarray, values: np.ndarray, n_bins: int) -> np.ndarray:
     """Mean of `values` grouped by bin; NaN for bins without values."""
     counts = np.bincount(bins, minlength=n_bins)
@@ -191,14 +221,52 @@ def spatial_decoding(
 
 
 def spatial_decoding_by_agent(
-    trials_by_agent: Mapping[str, Sequence[Trial]], n_train: int = 15, maze: Maze = DEFAULT_MAZE
+    trials_by_agent: Mapping[str, Sequence[Trial]],
+    n_train: int = 15,
+    maze: Maze = DEFAULT_MAZE,
+    controls: Mapping[str, Mapping[str, Sequence[Trial]]] | None = None,
 ) -> dict[str, Any]:
     """Per-agent summaries and the pooled one over all agents' test trials (the paper's 25).
 
     Each agent is decoded against its own reference (its own network); the pooled numbers
-    weigh every test prediction equally.
+    weigh every test prediction equally. With `controls` ({name: {agent: trials}}, the same
+    trials with another activity), "controls" holds each one's decoding, the majority-bin
+    baseline's and chance's.
     """
-    outcomes = {a: decode_agent(trials, n_train, maze) for a, trials in trials_by_agent.items()}
+    n_bins = len(maze.bin_centers)
+    decoded = {a: decode_agent(trials, n_train, maze) for a, trials in trials_by_agent.items()}
+    result = pooled_and_agents(decoded, trials_by_agent, n_train, maze)
+    if controls is None:
+        return result
+    majority = {
+        a: constant_outcome(o, majority_bin(trials_by_agent[a][:n_train], n_bins))
+        for a, o in decoded.items()
+    }
+
+    def flat(r: Mapping[str, Any]) -> dict[str, Any]:
+        return {**r["pooled"], "agents": r["agents"]}
+
+    result["controls"] = {
+        **{
+            name: flat(spatial_decoding_by_agent(source, n_train, maze))
+            for name, source in controls.items()
+        },
+        "majority": flat(pooled_and_agents(majority, trials_by_agent, n_train, maze)),
+        "chance": {
+            "percent_exact": result["pooled"]["chance_percent_exact"],
+            "mean_error_bins": result["pooled"]["chance_mean_error_bins"],
+        },
+    }
+    return result
+
+
+def pooled_and_agents(
+    outcomes: Mapping[str, DecodingOutcome],
+    trials_by_agent: Mapping[str, Sequence[Trial]],
+    n_train: int,
+    maze: Maze,
+) -> dict[str, Any]:
+    """{"pooled": summary over every agent's predictions, "agents": {agent: summary}}."""
     agents = {
         a: {**summarise_decoding(o, maze), "n_test_trials": len(trials_by_agent[a]) - n_train}
         for a, o in outcomes.items()

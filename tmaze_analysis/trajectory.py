@@ -20,8 +20,22 @@ how well the route's reference also places the robot along the segment.
 
 Chance is 1 / (routes possible on the segment) as in the paper; the one-sample t-test of
 per-lap correctness (1 or 0) against it is one-sided (greater), the paper's question being
-whether the code is above chance. Because agents take routes with unequal frequencies, the
-accuracy of always answering an agent's most frequent training route is reported beside it.
+whether the code is above chance. That null ignores that agents take routes with unequal
+frequencies, so beside it:
+
+- `majority_percent`: the accuracy of always answering the agent's most frequent training route;
+- `balanced_accuracy` (in percent, like the other rates): the mean over routes of the share of
+  that route's test laps decoded as it, which a decoder blind to the route cannot raise above
+  100 / k by favouring the frequent route;
+- `p_permutation`: the share of label permutations whose balanced accuracy reaches the observed
+  one, (1 + count) / (1 + N), N = 2000 permutations of the test laps' route labels within each
+  agent (each agent has its own references and route frequencies), from a fixed seed. Permuting
+  the test labels keeps the decoder and its predictions, so it asks whether the predictions
+  depend on the lap's route at all, and it needs no references rebuilt per permutation;
+- `n_laps_per_route`: the decoded test laps of each route. `coded` is whether p_permutation is
+  below 0.05, and None ("too few laps") when a route of the segment has fewer than 5 test laps.
+
+Controls (`controls`): the same decoding of other activity sources of the same laps.
 """
 
 from __future__ import annotations
@@ -62,6 +76,9 @@ SEGMENT_KIND: dict[str, str] = {
     "seg8-2": "retrospective",
 }
 SIGNIFICANCE = 0.05
+N_PERMUTATIONS = 2000
+PERMUTATION_SEED = 0
+MIN_TEST_LAPS_PER_ROUTE = 5
 
 
 @dataclass(frozen=True)
@@ -200,6 +217,61 @@ def ttest_above_chance(correct: np.ndarray, chance: float) -> tuple[float, float
     return float(res.statistic), float(res.pvalue)
 
 
+def route_recalls(true: np.ndarray, predicted: np.ndarray, routes: Sequence[int]) -> np.ndarray:
+    """(..., k) share of each route's laps predicted as it; NaN for a route without laps.
+
+    `true` may carry leading axes (one row per permutation); `predicted` is broadcast against it.
+    """
+    routes_ = np.asarray(routes)[:, None]
+    is_route = true[..., None, :] == routes_  # (..., k, n)
+    hits = (is_route & (predicted == routes_)).sum(axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return hits / is_route.sum(axis=-1)
+
+
+def balanced_accuracy(true: np.ndarray, predicted: np.ndarray, routes: Sequence[int]) -> np.ndarray:
+    """Mean per-route recall over the routes that have laps (...,); NaN without laps."""
+    recalls = route_recalls(np.asarray(true), np.asarray(predicted), routes)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # no laps at all: NaN, not a warning
+        return np.nanmean(recalls, axis=-1)
+
+
+def permuted_within(
+    labels: np.ndarray, groups: np.ndarray, n: int, rng: np.random.Generator
+) -> np.ndarray:
+    """(n, len(labels)) copies of `labels`, each shuffled independently within every group."""
+    out = np.tile(labels, (n, 1))
+    for g in np.unique(groups):
+        idx = np.flatnonzero(groups == g)
+        out[:, idx] = rng.permuted(out[:, idx], axis=1)
+    return out
+
+
+def permutation_p_value(
+    true: np.ndarray,
+    predicted: np.ndarray,
+    groups: np.ndarray,
+    routes: Sequence[int],
+    n_permutations: int = N_PERMUTATIONS,
+    seed: int = PERMUTATION_SEED,
+) -> float:
+    """P(balanced accuracy >= observed) under permutations of `true` within groups.
+
+    (1 + count) / (1 + n_permutations), so never 0; NaN without laps.
+    """
+    true, predicted = np.asarray(true), np.asarray(predicted)
+    if not len(true):
+        return float("nan")
+    observed = balanced_accuracy(true, predicted, routes)
+    shuffled = permuted_within(
+        true, np.asarray(groups), n_permutations, np.random.default_rng(seed)
+    )
+    # a tolerance, so that a permutation equal to the observed labelling counts despite rounding
+    reached = np.count_nonzero(balanced_accuracy(shuffled, predicted, routes) >= observed - 1e-12)
+    return (1 + reached) / (1 + n_permutations)
+
+
 def confusion(preds: Sequence[LapPrediction], routes: Sequence[int]) -> list[list[int]]:
     """Counts of laps by true route (rows) and predicted route (columns)."""
     index = {r: i for i, r in enumerate(routes)}
@@ -210,16 +282,27 @@ def confusion(preds: Sequence[LapPrediction], routes: Sequence[int]) -> list[lis
 
 
 def summarise_segment(preds: Sequence[LapPrediction], routes: Sequence[int]) -> dict[str, Any]:
-    """Correctness, bins off, chance and t-test over a set of lap predictions."""
-    correct = np.array([p.predicted == p.route for p in preds], float)
+    """Correctness, balanced accuracy, baselines and tests over a set of lap predictions."""
+    true = np.array([p.route for p in preds], np.int64)
+    predicted = np.array([p.predicted for p in preds], np.int64)
+    groups = np.array([p.agent for p in preds], object)
+    correct = (true == predicted).astype(float)
     chance = 1 / len(routes)
     t, p = ttest_above_chance(correct, chance)
+    per_route = {str(r): int(np.count_nonzero(true == r)) for r in routes}
+    p_perm = permutation_p_value(true, predicted, groups, routes)
+    enough = min(per_route.values()) >= MIN_TEST_LAPS_PER_ROUTE
     return {
         "correct_percent": 100 * mean_or_nan(correct),
+        "balanced_accuracy": 100 * float(balanced_accuracy(true, predicted, routes)),
         "bins_off": mean_or_nan(np.array([p.bins_off for p in preds])),
         "chance_percent": 100 * chance,
         "majority_percent": 100 * mean_or_nan(np.array([q.majority == q.route for q in preds])),
         "n_laps": len(preds),
+        "n_laps_per_route": per_route,
+        "p_permutation": p_perm,
+        "enough_laps": enough,
+        "coded": bool(p_perm < SIGNIFICANCE) if enough else None,
         "t": t,
         "p": p,
         "above_chance": bool(p < SIGNIFICANCE),
@@ -228,11 +311,16 @@ def summarise_segment(preds: Sequence[LapPrediction], routes: Sequence[int]) -> 
 
 
 def trajectory_coding(
-    trials_by_agent: Mapping[str, Sequence[Trial]], n_train: int = 15, maze: Maze = DEFAULT_MAZE
+    trials_by_agent: Mapping[str, Sequence[Trial]],
+    n_train: int = 15,
+    maze: Maze = DEFAULT_MAZE,
+    controls: Mapping[str, Mapping[str, Sequence[Trial]]] | None = None,
 ) -> dict[str, Any]:
     """Route decoding per segment, pooled over agents' test laps, with per-agent breakdowns.
 
-    References are built per agent (each agent has its own network), predictions pooled.
+    References are built per agent (each agent has its own network), predictions pooled. With
+    `controls` ({name: {agent: trials}}, the same trials with another activity), each segment's
+    "controls" holds each one's decoding of the segment.
     """
     n_bins = len(maze.bin_centers)
     laps = {}
@@ -252,4 +340,7 @@ def trajectory_coding(
             "n_undecodable": sum(n for _, n in per_agent.values()),
             "agents": {a: summarise_segment(preds, routes) for a, (preds, _) in per_agent.items()},
         }
+    for name, source in (controls or {}).items():
+        for segment, coded in trajectory_coding(source, n_train, maze).items():
+            out[segment].setdefault("controls", {})[name] = coded
     return out

@@ -1,0 +1,134 @@
+"""Control activity sources for the decoders: the network's inputs and an unevolved network.
+
+A decoder that finds place or route in the evolved network's activity shows a code of the network
+only if it finds less in what the network was given. Two controls are decoded by the same rules
+(`decoding`, `trajectory`) in place of the recorded activity:
+
+- ``inputs``: the 91 inputs the network received at each step, rebuilt from the recorded sensor
+  messages with the controller's own preprocessing (`tmaze_controller.sensors`), so they equal
+  what the network saw (its ablation, if any, aside).
+- ``unevolved``: the activity of a network never selected, a genome of the GA's initial
+  population (`GeneticAlgorithm(GAConfig(), UNEVOLVED_SEED)`, agent k taking genome k, so each
+  agent has its own draw as it has its own evolved network), run offline on those same inputs
+  with the controller's network code from R(0) = 0 at the start of each trial.
+
+A step with a missing sensor reading has no input row (NaN); the offline network skips it, as
+the controller node answers only complete sensor sets: its state carries over and its activity
+at that step is NaN, which the decoders ignore like an unrecorded activity.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping, Sequence
+from typing import Any, Protocol
+
+import numpy as np
+
+from tmaze_analysis.decoding import Trial
+from tmaze_controller.genome import N_INPUTS, N_NEURONS
+from tmaze_controller.network import rnn_step, unpack_genomes
+from tmaze_controller.sensors import (
+    accelerometer_input,
+    camera_input,
+    controller_inputs,
+    proximity_input,
+)
+from tmaze_evolver.ga import GAConfig, GeneticAlgorithm
+
+# The GA seed whose initial population supplies the unevolved networks (documented, fixed).
+UNEVOLVED_SEED = 0
+CONTROL_SOURCES = ("inputs", "unevolved")
+
+
+class SensedTrial(Trial, Protocol):
+    """A trial with its recorded sensor readings (a `records.TrialArrays`, duck-typed)."""
+
+    ranges: np.ndarray  # (T, 8) m, inf when nothing in range, NaN where not recorded
+    accel: np.ndarray  # (T, 3) m/s^2
+    grey: np.ndarray  # (T, 8, 10) grey 0..255
+
+
+def recorded_inputs(trial: SensedTrial) -> np.ndarray:
+    """(T, 91) network inputs of a trial's recorded readings; NaN rows where one is missing."""
+    x = controller_inputs(
+        proximity_input(trial.ranges),
+        accelerometer_input(trial.accel),
+        camera_input(trial.grey),
+    )
+    missing = (
+        np.isnan(trial.ranges).any(axis=1)
+        | np.isnan(trial.accel).any(axis=1)
+        | np.isnan(trial.grey).any(axis=(1, 2))
+    )
+    x[missing] = np.nan
+    return x
+
+
+def unevolved_genomes(n: int, seed: int = UNEVOLVED_SEED) -> np.ndarray:
+    """(n, 7150) genomes drawn as the GA draws its initial population (the first n of it)."""
+    config = GAConfig()
+    if n > config.population:  # the GA fills its population row by row: the first rows stay
+        config = GAConfig(population=n)
+    return GeneticAlgorithm(config, seed).ask()[:n]
+
+
+def offline_activity(genome: np.ndarray, inputs: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """Activity (T_i, 50) of one genome run on each trial's inputs (T_i, 91), trials side by side.
+
+    Rows with NaN inputs (and the padding after a shorter trial) are skipped: the state carries
+    over and the activity there is NaN.
+    """
+    if not inputs:
+        return []
+    n, length = len(inputs), max(len(x) for x in inputs)
+    x = np.full((n, length, N_INPUTS), np.nan)
+    for i, xi in enumerate(inputs):
+        x[i, : len(xi)] = xi
+    valid = np.isfinite(x).all(axis=2)
+    x[~valid] = 0.0
+    weights = unpack_genomes(np.asarray(genome)[None], rows_per_genome=n)
+    r = np.zeros((n, N_NEURONS))
+    activity = np.full((n, length, N_NEURONS), np.nan)
+    for t in range(length):
+        r_new, _ = rnn_step(weights, x[:, t], r)
+        ok = valid[:, t]
+        r[ok] = r_new[ok]
+        activity[ok, t] = r_new[ok]
+    return [activity[i, : len(xi)] for i, xi in enumerate(inputs)]
+
+
+def with_activity(trial: Trial, activity: np.ndarray) -> Trial:
+    """A shallow copy of a trial whose activity is replaced (the decoders read only that)."""
+    view = copy.copy(trial)
+    view.activity = activity
+    return view
+
+
+def control_sources(
+    trials_by_agent: Mapping[str, Sequence[SensedTrial]], seed: int = UNEVOLVED_SEED
+) -> dict[str, dict[str, list[Trial]]]:
+    """{control: {agent: trials}}, the trials' activity replaced by each control's."""
+    genomes = unevolved_genomes(len(trials_by_agent), seed)
+    sources: dict[str, dict[str, list[Trial]]] = {name: {} for name in CONTROL_SOURCES}
+    for genome, (agent, trials) in zip(genomes, trials_by_agent.items(), strict=True):
+        inputs = [recorded_inputs(t) for t in trials]
+        unevolved = offline_activity(genome, inputs)
+        sources["inputs"][agent] = [
+            with_activity(t, x) for t, x in zip(trials, inputs, strict=True)
+        ]
+        sources["unevolved"][agent] = [
+            with_activity(t, a) for t, a in zip(trials, unevolved, strict=True)
+        ]
+    return sources
+
+
+def control_description(seed: int = UNEVOLVED_SEED) -> dict[str, Any]:
+    """What each control is, for results.json."""
+    return {
+        "inputs": "the 91 network inputs rebuilt from the recorded sensor messages",
+        "unevolved": (
+            f"activity of genome k of the initial population of GeneticAlgorithm(GAConfig(), "
+            f"seed={seed}) for agent k, run offline on the recorded inputs"
+        ),
+    }
