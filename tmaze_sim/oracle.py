@@ -27,6 +27,16 @@ def lap_waypoints(maze: Maze, arm: int) -> list[tuple[float, float]]:
     return [t1, (t2[0], t1[1]), t2, (t3[0], t2[1]), t3, (ret, t3[1]), (ret, s.home[1]), s.home]
 
 
+def max_laps(max_steps: int, maze: Maze = DEFAULT_MAZE) -> int:
+    """At most how many laps the oracle can drive in max_steps: the shortest lap's centre line
+    at full forward speed, so a list of this many arms never runs out before the timeout."""
+    shortest = min(
+        np.linalg.norm(np.diff([maze.spec.home, *lap_waypoints(maze, a)], axis=0), axis=1).sum()
+        for a in (1, 2, 3, 4)
+    )
+    return int(np.ceil(max_steps * MAX_FORWARD * epuck.CONTROL_PERIOD / shortest))
+
+
 class OraclePolicy:
     """Wheel speeds (N, 2) for N robots, each following its own order of arms."""
 

@@ -1,0 +1,176 @@
+"""Behavioural baselines: the oracle navigator (`tmaze_sim.oracle`, which follows the corridors'
+centre lines from the true pose) driven by arm choices whose memory is known.
+
+- ``perfect_memory``: the four arms in a random order per trial (the task ends a trial back home
+  after its fourth reward);
+- ``memoryless_uniform``: an independent uniform arm every lap;
+- ``memoryless_agent``: independent arms drawn with an agent's own arm frequencies (from its
+  trials' reward sequences), one baseline per agent.
+
+Driven at the oracle's speed on the demo's trial seeds and timeout, they show what the choice of
+arms alone is worth there: an agent below its ``memoryless_agent`` baseline loses fitness to
+driving, an agent above ``memoryless_uniform`` may gain it by choosing.
+
+A trial's arms are drawn ahead, as many as the oracle can drive before the timeout, by a
+generator seeded with (the choice's stream, the trial seed), so every baseline trial is a
+function of its seed; all baselines run together in one batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from tmaze_analysis.decoding import Trial
+from tmaze_analysis.memory import N_PERMUTATIONS, arm_frequencies, memory_statistic
+from tmaze_sim.batch import BatchSimulator
+from tmaze_sim.oracle import OraclePolicy, max_laps
+from tmaze_sim.rollout import run_trials
+from tmaze_sim.task import N_ARMS
+
+PERFECT_STREAM, MEMORYLESS_STREAM = 0, 1
+UNIFORM = np.full(N_ARMS, 1 / N_ARMS)
+
+
+def perfect_memory_arms(seed: int) -> list[int]:
+    """The four arms in a random order, seeded by the trial seed."""
+    rng = np.random.default_rng([PERFECT_STREAM, seed])
+    return [int(a) + 1 for a in rng.permutation(N_ARMS)]
+
+
+def memoryless_arms(seed: int, p: np.ndarray, n_laps: int) -> list[int]:
+    """n_laps independent arms 1..4 with probabilities p, seeded by the trial seed (the same
+    stream for every p, so baselines differing only in p share their random numbers)."""
+    rng = np.random.default_rng([MEMORYLESS_STREAM, seed])
+    return [int(a) + 1 for a in rng.choice(N_ARMS, size=n_laps, p=p)]
+
+
+def run_oracle(
+    orders: Mapping[str, Sequence[list[int]]], seeds: np.ndarray, max_steps: int, nthread: int = 0
+) -> dict[str, list[dict[str, Any]]]:
+    """Every named baseline's arm lists (one per seed) on the oracle, all in one batch;
+    {name: outcomes in seed order} (`tmaze_sim.rollout.trial_outcomes`)."""
+    seeds = np.asarray(seeds, np.int64)
+    names = list(orders)
+    rows = [list(o) for name in names for o in orders[name]]
+    if len(rows) != len(names) * len(seeds):
+        raise ValueError("every baseline needs one arm list per seed")
+    sim = BatchSimulator(len(rows), max_steps=max_steps, nthread=nthread)
+    outcomes = run_trials(sim, OraclePolicy(rows), np.tile(seeds, len(names)))
+    k = len(seeds)
+    return {name: outcomes[i * k : (i + 1) * k] for i, name in enumerate(names)}
+
+
+def behaviour_summary(
+    fitness: Sequence[float], steps: Sequence[int], sequences: Sequence[Sequence[int]]
+) -> dict[str, Any]:
+    """Mean and sd of fitness and steps over trials, mean distinct rewards and repeats (from the
+    reward sequences) and how many trials collected all four rewards."""
+    f, s = np.asarray(fitness, float), np.asarray(steps, float)
+    rewards = np.array([len(set(q)) for q in sequences], float)
+    repeats = np.array([len(q) for q in sequences], float) - rewards
+
+    def sd(x: np.ndarray) -> float:
+        return float(np.std(x, ddof=1)) if len(x) > 1 else float("nan")
+
+    def mean(x: np.ndarray) -> float:
+        return float(np.mean(x)) if len(x) else float("nan")
+
+    return {
+        "fitness_mean": mean(f),
+        "fitness_sd": sd(f),
+        "steps_mean": mean(s),
+        "steps_sd": sd(s),
+        "rewards_mean": mean(rewards),
+        "repeats_mean": mean(repeats),
+        "n_all_rewards": int((rewards == N_ARMS).sum()),
+        "n_trials": len(f),
+    }
+
+
+def agent_behaviour(trials: Sequence[Trial]) -> dict[str, Any]:
+    """An agent's own demo trials summarised as the baselines are (trials without an outcome
+    left out); steps are each trial's recorded control steps."""
+    done = [t for t in trials if t.fitness is not None]
+    return behaviour_summary(
+        [t.fitness for t in done], [len(t.pose) for t in done], [t.reward_sequence for t in done]
+    )
+
+
+def outcomes_behaviour(outcomes: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """`behaviour_summary` of simulated trial outcomes."""
+    return behaviour_summary(
+        [o["fitness"] for o in outcomes],
+        [o["steps"] for o in outcomes],
+        [o["reward_sequence"] for o in outcomes],
+    )
+
+
+def baselines(
+    trials_by_agent: Mapping[str, Sequence[Trial]],
+    seeds: Sequence[int],
+    max_steps: int,
+    *,
+    n_permutations: int = N_PERMUTATIONS,
+    seed: int = 0,
+    nthread: int = 0,
+) -> dict[str, Any]:
+    """The three baselines on these trial seeds and timeout. ``memoryless_agent`` pools the
+    agents' own-frequency baselines and keeps each under ``agents``; an agent without a reward
+    entry has no frequencies, and its baseline draws uniformly (``frequencies_from``)."""
+    seeds = np.asarray(seeds, np.int64)
+    n_laps = max_laps(max_steps)
+    freqs: dict[str, np.ndarray] = {}
+    source: dict[str, str] = {}
+    for agent, trials in trials_by_agent.items():
+        try:
+            freqs[agent] = arm_frequencies([t.reward_sequence for t in trials])
+            source[agent] = "the agent's reward sequences"
+        except ValueError:
+            freqs[agent], source[agent] = UNIFORM, "uniform: the agent entered no reward arm"
+    orders: dict[str, list[list[int]]] = {
+        "perfect_memory": [perfect_memory_arms(s) for s in seeds],
+        "memoryless_uniform": [memoryless_arms(s, UNIFORM, n_laps) for s in seeds],
+    }
+    for agent, p in freqs.items():
+        orders[f"agent:{agent}"] = [memoryless_arms(s, p, n_laps) for s in seeds]
+    outcomes = run_oracle(orders, seeds, max_steps, nthread)
+
+    def summary(name: str) -> dict[str, Any]:
+        sequences = [o["reward_sequence"] for o in outcomes[name]]
+        return {
+            **outcomes_behaviour(outcomes[name]),
+            "memory": memory_statistic(sequences, n_permutations, seed),
+        }
+
+    per_agent = {
+        agent: {
+            **summary(f"agent:{agent}"),
+            "agent_arm_frequencies": [float(v) for v in freqs[agent]],
+            "frequencies_from": source[agent],
+        }
+        for agent in freqs
+    }
+    pooled = [o for agent in freqs for o in outcomes[f"agent:{agent}"]]
+    return {
+        "seeds": [int(s) for s in seeds],
+        "max_steps": int(max_steps),
+        "arms_drawn_per_trial": n_laps,
+        "perfect_memory": summary("perfect_memory"),
+        "memoryless_uniform": summary("memoryless_uniform"),
+        "memoryless_agent": {**outcomes_behaviour(pooled), "agents": per_agent},
+    }
+
+
+def demo_settings(trials_by_agent: Mapping[str, Sequence[Any]]) -> tuple[list[int], int] | None:
+    """The trial seeds of the first agent's trials and the step limit their bags record
+    (``max_steps`` in the metadata `tmaze demo` writes), or None when either is unknown or the
+    trials disagree on the limit."""
+    trials = next(iter(trials_by_agent.values()), [])
+    seeds = [t.seed for t in trials]
+    limits = {t.metadata.get("max_steps") for ts in trials_by_agent.values() for t in ts}
+    if not trials or None in seeds or len(limits) != 1 or None in limits:
+        return None
+    return [int(s) for s in seeds], int(limits.pop())

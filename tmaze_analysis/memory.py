@@ -1,0 +1,121 @@
+"""Memory of visited arms: how often an agent enters a reward arm it already visited in the trial,
+against a memoryless chooser with the agent's own arm frequencies.
+
+A trial's reward sequence s_0, s_1, ... lists the arms (1..4) in the order they were entered,
+repeats included; every entry after the first is a lap here. Lap j is a revisit when s_j is among
+s_0 .. s_{j-1}. The observed probability is revisits / laps over all of an agent's trials.
+
+The null is a memoryless chooser that draws each lap's arm from the agent's pooled arm
+frequencies p: at lap j it enters a visited arm with probability q_j = sum of p over the arms
+visited before lap j. ``null_mean`` is the mean of q over the agent's own laps, the revisit
+probability that chooser would have had there. Each q_j depends only on the laps before it, so
+the excess (observed - null_mean) has expectation zero under the null whatever ends a trial (the
+fourth distinct arm or the timeout).
+
+The p-value permutes laps across trials: the agent's laps are pooled, shuffled and dealt back in
+the trials' own lap counts, which keeps the arm frequencies and lap counts and destroys which arms
+a trial combines. It is one-sided (memory means fewer revisits than the null): the fraction of
+permutations whose excess is at most the observed one, counting the observed data as one of them.
+Two simpler tests are wrong here:
+- permuting laps within a trial changes nothing: a trial's revisits are its laps minus its
+  distinct arms, in any order;
+- permuting the revisit probability itself: a trial that ends on its fourth distinct arm holds
+  the most distinct arms its length allows, and redealt laps hold fewer, so a memoryless chooser
+  under the task's ending rule would look like memory (p < 0.05 about half of the time for uniform
+  choices with 8 laps' time). The excess compensates for that, as above.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from tmaze_sim.task import N_ARMS
+
+N_PERMUTATIONS = 1000
+
+
+def arm_frequencies(sequences: Sequence[Sequence[int]]) -> np.ndarray:
+    """(4,) share of each arm among all entries of the sequences (arms 1..4, repeats included);
+    raises ValueError when there is no entry."""
+    arms = np.concatenate([np.asarray(s, np.int64) for s in sequences] + [np.zeros(0, np.int64)])
+    if arms.size == 0:
+        raise ValueError("no reward entries to count arm frequencies from")
+    return np.bincount(arms - 1, minlength=N_ARMS)[:N_ARMS] / arms.size
+
+
+def lap_matrix(sequences: Sequence[Sequence[int]]) -> np.ndarray:
+    """(trials, longest) arms 0..3 per entry, -1 past a trial's end."""
+    longest = max((len(s) for s in sequences), default=0)
+    out = np.full((len(sequences), longest), -1, np.int64)
+    for i, s in enumerate(sequences):
+        out[i, : len(s)] = np.asarray(s, np.int64) - 1
+    return out
+
+
+def revisit_terms(laps: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For lap matrices (..., trials, entries) of arms 0..3 (-1: none): revisit indicator r, the
+    memoryless chooser's revisit probability q (sum of p over the arms visited before) and which
+    entries are laps (entries after a trial's first)."""
+    onehot = laps[..., None] == np.arange(N_ARMS)
+    before = (np.cumsum(onehot, axis=-2) - onehot) > 0
+    r = (before & onehot).any(axis=-1)
+    q = before @ np.asarray(p, float)
+    is_lap = (laps >= 0) & (np.arange(laps.shape[-1]) >= 1)
+    return r, q, is_lap
+
+
+def revisit_probability(sequences: Sequence[Sequence[int]]) -> float:
+    """Fraction of laps (entries after each trial's first) that enter an arm visited earlier in
+    the trial; NaN without laps."""
+    laps = lap_matrix(sequences)
+    r, _, is_lap = revisit_terms(laps, np.zeros(N_ARMS))
+    return float(r[is_lap].mean()) if is_lap.any() else float("nan")
+
+
+def memory_statistic(
+    sequences: Sequence[Sequence[int]], n_permutations: int = N_PERMUTATIONS, seed: int = 0
+) -> dict[str, float | int | list[float]]:
+    """The observed revisit probability, the memoryless null, their difference and its one-sided
+    permutation p-value (see the module docstring); NaN where there are no laps."""
+    if n_permutations < 1:
+        raise ValueError(f"n_permutations must be at least 1, got {n_permutations}")
+    laps = lap_matrix(sequences)
+    entry = laps >= 0
+    n_laps = int(entry[:, 1:].sum())
+    out: dict[str, float | int | list[float]] = {
+        "observed": float("nan"),
+        "null_mean": float("nan"),
+        "excess": float("nan"),
+        "p_permutation": float("nan"),
+        "n_laps": n_laps,
+        "n_trials": len(sequences),
+        "n_permutations": n_permutations,
+        "arm_frequencies": [float("nan")] * N_ARMS,
+    }
+    if n_laps == 0:
+        return out
+    p = arm_frequencies(sequences)
+    r, q, is_lap = revisit_terms(laps, p)
+    observed, null_mean = float(r[is_lap].mean()), float(q[is_lap].mean())
+    excess = observed - null_mean
+
+    rng = np.random.default_rng(seed)
+    pooled = laps[entry]
+    order = rng.random((n_permutations, pooled.size)).argsort(axis=1)
+    dealt = np.full((n_permutations, *laps.shape), -1, np.int64)
+    dealt[:, entry] = pooled[order]
+    r_perm, q_perm, _ = revisit_terms(dealt, p)
+    # every permutation keeps the trials' lap counts, so the same entries are laps
+    excess_perm = r_perm[:, is_lap].mean(axis=1) - q_perm[:, is_lap].mean(axis=1)
+    # a tolerance for permutations whose excess equals the observed one up to rounding
+    at_most = int((excess_perm <= excess + 1e-12).sum())
+    out.update(
+        observed=observed,
+        null_mean=null_mean,
+        excess=excess,
+        p_permutation=(1 + at_most) / (1 + n_permutations),
+        arm_frequencies=[float(v) for v in p],
+    )
+    return out
