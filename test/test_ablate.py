@@ -47,7 +47,7 @@ def ablate_dir(tmp_path_factory: pytest.TempPathFactory, genomes: np.ndarray) ->
 
 def check_table(table: dict, values: dict) -> None:
     """Every ablation's statistic and p are scipy's rank-sum test of its values against none."""
-    assert table["threshold"] == pytest.approx(0.01 / 6)
+    assert table["threshold"] == pytest.approx(0.01 / (len(CONDITIONS) - 1))
     rows = {(r["condition"], r["metric"]): r for r in table["rows"]}
     assert set(rows) == {(c.value, m) for c in CONDITIONS for m in ("fitness", "steps")}
     for (condition, metric), row in rows.items():
@@ -60,7 +60,7 @@ def check_table(table: dict, values: dict) -> None:
         expected = stats.ranksums(v, values["none"][metric])
         assert row["statistic"] == pytest.approx(expected.statistic)
         assert row["p"] == pytest.approx(expected.pvalue)
-        assert row["significant"] == (expected.pvalue < 0.01 / 6)
+        assert row["significant"] == (expected.pvalue < 0.01 / (len(CONDITIONS) - 1))
 
 
 def test_files(ablate_dir: Path) -> None:

@@ -15,11 +15,13 @@ from tmaze_controller.ablation import (
     parse_ablation,
 )
 from tmaze_controller.avoidance import (
-    AVOID_DISTANCE,
+    AVOID_ONSET_CLEARANCE,
+    CONTACT_DISTANCE,
     WHEEL_SPEED_MAX,
     WHEEL_SPEED_MIN,
     avoidance_wheel_speeds,
     motor_command,
+    reflex_changed_command,
 )
 from tmaze_controller.controller import Controller, twist_from_wheel_speeds
 from tmaze_controller.genome import (
@@ -309,30 +311,86 @@ def proximity_with(sensor: int, distance: float) -> np.ndarray:
     return proximity_input(distances)[None]
 
 
+def touching(sensor: int, clearance: float = 0.0) -> float:
+    """The reading of `sensor` with `clearance` metres between the body and a wall."""
+    return float(CONTACT_DISTANCE[sensor]) + clearance
+
+
 @pytest.mark.parametrize("sensor", [0, 1, 2])
 def test_wall_on_the_right_turns_left(sensor):
-    left, right = avoidance_wheel_speeds(proximity_with(sensor, 0.004))[0]
+    left, right = avoidance_wheel_speeds(proximity_with(sensor, touching(sensor, 0.002)))[0]
     assert right > left  # counter-clockwise: away from the right-hand wall
 
 
 @pytest.mark.parametrize("sensor", [5, 6, 7])
 def test_wall_on_the_left_turns_right(sensor):
-    left, right = avoidance_wheel_speeds(proximity_with(sensor, 0.004))[0]
+    left, right = avoidance_wheel_speeds(proximity_with(sensor, touching(sensor, 0.002)))[0]
     assert left > right
 
 
-def test_head_on_contact_backs_off_and_closer_is_stronger():
-    near = avoidance_wheel_speeds(proximity_with(7, 0.002))[0]
-    nearer = avoidance_wheel_speeds(proximity_with(7, 0.0))[0]
-    assert near.sum() < 0  # net backwards
-    assert abs(nearer[0] - nearer[1]) > abs(near[0] - near[1])
+@pytest.mark.parametrize("sensor", [3, 4])
+def test_contact_behind_pulls_forward(sensor):
+    assert avoidance_wheel_speeds(proximity_with(sensor, touching(sensor, 0.001)))[0].sum() > 0
 
 
-def test_avoidance_is_exactly_zero_away_from_walls():
+def test_only_the_closest_contact_acts():
+    """Walls on both front sensors: the nearer one decides, so the pushes never cancel."""
+    distances = np.full(8, np.inf)
+    distances[0], distances[7] = touching(0, 0.0010), touching(7, 0.0012)
+    left, right = avoidance_wheel_speeds(proximity_input(distances)[None])[0]
+    assert right - left == pytest.approx(12.0 * (1 - 0.001 / AVOID_ONSET_CLEARANCE), rel=1e-6)
+    distances[0], distances[7] = touching(0, 0.0012), touching(7, 0.0010)
+    left, right = avoidance_wheel_speeds(proximity_input(distances)[None])[0]
+    assert left > right
+
+
+def test_a_wall_met_head_on_beats_a_full_speed_network_before_contact():
+    """The front sensors read a square wall touching the shell at 7.3 mm (they look 17 degrees
+    off it): there the command of a network driving flat out is already backwards."""
+    head_on = (0.037 - 0.030) / np.cos(np.deg2rad(17.2))
+    distances = np.full(8, np.inf)
+    distances[0] = distances[7] = head_on
+    y = np.full((1, 2), WHEEL_SPEED_MAX)
+    command = motor_command(y, avoidance_wheel_speeds(proximity_input(distances)[None]))
+    assert command.sum() < 0
+
+
+def test_closer_is_stronger():
+    near = avoidance_wheel_speeds(proximity_with(7, touching(7, 0.003)))[0]
+    nearer = avoidance_wheel_speeds(proximity_with(7, touching(7, 0.0)))[0]
+    assert abs(nearer[0] - nearer[1]) > abs(near[0] - near[1]) > 0
+
+
+def test_avoidance_is_exactly_zero_beyond_the_onset():
     readings = np.stack(
-        [proximity_with(s, d)[0] for s in range(8) for d in (AVOID_DISTANCE, 0.02, 0.05, np.inf)]
+        [
+            proximity_with(s, d)[0]
+            for s in range(8)
+            for d in (touching(s, AVOID_ONSET_CLEARANCE + 1e-9), 0.024, 0.05, np.inf)
+        ]
     )
     assert np.array_equal(avoidance_wheel_speeds(readings), np.zeros((len(readings), 2)))
+
+
+def test_reflex_is_silent_on_the_corridor_centre_line():
+    """Noisy readings of a robot on the stem's centre line, facing along it: no command change."""
+    from tmaze_sim.batch import BatchSimulator
+
+    sim = BatchSimulator(40, max_steps=10, nthread=1)
+    sim.reset(np.arange(40))
+    x, _ = sim.maze.corridor("seg1").start
+    sim._qpos[:] = np.column_stack(
+        [np.full(40, x), np.linspace(0.15, 0.45, 40), np.full(40, np.pi / 2)]
+    )
+    sim._sense(np.arange(40))
+    avoidance = avoidance_wheel_speeds(proximity_input(sim.readings.ranges))
+    assert np.array_equal(avoidance, np.zeros((40, 2)))
+
+
+def test_reflex_changed_command_sees_clipping():
+    avoidance = np.array([[1.0, -1.0], [0.0, 0.0], [1.0, 1.0]])
+    y = np.array([[0.0, 0.0], [3.0, 3.0], [WHEEL_SPEED_MAX, WHEEL_SPEED_MAX]])
+    assert reflex_changed_command(y, avoidance).tolist() == [True, False, False]
 
 
 def test_motor_command_clips_and_drops_non_finite():

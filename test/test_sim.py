@@ -11,7 +11,9 @@ from tmaze_sim import robot as epuck
 from tmaze_sim.batch import BatchSimulator
 from tmaze_sim.maze import DEFAULT_MAZE as MAZE
 from tmaze_sim.oracle import OraclePolicy
+from tmaze_sim.robot import IR_TABLE_DISTANCE, IR_TABLE_RAW
 from tmaze_sim.rollout import run_trials
+from tmaze_sim.sensing import ir_distances
 from tmaze_sim.task import trial_fitness
 
 
@@ -90,15 +92,32 @@ def test_accelerometer_at_rest_reads_gravity():
     assert np.allclose(r.accel[0], (0, 0, 9.81), atol=0.25)
 
 
-def test_ir_reads_a_wall_at_its_distance():
+def test_ir_reads_a_wall_at_its_distance(monkeypatch):
     # facing north in the stem, 0.05 m short of the T1 north wall face (y = 0.625)
     y = 0.625 - 0.03 - 0.05  # ps0/ps7 sit 0.03 m ahead of the centre
     _, r = _sim_at((0.80, y, np.pi / 2))
+    noisy = r.ranges[0, [0, 7]].copy()
+    monkeypatch.setattr("tmaze_sim.batch.sensor_noise", lambda seed, step: np.zeros((1, 91)))
+    _, r = _sim_at((0.80, y, np.pi / 2))
     front = r.ranges[0, [0, 7]]
-    expected = 0.05 / np.cos(np.deg2rad(17.15))
-    assert np.allclose(front, expected, rtol=0.12), front
+    assert np.allclose(front, 0.05 / np.cos(np.deg2rad(17.15)), rtol=0.12), front
+    # the noise is on the raw value (4.2 % at 5 cm, where the table is flat): within 3 sd
+    raw, raw_true = (np.interp(d, IR_TABLE_DISTANCE, IR_TABLE_RAW) for d in (noisy, front))
+    assert np.allclose(raw, raw_true, rtol=0.13), (noisy, front)
     assert r.ranges.dtype == np.float32
     assert np.isinf(r.ranges[0, 3:5]).all()  # rear sensors see nothing within 7 cm
+
+
+def test_ir_noise_is_relative_to_the_raw_value_as_in_webots():
+    """sd of the raw reading / raw value follows the table's noise column (0.3 % at 5 mm)."""
+    n = 20000
+    noise = np.random.default_rng(0).standard_normal((n, 8))
+    for distance, sd in ((0.005, 0.003), (0.03, 0.0241)):
+        d = ir_distances(np.full((n, 8), distance), noise)
+        raw = np.interp(d.astype(float), IR_TABLE_DISTANCE, IR_TABLE_RAW)
+        relative = raw / np.interp(distance, IR_TABLE_DISTANCE, IR_TABLE_RAW) - 1
+        assert np.std(relative) == pytest.approx(sd, rel=0.05)
+    assert np.isinf(ir_distances(np.array([[0.08, -1.0]]), np.zeros((1, 2)))).all()
 
 
 def test_camera_sees_a_landmark_grey_level_when_facing_it():

@@ -3,7 +3,7 @@ metric, Wilcoxon rank-sum test of each ablation against no ablation, Bonferroni-
 
 Input: {condition: {"fitness": values, "steps": values}}, one value per trial (the paper pooled
 5 agents x 20 trials per condition). The threshold is alpha / (number of ablations compared with
-the control): 0.01 / 6 for the paper's six.
+the control): 0.01 / 6 for the paper's six, 0.01 / 8 with this project's two reflex controls.
 """
 
 from __future__ import annotations
@@ -30,6 +30,8 @@ LABELS = {
     "input_weights": "Input Weights",
     "recurrent_weights": "Recurrent Weights",
     "output_weights": "Output Weights",
+    "proximity_reflex": "Proximity, reflex too (ours)",
+    "reflex_off": "Reflex off (ours)",
 }
 METRIC_LABELS = {"fitness": "Fitness", "steps": "Elapsed Steps"}
 DECIMALS = {"fitness": 2, "steps": 0}  # as the paper prints them

@@ -13,11 +13,13 @@ from tmaze_sim.rollout import Policy, run_trials
 
 
 def make_policy(route: list[int] | None, genome: str | None, n: int = 1) -> Policy:
-    """The oracle on `route`, or the RNN controller with the genome in file `genome`."""
+    """The oracle on `route` (with the robot's reflex), or the RNN controller with the genome in
+    file `genome`."""
+    from tmaze_evolver.fast import RNNPolicy, WithReflex
+
     if route is not None:
-        return OraclePolicy([route] * n)
+        return WithReflex(OraclePolicy([route] * n), n)
     from tmaze_controller.genome import load_genome
-    from tmaze_evolver.fast import RNNPolicy
 
     return RNNPolicy(np.repeat(load_genome(genome)[None], n, axis=0))
 

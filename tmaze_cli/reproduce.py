@@ -20,6 +20,7 @@ import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
+from tmaze_controller.ablation import Ablation
 from tmaze_evolver.run import PRESETS, EvolutionConfig, estimate_duration, format_duration
 
 STAGES = ("evolution", "agents", "demo", "ablation", "report")
@@ -46,10 +47,8 @@ class StudyConfig:
 STUDY_PRESETS: dict[str, StudyConfig] = {
     # plumbing, for CI and a first look: well under a minute
     "smoke": StudyConfig(PRESETS["smoke"], demo_steps=60, ablation_trials=2, ablation_steps=60),
-    # shows learning on a 2-core machine in about 20 minutes
-    "quick": StudyConfig(
-        PRESETS["quick"], demo_steps=3000, ablation_trials=10, ablation_steps=2000
-    ),
+    # a first look on a 2-core machine in about 15 minutes; trials as long as the paper's
+    "quick": StudyConfig(PRESETS["quick"], ablation_trials=10),
     # the paper's protocol: 5 runs x 200 generations, 20 demo trials and 20 ablation trials each
     "paper": StudyConfig(PRESETS["paper"]),
 }
@@ -61,7 +60,7 @@ def estimate(study: StudyConfig) -> dict[str, float]:
     return {
         "evolution": estimate_duration(study.evolution),
         "demo": agents * study.demo_trials * study.demo_steps / DEMO_STEPS_PER_S,
-        "ablation": 7
+        "ablation": len(Ablation)
         * agents
         * study.ablation_trials
         * study.ablation_steps

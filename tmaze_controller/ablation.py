@@ -1,4 +1,6 @@
-"""Ablations (SPEC 9): shuffle one sensor group's inputs, or one weight matrix's entries.
+"""Ablations: shuffle one sensor group's inputs, or one weight matrix's entries (the paper's
+seven conditions), and two of ours that test the hard-wired reflex: `proximity_reflex` shuffles
+the proximity values for the reflex too, `reflex_off` removes the reflex.
 
 Shuffling keeps a group's values (their distribution) and destroys which value is where. Every
 batch row has its own numpy Generator, seeded from (ablation seed, trial seed), so a row's
@@ -25,11 +27,18 @@ class Ablation(StrEnum):
     INPUT_WEIGHTS = "input_weights"
     RECURRENT_WEIGHTS = "recurrent_weights"
     OUTPUT_WEIGHTS = "output_weights"
+    PROXIMITY_REFLEX = "proximity_reflex"
+    REFLEX_OFF = "reflex_off"
+
+
+# The conditions the paper ran (Table 1); the others are this project's controls.
+PAPER_ABLATIONS = tuple(Ablation)[:7]
 
 
 # Columns of the 91-value input x (SPEC 5 order).
 SENSOR_GROUPS = {
     Ablation.PROXIMITY: slice(0, 8),
+    Ablation.PROXIMITY_REFLEX: slice(0, 8),
     Ablation.ACCELEROMETER: slice(8, 11),
     Ablation.VISION: slice(11, 91),
 }

@@ -1,73 +1,72 @@
-"""Reflexive obstacle avoidance and the final wheel command (SPEC 5).
+"""The obstacle-avoidance reflex and the final wheel command.
 
-After Fajen and Warren (2003): an obstacle at heading angle theta and distance d repels the
-heading with a strength that falls off exponentially with both. Each IR sensor i reading a
-distance d_i contributes
-    turn_i = -K_turn sign(theta_i) exp(-c_angle |theta_i|) s(d_i),
-with s(d) = (exp(-c_dist d) - exp(-c_dist D)) / (1 - exp(-c_dist D)) the distance fall-off
-shifted so that it is 1 at contact and exactly 0 at and beyond D = AVOID_DISTANCE: the reflex
-only acts very close to a wall and is continuous where it switches on. Contacts ahead, of total
-strength f = sum_i max(cos theta_i, 0) s(d_i), back the robot off (drive = -K_back f) and turn
-it toward the clearer front side (K_front f): a pure repulsion balances exactly for a wall met
-head-on or a corner, and a robot held there by its network would stay pinned.
-Both are wheel-speed terms (rad/s) added to the network's outputs before clipping.
+The paper's robot "had a default obstacle avoidance algorithm that used the 8 proximity sensors,
+which only influenced movement when the robot was very close to an obstacle, to move away from
+the closest point of contact" (after Fajen and Warren, 2003), its signal added to the network's
+wheel speeds. Each reading is turned into a clearance: the distance the table gives it, less
+what that sensor reads when a wall square to it touches the body (the sensors sit a few
+millimetres inside the shell). The closest point of contact is the sensor of least clearance.
+The reflex is silent while that clearance exceeds AVOID_ONSET_CLEARANCE, a third of the 18 mm a
+robot on a corridor's centre line has on either side, and grows linearly to full strength s = 1
+at contact. At strength s from a contact at heading theta it adds
+    drive = -K_drive s cos(theta)        (back off from a contact ahead, pull away from one behind)
+    turn  = -K_turn s sign(theta)        (turn the heading away from the contact's side)
+as wheel speeds. K_drive lets the reflex overcome a full-speed network command into a wall
+before the shell touches it, so a robot never pins itself (a robot pressed into a wall by its
+drive cannot turn against the contact's friction). Only the single closest contact acts, so a
+wall met head-on or a corner never balances a left push against a right one: the nearer of the
+two front sensors (17 degrees off the axis, never on it) picks the side to turn to.
 """
 
 import numpy as np
 
-from tmaze_controller.sensors import IR_RAW_MAX, N_PROXIMITY, raw_to_distance
-from tmaze_sim.robot import IR_YAW_DEG, WHEEL_SPEED_MAX, WHEEL_SPEED_MIN
+from tmaze_controller.sensors import N_PROXIMITY, raw_to_distance
+from tmaze_sim.robot import (
+    IR_RAW_MAX,
+    IR_YAW_DEG,
+    WHEEL_SPEED_MAX,
+    WHEEL_SPEED_MIN,
+    ir_contact_distances,
+)
 
-SENSOR_YAW = np.deg2rad(IR_YAW_DEG)  # SPEC 3, counter-clockwise from forward, ps0..ps7
+SENSOR_YAW = np.deg2rad(IR_YAW_DEG)  # counter-clockwise from forward, ps0..ps7
+CONTACT_DISTANCE = ir_contact_distances()  # (8,) m, each sensor's reading at contact
 
-AVOID_DISTANCE = 0.02  # m; the reflex is silent at and beyond this sensor reading
-AVOID_TURN_GAIN = 6.0  # rad/s wheel-speed difference (each wheel, opposite signs) at contact
-AVOID_FRONT_TURN_GAIN = 6.0  # rad/s toward the clearer side per unit of frontal contact
-AVOID_BACK_GAIN = 6.0  # rad/s wheel speed pushing away from a head-on contact: enough to
-# cancel a full-speed network command, so the robot never pins itself against a wall
-AVOID_ANGLE_DECAY = 1.0  # 1/rad: a contact ahead turns the robot harder than one at its side
-RIGHT_FRONT, LEFT_FRONT = [0, 1, 2], [5, 6, 7]
-AVOID_DISTANCE_DECAY = 100.0  # 1/m: repulsion grows steeply over the last centimetre
-
-
-def distance_falloff(distance: np.ndarray) -> np.ndarray:
-    """s(d): 1 at contact, exponential decay, exactly 0 at and beyond AVOID_DISTANCE."""
-    edge = np.exp(-AVOID_DISTANCE_DECAY * AVOID_DISTANCE)
-    s = (np.exp(-AVOID_DISTANCE_DECAY * distance) - edge) / (1.0 - edge)
-    return np.clip(s, 0.0, 1.0)
+AVOID_ONSET_CLEARANCE = 0.006  # m: silent while every sensor has more clearance than this
+# A wall met head-on touches the shell at 0.68 strength (ps0/ps7 look 17 degrees off it):
+# 12 x 0.68 x cos 17 = 7.8 rad/s outweighs the network's 6.28 before contact.
+AVOID_DRIVE_GAIN = 12.0  # rad/s at full strength
+AVOID_TURN_GAIN = 6.0  # rad/s per wheel, opposite signs, at full strength
 
 
-def angle_falloff(yaw: np.ndarray) -> np.ndarray:
-    """sign(theta) exp(-c |theta|): which way, and how hard, a contact at yaw theta turns away."""
-    return np.sign(yaw) * np.exp(-AVOID_ANGLE_DECAY * np.abs(yaw))
+def contact_clearance(proximity_input: np.ndarray) -> np.ndarray:
+    """(N, 8) proximity inputs (raw / 4095) -> (N, 8) clearance in metres: reading less the
+    sensor's contact reading (<= 0 at contact)."""
+    return raw_to_distance(proximity_input * IR_RAW_MAX) - CONTACT_DISTANCE
+
+
+def contact_strength(clearance: np.ndarray) -> np.ndarray:
+    """Strength of a contact at a clearance: 0 beyond AVOID_ONSET_CLEARANCE, 1 at contact,
+    linear between."""
+    return np.clip(1.0 - clearance / AVOID_ONSET_CLEARANCE, 0.0, 1.0)
 
 
 def avoidance_wheel_speeds(proximity_input: np.ndarray) -> np.ndarray:
-    """(N, 8) proximity inputs (raw / 4095) -> (N, 2) left, right wheel speeds (rad/s) to add.
+    """(N, 8) proximity inputs (raw / 4095) -> (N, 2) left, right wheel speeds (rad/s) to add:
+    away from the closest point of contact, zero unless it is within AVOID_ONSET_CLEARANCE.
 
-    Zero unless some reading is nearer than AVOID_DISTANCE. Each close contact turns the robot
-    away from its side (Fajen-Warren repulsion, strongest ahead); contacts ahead also back it
-    off, and turn it toward the clearer front side, so that a head-on wall or a corner does not
-    leave it balanced between left and right. Turning left (counter-clockwise) means the right
-    wheel faster.
+    Turning left (counter-clockwise) means the right wheel faster. NaN inputs read as far.
     """
     p = np.asarray(proximity_input, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != N_PROXIMITY:
         raise ValueError(f"proximity input must have shape (N, 8), got {p.shape}")
-    p = np.nan_to_num(p, nan=0.0)
-    strength = distance_falloff(raw_to_distance(p * IR_RAW_MAX))  # (N, 8)
-    lateral_turn = -AVOID_TURN_GAIN * (strength * angle_falloff(SENSOR_YAW)).sum(axis=1)
-    frontal = (strength * np.maximum(np.cos(SENSOR_YAW), 0.0)).sum(axis=1)
-    turn = lateral_turn + AVOID_FRONT_TURN_GAIN * frontal * clearer_side(p)
-    return differential_wheel_speeds(-AVOID_BACK_GAIN * frontal, turn)
-
-
-def clearer_side(proximity_input: np.ndarray) -> np.ndarray:
-    """+1 (turn left) where the right front sensors (ps0..ps2) read at least as close as the
-    left ones (ps5..ps7), else -1; over the sensors' whole range, not only the reflex's."""
-    right = proximity_input[:, RIGHT_FRONT].sum(axis=1)
-    left = proximity_input[:, LEFT_FRONT].sum(axis=1)
-    return np.where(right >= left, 1.0, -1.0)
+    clearance = contact_clearance(np.nan_to_num(p, nan=0.0))
+    closest = clearance.argmin(axis=1)
+    strength = contact_strength(clearance[np.arange(len(p)), closest])
+    theta = SENSOR_YAW[closest]
+    drive = -AVOID_DRIVE_GAIN * strength * np.cos(theta)
+    turn = -AVOID_TURN_GAIN * strength * np.sign(theta)
+    return differential_wheel_speeds(drive, turn)
 
 
 def differential_wheel_speeds(drive: np.ndarray, turn: np.ndarray) -> np.ndarray:
@@ -75,12 +74,25 @@ def differential_wheel_speeds(drive: np.ndarray, turn: np.ndarray) -> np.ndarray
     return np.stack((drive - turn, drive + turn), axis=1)
 
 
-def motor_command(network_y: np.ndarray, avoidance: np.ndarray) -> np.ndarray:
-    """Wheel speeds (N, 2): network output + avoidance, clipped to [-3.14, 6.28] rad/s.
+def clip_wheel_speeds(wheel_speeds: np.ndarray) -> np.ndarray:
+    """Wheel speeds limited to the e-puck's range, [-3.14, 6.28] rad/s."""
+    return np.clip(wheel_speeds, WHEEL_SPEED_MIN, WHEEL_SPEED_MAX)
 
-    A non-finite network output (impossible with finite weights, but a command must never be
-    NaN) counts as 0 before the avoidance term is added.
-    """
+
+def finite_or_zero(network_y: np.ndarray) -> np.ndarray:
+    """The network's outputs with any non-finite value (impossible with finite weights, but a
+    command must never be NaN) read as 0."""
     y = np.asarray(network_y, dtype=np.float64)
-    y = np.where(np.isfinite(y), y, 0.0)
-    return np.clip(y + avoidance, WHEEL_SPEED_MIN, WHEEL_SPEED_MAX)
+    return np.where(np.isfinite(y), y, 0.0)
+
+
+def motor_command(network_y: np.ndarray, avoidance: np.ndarray) -> np.ndarray:
+    """Wheel speeds (N, 2): network output + avoidance, clipped to [-3.14, 6.28] rad/s."""
+    return clip_wheel_speeds(finite_or_zero(network_y) + avoidance)
+
+
+def reflex_changed_command(network_y: np.ndarray, avoidance: np.ndarray) -> np.ndarray:
+    """(N,) whether the reflex changed the wheel command: the command with it differs from the
+    network's own (clipped) command."""
+    alone = clip_wheel_speeds(finite_or_zero(network_y))
+    return (motor_command(network_y, avoidance) != alone).any(axis=1)

@@ -16,7 +16,11 @@ from tmaze_controller.ablation import (
     apply_weight_ablation,
     parse_ablation,
 )
-from tmaze_controller.avoidance import avoidance_wheel_speeds, motor_command
+from tmaze_controller.avoidance import (
+    avoidance_wheel_speeds,
+    motor_command,
+    reflex_changed_command,
+)
 from tmaze_controller.genome import N_NEURONS
 from tmaze_controller.network import rnn_step, unpack_genomes
 from tmaze_controller.sensors import controller_inputs
@@ -77,6 +81,7 @@ class Controller:
                 raise ValueError(f"need one trial seed per row ({self.n_rows}), got {len(seeds)}")
             self._trial_seeds = seeds
         self._r = np.zeros((self.n_rows, N_NEURONS))
+        self.reflex_active = np.zeros(self.n_rows, bool)
         self._rngs = (
             []
             if self.ablation is Ablation.NONE
@@ -88,15 +93,19 @@ class Controller:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Preprocessed inputs (N, 8), (N, 3), (N, 80) -> wheel speeds (N, 2), activities (N, 50).
 
-        The avoidance reflex reads the true proximity values: ablation studies what the network
-        takes from its sensors, not the hard-wired reflex that keeps the robot off the walls.
+        The avoidance reflex reads the true proximity values: the paper's ablations study what
+        the network takes from its sensors, not the hard-wired reflex that keeps the robot off
+        the walls. `proximity_reflex` feeds it the shuffled values, `reflex_off` removes it.
+        `reflex_active` (N,) says whether the reflex changed each row's command this step.
         """
         x = controller_inputs(proximity, accelerometer, camera)
         x_net = apply_input_ablation(x, self.ablation, self._rngs)
-        # SPEC 9: a weight ablation reshuffles its matrix at every step, like the sensor groups.
+        # A weight ablation reshuffles its matrix at every step, like the sensor groups.
         weights = apply_weight_ablation(self.weights, self.ablation, self._rngs)
         self._r, y = rnn_step(weights, x_net, self._r)
-        wheel_speeds = motor_command(
-            y, avoidance_wheel_speeds(x[:, SENSOR_GROUPS[Ablation.PROXIMITY]])
-        )
-        return wheel_speeds, self._r.copy()
+        reflex_input = x_net if self.ablation is Ablation.PROXIMITY_REFLEX else x
+        avoidance = avoidance_wheel_speeds(reflex_input[:, SENSOR_GROUPS[Ablation.PROXIMITY]])
+        if self.ablation is Ablation.REFLEX_OFF:
+            avoidance = np.zeros_like(avoidance)
+        self.reflex_active = reflex_changed_command(y, avoidance)
+        return motor_command(y, avoidance), self._r.copy()

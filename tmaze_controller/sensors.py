@@ -8,22 +8,14 @@ from functools import lru_cache
 
 import numpy as np
 
+from tmaze_sim.robot import GRAVITY, IR_RAW_MAX, IR_TABLE_DISTANCE, IR_TABLE_RAW
+
 N_PROXIMITY = 8
 N_ACCELEROMETER = 3
 CAMERA_WIDTH = 10
 CAMERA_HEIGHT = 8
 N_CAMERA = CAMERA_WIDTH * CAMERA_HEIGHT
 
-# SPEC 3: Webots e-puck distance sensor lookup table, distance (m) -> raw value.
-IR_TABLE_DISTANCE = np.array([0.0, 0.005, 0.01, 0.015, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07])
-IR_TABLE_RAW = np.array(
-    [4095.0, 2133.33, 1465.73, 601.46, 383.84, 234.93, 158.03, 120.0, 104.09, 67.19]
-)
-IR_RAW_MAX = 4095.0
-IR_MAX_DISTANCE = float(IR_TABLE_DISTANCE[-1])
-IR_RAW_FAR = float(IR_TABLE_RAW[-1])
-
-GRAVITY = 9.81
 ACCEL_LIMIT_G = 4.0  # the e-puck's accelerometer range is +-2 g..+-16 g; +-4 g covers driving
 # A missing accelerometer reading reads as the robot at rest on flat ground.
 ACCEL_REST_G = np.array([0.0, 0.0, 1.0])
@@ -43,7 +35,8 @@ ENCODINGS = {
 
 
 def distance_to_raw(distance: object) -> np.ndarray:
-    """Raw IR value for a distance in metres: SPEC 3 table, linear between its points.
+    """Raw IR value for a distance in metres: the e-puck's table (tmaze_sim.robot), linear between
+    its points.
 
     Readings that are not plain distances are mapped so that a real driver works unchanged:
     NaN means "no valid reading" and reads as far (67.19, the table's last value); +inf (REP 117:
@@ -129,6 +122,31 @@ def luma(rgb: np.ndarray) -> np.ndarray:
     return rgb @ LUMA_WEIGHTS / LUMA_SCALE
 
 
+def cell_means(pixels: np.ndarray) -> np.ndarray:
+    """(8, 10, channels) mean of every channel over each output cell's share of a (height, width,
+    channels) uint8 image, pixels cut by a cell border counting by the fraction inside it.
+
+    Channels are averaged first (cheap on 80 cells); luma is linear, so the order is immaterial.
+    """
+    height, width, channels = pixels.shape
+    area = (height / CAMERA_HEIGHT) * (width / CAMERA_WIDTH)
+    if height % CAMERA_HEIGHT == 0 and width % CAMERA_WIDTH == 0:
+        # Whole pixels per cell (640 x 480, the e-puck's 160 x 120, ...): exact integer block
+        # sums, the same numbers as the weighted sums below (whose weights are then 0 or 1) at
+        # a twentieth of the cost, with no float copy of the frame.
+        sums = pixels.reshape(CAMERA_HEIGHT, height // CAMERA_HEIGHT, width * channels).sum(
+            axis=1, dtype=np.uint32
+        )
+        cells = sums.reshape(CAMERA_HEIGHT, CAMERA_WIDTH, width // CAMERA_WIDTH, channels)
+        return cells.sum(axis=2) / area
+    rows = _area_weights(height, CAMERA_HEIGHT)
+    columns = _area_weights(width, CAMERA_WIDTH)
+    by_rows = (rows @ pixels.reshape(height, width * channels).astype(np.float64)).reshape(
+        CAMERA_HEIGHT, width, channels
+    )
+    return np.matmul(columns, by_rows) / area
+
+
 def image_to_grey(
     data: object, width: int, height: int, encoding: str, step: int | None = None
 ) -> np.ndarray:
@@ -147,15 +165,7 @@ def image_to_grey(
     if width < 1 or height < 1:
         raise ValueError(f"image must be at least 1 x 1, got {width} x {height}")
     channels, rgb = ENCODINGS[encoding]
-    pixels = _pixels(data, width, height, channels, step).astype(np.float64)
-    rows = _area_weights(height, CAMERA_HEIGHT)
-    columns = _area_weights(width, CAMERA_WIDTH)
-    area = (height / CAMERA_HEIGHT) * (width / CAMERA_WIDTH)
-    # Channels are averaged first (cheap on 80 cells); luma is linear, so the order is immaterial.
-    by_rows = (rows @ pixels.reshape(height, width * channels)).reshape(
-        CAMERA_HEIGHT, width, channels
-    )
-    means = np.matmul(columns, by_rows) / area
+    means = cell_means(_pixels(data, width, height, channels, step))
     if rgb is None:
         return means[:, :, 0]
     return luma(means[:, :, list(rgb)])

@@ -10,11 +10,16 @@ from __future__ import annotations
 import numpy as np
 
 from tmaze_controller.ablation import Ablation
+from tmaze_controller.avoidance import (
+    avoidance_wheel_speeds,
+    motor_command,
+    reflex_changed_command,
+)
 from tmaze_controller.controller import Controller
 from tmaze_controller.genome import validate_genomes
 from tmaze_controller.sensors import accelerometer_input, camera_input, proximity_input
 from tmaze_sim.batch import BatchSimulator, Readings
-from tmaze_sim.rollout import StepHook, run_trials
+from tmaze_sim.rollout import Policy, StepHook, run_trials
 
 from .evaluation import EvaluationResult
 
@@ -22,7 +27,8 @@ from .evaluation import EvaluationResult
 class RNNPolicy:
     """The evolved controller as a rollout policy: sensor readings -> wheel speeds.
 
-    `activities` holds the last step's (N, 50) neuron activities, for recording."""
+    `activities` holds the last step's (N, 50) neuron activities, for recording;
+    `reflex_steps` (N,) counts each row's steps on which the reflex changed the command."""
 
     def __init__(
         self,
@@ -35,11 +41,13 @@ class RNNPolicy:
             genomes, rows_per_genome=rows_per_genome, ablation=ablation, ablation_seed=ablation_seed
         )
         self.activities = np.zeros((self.controller.n_rows, 50))
+        self.reflex_steps = np.zeros(self.controller.n_rows, np.int64)
         self.trial_seeds: np.ndarray | None = None
 
     def reset(self, ids: np.ndarray) -> None:
         seeds = None if self.trial_seeds is None else [int(s) for s in self.trial_seeds]
         self.controller.reset(seeds)
+        self.reflex_steps[ids] = 0
 
     def __call__(self, readings: Readings, ids: np.ndarray) -> np.ndarray:
         wheels, self.activities = self.controller.step(
@@ -47,7 +55,28 @@ class RNNPolicy:
             accelerometer_input(readings.accel),
             camera_input(readings.image),
         )
+        self.reflex_steps[ids] += self.controller.reflex_active[ids]
         return wheels[ids]
+
+
+class WithReflex:
+    """Any policy's wheel speeds with the robot's avoidance reflex added, as the controller adds
+    it to the network's (tmaze_controller.avoidance); for the oracle and the baselines, so that
+    every robot in the study has the same reflex. Counts `reflex_steps` like RNNPolicy."""
+
+    def __init__(self, policy: Policy, n: int) -> None:
+        self.policy = policy
+        self.reflex_steps = np.zeros(n, np.int64)
+
+    def reset(self, ids: np.ndarray) -> None:
+        self.policy.reset(ids)
+        self.reflex_steps[ids] = 0
+
+    def __call__(self, readings: Readings, ids: np.ndarray) -> np.ndarray:
+        wheels = self.policy(readings, ids)
+        avoidance = avoidance_wheel_speeds(proximity_input(readings.ranges[ids]))
+        self.reflex_steps[ids] += reflex_changed_command(wheels, avoidance)
+        return motor_command(wheels, avoidance)
 
 
 class FastEvaluator:

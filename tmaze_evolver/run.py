@@ -115,11 +115,11 @@ class EvolutionConfig:
 PRESETS: dict[str, EvolutionConfig] = {
     # 1 x 2 x 6 x 2 x 100 = 2,400 steps: plumbing check, well under a second of simulation.
     "smoke": EvolutionConfig(runs=1, generations=2, population=6, trials=2, max_steps=100),
-    # 1 x 40 x 50 x 3 x 2000 = 12.0 M steps at most: about 12.5 min at 16,000 steps/s.
-    # A lap is about 3.7-4.2 m, 30-50 s at e-puck speeds, so 2000 steps (128 s) allow two or
-    # three rewards with returns: enough headroom for the curve to climb, at 40 % of the paper's
-    # trial length; 3 trials keep the noise of the mean down at 60 % of the paper's cost.
-    "quick": EvolutionConfig(runs=1, generations=40, population=50, trials=3, max_steps=2000),
+    # 1 x 30 x 30 x 3 x 5000 = 13.5 M steps at most. The paper's 5000-step trials (a perfect
+    # four-lap trial takes about 2350 steps, so memory can pay), at 30 % of its generations and
+    # 60 % of its population: a first look at learning in about 10 minutes on 2 cores, not the
+    # paper's result (see the README).
+    "quick": EvolutionConfig(runs=1, generations=30, population=30, trials=3, max_steps=5000),
     # 5 x 200 x 50 x 5 x 5000 = 1.25 G steps at most: about 22 h at 16,000 steps/s.
     "paper": EvolutionConfig(),
 }

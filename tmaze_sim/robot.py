@@ -1,4 +1,4 @@
-"""The e-puck as SPEC 3 describes it: dimensions, sensor placement and the IR response table.
+"""The e-puck: dimensions, sensor placement and the IR response table.
 
 Everything here is plain data; `mjcf.py` turns it into MuJoCo bodies and `sensing.py` into rays.
 """
@@ -8,7 +8,6 @@ from __future__ import annotations
 import numpy as np
 
 BODY_RADIUS = 0.037
-BODY_HEIGHT = 0.05
 BODY_MASS = 0.15
 WHEEL_RADIUS = 0.02
 AXLE_LENGTH = 0.052
@@ -33,7 +32,18 @@ IR_POSITIONS = np.array(
         [0.030, 0.010],
     ]
 )
-IR_MAX_RANGE = 0.07  # m; the table is flat beyond its last point
+# The Webots e-puck distance sensor's lookup table (E-puck.proto's E-puckDistanceSensor):
+# distance (m) -> raw value, and the reading's Gaussian noise as a standard deviation relative to
+# the raw value (Webots interpolates the noise column linearly in distance like the value).
+IR_TABLE_DISTANCE = np.array([0.0, 0.005, 0.01, 0.015, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07])
+IR_TABLE_RAW = np.array(
+    [4095.0, 2133.33, 1465.73, 601.46, 383.84, 234.93, 158.03, 120.0, 104.09, 67.19]
+)
+IR_TABLE_NOISE = np.array(
+    [0.002, 0.003, 0.007, 0.0406, 0.01472, 0.0241, 0.0287, 0.04225, 0.03065, 0.04897]
+)
+IR_RAW_MAX = float(IR_TABLE_RAW[0])
+IR_MAX_RANGE = float(IR_TABLE_DISTANCE[-1])  # m; the table is flat beyond its last point
 
 CAMERA_POSITION = np.array([0.03, 0.0, 0.028])
 CAMERA_HFOV = 0.84  # rad
@@ -60,21 +70,18 @@ def wheel_speeds_from_twist(
     return np.array([linear - half, linear + half]) / wheel_radius
 
 
-def camera_ray_directions() -> np.ndarray:
-    """(80, 3) unit directions of the camera's pixel rays in the body frame, row-major from the
-    top-left pixel; a pinhole camera looking along +x, with square pixels."""
-    f = (CAMERA_WIDTH / 2) / np.tan(CAMERA_HFOV / 2)
-    u = np.arange(CAMERA_WIDTH) + 0.5 - CAMERA_WIDTH / 2  # left to right: +y to -y
-    v = np.arange(CAMERA_HEIGHT) + 0.5 - CAMERA_HEIGHT / 2  # top to bottom: +z to -z
-    vv, uu = np.meshgrid(v, u, indexing="ij")
-    d = np.stack([np.full(uu.shape, f), -uu, -vv], axis=-1).reshape(-1, 3)
-    return d / np.linalg.norm(d, axis=1, keepdims=True)
-
-
 def ir_ray_directions() -> np.ndarray:
     """(8, 3) unit directions of the IR sensors in the body frame (horizontal)."""
     yaw = np.deg2rad(IR_YAW_DEG)
     return np.stack([np.cos(yaw), np.sin(yaw), np.zeros(8)], axis=1)
+
+
+def ir_contact_distances() -> np.ndarray:
+    """(8,) what each IR sensor reads when a wall square to its axis touches the body: the body
+    radius less the sensor's offset along its axis (the sensors sit inside the shell)."""
+    yaw = np.deg2rad(IR_YAW_DEG)
+    along = IR_POSITIONS[:, 0] * np.cos(yaw) + IR_POSITIONS[:, 1] * np.sin(yaw)
+    return BODY_RADIUS - along
 
 
 def ir_ray_origins() -> np.ndarray:

@@ -6,6 +6,9 @@ A policy maps the readings of the running trials to their wheel speeds:
         def reset(self, ids): ...                  # new trials start in these rows
         def __call__(self, readings, ids): ...     # -> (len(ids), 2) rad/s
 
+A policy may count, in `reflex_steps` (N,), the steps on which the robot's avoidance reflex
+changed its command; its outcomes then carry `reflex_active_fraction` (those steps / steps).
+
 Step k's readings carry stamp k; the command answering them is applied for one control
 period; a trial's step count is the number of commands it ran.
 """
@@ -31,12 +34,19 @@ class Policy(Protocol):
 StepHook = Callable[[int, np.ndarray, Readings, np.ndarray, list[tuple[int, dict]]], None]
 
 
-def trial_outcomes(sim: BatchSimulator) -> list[dict]:
+def reflex_active_fraction(reflex_steps: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """Fraction of a trial's steps on which the reflex changed the command (0 for no steps)."""
+    steps = np.asarray(steps, float)
+    return np.divide(reflex_steps, steps, out=np.zeros_like(steps), where=steps > 0)
+
+
+def trial_outcomes(sim: BatchSimulator, reflex_steps: np.ndarray | None = None) -> list[dict]:
     """Per trial: fitness, rewards, repeats, reward_visits, routes_completed, steps,
-    reward_sequence (arms 1..4 in visiting order, repeats included)."""
+    reward_sequence (arms 1..4 in visiting order, repeats included), and with `reflex_steps`
+    (N,) the reflex_active_fraction."""
     t = sim.task
     fit = t.fitness
-    return [
+    outcomes = [
         {
             "seed": int(sim.seeds[i]),
             "fitness": float(fit[i]),
@@ -49,6 +59,12 @@ def trial_outcomes(sim: BatchSimulator) -> list[dict]:
         }
         for i in range(sim.n)
     ]
+    if reflex_steps is not None:
+        for outcome, fraction in zip(
+            outcomes, reflex_active_fraction(reflex_steps, t.steps), strict=True
+        ):
+            outcome["reflex_active_fraction"] = float(fraction)
+    return outcomes
 
 
 def run_trials(
@@ -67,7 +83,7 @@ def run_trials(
             snapshot = _copy_rows(readings, ids)
             readings, events = sim.step(wheels)
             on_step(int(step[ids[0]]), ids, snapshot, wheels[ids].copy(), events)
-    return trial_outcomes(sim)
+    return trial_outcomes(sim, getattr(policy, "reflex_steps", None))
 
 
 def _copy_rows(r: Readings, ids: np.ndarray) -> Readings:

@@ -19,7 +19,6 @@ from . import robot as R  # noqa: N812
 
 BACKGROUND_GREY = 0.0  # above the walls: a dark room
 SHADING_LENGTH = 1.0  # m; grey falls to half at this distance (simple distance shading)
-IR_NOISE_REL, IR_NOISE_ABS = 0.03, 0.0005  # distance noise: 3 % plus 0.5 mm
 ACCEL_NOISE = 0.05  # m/s^2
 PIXEL_NOISE = 2.0  # grey levels
 
@@ -113,12 +112,25 @@ class RayLayout:
         return pnt, vec
 
 
+def ir_raw_noise_sd(distance: np.ndarray) -> np.ndarray:
+    """Relative standard deviation of a raw IR reading at a true distance: the noise column of
+    the Webots e-puck's lookup table (0.2 % at contact to 4.9 % at 7 cm), linear in distance."""
+    return np.interp(distance, R.IR_TABLE_DISTANCE, R.IR_TABLE_NOISE)
+
+
 def ir_distances(ray_dist: np.ndarray, noise: np.ndarray) -> np.ndarray:
-    """(N, 8) noisy IR distances in metres as float32 (what a Range message carries); +inf
-    when nothing is within the sensor's range, as REP 117 asks. noise: (N, 8) normals."""
+    """(N, 8) noisy IR distances in metres as float32 (what a Range message carries).
+
+    As in Webots, the noise is Gaussian on the raw value, relative to it: raw(d) (1 + sd(d) n)
+    with the table's sd(d); the noisy raw value is published as the distance the table gives it,
+    so a controller that maps it back through the table reads exactly the noisy raw value.
+    +inf when nothing is within the sensor's range, as REP 117 asks. noise: (N, 8) normals.
+    """
     d = np.where(ray_dist < 0, np.inf, ray_dist)
-    d = np.maximum(d * (1.0 + IR_NOISE_REL * noise) + IR_NOISE_ABS * noise, 0.0)
-    return np.where(d > R.IR_MAX_RANGE, np.inf, d).astype(np.float32)
+    raw = np.interp(d, R.IR_TABLE_DISTANCE, R.IR_TABLE_RAW)
+    noisy_raw = raw * (1.0 + ir_raw_noise_sd(d) * noise)
+    noisy = np.interp(noisy_raw, R.IR_TABLE_RAW[::-1], R.IR_TABLE_DISTANCE[::-1])
+    return np.where(d > R.IR_MAX_RANGE, np.inf, noisy).astype(np.float32)
 
 
 class CameraModel:
