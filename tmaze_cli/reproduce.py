@@ -14,7 +14,6 @@ continues the unfinished one (evolution from its checkpoint, demos from the firs
 from __future__ import annotations
 
 import json
-import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass, replace
@@ -142,9 +141,13 @@ class Study:
         return len(summaries) == self.study.evolution.runs and all(s.completed for s in summaries)
 
     def _stage_agents(self) -> None:
+        """Each run's agent is its validated choice (tmaze_evolver.validation)."""
+        from tmaze_controller.genome import load_genome, save_genome
+        from tmaze_evolver.validation import AGENT_NAME
+
         (self.out / "agents").mkdir(exist_ok=True)
         for k, dest in enumerate(self.agent_files):
-            shutil.copyfile(self.out / "evolution" / f"run_{k}" / "best_genome.npy", dest)
+            save_genome(dest, load_genome(self.out / "evolution" / f"run_{k}" / AGENT_NAME))
 
     def _stage_demo(self) -> None:
         from tmaze_analysis.demo import record_demo
@@ -184,6 +187,7 @@ class Study:
 
     def _stage_report(self) -> None:
         from tmaze_analysis.ablation_run import read_ablation_trials, values_by_condition
+        from tmaze_analysis.demo import demo_trial_seeds
         from tmaze_analysis.report import analyze
         from tmaze_cli.cmd_analyze import load_agents, print_summary
 
@@ -194,7 +198,14 @@ class Study:
         )
         runs = [self.out / "evolution" / f"run_{k}" for k in range(self.study.evolution.runs)]
         ablation = values_by_condition(read_ablation_trials(self.out / "ablation"))
-        results = analyze(agents, self.out / "report", run_dirs=runs, ablation=ablation)
+        results = analyze(
+            agents,
+            self.out / "report",
+            run_dirs=runs,
+            ablation=ablation,
+            baseline_seeds=demo_trial_seeds(self.study.seed, self.study.demo_trials),
+            baseline_steps=self.study.demo_steps,
+        )
         print_summary(results, self.out / "report")
 
 

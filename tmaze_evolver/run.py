@@ -9,6 +9,10 @@ Layout of an output directory, one folder per independent run k::
                     best_genome.npy    best-so-far genome (tmaze_controller.genome.save_genome)
                     best_genome.json   the same as a tmaze-genome v1 document, plus "fitness"
                                        and "generation"; both load with load_genome
+                    candidates.npz     the best genome of each of the last generations
+                    validation.json    those candidates re-evaluated on fresh seeds
+                    agent_genome.json  the run's agent: the candidate of best validation
+                                       fitness (tmaze_evolver.validation)
 
 A run is a pure function of its configuration: the GA's generator is seeded from the run seed and
 the trial seeds from (run seed, generation), so a resumed run writes the same generations.csv
@@ -52,6 +56,13 @@ from tmaze_evolver.checkpoint import (
 )
 from tmaze_evolver.evaluation import EvaluationResult, Evaluator, trial_seeds_for_generation
 from tmaze_evolver.ga import GAConfig, GeneticAlgorithm
+from tmaze_evolver.validation import (
+    Candidates,
+    choose_agent,
+    read_validation,
+    validation_seeds,
+    write_agent,
+)
 
 # The fast evaluator's throughput while evolving on the 2-core machine (measured: evolving
 # robots touch walls more than the random ones of `tmaze bench`, and contacts cost physics).
@@ -85,9 +96,20 @@ class EvolutionConfig:
     selection_pressure: float = 1.5
     crossover_rate: float = 1.0
     init_scale: float = 0.3
+    # the agent: the best of validation_trials fresh seeds among each of the last
+    # validation_candidates generations' best genomes (tmaze_evolver.validation)
+    validation_candidates: int = 10
+    validation_trials: int = 20
 
     def __post_init__(self) -> None:
-        for name in ("runs", "generations", "trials", "max_steps"):
+        for name in (
+            "runs",
+            "generations",
+            "trials",
+            "max_steps",
+            "validation_candidates",
+            "validation_trials",
+        ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.seed < 0:
@@ -114,7 +136,15 @@ class EvolutionConfig:
 # all four rewards end early, which early in evolution is rare, so the bound is close).
 PRESETS: dict[str, EvolutionConfig] = {
     # 1 x 2 x 6 x 2 x 100 = 2,400 steps: plumbing check, well under a second of simulation.
-    "smoke": EvolutionConfig(runs=1, generations=2, population=6, trials=2, max_steps=100),
+    "smoke": EvolutionConfig(
+        runs=1,
+        generations=2,
+        population=6,
+        trials=2,
+        max_steps=100,
+        validation_candidates=2,
+        validation_trials=2,
+    ),
     # 1 x 30 x 30 x 3 x 5000 = 13.5 M steps at most. The paper's 5000-step trials (a perfect
     # four-lap trial takes about 2350 steps, so memory can pay), at 30 % of its generations and
     # 60 % of its population: a first look at learning in about 10 minutes on 2 cores, not the
@@ -293,12 +323,16 @@ def run_one(
         )
         elapsed = float(checkpoint.state["elapsed_s"])
         _truncate_csv(run_dir / CSV_NAME, ga.generation)
+        candidates = Candidates.load(run_dir, config.validation_candidates, GENOME_LENGTH).before(
+            ga.generation
+        )
     else:
         _check_config_file(run_dir / CONFIG_NAME, this_run)
         atomic_write_bytes(run_dir / CONFIG_NAME, json_bytes(this_run))
         atomic_write_bytes(run_dir / CSV_NAME, _csv_line(list(CSV_COLUMNS)).encode())
         ga = GeneticAlgorithm(config.ga_config(), run_seed)
         elapsed = 0.0
+        candidates = Candidates.empty(config.validation_candidates, GENOME_LENGTH)
 
     bar = tqdm(
         total=config.generations,
@@ -314,8 +348,12 @@ def run_one(
         while ga.generation < config.generations and not should_stop():
             started = time.perf_counter()
             generation = ga.generation
-            result = _evaluate(evaluator, ga.ask(), config, run_seed, generation)
+            population = ga.ask()
+            result = _evaluate(evaluator, population, config, run_seed, generation)
             ga.tell(result.genome_fitness)
+            best = int(np.argmax(result.genome_fitness))
+            candidates.add(generation, population[best], float(result.genome_fitness[best]))
+            candidates.save(run_dir)
             time_s = time.perf_counter() - started
             elapsed += time_s
             record = _generation_record(run_index, generation, result, ga, elapsed, time_s)
@@ -330,6 +368,8 @@ def run_one(
             bar.update(1)
             if on_generation is not None:
                 on_generation(record)
+        if ga.generation >= config.generations and read_validation(run_dir) is None:
+            _validate(evaluator, candidates, config, run_seed, run_dir, progress)
     except KeyboardInterrupt:
         # Reached through the second stop signal: the generation is abandoned and the previous
         # checkpoint stands, so the run is resumable as it is.
@@ -365,6 +405,34 @@ def _evaluate(
             f"{result.n_trials} results for {expected[0]} genomes x {expected[1]} trials"
         )
     return result
+
+
+def _validate(
+    evaluator: Evaluator,
+    candidates: Candidates,
+    config: EvolutionConfig,
+    run_seed: int,
+    run_dir: Path,
+    progress: bool,
+) -> None:
+    """Choose the run's agent among its candidates on fresh validation seeds."""
+    if progress:
+        tqdm.write(
+            f"validating {len(candidates.generations)} candidates on "
+            f"{config.validation_trials} fresh seeds",
+            file=sys.stderr,
+        )
+    seeds = validation_seeds(run_seed, config.validation_trials)
+    record = choose_agent(candidates, evaluator, seeds, config.max_steps)
+    write_agent(run_dir, candidates, record)
+    if progress:
+        chosen = record["candidates"][record["chosen"]]
+        tqdm.write(
+            f"agent: generation {chosen['generation']}, training fitness "
+            f"{chosen['training_fitness']:.3f}, validation "
+            f"{chosen['validation_fitness_mean']:.3f} +- {chosen['validation_fitness_sd']:.3f}",
+            file=sys.stderr,
+        )
 
 
 def _generation_record(
