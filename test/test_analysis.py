@@ -29,6 +29,7 @@ from tmaze_analysis.decoding import (
     spatial_decoding_by_agent,
 )
 from tmaze_analysis.order import order_effects, transition_matrix
+from tmaze_analysis.permutation import paired_swap_p
 from tmaze_analysis.report import analyze, jsonable
 from tmaze_analysis.trajectory import (
     balanced_accuracy,
@@ -279,6 +280,29 @@ def test_too_few_laps_gives_no_verdict():
 
 
 # --- controls ------------------------------------------------------------------------------
+def decoder_counts(rng: np.random.Generator, rate: float, trials: int = 25, k: int = 2):
+    """(trials, k) hits and n of a decoder right with probability `rate` on 3 laps per class."""
+    n = np.full((trials, k), 3)
+    return rng.binomial(n, rate), n
+
+
+def test_paired_swap_p_is_uniform_for_exchangeable_decoders():
+    ps = []
+    for seed in range(200):
+        g = np.random.default_rng(seed)
+        ps.append(paired_swap_p(*decoder_counts(g, 0.6), *decoder_counts(g, 0.6), 500, seed))
+    assert abs(np.mean(ps) - 0.5) < 0.05
+    assert stats.kstest(ps, "uniform").pvalue > 0.01
+
+
+def test_paired_swap_p_finds_the_better_decoder_only():
+    g = np.random.default_rng(0)
+    good, poor = decoder_counts(g, 0.9), decoder_counts(g, 0.5)
+    assert paired_swap_p(*good, *poor) < 0.001
+    assert paired_swap_p(*poor, *good) > 0.99  # one-sided: a worse decoder is not "beyond"
+    assert paired_swap_p(*good, *good) == 1.0  # identical decoders: every swap ties
+
+
 def test_majority_bin_counts_trials_then_steps():
     one = SimpleNamespace(bin=np.array([3, 3, 3, 5, -1]))
     two = SimpleNamespace(bin=np.array([5, 7, 7, 7, 7]))
@@ -325,6 +349,8 @@ def test_controls_know_place_from_the_camera_and_route_from_the_network(route_co
     assert controls["unevolved"]["percent_exact"] > controls["chance"]["percent_exact"]
     assert controls["majority"]["percent_exact"] < 10
     assert controls["chance"]["percent_exact"] == spatial["pooled"]["chance_percent_exact"]
+    assert controls["inputs"]["p_rnn_beyond"] == 1.0  # both perfect: nothing beyond the inputs
+    assert controls["majority"]["p_rnn_beyond"] < 0.01  # 10 test trials: 2 ** -10 at best
     traj = trajectory_coding(route_coded, controls=sources)
     seg1 = traj["seg1"]
     # the network adds a route vector on seg1; the sensors see only the place
@@ -334,6 +360,7 @@ def test_controls_know_place_from_the_camera_and_route_from_the_network(route_co
         control = seg1["controls"][name]
         assert control["n_laps_per_route"] == seg1["n_laps_per_route"]
         assert control["p_permutation"] > 0.001 and control["balanced_accuracy"] < 60
+        assert control["p_rnn_beyond"] < 0.01
 
 
 # --- order effects -------------------------------------------------------------------------

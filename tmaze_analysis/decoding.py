@@ -17,19 +17,22 @@ Interpretation choices:
   the bin visited in the most training trials (the decoder's training data hold one row per
   visited bin and trial), ties going to the bin with more training steps, then the lower index.
 - Controls (`controls`): the same decoding of other activity sources of the same trials (the
-  network's inputs, an unevolved network), beside the evolved network's.
+  network's inputs, an unevolved network), beside the evolved network's, each with
+  `p_rnn_beyond`, the one-sided paired permutation p (`permutation`, test trials swapped) that
+  the evolved network's % exact exceeds the control's.
 """
 
 from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Any, Protocol
 
 import numpy as np
 from scipy.spatial.distance import cdist
 
+from tmaze_analysis.permutation import paired_swap_p
 from tmaze_sim.maze import DEFAULT_MAZE, Maze
 
 
@@ -114,6 +117,7 @@ class DecodingOutcome:
     chance_exact: np.ndarray
     chance_error: np.ndarray
     referenced: np.ndarray  # whether the true bin was visited in training
+    trial: np.ndarray  # index of the prediction's trial among the agent's test trials
 
     @staticmethod
     def concat(outcomes: Sequence[DecodingOutcome]) -> DecodingOutcome:
@@ -142,13 +146,18 @@ def decode_agent(
     reference = reference_matrix(trial_matrices(train, n_bins))
     candidates = visited_rows(reference)
     outcomes = []
-    for matrix in trial_matrices(test, n_bins):
+    for i, matrix in enumerate(trial_matrices(test, n_bins)):
         predicted = decode_bins(matrix, reference)
         true = np.flatnonzero(predicted >= 0)
         chance_exact, chance_error = uniform_chance(true, candidates, maze)
         outcomes.append(
             DecodingOutcome(
-                true, predicted[true], chance_exact, chance_error, np.isin(true, candidates)
+                true,
+                predicted[true],
+                chance_exact,
+                chance_error,
+                np.isin(true, candidates),
+                np.full(len(true), i),
             )
         )
     return DecodingOutcome.concat(outcomes)
@@ -170,13 +179,19 @@ def majority_bin(trials: Sequence[Trial], n_bins: int) -> int:
 
 def constant_outcome(decoded: DecodingOutcome, guess: int) -> DecodingOutcome:
     """The same test bins as `decoded`, every one answered with `guess`."""
-    return DecodingOutcome(
-        decoded.true,
-        np.full_like(decoded.true, guess),
-        decoded.chance_exact,
-        decoded.chance_error,
-        decoded.referenced,
-    )
+    return replace(decoded, predicted=np.full_like(decoded.true, guess))
+
+
+def trial_hits(
+    outcomes: Mapping[str, DecodingOutcome], n_test: Mapping[str, int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(U, 1) exact predictions and (U, 1) predictions of each test trial, agents in order."""
+    hits = [
+        np.bincount(o.trial, weights=o.true == o.predicted, minlength=n_test[a])
+        for a, o in outcomes.items()
+    ]
+    n = [np.bincount(o.trial, minlength=n_test[a]) for a, o in outcomes.items()]
+    return np.concatenate(hits)[:, None], np.concatenate(n)[:, None]
 
 
 def per_bin_mean(bins: np.ndarray, values: np.ndarray, n_bins: int) -> np.ndarray:
@@ -233,29 +248,33 @@ def spatial_decoding_by_agent(
     trials with another activity), "controls" holds each one's decoding, the majority-bin
     baseline's and chance's.
     """
-    n_bins = len(maze.bin_centers)
-    decoded = {a: decode_agent(trials, n_train, maze) for a, trials in trials_by_agent.items()}
+
+    def decode(source: Mapping[str, Sequence[Trial]]) -> dict[str, DecodingOutcome]:
+        return {a: decode_agent(trials, n_train, maze) for a, trials in source.items()}
+
+    decoded = decode(trials_by_agent)
     result = pooled_and_agents(decoded, trials_by_agent, n_train, maze)
     if controls is None:
         return result
-    majority = {
+    n_bins = len(maze.bin_centers)
+    others = {name: decode(source) for name, source in controls.items()}
+    others["majority"] = {
         a: constant_outcome(o, majority_bin(trials_by_agent[a][:n_train], n_bins))
         for a, o in decoded.items()
     }
-
-    def flat(r: Mapping[str, Any]) -> dict[str, Any]:
-        return {**r["pooled"], "agents": r["agents"]}
-
-    result["controls"] = {
-        **{
-            name: flat(spatial_decoding_by_agent(source, n_train, maze))
-            for name, source in controls.items()
-        },
-        "majority": flat(pooled_and_agents(majority, trials_by_agent, n_train, maze)),
-        "chance": {
-            "percent_exact": result["pooled"]["chance_percent_exact"],
-            "mean_error_bins": result["pooled"]["chance_mean_error_bins"],
-        },
+    n_test = {a: len(trials) - n_train for a, trials in trials_by_agent.items()}
+    ours = trial_hits(decoded, n_test)
+    result["controls"] = {}
+    for name, outcomes in others.items():
+        summary = pooled_and_agents(outcomes, trials_by_agent, n_train, maze)
+        result["controls"][name] = {
+            **summary["pooled"],
+            "agents": summary["agents"],
+            "p_rnn_beyond": paired_swap_p(*ours, *trial_hits(outcomes, n_test)),
+        }
+    result["controls"]["chance"] = {
+        "percent_exact": result["pooled"]["chance_percent_exact"],
+        "mean_error_bins": result["pooled"]["chance_mean_error_bins"],
     }
     return result
 

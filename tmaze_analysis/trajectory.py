@@ -35,7 +35,9 @@ frequencies, so beside it:
 - `n_laps_per_route`: the decoded test laps of each route. `coded` is whether p_permutation is
   below 0.05, and None ("too few laps") when a route of the segment has fewer than 5 test laps.
 
-Controls (`controls`): the same decoding of other activity sources of the same laps.
+Controls (`controls`): the same decoding of other activity sources of the same laps, each with
+`p_rnn_beyond`, the one-sided paired permutation p (`permutation`, test trials swapped) that the
+evolved network's balanced accuracy exceeds the control's.
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ from tmaze_analysis.decoding import (
     split_train_test,
     visited_rows,
 )
+from tmaze_analysis.permutation import mean_class_rate, paired_swap_p
 from tmaze_sim.maze import DEFAULT_MAZE, Maze
 
 # Routes that pass each segment, and whether the segment lies before (prospective) or after
@@ -111,21 +114,23 @@ def trial_laps(trial: Trial) -> list[Lap]:
 
 @dataclass(frozen=True)
 class LapMatrix:
-    """A lap's route and its bins x neurons mean-activity matrix over the whole maze."""
+    """A lap's route, its bins x neurons mean-activity matrix over the whole maze and the index
+    of its trial in the sequence it came from."""
 
     route: int
     matrix: np.ndarray
+    trial: int
 
 
 def lap_matrices(trials: Sequence[Trial], n_bins: int) -> list[LapMatrix]:
     """The activity matrix of every lap with a route, over a sequence of trials."""
     out = []
-    for trial in trials:
+    for i, trial in enumerate(trials):
         for lap in trial_laps(trial):
             if lap.route is not None:
                 window = slice(lap.start, lap.stop)
                 m = bin_activity_matrix(trial.bin[window], trial.activity[window], n_bins)
-                out.append(LapMatrix(lap.route, m))
+                out.append(LapMatrix(lap.route, m, i))
     return out
 
 
@@ -169,6 +174,7 @@ class LapPrediction:
     """The outcome of decoding the route of one test lap on one segment."""
 
     agent: str
+    trial: int  # index among the agent's test trials
     route: int
     predicted: int
     bins_off: float
@@ -198,7 +204,7 @@ def segment_predictions(
             undecodable += 1
             continue
         off = bins_off(m, refs[predicted], seg_bins, maze)
-        out.append(LapPrediction(agent, lm.route, predicted, off, majority))
+        out.append(LapPrediction(agent, lm.trial, lm.route, predicted, off, majority))
     return out, undecodable
 
 
@@ -217,24 +223,22 @@ def ttest_above_chance(correct: np.ndarray, chance: float) -> tuple[float, float
     return float(res.statistic), float(res.pvalue)
 
 
-def route_recalls(true: np.ndarray, predicted: np.ndarray, routes: Sequence[int]) -> np.ndarray:
-    """(..., k) share of each route's laps predicted as it; NaN for a route without laps.
+def route_hits(
+    true: np.ndarray, predicted: np.ndarray, routes: Sequence[int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(..., k) laps of each route predicted as it, and (..., k) laps of each route.
 
     `true` may carry leading axes (one row per permutation); `predicted` is broadcast against it.
     """
     routes_ = np.asarray(routes)[:, None]
-    is_route = true[..., None, :] == routes_  # (..., k, n)
-    hits = (is_route & (predicted == routes_)).sum(axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return hits / is_route.sum(axis=-1)
+    is_route = np.asarray(true)[..., None, :] == routes_  # (..., k, n)
+    hits = (is_route & (np.asarray(predicted) == routes_)).sum(axis=-1)
+    return hits, is_route.sum(axis=-1)
 
 
 def balanced_accuracy(true: np.ndarray, predicted: np.ndarray, routes: Sequence[int]) -> np.ndarray:
     """Mean per-route recall over the routes that have laps (...,); NaN without laps."""
-    recalls = route_recalls(np.asarray(true), np.asarray(predicted), routes)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # no laps at all: NaN, not a warning
-        return np.nanmean(recalls, axis=-1)
+    return mean_class_rate(*route_hits(true, predicted, routes))
 
 
 def permuted_within(
@@ -310,6 +314,54 @@ def summarise_segment(preds: Sequence[LapPrediction], routes: Sequence[int]) -> 
     }
 
 
+PerAgent = dict[str, tuple[list[LapPrediction], int]]  # {agent: (predictions, undecodable)}
+
+
+def segment_predictions_by_agent(
+    trials_by_agent: Mapping[str, Sequence[Trial]], n_train: int, maze: Maze
+) -> dict[str, PerAgent]:
+    """{segment: {agent: (test-lap predictions, laps that could not be decoded)}}."""
+    n_bins = len(maze.bin_centers)
+    laps = {}
+    for agent, trials in trials_by_agent.items():
+        train, test = split_train_test(trials, n_train)
+        laps[agent] = (lap_matrices(train, n_bins), lap_matrices(test, n_bins))
+    return {
+        segment: {a: segment_predictions(a, tr, te, segment, maze) for a, (tr, te) in laps.items()}
+        for segment in SEGMENT_ROUTES
+    }
+
+
+def segment_result(per_agent: PerAgent, segment: str) -> dict[str, Any]:
+    """The pooled summary of a segment, its undecodable laps and the per-agent summaries."""
+    routes = SEGMENT_ROUTES[segment]
+    pooled = [p for preds, _ in per_agent.values() for p in preds]
+    return {
+        "kind": SEGMENT_KIND[segment],
+        "routes": list(routes),
+        **summarise_segment(pooled, routes),
+        "n_undecodable": sum(n for _, n in per_agent.values()),
+        "agents": {a: summarise_segment(preds, routes) for a, (preds, _) in per_agent.items()},
+    }
+
+
+def trial_route_hits(
+    per_agent: PerAgent, n_test: Mapping[str, int], routes: Sequence[int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(U, k) laps of each route decoded right and (U, k) laps of each route, per test trial
+    (agents in `n_test`'s order), the units of the paired permutation test."""
+    offsets = dict(zip(n_test, np.cumsum([0, *n_test.values()])[:-1], strict=True))
+    hits = np.zeros((sum(n_test.values()), len(routes)), np.int64)
+    n = np.zeros_like(hits)
+    index = {r: i for i, r in enumerate(routes)}
+    for agent, (preds, _) in per_agent.items():
+        for p in preds:
+            unit = offsets[agent] + p.trial
+            n[unit, index[p.route]] += 1
+            hits[unit, index[p.route]] += p.predicted == p.route
+    return hits, n
+
+
 def trajectory_coding(
     trials_by_agent: Mapping[str, Sequence[Trial]],
     n_train: int = 15,
@@ -320,27 +372,18 @@ def trajectory_coding(
 
     References are built per agent (each agent has its own network), predictions pooled. With
     `controls` ({name: {agent: trials}}, the same trials with another activity), each segment's
-    "controls" holds each one's decoding of the segment.
+    "controls" holds each one's decoding of the segment and `p_rnn_beyond`.
     """
-    n_bins = len(maze.bin_centers)
-    laps = {}
-    for agent, trials in trials_by_agent.items():
-        train, test = split_train_test(trials, n_train)
-        laps[agent] = (lap_matrices(train, n_bins), lap_matrices(test, n_bins))
-    out: dict[str, Any] = {}
-    for segment, routes in SEGMENT_ROUTES.items():
-        per_agent = {
-            a: segment_predictions(a, tr, te, segment, maze) for a, (tr, te) in laps.items()
-        }
-        pooled = [p for preds, _ in per_agent.values() for p in preds]
-        out[segment] = {
-            "kind": SEGMENT_KIND[segment],
-            "routes": list(routes),
-            **summarise_segment(pooled, routes),
-            "n_undecodable": sum(n for _, n in per_agent.values()),
-            "agents": {a: summarise_segment(preds, routes) for a, (preds, _) in per_agent.items()},
-        }
+    ours = segment_predictions_by_agent(trials_by_agent, n_train, maze)
+    out = {segment: segment_result(per_agent, segment) for segment, per_agent in ours.items()}
+    n_test = {a: len(trials) - n_train for a, trials in trials_by_agent.items()}
     for name, source in (controls or {}).items():
-        for segment, coded in trajectory_coding(source, n_train, maze).items():
-            out[segment].setdefault("controls", {})[name] = coded
+        theirs = segment_predictions_by_agent(source, n_train, maze)
+        for segment, routes in SEGMENT_ROUTES.items():
+            ours_hits = trial_route_hits(ours[segment], n_test, routes)
+            their_hits = trial_route_hits(theirs[segment], n_test, routes)
+            out[segment].setdefault("controls", {})[name] = {
+                **segment_result(theirs[segment], segment),
+                "p_rnn_beyond": paired_swap_p(*ours_hits, *their_hits),
+            }
     return out
