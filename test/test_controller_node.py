@@ -163,14 +163,17 @@ def test_one_sensor_set_gives_one_command_equal_to_the_core(rig):
     assert list(state.name) == list(NEURON_NAMES) and state.header.stamp == command.header.stamp
     assert np.array_equal(np.array(state.position), activity[0])
 
-    # The same stamp again (a duplicate) is not a new step; the next stamp is, with state.
+    # The same stamp again (the simulator re-sending readings whose answer it lost) is answered
+    # with the same command, not a new step; the next stamp is a step, with state.
     r.publish_set(stamp, IMAGE)
-    spin_for(r.executor, 0.2)
-    assert len(r.commands) == 1
-    r.publish_set(r.stamp(3, 128_000_000), IMAGE)
     assert spin_until(r.executor, lambda: len(r.commands) == 2)
+    spin_for(r.executor, 0.2)
+    assert len(r.commands) == 2 and len(r.activities) == 1
+    assert r.commands[1] == command
+    r.publish_set(r.stamp(3, 128_000_000), IMAGE)
+    assert spin_until(r.executor, lambda: len(r.commands) == 3)
     wheels, activity = core_step(reference, IMAGE)
-    assert np.array_equal(np.array(r.commands[1].velocity), wheels[0])
+    assert np.array_equal(np.array(r.commands[2].velocity), wheels[0])
 
     # An episode start zeroes the state: the next step equals a fresh controller's first.
     from std_msgs.msg import String
@@ -178,9 +181,9 @@ def test_one_sensor_set_gives_one_command_equal_to_the_core(rig):
     r.event_pub.publish(String(data=json.dumps({"event": "episode_start", "step": 0, "seed": 3})))
     assert spin_until(r.executor, lambda: not r.controller.controller.activities.any())
     r.publish_set(r.stamp(0, 0), IMAGE)
-    assert spin_until(r.executor, lambda: len(r.commands) == 3)
+    assert spin_until(r.executor, lambda: len(r.commands) == 4)
     wheels, _ = core_step(Controller(g), IMAGE)
-    assert np.array_equal(np.array(r.commands[2].velocity), wheels[0])
+    assert np.array_equal(np.array(r.commands[3].velocity), wheels[0])
 
 
 def test_a_bad_genome_is_refused_and_the_old_one_kept(rig, tmp_path):

@@ -27,6 +27,10 @@ receive the topics in:
   (``episode_start``), else the last episode start plus ``step`` control periods;
 - anything else (/cmd_vel, an event without a step): the latest simulation time received.
 
+A message whose log time cannot be read (cut short, a negative stamp, an event that is not a
+tmaze event: see tmaze_sim.events) is dropped with a warning, at most one a second per topic with
+a count; a failure of the bag itself (a full disk) still ends the recorder.
+
 Nothing is filtered: the readings the live simulator publishes after an episode's last command
 are recorded too, and the reader drops them (see ``tmaze_analysis.bag``). The publishers keep
 their last 10 messages (``TOPICS``), so a recorder starved of CPU for more than 10 messages of
@@ -37,7 +41,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import os
 import struct
 import sys
@@ -45,12 +48,14 @@ from collections.abc import Iterable, Mapping, Sequence
 from enum import Enum
 from functools import partial
 from types import MappingProxyType, TracebackType
-from typing import TYPE_CHECKING, Any, Self
+from typing import TYPE_CHECKING, Self
 
 from tmaze_analysis import topics as tp
 from tmaze_analysis.bag import BagError, BagWriter, typestore
 from tmaze_analysis.topics import TOPICS, TopicSpec
+from tmaze_cli.guard import ThrottledLog
 from tmaze_cli.rosenv import node_main
+from tmaze_sim.events import count_field, parse_event
 from tmaze_sim.robot import CONTROL_PERIOD
 
 if TYPE_CHECKING:
@@ -70,6 +75,7 @@ CONTROL_PERIOD_NS = round(CONTROL_PERIOD * 1e9)
 # that stalls briefly (a chunk being compressed) loses nothing.
 SUBSCRIPTION_DEPTH = 1000
 _STAMP_TYPES = frozenset({"std_msgs/msg/Header", "builtin_interfaces/msg/Time"})
+MAX_LOG_TIME_NS = 2**63  # MCAP log times are unsigned 64-bit; keep clear of the top bit
 
 
 class LogTime(Enum):
@@ -90,9 +96,14 @@ def log_time_kind(spec: TopicSpec) -> LogTime:
 
 
 def cdr_stamp_ns(data: bytes | memoryview) -> int:
-    """The leading builtin_interfaces/Time of a CDR message (after its encapsulation header)."""
+    """The leading builtin_interfaces/Time of a CDR message (after its encapsulation header);
+    ValueError if the message is too short or the time is before 1970 (a log time is unsigned)."""
+    if len(data) < 12:
+        raise ValueError(f"{len(data)} bytes, too short for a stamped message")
     little = data[1] & 1  # CDR_LE = 0x0001, CDR_BE = 0x0000
     sec, nanosec = struct.unpack_from("<iI" if little else ">iI", data, 4)
+    if sec < 0:
+        raise ValueError(f"negative stamp ({sec} s)")
     return sec * 1_000_000_000 + nanosec
 
 
@@ -117,25 +128,23 @@ class SimClock:
         return t
 
     def _event_time(self, data: bytes | memoryview) -> int:
-        text = typestore().deserialize_cdr(bytes(data), "std_msgs/msg/String").data
+        """EventError (a ValueError) for a message that is not a tmaze event."""
         try:
-            event = json.loads(text)
-        except json.JSONDecodeError:
-            return self.latest_ns
-        if not isinstance(event, dict):
-            return self.latest_ns
-        stamp, step = event.get("stamp_ns"), event.get("step")
-        if _is_count(stamp):
+            text = typestore().deserialize_cdr(bytes(data), "std_msgs/msg/String").data
+        except Exception as exc:  # rosbags' SerdeError and the struct errors beneath it
+            raise ValueError(f"not a std_msgs/String ({exc})") from None
+        event = parse_event(text)
+        stamp, step = count_field(event, "stamp_ns"), count_field(event, "step")
+        t = None
+        if stamp is not None:
             if event.get("event") == "episode_start":
                 self.episode_start_ns = stamp
-            return stamp
-        if _is_count(step) and self.episode_start_ns is not None:
-            return self.episode_start_ns + step * self.control_period_ns
-        return self.latest_ns
-
-
-def _is_count(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+            t = stamp
+        elif step is not None and self.episode_start_ns is not None:
+            t = self.episode_start_ns + step * self.control_period_ns
+        if t is not None and t >= MAX_LOG_TIME_NS:
+            raise ValueError(f"time {t} ns beyond what a bag can hold")
+        return self.latest_ns if t is None else t
 
 
 def topic_specs(topics: Iterable[str]) -> list[TopicSpec]:
@@ -197,6 +206,7 @@ class Recorder:
             Node(NODE_NAME, context=node_or_context) if self._own_node else node_or_context
         )
         self.clock = SimClock()
+        self.log = ThrottledLog(self.node.get_logger())
         self._closed = False
         self._subscriptions: list[Subscription] = []
         try:
@@ -240,7 +250,12 @@ class Recorder:
 
     def _on_message(self, topic: str, kind: LogTime, data: bytes) -> None:
         try:
-            self.bag.write(topic, data, self.clock.log_time(kind, data))
+            log_time = self.clock.log_time(kind, data)
+        except Exception as exc:  # bad data: this message is not recorded, the recorder goes on
+            self.log.warning(topic, f"{topic}: message not recorded ({exc})")
+            return
+        try:
+            self.bag.write(topic, data, log_time)
         except BagError:
             if not self._closed:  # a message served while closing is simply not recorded
                 raise

@@ -24,26 +24,31 @@ Parameters
                     episode's trial seed) exactly as in the fast evaluator.
 Without a genome the node publishes nothing and warns once.
 
+In lockstep the last answers are kept: readings the simulator sends again (because our answer
+was lost, e.g. pushed out of its queue by a flood) get the same command again, not a new step.
+No callback ends the node on bad data: whatever one raises is logged (at most once a second per
+kind, with a count) and the message dropped; task events are parsed by tmaze_sim.events.
+
 rclpy is imported only once `main` has applied the tmaze ROS environment defaults.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
-from collections import OrderedDict, deque
+from collections import OrderedDict
 from dataclasses import dataclass, field
-from functools import cache
+from functools import cache, partial
 from types import SimpleNamespace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from tmaze_cli.guard import ThrottledLog, guarded
 from tmaze_cli.rosenv import node_main
 from tmaze_controller.ablation import Ablation, parse_ablation
 from tmaze_controller.controller import WHEEL_DISTANCE, Controller, twist_from_wheel_speeds
-from tmaze_controller.genome import N_NEURONS, GenomeError, load_genome, validate_genome
+from tmaze_controller.genome import N_NEURONS, load_genome, validate_genome
 from tmaze_controller.sensors import (
     N_PROXIMITY,
     accelerometer_input,
@@ -51,6 +56,7 @@ from tmaze_controller.sensors import (
     image_to_grey,
     proximity_input,
 )
+from tmaze_sim.events import EventError, count_field, parse_event
 from tmaze_sim.robot import CONTROL_PERIOD, WHEEL_RADIUS
 
 if TYPE_CHECKING:
@@ -67,7 +73,8 @@ RANGE_TOPICS = tuple(f"ps{i}" for i in range(N_PROXIMITY))
 QUEUE_DEPTH = 10
 # Partial sensor sets kept while waiting for the rest of a stamp; older ones were lost messages.
 MAX_PENDING_SETS = 8
-ANSWERED_MEMORY = 16  # stamps already answered, so a duplicate message cannot trigger a 2nd step
+# Answers kept by stamp: a duplicate cannot trigger a second step, a re-sent set gets the answer.
+ANSWERED_MEMORY = 16
 
 
 @cache
@@ -127,24 +134,11 @@ def _stamp_key(stamp: object) -> tuple[int, int]:
     return (int(stamp.sec), int(stamp.nanosec))
 
 
-def _non_negative_int(value: object) -> int | None:
-    ok = isinstance(value, int) and not isinstance(value, bool) and value >= 0
-    return value if ok else None
-
-
-def _event_fields(data: str) -> tuple[str | None, int | None, int | None]:
-    """The "event", integer "seed" and "stamp_ns" of a JSON task event (None where absent)."""
-    try:
-        event = json.loads(data)
-    except json.JSONDecodeError:
-        return None, None, None
-    if not isinstance(event, dict):
-        return None, None, None
-    return (
-        event.get("event"),
-        _non_negative_int(event.get("seed")),
-        _non_negative_int(event.get("stamp_ns")),
-    )
+def _event_fields(data: object) -> tuple[object, int | None, int | None]:
+    """The "event", integer "seed" and "stamp_ns" of a JSON task event (None where absent);
+    EventError for a message that is not an event."""
+    event = parse_event(data)
+    return event.get("event"), count_field(event, "seed"), count_field(event, "stamp_ns")
 
 
 def _positive_length(name: str, value: float) -> float:
@@ -176,10 +170,13 @@ class ControllerNode:
         self._wheel_distance = WHEEL_DISTANCE
         self._warned_no_genome = False
         self._pending: OrderedDict[tuple[int, int], SensorSet] = OrderedDict()
-        self._answered: deque[tuple[int, int]] = deque(maxlen=ANSWERED_MEMORY)
+        # stamp -> the wheel speeds that answered it (lockstep)
+        self._answers: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()
         self._latest = SensorSet()
         self._fresh = False
         self._last_stamp_ns: int | None = None  # stamp of the last readings answered
+        self._episode_stamp_ns: int | None = None  # stamp_ns of the episode_start reset for
+        self.log = ThrottledLog(self.node.get_logger())
         try:
             self._declare_parameters()
         except Exception:
@@ -227,16 +224,21 @@ class ControllerNode:
         )
         # Events first: when an episode start and its first sensors are ready together, the
         # executor serves the earlier-created subscription first and resets before stepping.
-        self.node.create_subscription(ros.String, "task/events", self._on_event, QUEUE_DEPTH)
+        guard = partial(guarded, self.log)
+        self.node.create_subscription(
+            ros.String, "task/events", guard("task/events", self._on_event), QUEUE_DEPTH
+        )
         for index, topic in enumerate(RANGE_TOPICS):
             self.node.create_subscription(
-                ros.Range, topic, lambda msg, i=index: self._on_range(i, msg), QUEUE_DEPTH
+                ros.Range, topic, guard(topic, partial(self._on_range, index)), QUEUE_DEPTH
             )
-        self.node.create_subscription(ros.Imu, "imu", self._on_imu, QUEUE_DEPTH)
-        self.node.create_subscription(ros.Image, "camera/image_raw", self._on_image, QUEUE_DEPTH)
-        self.node.create_service(ros.Trigger, "~/reset", self._on_reset)
+        self.node.create_subscription(ros.Imu, "imu", guard("imu", self._on_imu), QUEUE_DEPTH)
+        self.node.create_subscription(
+            ros.Image, "camera/image_raw", guard("camera/image_raw", self._on_image), QUEUE_DEPTH
+        )
+        self.node.create_service(ros.Trigger, "~/reset", guard("reset", self._on_reset))
         if not self.lockstep:
-            self.node.create_timer(CONTROL_PERIOD, self._on_timer)
+            self.node.create_timer(CONTROL_PERIOD, guard("step", self._on_timer))
 
     @property
     def controller(self) -> Controller | None:
@@ -272,7 +274,7 @@ class ControllerNode:
                     distance = _positive_length(name, value)
                 elif name == "command_interface" and value not in COMMAND_INTERFACES:
                     raise ValueError(f"command_interface must be one of {COMMAND_INTERFACES}")
-        except (GenomeError, ValueError, TypeError) as error:
+        except Exception as error:  # GenomeError, ValueError, an unreadable file: refused
             self.node.get_logger().error(f"parameter refused: {error}")
             return _ros().SetParametersResult(successful=False, reason=str(error))
         rebuild = (
@@ -299,7 +301,7 @@ class ControllerNode:
         if self._controller is not None:
             self._controller.reset([self._trial_seed])
         self._pending.clear()
-        self._answered.clear()  # a new episode may restart the clock and reuse old stamps
+        self._answers.clear()  # a new episode may restart the clock and reuse old stamps
         self._latest = SensorSet()
         self._fresh = False
 
@@ -317,18 +319,26 @@ class ControllerNode:
         episode's first readings were answered is ignored (resetting then would zero the state
         mid-episode): whoever needs that guarantee calls ~/reset before starting the episode,
         as the evolver's ROS back-end does."""
-        event, seed, stamp_ns = _event_fields(msg.data)
+        try:
+            event, seed, stamp_ns = _event_fields(msg.data)
+        except EventError as error:
+            self.log.warning("task/events", f"task/events message ignored: {error}")
+            return
         if event != "episode_start":
             return
+        if stamp_ns is not None and stamp_ns == self._episode_stamp_ns:
+            return  # the simulator announcing the same episode again, to a new subscriber
         if (
             stamp_ns is not None
             and self._last_stamp_ns is not None
             and (self._last_stamp_ns >= stamp_ns)
         ):
-            self.node.get_logger().warning(
-                "episode_start arrived after its first readings were answered; not resetting"
+            self.log.warning(
+                "late start",
+                "episode_start arrived after its first readings were answered; not resetting",
             )
             return
+        self._episode_stamp_ns = stamp_ns
         self.reset(seed)
 
     # --- sensors -------------------------------------------------------------------------------
@@ -341,8 +351,6 @@ class ControllerNode:
             self._latest.stamps[source] = key
             self._fresh = True
             return
-        if key in self._answered:
-            return
         if key not in self._pending and len(self._pending) >= MAX_PENDING_SETS:
             self._pending.popitem(last=False)
         readings = self._pending.setdefault(key, SensorSet())
@@ -352,8 +360,19 @@ class ControllerNode:
             while next(iter(self._pending)) != key:
                 self._pending.popitem(last=False)
             del self._pending[key]
-            self._answered.append(key)
-            self._step(readings, stamp)
+            answer = self._answers.get(key)
+            if answer is not None:
+                # Sent again: our answer was lost on the way; the network must not step twice.
+                self._publish_command(answer, stamp)
+                self.log.warning(
+                    "resent", f"readings stamped {key[0]}.{key[1]:09d} came again; answer re-sent"
+                )
+                return
+            answer = self._step(readings, stamp)
+            if answer is not None:
+                self._answers[key] = answer
+                if len(self._answers) > ANSWERED_MEMORY:
+                    self._answers.popitem(last=False)
 
     def _on_range(self, index: int, msg: object) -> None:
         """ps<index>: the distance reading, converted through the IR table at step time."""
@@ -377,9 +396,7 @@ class ControllerNode:
         try:
             grey = image_to_grey(msg.data, msg.width, msg.height, msg.encoding, msg.step)
         except ValueError as error:
-            self.node.get_logger().warning(
-                f"camera image ignored: {error}", throttle_duration_sec=5.0
-            )
+            self.log.warning("camera/image_raw", f"camera image ignored: {error}")
             return
 
         def store(readings: SensorSet) -> None:
@@ -408,30 +425,36 @@ class ControllerNode:
                 "publishing nothing until then"
             )
 
-    def _step(self, readings: SensorSet, stamp: object) -> None:
-        """Run the core controller on one sensor set and publish command and activity."""
+    def _step(self, readings: SensorSet, stamp: object) -> np.ndarray | None:
+        """Run the core controller on one sensor set, publish command and activity; return the
+        wheel speeds (2,) commanded (None without a genome)."""
         if self._controller is None:
             self._warn_no_genome()
-            return
+            return None
         self._last_stamp_ns = stamp.sec * 10**9 + stamp.nanosec
         wheel_speeds, activity = self._controller.step(*readings.inputs())
+        self._publish_command(wheel_speeds[0], stamp)
+        state = _ros().JointState()
+        state.header.stamp = stamp
+        state.name = list(NEURON_NAMES)
+        state.position = activity[0].tolist()
+        self._activity_publisher.publish(state)
+        return wheel_speeds[0]
+
+    def _publish_command(self, wheel_speeds: np.ndarray, stamp: object) -> None:
+        """The wheel speeds (2,) as wheel_velocities stamped like the readings, or as cmd_vel."""
         if self.command_interface == "cmd_vel":
             command = _ros().Twist()
             linear, angular = twist_from_wheel_speeds(
-                wheel_speeds[0], self._wheel_radius, self._wheel_distance
+                wheel_speeds, self._wheel_radius, self._wheel_distance
             )
             command.linear.x, command.angular.z = float(linear), float(angular)
         else:
             command = _ros().JointState()
             command.header.stamp = stamp
             command.name = list(WHEEL_JOINTS)
-            command.velocity = [float(v) for v in wheel_speeds[0]]
+            command.velocity = [float(v) for v in wheel_speeds]
         self._command_publisher.publish(command)
-        state = _ros().JointState()
-        state.header.stamp = stamp
-        state.name = list(NEURON_NAMES)
-        state.position = activity[0].tolist()
-        self._activity_publisher.publish(state)
 
 
 def _parser() -> argparse.ArgumentParser:

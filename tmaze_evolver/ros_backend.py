@@ -14,14 +14,15 @@ or in this one on another executor thread. `evaluate` must not be called from tw
 
 from __future__ import annotations
 
-import json
 import time
 from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from tmaze_cli.guard import ThrottledLog
 from tmaze_controller.genome import validate_genomes
+from tmaze_sim.events import EventError, parse_event
 from tmaze_sim.robot import CONTROL_PERIOD
 
 from .evaluation import EvaluationResult
@@ -96,6 +97,7 @@ class RosEvaluator:
         self.min_real_time_factor = min_real_time_factor
         self.episode_slack_s = episode_slack_s
         self.node = ros.Node(node_name, context=context)
+        self._log = ThrottledLog(self.node.get_logger())
         self._executor = ros.SingleThreadedExecutor(context=self.node.context)
         self._executor.add_node(self.node)
         services = {
@@ -208,11 +210,9 @@ class RosEvaluator:
 
     def _on_event(self, msg: object) -> None:
         try:
-            event = json.loads(msg.data)
-        except json.JSONDecodeError:
-            return
-        if isinstance(event, dict):
-            self._events.append(event)
+            self._events.append(parse_event(msg.data))
+        except EventError as error:
+            self._log.warning("task/events", f"task/events message ignored: {error}")
 
     # --- graph ------------------------------------------------------------------------------
 

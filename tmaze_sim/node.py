@@ -13,8 +13,24 @@ Lockstep (`lockstep:=true`, default): the simulator advances exactly when the co
 answering the last readings arrives (a JointState whose header stamp equals theirs; any
 cmd_vel). Free-running: a timer steps at `real_time_factor` x real time with the latest
 command, and wheels stop when the last command is older than `command_timeout` (0.5 s of sim
-time). A NaN, infinite or wrong-length command is refused with a warning and stops the wheels;
-in lockstep the step then runs with the wheels stopped, so an episode never hangs on it.
+time). A command that is NaN, infinite (also once converted to wheel speeds: a cmd_vel of 1e308
+m/s) or of the wrong length is refused with a warning and stops the wheels; in lockstep the step
+then runs with the wheels stopped, so an episode never hangs on it. In lockstep only a
+JointState answering the readings last sent steps the world (a cmd_vel carries no stamp, so it
+cannot say which readings it answers); readings nobody answers are sent again every 0.5 s, with a
+warning from the third time on.
+
+No callback ends the node on bad data: whatever one raises is logged and the message dropped,
+and repeated warnings of one kind are logged at most once a second with a count (tmaze_cli.guard).
+
+Announcements: `autostart` starts the first episode once something subscribes to `task/events`
+(a controller, a recorder, the evolver), and whenever another subscriber is matched during an
+episode its `episode_start` is published again (the same event, stamp included), so a recorder
+that joins late still learns which episode it records; readers take a repeat as the same start.
+
+Parameters: `lockstep`, `real_time_factor` and `autostart` are read-only (they shape the node at
+start-up); `max_steps` (1..10,000,000, read at each episode start), `trial_seed` (>= 0),
+`command_timeout` (s, > 0) and `real_time_factor` (0.01..1000) refuse values out of range.
 """
 
 from __future__ import annotations
@@ -23,10 +39,12 @@ import argparse
 import json
 import time
 from collections.abc import Sequence
+from functools import partial
 
 import numpy as np
 
 from tmaze_analysis import topics as T  # noqa: N812
+from tmaze_cli.guard import ThrottledLog, guarded
 from tmaze_cli.rosenv import node_main
 
 from . import robot as epuck
@@ -35,6 +53,12 @@ from .rollout import trial_outcomes
 
 CONTROL_PERIOD_NS = round(epuck.CONTROL_PERIOD * 1e9)
 LOCKSTEP_RESEND_S = 0.5  # wall time without an answer before the readings are sent again
+RESENDS_BEFORE_WARNING = 3
+ANNOUNCE_PERIOD_S = 0.1  # how often new task/events subscribers are looked for
+MAX_STEPS_LIMIT = 10_000_000
+REAL_TIME_FACTOR_RANGE = (0.01, 1000.0)
+# Service requests queued per service: 150 asynchronous calls at once are all answered.
+SERVICE_QUEUE_DEPTH = 256
 
 
 def command_problem(names: Sequence[str], velocity: Sequence[float]) -> str | None:
@@ -46,6 +70,35 @@ def command_problem(names: Sequence[str], velocity: Sequence[float]) -> str | No
     if not np.isfinite(np.asarray(velocity, float)).all():
         return f"wheel velocities must be finite, got {list(velocity)}"
     return None
+
+
+def twist_command(linear: float, angular: float) -> tuple[np.ndarray, str | None]:
+    """Wheel speeds of a cmd_vel, checked after the conversion (1e308 m/s overflows to inf)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        wheels = epuck.wheel_speeds_from_twist(float(linear), float(angular))
+    if not np.isfinite(wheels).all():
+        return np.zeros(2), f"not finite as wheel speeds: linear.x {linear}, angular.z {angular}"
+    return wheels, None
+
+
+def _descriptor(
+    description: str,
+    *,
+    read_only: bool = False,
+    integers: tuple[int, int] | None = None,
+    floats: tuple[float, float] | None = None,
+) -> object:
+    """A ParameterDescriptor; rclpy refuses a value outside the range (also at start-up)."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+    d = ParameterDescriptor(description=description, read_only=read_only)
+    if integers is not None:
+        d.integer_range = [IntegerRange(from_value=integers[0], to_value=integers[1], step=1)]
+    if floats is not None:
+        d.floating_point_range = [
+            FloatingPointRange(from_value=floats[0], to_value=floats[1], step=0.0)
+        ]
+    return d
 
 
 class SimNode:
@@ -72,14 +125,13 @@ class SimNode:
             "tmaze_sim", context=context, parameter_overrides=parameter_overrides or []
         )
         n = self.node
-        self.lockstep = bool(n.declare_parameter("lockstep", True).value)
-        self.real_time_factor = float(n.declare_parameter("real_time_factor", 1.0).value)
-        n.declare_parameter("trial_seed", 0)
-        self.max_steps = int(n.declare_parameter("max_steps", 5000).value)
-        self.command_timeout = float(n.declare_parameter("command_timeout", 0.5).value)
-        autostart = bool(n.declare_parameter("autostart", True).value)
-        if self.real_time_factor <= 0:
-            raise ValueError(f"real_time_factor must be positive, got {self.real_time_factor}")
+        self.log = ThrottledLog(n.get_logger())
+        try:
+            self._declare_parameters()
+        except Exception:
+            n.destroy_node()  # a refused start-up parameter must not leak a live node
+            raise
+        autostart = bool(n.get_parameter("autostart").value)
 
         depth = 10
         self.pub_events = n.create_publisher(String, "task/events", depth)
@@ -89,12 +141,20 @@ class SimNode:
         self.pub_odom = n.create_publisher(Odometry, "odom", depth)
         clock_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.pub_clock = n.create_publisher(Clock, "/clock", clock_qos)
-        n.create_subscription(JointState, "wheel_velocities", self._on_wheels, depth)
+        guard = partial(guarded, self.log)
+        n.create_subscription(
+            JointState, "wheel_velocities", guard("wheel_velocities", self._on_wheels), depth
+        )
         from geometry_msgs.msg import Twist
 
-        n.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, depth)
-        n.create_service(Trigger, "~/reset_episode", self._on_reset)
-        n.create_service(Trigger, "~/stop_episode", self._on_stop)
+        n.create_subscription(Twist, "cmd_vel", guard("cmd_vel", self._on_cmd_vel), depth)
+        services = QoSProfile(depth=SERVICE_QUEUE_DEPTH)
+        n.create_service(
+            Trigger, "~/reset_episode", guard("reset_episode", self._on_reset), qos_profile=services
+        )
+        n.create_service(
+            Trigger, "~/stop_episode", guard("stop_episode", self._on_stop), qos_profile=services
+        )
 
         self._message_templates()
         self.sim = BatchSimulator(1, max_steps=self.max_steps, nthread=1)
@@ -105,14 +165,61 @@ class SimNode:
         self.command_time_ns = -(10**18)
         self.episodes = 0
         self.last_outcome: dict | None = None
+        self._last_publish = 0.0
+        self._resends = 0  # readings sent again without an answer, this step
+        self._start_event: dict | None = None
+        self._listeners = 0  # task/events subscribers when the episode was last announced
+        self._autostart = autostart
         if self.lockstep:
             # a controller that joined late (or lost a message) gets the readings again
-            self._last_publish = 0.0
-            n.create_timer(LOCKSTEP_RESEND_S, self._on_resend_timer)
+            n.create_timer(LOCKSTEP_RESEND_S, guard("resend", self._on_resend_timer))
         else:
-            n.create_timer(epuck.CONTROL_PERIOD / self.real_time_factor, self._on_timer)
-        if autostart:
-            self.start_episode(int(n.get_parameter("trial_seed").value))
+            n.create_timer(
+                epuck.CONTROL_PERIOD / self.real_time_factor, guard("step", self._on_timer)
+            )
+        n.create_timer(ANNOUNCE_PERIOD_S, guard("announce", self._on_announce_timer))
+        self._on_announce_timer()
+
+    def _declare_parameters(self) -> None:
+        n = self.node
+        self.lockstep = bool(
+            n.declare_parameter(
+                "lockstep",
+                True,
+                _descriptor("step only on the command answering the readings", read_only=True),
+            ).value
+        )
+        self.real_time_factor = float(
+            n.declare_parameter(
+                "real_time_factor",
+                1.0,
+                _descriptor(
+                    "free-running speed; fixed at start-up",
+                    read_only=True,
+                    floats=REAL_TIME_FACTOR_RANGE,
+                ),
+            ).value
+        )
+        n.declare_parameter(
+            "trial_seed", 0, _descriptor("seed of the next episode", integers=(0, 2**63 - 1))
+        )
+        self.max_steps = int(
+            n.declare_parameter(
+                "max_steps",
+                5000,
+                _descriptor("steps of the next episode at most", integers=(1, MAX_STEPS_LIMIT)),
+            ).value
+        )
+        self.command_timeout = float(
+            n.declare_parameter(
+                "command_timeout",
+                0.5,
+                _descriptor("s of sim time a free-running command lasts", floats=(1e-3, 3600.0)),
+            ).value
+        )
+        n.declare_parameter(
+            "autostart", True, _descriptor("start an episode at start-up", read_only=True)
+        )
 
     def destroy(self) -> None:
         self.node.destroy_node()
@@ -127,9 +234,15 @@ class SimNode:
         self.episodes += 1
         # a fresh stamp: a late answer to the last episode's final readings cannot count here
         self.time_ns += CONTROL_PERIOD_NS
-        self._event(
-            {"event": "episode_start", "step": 0, "seed": int(seed), "stamp_ns": self.time_ns}
-        )
+        self._resends = 0
+        self._start_event = {
+            "event": "episode_start",
+            "step": 0,
+            "seed": int(seed),
+            "stamp_ns": self.time_ns,
+        }
+        self._listeners = self.pub_events.get_subscription_count()
+        self._event(self._start_event)
         self._publish_readings()
 
     def _finish(self) -> None:
@@ -156,31 +269,57 @@ class SimNode:
         problem = command_problem(msg.name, msg.velocity)
         stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         if problem:
-            self.node.get_logger().warning(f"wheel_velocities refused ({problem}): wheels stopped")
+            self.log.warning(
+                "wheel_velocities", f"wheel_velocities refused ({problem}): wheels stopped"
+            )
             self._command(np.zeros(2), stamp)
             return
         self._command(np.asarray(msg.velocity, float), stamp)
 
     def _on_cmd_vel(self, msg: object) -> None:
-        v, w = msg.linear.x, msg.angular.z
-        if not (np.isfinite(v) and np.isfinite(w)):
-            self.node.get_logger().warning(
-                f"cmd_vel refused (not finite: {v}, {w}): wheels stopped"
+        wheels, problem = twist_command(msg.linear.x, msg.angular.z)
+        if problem:
+            self.log.warning("cmd_vel", f"cmd_vel refused ({problem}): wheels stopped")
+        if self.lockstep:
+            self.log.warning(
+                "cmd_vel lockstep",
+                "cmd_vel ignored: in lockstep the simulator steps on the wheel_velocities "
+                "answering its readings (a Twist has no stamp); run it free-running for cmd_vel",
             )
-            self._command(np.zeros(2), None)
             return
-        self._command(epuck.wheel_speeds_from_twist(v, w), None)
+        self._command(wheels, None)
 
     def _command(self, wheels: np.ndarray, stamp_ns: int | None) -> None:
-        """Store a command; in lockstep, one answering the current readings steps the world."""
+        """Store a command; in lockstep, only the one answering the current readings steps the
+        world (any other is an old answer, a duplicate or not ours)."""
         self.command = wheels
         self.command_time_ns = self.time_ns
-        if self.lockstep and self.running and stamp_ns in (None, self.time_ns):
+        if self.lockstep and self.running and stamp_ns == self.time_ns:
             self._advance(wheels)
 
     def _on_resend_timer(self) -> None:
         if self.running and time.monotonic() - self._last_publish > LOCKSTEP_RESEND_S:
+            self._resends += 1
+            if self._resends >= RESENDS_BEFORE_WARNING:
+                self.log.warning(
+                    "unanswered",
+                    f"readings of step {self.sim.task.steps[0]} (stamp {self.time_ns} ns) sent "
+                    f"{self._resends + 1} times without an answer: is a controller running in "
+                    "lockstep, and is wheel_velocities not flooded?",
+                )
             self._publish_readings()
+
+    def _on_announce_timer(self) -> None:
+        """Start the first episode once someone listens; announce a running one to newcomers."""
+        listeners = self.pub_events.get_subscription_count()
+        if self._autostart:
+            if listeners:
+                self._autostart = False
+                self.start_episode(int(self.node.get_parameter("trial_seed").value))
+            return
+        if self.running and self._start_event is not None and listeners > self._listeners:
+            self._event(self._start_event)
+        self._listeners = listeners
 
     def _on_timer(self) -> None:
         if not self.running:
@@ -192,6 +331,7 @@ class SimNode:
     def _advance(self, wheels: np.ndarray) -> None:
         self.readings, events = self.sim.step(wheels[None])
         self.time_ns += CONTROL_PERIOD_NS
+        self._resends = 0
         self._publish_readings()
         for _, ev in events:
             self._event(ev)
