@@ -9,11 +9,16 @@ the runs that reached it.
 Steps of the best-so-far agent: `generations.csv` gives the mean steps of each generation's best
 genome (`mean_steps_best`); the best-so-far agent's steps are those of the generation in which
 the best-so-far fitness was last raised, carried forward until it is raised again.
+
+Best-so-far is the maximum of many noisy few-trial means and overstates the agent; beside it each
+run's chosen agent is shown with its fitness on fresh validation seeds (tmaze_evolver.validation).
+The curves are comparable with the paper's only for runs with its budget (PAPER_BUDGET).
 """
 
 from __future__ import annotations
 
 import csv
+import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -21,9 +26,13 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from tmaze_evolver.run import CONFIG_NAME, PRESETS
 from tmaze_evolver.run import CSV_COLUMNS as COLUMNS
+from tmaze_evolver.validation import read_validation
 
 BAND_LEVEL = 0.70
+BUDGET_KEYS = ("generations", "population", "trials", "max_steps")
+PAPER_BUDGET = {k: getattr(PRESETS["paper"], k) for k in BUDGET_KEYS}
 
 
 def read_generations(run_dir: Path) -> dict[str, np.ndarray]:
@@ -67,11 +76,33 @@ def t_band(values: np.ndarray, level: float = BAND_LEVEL) -> dict[str, list[floa
     }
 
 
+def run_budget(run_dir: Path) -> dict[str, int] | None:
+    """Generations, population, trials and max_steps of a run (its config.json), if recorded."""
+    path = Path(run_dir) / CONFIG_NAME
+    if not path.is_file():
+        return None
+    config = json.loads(path.read_text())
+    return {k: int(config[k]) for k in BUDGET_KEYS if k in config}
+
+
+def chosen_agent(run_dir: Path) -> dict[str, Any] | None:
+    """The run's validated agent: generation, training and validation fitness, or None."""
+    record = read_validation(run_dir)
+    if record is None:
+        return None
+    chosen = record["candidates"][record["chosen"]]
+    return {**chosen, "validation_trials": len(record["seeds"])}
+
+
 def evolution_curves(run_dirs: Sequence[Path], level: float = BAND_LEVEL) -> dict[str, Any]:
-    """Mean best-so-far fitness and steps per generation over runs, with bands and final values."""
+    """Mean best-so-far fitness and steps per generation over runs, with bands and final values,
+    each run's validated agent, and whether the runs had the paper's budget."""
     if not run_dirs:
         raise ValueError("no run directories")
     runs = [read_generations(d) for d in run_dirs]
+    budgets = [run_budget(d) for d in run_dirs]
+    agents = [chosen_agent(d) for d in run_dirs]
+    validated = [a["validation_fitness_mean"] for a in agents if a is not None]
     fitness = aligned(runs, [r["best_so_far"] for r in runs])
     steps = aligned(runs, [best_so_far_steps(r["best_so_far"], r["mean_steps_best"]) for r in runs])
     fit_band, step_band = t_band(fitness, level), t_band(steps, level)
@@ -84,4 +115,8 @@ def evolution_curves(run_dirs: Sequence[Path], level: float = BAND_LEVEL) -> dic
         "final_fitness": fit_band["mean"][-1],
         "final_steps": step_band["mean"][-1],
         "runs": [str(d) for d in run_dirs],
+        "budgets": budgets,
+        "paper_budget": all(b == PAPER_BUDGET for b in budgets),
+        "agents": agents,
+        "agent_validation_fitness": float(np.mean(validated)) if validated else None,
     }

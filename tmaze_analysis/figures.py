@@ -248,6 +248,20 @@ def plot_evolution_curves(
     ):
         ax = fig.add_subplot(1, 2, k)
         band_panel(ax, curves["generation"], curves[key], colour)
+        if key == "fitness":
+            agents = [a for a in curves.get("agents") or () if a is not None]
+            if agents:
+                ax.errorbar(
+                    [a["generation"] for a in agents],
+                    [a["validation_fitness_mean"] for a in agents],
+                    yerr=[a["validation_fitness_sd"] for a in agents],
+                    fmt="o",
+                    color="black",
+                    ms=5,
+                    capsize=3,
+                    label=f"chosen agent, {agents[0]['validation_trials']} fresh seeds (± sd)",
+                )
+                ax.legend(loc="best", fontsize=8)
         if references and key in references:
             ax.axhline(references[key], color="black", ls="--", lw=1, label="paper")
             ax.legend(loc="best", fontsize=8)

@@ -38,6 +38,7 @@ from tmaze_analysis.ablation_stats import (
     write_ablation_json,
     write_ablation_markdown,
 )
+from tmaze_analysis.baselines import agent_behaviour, baselines, fitness_comparison
 from tmaze_analysis.curves import evolution_curves
 from tmaze_analysis.decoding import (
     Trial,
@@ -53,6 +54,7 @@ from tmaze_analysis.figures import (
     plot_trajectory,
     plot_transition_diagrams,
 )
+from tmaze_analysis.memory import ALPHA, memory_statistic, memory_verdict
 from tmaze_analysis.order import order_effects
 from tmaze_analysis.trajectory import SEGMENT_ROUTES, trajectory_coding
 from tmaze_sim.maze import DEFAULT_MAZE
@@ -181,10 +183,41 @@ def metric_row(section: str, key: str, ours: float | None, paper: float) -> Row:
     ]
 
 
+def budget_text(budgets: Sequence[Mapping[str, int] | None]) -> str:
+    """'30 generations x 30 genomes x 3 trials x 5000 steps' of the first run with a config."""
+    b = next((b for b in budgets if b), None)
+    if b is None:
+        return "an unrecorded budget"
+    return (
+        f"{b['generations']} generations x {b['population']} genomes x {b['trials']} trials x "
+        f"{b['max_steps']} steps"
+    )
+
+
 def evolution_rows(evo: Mapping[str, Any]) -> list[Row]:
-    """Last-generation fitness and steps against the paper's plateau."""
+    """Last-generation best-so-far and steps against the paper's plateau, and the validated
+    agents' fitness against the paper's demo fitness; compared only with the paper's budget."""
     paper = PAPER["evolution"]
-    return [metric_row("evolution", k, evo[k], paper[k]) for k in ("final_fitness", "final_steps")]
+    rows = [metric_row("evolution", k, evo[k], paper[k]) for k in ("final_fitness", "final_steps")]
+    rows.append(
+        [
+            "evolution",
+            "chosen agents' fitness on fresh seeds (paper: demo, no ablation)",
+            fmt(evo.get("agent_validation_fitness"), 2),
+            fmt(PAPER["ablation"]["none"]["fitness"][0], 2),
+            verdict(
+                evo.get("agent_validation_fitness"),
+                PAPER["ablation"]["none"]["fitness"][0],
+                METRICS["fitness"],
+            ),
+        ]
+    )
+    if not evo.get("paper_budget"):
+        budget = budget_text(evo.get("budgets") or [])
+        reason = f"not comparable: {budget}, paper 200 x 50 x 5 x 5000"
+        for row in rows:
+            row[-1] = reason
+    return rows
 
 
 def spatial_rows(pooled: Mapping[str, Any]) -> list[Row]:
@@ -291,6 +324,8 @@ def comparison_rows(results: Mapping[str, Any]) -> list[Row]:
         rows += evolution_rows(results["evolution"])
     if "ablation" in results:
         rows += ablation_rows(results["ablation"])
+    if "memory" in results:
+        rows += memory_rows(results["memory"])
     rows += spatial_rows(results["spatial_decoding"]["pooled"])
     rows += trajectory_rows(results["trajectory_coding"])
     rows += order_rows(results["order_effects"])
@@ -441,13 +476,26 @@ def order_blocks(order: Mapping[str, Any], figures: Mapping[str, Path]) -> list[
 
 
 def evolution_blocks(evo: Mapping[str, Any], figures: Mapping[str, Path]) -> list[Block]:
-    """Final values and the curves."""
+    """Final values, each run's validated agent, and the curves."""
+    n = evo["n_runs"]
+    band = "" if n >= 2 else " With one run there is no band over runs."
+    agents = [a for a in evo.get("agents") or () if a is not None]
+    chosen = "; ".join(
+        f"generation {a['generation']}: training {fmt(a['training_fitness'], 2)}, "
+        f"{a['validation_trials']} fresh seeds {fmt(a['validation_fitness_mean'], 2)} "
+        f"± {fmt(a['validation_fitness_sd'], 2)}"
+        for a in agents
+    )
     return [
         Heading("Evolution"),
         Paragraph(
-            f"{evo['n_runs']} runs; last generation: best-so-far fitness "
-            f"{fmt(evo['final_fitness'], 2)}, steps {fmt(evo['final_steps'], 0)} "
-            "(paper: plateau close to 5, steps below 3500)."
+            f"{n} run(s) of {budget_text(evo.get('budgets') or [])}; last generation: best-so-far "
+            f"fitness {fmt(evo['final_fitness'], 2)}, steps {fmt(evo['final_steps'], 0)} "
+            "(paper, 200 generations: plateau close to 5, steps below 3500). Best-so-far is the "
+            "maximum of many noisy few-trial means and overstates the agent; each run's agent is "
+            "the best of its last generations' best genomes re-evaluated on fresh seeds"
+            + (f" ({chosen})." if chosen else ".")
+            + band
         ),
         *figure_blocks(figures, ("evolution",)),
     ]
@@ -461,6 +509,109 @@ def ablation_blocks(table: Mapping[str, Any], figures: Mapping[str, Path]) -> li
         Paragraph(ablation_caption(table)),
         *figure_blocks(figures, ("ablation",)),
     ]
+
+
+def memory_rows(memory: Mapping[str, Any]) -> list[Row]:
+    """Per agent: does it revisit arms less than a memoryless chooser would (the paper's claim
+    of working memory for visited rewards)?"""
+    rows = []
+    for agent, m in memory.items():
+        if m["n_laps"]:
+            shows = m["p_permutation"] < ALPHA
+            ours = f"{'yes' if shows else 'no'} ({memory_verdict(m).split(':')[0]})"
+            judged = agreement(shows, True)
+        else:
+            ours, judged = "n/a (no lap after a first reward)", "n/a"
+        label = f"fewer revisits than memoryless with its arm frequencies (p < {ALPHA})"
+        rows.append([f"memory: {agent}", label, ours, "yes (working memory)", judged])
+    return rows
+
+
+BEHAVIOUR_HEADER = [
+    "",
+    "fitness",
+    "steps",
+    "rewards",
+    "repeats",
+    "all four",
+    "revisit prob.",
+    "memoryless null",
+    "p (perm.)",
+    "laps",
+    "trials",
+]
+
+
+def behaviour_row(name: str, s: Mapping[str, Any], m: Mapping[str, Any]) -> Row:
+    """One line of the behaviour table: a summary and its memory statistic."""
+    return [
+        name,
+        f"{fmt(s['fitness_mean'], 2)} ± {fmt(s['fitness_sd'], 2)}",
+        f"{fmt(s['steps_mean'], 0)} ± {fmt(s['steps_sd'], 0)}",
+        fmt(s["rewards_mean"], 2),
+        fmt(s["repeats_mean"], 2),
+        f"{s['n_all_rewards']} of {s['n_trials']}",
+        fmt(m["observed"], 2),
+        fmt(m["null_mean"], 2),
+        fmt(m["p_permutation"], 3),
+        str(m["n_laps"]),
+        str(s["n_trials"]),
+    ]
+
+
+def behaviour_blocks(results: Mapping[str, Any]) -> list[Block]:
+    """Each agent's fitness, steps and memory beside the oracle baselines, with verdicts."""
+    behaviour, memory = results["behaviour"], results["memory"]
+    base = results.get("baselines")
+    rows = [behaviour_row(f"**{a}**", behaviour[a], memory[a]) for a in memory]
+    text = [
+        Paragraph(
+            "Revisit probability: the share of reward entries after each trial's first whose "
+            "arm was entered before in the trial. Memoryless null: what a chooser drawing every "
+            "lap's arm from the agent's own arm frequencies would revisit on the same laps. "
+            "p: one-sided, the agent's laps permuted across trials "
+            f"({next(iter(memory.values()))['n_permutations']} permutations; arm frequencies "
+            "and lap counts kept). Permuting within a trial would change nothing: a trial's "
+            "revisits are its laps minus its distinct arms in any order."
+        )
+    ]
+    if base:
+        own = base["memoryless_agent"]["agents"]
+        named = {f"memoryless, {a}'s arm frequencies": own[a] for a in own}
+        named["memoryless uniform"] = base["memoryless_uniform"]
+        named["perfect memory"] = base["perfect_memory"]
+        rows += [behaviour_row(name, s, s["memory"]) for name, s in named.items()]
+        perfect = base["perfect_memory"]
+        text.append(
+            Paragraph(
+                "Baselines: the oracle navigator (true pose, corridor centre lines) driven by "
+                f"the arm choices named, on the demo's {len(base['seeds'])} trial seeds with its "
+                f"{base['max_steps']}-step timeout; they show what the choice of arms alone is "
+                "worth at the oracle's speed."
+                + (
+                    ""
+                    if perfect["n_all_rewards"] == perfect["n_trials"]
+                    else f" At this timeout even perfect memory collects all four rewards in only "
+                    f"{perfect['n_all_rewards']} of {perfect['n_trials']} trials: fitness and "
+                    "steps cannot show memory here."
+                )
+            )
+        )
+    for agent, m in memory.items():
+        mine = behaviour[agent]
+        line = f"**{agent}**: fitness {fmt(mine['fitness_mean'], 2)} ± {fmt(mine['fitness_sd'], 2)}"
+        if base:
+            own = base["memoryless_agent"]["agents"][agent]
+            line += (
+                f", {fitness_comparison(mine, own)} memoryless with its own arm "
+                f"frequencies ({fmt(own['fitness_mean'], 2)}), "
+                f"{fitness_comparison(mine, base['memoryless_uniform'])} memoryless "
+                f"uniform ({fmt(base['memoryless_uniform']['fitness_mean'], 2)}), "
+                f"{fitness_comparison(mine, base['perfect_memory'])} perfect memory "
+                f"({fmt(base['perfect_memory']['fitness_mean'], 2)}) (Welch's t-tests, p < 0.05)"
+            )
+        text.append(Paragraph(f"{line}. {memory_verdict(m).capitalize()}."))
+    return [Heading("Behaviour and memory"), Table(BEHAVIOUR_HEADER, rows), *text]
 
 
 def figure_blocks(figures: Mapping[str, Path], names: Sequence[str]) -> list[Block]:
@@ -492,6 +643,8 @@ def report_blocks(results: Mapping[str, Any], figures: Mapping[str, Path]) -> li
         blocks += evolution_blocks(results["evolution"], figures)
     if "ablation" in results:
         blocks += ablation_blocks(results["ablation"], figures)
+    if "memory" in results:
+        blocks += behaviour_blocks(results)
     blocks += spatial_blocks(results["spatial_decoding"], figures)
     blocks += trajectory_blocks(results["trajectory_coding"])
     blocks += order_blocks(results["order_effects"], figures)
@@ -620,11 +773,14 @@ def analyze(
     run_dirs: Sequence[Path] | None = None,
     ablation: Mapping[str, Mapping[str, Any]] | None = None,
     n_train: int = N_TRAIN,
+    baseline_seeds: Sequence[int] | None = None,
+    baseline_steps: int | None = None,
 ) -> dict[str, Any]:
     """Run every analysis, write figures, results.json and the report; return the results.
 
-    `ablation`: {condition: {"fitness": values, "steps": values}}. Returns the JSON-ready
-    results exactly as written to results.json.
+    `ablation`: {condition: {"fitness": values, "steps": values}}. With `baseline_seeds` and
+    `baseline_steps` (the demo's trial seeds and timeout) the oracle baselines run too. Returns
+    the JSON-ready results exactly as written to results.json.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -640,7 +796,14 @@ def analyze(
         "spatial_decoding": spatial_decoding_by_agent(trials_by_agent, n_train),
         "trajectory_coding": trajectory_coding(trials_by_agent, n_train),
         "order_effects": order_effects(trials_by_agent),
+        "behaviour": {a: agent_behaviour(t) for a, t in trials_by_agent.items()},
+        "memory": {
+            a: memory_statistic([trial.reward_sequence for trial in t])
+            for a, t in trials_by_agent.items()
+        },
     }
+    if baseline_seeds is not None and baseline_steps is not None:
+        results["baselines"] = baselines(trials_by_agent, baseline_seeds, baseline_steps)
     top = max(trials_by_agent, key=lambda a: mean_fitness(trials_by_agent[a]))
     reference = reference_matrix(trial_matrices(trials_by_agent[top][:n_train], n_bins))
     agent, trial = best_trial(trials_by_agent)
