@@ -101,6 +101,20 @@ def test_every_section_and_no_nan(report_dir: Path) -> None:
     assert {r["condition"] for r in results["ablation"]["rows"]} >= {"none", "vision"}
 
 
+def test_baselines_and_memory_at_the_demo_settings(report_dir: Path) -> None:
+    results = no_nan((report_dir / "results.json").read_text())
+    base = results["baselines"]
+    # the demo's 20 trial seeds and its 300-step limit, read from the bags
+    assert base["seeds"] == list(range(20)) and base["max_steps"] == 300
+    for name in ("perfect_memory", "memoryless_uniform", "memoryless_agent"):
+        assert base[name]["n_trials"] == 20 and base[name]["steps_mean"] == 300
+    assert set(base["memoryless_agent"]["agents"]) == {"walker"}
+    assert set(results["memory"]) == {"walker"}
+    assert {"observed", "null_mean", "p_permutation", "n_laps"} <= set(results["memory"]["walker"])
+    markdown = (report_dir / "report.md").read_text()
+    assert "## Behaviour and memory" in markdown and "| perfect memory |" in markdown
+
+
 def test_every_figure_is_a_png(report_dir: Path) -> None:
     results = no_nan((report_dir / "results.json").read_text())
     assert set(results["figures"]) == set(FIGURES)

@@ -22,6 +22,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from scipy import stats
 
 from tmaze_analysis.decoding import Trial
 from tmaze_analysis.memory import N_PERMUTATIONS, arm_frequencies, memory_statistic
@@ -162,6 +163,32 @@ def baselines(
         "memoryless_uniform": summary("memoryless_uniform"),
         "memoryless_agent": {**outcomes_behaviour(pooled), "agents": per_agent},
     }
+
+
+def fitness_comparison(
+    ours: Mapping[str, Any], baseline: Mapping[str, Any], alpha: float = 0.05
+) -> str:
+    """'above', 'below' or 'not distinguishable from' a baseline's mean fitness (Welch's t-test,
+    two-sided); 'n/a' without two trials on each side."""
+    a, b = ours, baseline
+    sds = (a["fitness_sd"], b["fitness_sd"])
+    if min(a["n_trials"], b["n_trials"]) < 2 or not all(v is not None and v == v for v in sds):
+        return "n/a"  # an sd is None in JSON and NaN before
+    if a["fitness_sd"] == b["fitness_sd"] == 0:
+        p = 1.0 if a["fitness_mean"] == b["fitness_mean"] else 0.0
+    else:
+        p = stats.ttest_ind_from_stats(
+            a["fitness_mean"],
+            a["fitness_sd"],
+            a["n_trials"],
+            b["fitness_mean"],
+            b["fitness_sd"],
+            b["n_trials"],
+            equal_var=False,
+        ).pvalue
+    if p >= alpha:
+        return "not distinguishable from"
+    return "above" if a["fitness_mean"] > b["fitness_mean"] else "below"
 
 
 def demo_settings(trials_by_agent: Mapping[str, Sequence[Any]]) -> tuple[list[int], int] | None:

@@ -27,13 +27,15 @@ Two simpler tests are wrong here:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from tmaze_sim.task import N_ARMS
 
 N_PERMUTATIONS = 1000
+ALPHA = 0.05  # one-sided level of the memory verdict
 
 
 def arm_frequencies(sequences: Sequence[Sequence[int]]) -> np.ndarray:
@@ -119,3 +121,14 @@ def memory_statistic(
         arm_frequencies=[float(v) for v in p],
     )
     return out
+
+
+def memory_verdict(m: Mapping[str, Any]) -> str:
+    """A memory statistic in words: the two probabilities, p and what they say."""
+    if not m["n_laps"]:
+        return "no lap after a first reward entry: memory untestable"
+    says = "memory of visited arms" if m["p_permutation"] < ALPHA else "no evidence of memory"
+    return (
+        f"revisits {m['observed']:.2f} vs memoryless null {m['null_mean']:.2f}, "
+        f"p = {m['p_permutation']:.3f}: {says}"
+    )

@@ -114,6 +114,7 @@ def load_agents(
 def run(args: argparse.Namespace) -> int:
     from tmaze_analysis.ablation_run import read_ablation_trials, values_by_condition
     from tmaze_analysis.bag import BagError
+    from tmaze_analysis.baselines import demo_settings
     from tmaze_analysis.report import analyze
 
     if args.train < 1:
@@ -129,7 +130,24 @@ def run(args: argparse.Namespace) -> int:
         # main reports ValueErrors as one-line errors; a BagError already names the file
         raise ValueError(str(exc)) from exc
     out = Path(args.out)
-    results = analyze(agents, out, run_dirs=runs or None, ablation=ablation, n_train=args.train)
+    # the baselines run on the first agent's trial seeds at the step limit the bags record
+    settings = demo_settings(agents)
+    if settings is None:
+        print(
+            "tmaze analyze: no baselines: the bags do not record one step limit (max_steps, "
+            "written by tmaze demo) or a trial seed",
+            file=sys.stderr,
+        )
+    seeds, steps = settings or (None, None)
+    results = analyze(
+        agents,
+        out,
+        run_dirs=runs or None,
+        ablation=ablation,
+        n_train=args.train,
+        baseline_seeds=seeds,
+        baseline_steps=steps,
+    )
     print_summary(results, out)
     return 0
 
@@ -151,4 +169,15 @@ def print_summary(results: dict[str, Any], out: Path) -> None:
             f"{seg:7s} {r['kind']:13s} {fmt(r['correct_percent'], 1):>5s} % correct, "
             f"{fmt(r['bins_off'], 2)} bins off, {r['n_laps']} test laps"
         )
+    from tmaze_analysis.memory import memory_verdict
+
+    for agent, m in results["memory"].items():
+        b = results["behaviour"][agent]
+        print(f"{agent}: fitness {fmt(b['fitness_mean'], 2)}; {memory_verdict(m)}")
+    for name in ("perfect_memory", "memoryless_uniform", "memoryless_agent"):
+        if base := results.get("baselines", {}).get(name):
+            print(
+                f"baseline {name}: fitness {fmt(base['fitness_mean'], 2)}, "
+                f"steps {fmt(base['steps_mean'], 0)} ({base['n_trials']} oracle trials)"
+            )
     print(f"results.json, report.html, report.md and {len(results['figures'])} figures in {out}")
