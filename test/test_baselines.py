@@ -12,6 +12,7 @@ from tmaze_analysis.baselines import (
     baselines,
     behaviour_summary,
     demo_settings,
+    fitness_comparison,
     memoryless_arms,
     perfect_memory_arms,
     run_oracle,
@@ -86,3 +87,14 @@ def test_demo_settings_from_bag_metadata():
     )
     assert demo_settings({"a": [trial(3, 500)], "b": [trial(9, 400)]}) is None
     assert demo_settings({"a": [SimpleNamespace(seed=1, metadata={})]}) is None
+
+
+def test_fitness_comparison():
+    def s(mean, sd, n=20):
+        return {"fitness_mean": mean, "fitness_sd": sd, "n_trials": n}
+
+    assert fitness_comparison(s(2.0, 0.5), s(4.0, 1.0)) == "below"
+    assert fitness_comparison(s(4.0, 0.5), s(3.9, 1.0)) == "not distinguishable from"
+    assert fitness_comparison(s(5.0, 0.0), s(1.0, 0.0)) == "above"
+    assert fitness_comparison(s(5.0, None), s(1.0, 0.0)) == "n/a"
+    assert fitness_comparison(s(5.0, 0.1, 1), s(1.0, 0.1)) == "n/a"

@@ -9,6 +9,7 @@ from tmaze_analysis.memory import (
     arm_frequencies,
     lap_matrix,
     memory_statistic,
+    memory_verdict,
     revisit_probability,
     revisit_terms,
 )
@@ -81,3 +82,12 @@ def test_seeded_and_undefined_without_laps():
     assert memory_statistic(seqs, 100, seed=5) == memory_statistic(seqs, 100, seed=5)
     empty = memory_statistic([[2], []], 100)
     assert empty["n_laps"] == 0 and np.isnan(empty["p_permutation"])
+
+
+def test_verdicts_in_words():
+    rng = np.random.default_rng(0)
+    perfect = memory_statistic([list(rng.permutation(4) + 1) for _ in range(10)], 200)
+    assert memory_verdict(perfect).endswith(": memory of visited arms")
+    stuck = memory_statistic([[1, 1, 1], [2, 2, 2]], 200)
+    assert memory_verdict(stuck).endswith(": no evidence of memory")
+    assert "untestable" in memory_verdict(memory_statistic([[1]], 10))

@@ -10,7 +10,9 @@ better (steps, errors, bins off), "similar" when within the metric's tolerance o
 else "better" or "worse". Ablations are compared by effect size, the change from no ablation:
 "similar", "no effect", "larger effect", "smaller effect" or "opposite direction"; significance by
 "agrees"/"differs". Qualitative findings (prospective above chance, retrospective not, one
-route order per agent) get "agrees"/"differs".
+route order per agent, working memory of visited arms: fewer revisits than a memoryless chooser
+with the agent's arm frequencies, one-sided permutation p < 0.05) get "agrees"/"differs". Each
+agent's fitness is also set against the oracle's behavioural baselines (`baselines`).
 """
 
 from __future__ import annotations
