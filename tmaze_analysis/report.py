@@ -13,6 +13,12 @@ else "better" or "worse". Ablations are compared by effect size, the change from
 route order per agent, working memory of visited arms: fewer revisits than a memoryless chooser
 with the agent's arm frequencies, one-sided permutation p < 0.05) get "agrees"/"differs". Each
 agent's fitness is also set against the oracle's behavioural baselines (`baselines`).
+
+Decoding verdicts set the evolved network against its controls (its inputs, an unevolved
+network: `controls`) and baselines (majority, chance) by permutation tests, e.g. "RNN 54.5 % vs
+inputs 77.5 %: no place code beyond the sensors"; a decoding number is compared with the paper's
+only when the setting is the paper's (at least 20 trials of 5000 steps per agent, the first 15
+training), and a route row with fewer than 5 test laps on one of its routes says "too few laps".
 """
 
 from __future__ import annotations
@@ -41,6 +47,7 @@ from tmaze_analysis.ablation_stats import (
     write_ablation_markdown,
 )
 from tmaze_analysis.baselines import agent_behaviour, baselines, fitness_comparison
+from tmaze_analysis.controls import control_description, control_sources
 from tmaze_analysis.curves import evolution_curves
 from tmaze_analysis.decoding import (
     Trial,
@@ -58,7 +65,7 @@ from tmaze_analysis.figures import (
 )
 from tmaze_analysis.memory import ALPHA, memory_statistic, memory_verdict
 from tmaze_analysis.order import order_effects
-from tmaze_analysis.trajectory import SEGMENT_ROUTES, trajectory_coding
+from tmaze_analysis.trajectory import SEGMENT_ROUTES, SIGNIFICANCE, trajectory_coding
 from tmaze_sim.maze import DEFAULT_MAZE
 
 N_TRAIN = 15
@@ -222,28 +229,166 @@ def evolution_rows(evo: Mapping[str, Any]) -> list[Row]:
     return rows
 
 
-def spatial_rows(pooled: Mapping[str, Any]) -> list[Row]:
-    """Pooled spatial decoding against the paper's."""
-    paper = PAPER["spatial_decoding"]
-    return [metric_row("spatial decoding", k, pooled[k], v) for k, v in paper.items()]
+# The paper's decoding setting: 5 agents x 20 trials of at most 5000 steps, 15 building references.
+PAPER_DECODING_SETTING = {"trials_per_agent": 20, "n_train": 15, "max_steps": 5000}
 
 
-def trajectory_rows(traj: Mapping[str, Any]) -> list[Row]:
-    """Per segment: correctness, bins off and whether above chance."""
+def decoding_setting(
+    trials_by_agent: Mapping[str, Sequence[Trial]], n_train: int
+) -> dict[str, Any]:
+    """Our decoding setting beside the paper's: fewest trials of an agent, training trials and
+    the recorded step limit (the demo's `max_steps` metadata, None unless all trials agree)."""
+    limits = {
+        (getattr(t, "metadata", None) or {}).get("max_steps")
+        for trials in trials_by_agent.values()
+        for t in trials
+    }
+    ours = {
+        "trials_per_agent": min(len(t) for t in trials_by_agent.values()),
+        "n_train": n_train,
+        "max_steps": limits.pop() if len(limits) == 1 else None,
+    }
+    paper = PAPER_DECODING_SETTING
+    comparable = (
+        ours["trials_per_agent"] >= paper["trials_per_agent"]
+        and ours["n_train"] == paper["n_train"]
+        and ours["max_steps"] == paper["max_steps"]
+    )
+    return {**ours, "comparable": comparable}
+
+
+def not_comparable(setting: Mapping[str, Any]) -> str | None:
+    """Why a decoding number cannot be set against the paper's; None when it can."""
+    if setting.get("comparable"):
+        return None
+    steps = setting.get("max_steps") or "unrecorded"
+    paper = PAPER_DECODING_SETTING
+    return (
+        f"not comparable: {setting['trials_per_agent']} trials of {steps} steps, "
+        f"{setting['n_train']} training (paper {paper['trials_per_agent']} of "
+        f"{paper['max_steps']}, {paper['n_train']})"
+    )
+
+
+def beyond(p_rnn_beyond: float | None) -> bool:
+    """Whether the paired permutation test finds the evolved network better than a control."""
+    return p_rnn_beyond is not None and p_rnn_beyond < SIGNIFICANCE
+
+
+def spatial_verdict(pooled: Mapping[str, Any], controls: Mapping[str, Any]) -> str:
+    """The evolved network's % exact against its controls' and the majority baseline's."""
+    inputs, unevolved = controls["inputs"], controls["unevolved"]
+    head = (
+        f"RNN {fmt(pooled['percent_exact'], 1)} % vs inputs {fmt(inputs['percent_exact'], 1)} %, "
+        f"unevolved {fmt(unevolved['percent_exact'], 1)} %"
+    )
+    if not beyond(controls["majority"]["p_rnn_beyond"]):
+        tail = "no place code beyond always guessing the most frequent bin"
+    elif not beyond(inputs["p_rnn_beyond"]):
+        tail = "no place code beyond the sensors"
+    elif not beyond(unevolved["p_rnn_beyond"]):
+        tail = "place code beyond the sensors, but no more than an unevolved network's"
+    else:
+        tail = "place code beyond the sensors and beyond an unevolved network"
+    return f"{head}: {tail}"
+
+
+def laps_text(per_route: Mapping[str, int]) -> str:
+    """'route 1: 5, route 2: 4' test laps."""
+    return ", ".join(f"route {r}: {n}" for r, n in per_route.items())
+
+
+def too_few_laps(seg: Mapping[str, Any]) -> str | None:
+    """'too few laps (route 1: 5, route 2: 4)' for a segment without enough test laps."""
+    return None if seg["enough_laps"] else f"too few laps ({laps_text(seg['n_laps_per_route'])})"
+
+
+def route_verdict(seg: Mapping[str, Any]) -> str:
+    """A segment's route code: too few laps, none (label permutation), or how it compares with
+    the controls (paired permutation)."""
+    if few := too_few_laps(seg):
+        return few
+    head = f"RNN {fmt(seg['balanced_accuracy'], 1)} % (p {fmt(seg['p_permutation'], 4)})"
+    if not seg["coded"]:
+        return f"{head}: no route code"
+    controls = seg.get("controls")
+    if not controls:
+        return f"{head}: route code (no controls)"
+    inputs, unevolved = controls["inputs"], controls["unevolved"]
+    head += (
+        f" vs inputs {fmt(inputs['balanced_accuracy'], 1)} %, "
+        f"unevolved {fmt(unevolved['balanced_accuracy'], 1)} %"
+    )
+    if not beyond(inputs["p_rnn_beyond"]):
+        return f"{head}: route code, but none beyond the sensors"
+    if not beyond(unevolved["p_rnn_beyond"]):
+        return f"{head}: route code beyond the sensors, but no more than an unevolved network's"
+    return f"{head}: route code beyond the sensors and beyond an unevolved network"
+
+
+def spatial_rows(spatial: Mapping[str, Any], setting: Mapping[str, Any]) -> list[Row]:
+    """Pooled spatial decoding against the paper's (when comparable) and against the controls."""
+    pooled = spatial["pooled"]
+    rows = [
+        metric_row("spatial decoding", k, pooled[k], v)
+        for k, v in PAPER["spatial_decoding"].items()
+    ]
+    if reason := not_comparable(setting):
+        for row in rows:
+            row[-1] = reason
+    if controls := spatial.get("controls"):
+        ours = (
+            f"inputs {fmt(controls['inputs']['percent_exact'], 1)}, unevolved "
+            f"{fmt(controls['unevolved']['percent_exact'], 1)}, majority bin "
+            f"{fmt(controls['majority']['percent_exact'], 1)}, chance "
+            f"{fmt(controls['chance']['percent_exact'], 1)}"
+        )
+        verdict_text = spatial_verdict(pooled, controls)
+        rows.append(["spatial decoding", "controls: % exact", ours, "—", verdict_text])
+    return rows
+
+
+def trajectory_rows(traj: Mapping[str, Any], setting: Mapping[str, Any]) -> list[Row]:
+    """Per segment: correctness and bins off against the paper's (enough laps, comparable
+    setting), whether routes are coded (label permutation) and the controls."""
     rows = []
+    reason = not_comparable(setting)
     for seg, paper in PAPER["trajectory_coding"].items():
         ours = traj[seg]
         section = f"trajectory {seg} ({ours['kind']})"
-        rows += [metric_row(section, k, ours[k], paper[k]) for k in ("correct_percent", "bins_off")]
-        rows.append(
+        few = too_few_laps(ours)
+        metrics = [
+            metric_row(section, k, ours[k], paper[k]) for k in ("correct_percent", "bins_off")
+        ]
+        for row in metrics:
+            row[-1] = few or reason or row[-1]
+        coded = (
+            "too few laps"
+            if ours["coded"] is None
+            else f"{'yes' if ours['coded'] else 'no'} (p {fmt(ours['p_permutation'], 4)})"
+        )
+        paper_coded = paper["above_chance"]
+        rows += [
+            *metrics,
             [
                 section,
-                "above chance (one-sided t-test, p < 0.05)",
-                "yes" if ours["above_chance"] else "no",
-                "yes" if paper["above_chance"] else "no",
-                agreement(ours["above_chance"], paper["above_chance"]),
-            ]
-        )
+                f"route coded (label permutation, p < {SIGNIFICANCE}; paper: t-test)",
+                coded,
+                "yes" if paper_coded else "no",
+                few or agreement(ours["coded"], paper_coded),
+            ],
+            [
+                section,
+                "balanced accuracy: RNN vs controls",
+                ", ".join(
+                    f"{name} {fmt(c['balanced_accuracy'], 1)}"
+                    for name, c in {"RNN": ours, **ours.get("controls", {})}.items()
+                )
+                + f"; majority route {fmt(ours['majority_percent'], 1)} % correct",
+                "—",
+                route_verdict(ours),
+            ],
+        ]
     return rows
 
 
@@ -291,6 +436,21 @@ def ablation_rows(table: Mapping[str, Any]) -> list[Row]:
                     agreement(ours["significant"], paper_sig),
                 ]
             )
+    for cond in sorted({c for c, _ in cells} - set(paper)):  # this project's controls
+        for metric in ("fitness", "steps"):
+            ours = cells.get((cond, metric))
+            if ours is None:
+                continue
+            significant = "significant" if ours["significant"] else "not significant"
+            rows.append(
+                [
+                    f"ablation: {LABELS.get(cond, cond)}",
+                    f"{metric} change from none",
+                    fmt(ours["delta"], METRICS[metric].decimals),
+                    "not run",
+                    f"ours only ({significant})",
+                ]
+            )
     return rows
 
 
@@ -328,8 +488,9 @@ def comparison_rows(results: Mapping[str, Any]) -> list[Row]:
         rows += ablation_rows(results["ablation"])
     if "memory" in results:
         rows += memory_rows(results["memory"])
-    rows += spatial_rows(results["spatial_decoding"]["pooled"])
-    rows += trajectory_rows(results["trajectory_coding"])
+    setting = results.get("meta", {}).get("decoding_setting", {})
+    rows += spatial_rows(results["spatial_decoding"], setting)
+    rows += trajectory_rows(results["trajectory_coding"], setting)
     rows += order_rows(results["order_effects"])
     return rows
 
@@ -404,22 +565,49 @@ def spatial_row(name: str, summary: Mapping[str, Any]) -> Row:
     return [name, *values, str(summary.get("n_predictions", "")), str(summary["n_test_trials"])]
 
 
+CONTROL_NAMES = {  # results key -> row name
+    "inputs": "control: the network's 91 inputs",
+    "unevolved": "control: unevolved network",
+    "majority": "baseline: most frequent training bin",
+}
+
+
 def spatial_blocks(spatial: Mapping[str, Any], figures: Mapping[str, Path]) -> list[Block]:
-    """Per-agent and pooled decoding table, error map and heat maps."""
+    """Per-agent, pooled and control decoding table, the verdict, error map and heat maps."""
     pooled = spatial["pooled"]
-    header = ["agent", *(h for h, _, _ in SPATIAL_COLUMNS), "predictions", "test trials"]
-    rows = [spatial_row(a, s) for a, s in spatial["agents"].items()]
-    rows.append(spatial_row("**pooled**", pooled))
-    rows.append(spatial_row("paper", {**PAPER["spatial_decoding"], "n_test_trials": 25}))
+    header = [
+        "agent",
+        *(h for h, _, _ in SPATIAL_COLUMNS),
+        "predictions",
+        "test trials",
+        "p (RNN beyond)",
+    ]
+    rows = [[*spatial_row(a, s), ""] for a, s in spatial["agents"].items()]
+    rows.append([*spatial_row("**pooled**", pooled), ""])
+    controls = spatial.get("controls", {})
+    for key, name in CONTROL_NAMES.items():
+        if key in controls:
+            c = controls[key]
+            rows.append([*spatial_row(name, c), fmt(c["p_rnn_beyond"], 4)])
+    rows.append([*spatial_row("paper", {**PAPER["spatial_decoding"], "n_test_trials": 25}), ""])
+    text = (
+        "Each agent's test bins are decoded against the mean bin-activity matrix of its "
+        f"first {pooled['n_train_trials_per_agent']} trials (nearest row, Euclidean). "
+        "Chance: a uniform pick among the bins visited in training (the expectation of a "
+        f"label-shuffled reference). {pooled['n_unreferenced']} test predictions fell on "
+        "bins never visited in training."
+    )
+    if controls:
+        text += (
+            " Controls, decoded by the same rule from the same trials: the 91 inputs the "
+            "network received (rebuilt from the recorded sensors), and an unevolved network "
+            "(a genome of the GA's initial population) run offline on those inputs. p (RNN "
+            "beyond): one-sided paired permutation test, test trials swapped between the "
+            f"evolved network and the control. **{spatial_verdict(pooled, controls)}.**"
+        )
     return [
         Heading("Spatial decoding"),
-        Paragraph(
-            "Each agent's test bins are decoded against the mean bin-activity matrix of its "
-            f"first {pooled['n_train_trials_per_agent']} trials (nearest row, Euclidean). "
-            "Chance: a uniform pick among the bins visited in training (the expectation of a "
-            f"label-shuffled reference). {pooled['n_unreferenced']} test predictions fell on "
-            "bins never visited in training."
-        ),
+        Paragraph(text),
         Table(header, rows),
         *figure_blocks(figures, ("bin_error_map", "activity_heatmaps")),
     ]
@@ -431,17 +619,35 @@ def trajectory_blocks(traj: Mapping[str, Any]) -> list[Block]:
     paper = PAPER["trajectory_coding"]
     lines = [
         ("coding", lambda s: traj[s]["kind"]),
+        ("test laps per route", lambda s: laps_text(traj[s]["n_laps_per_route"])),
         ("correctness (%)", lambda s: fmt(traj[s]["correct_percent"], 1)),
         ("paper correctness (%)", lambda s: fmt(paper[s]["correct_percent"], 0)),
+        ("most frequent route (%)", lambda s: fmt(traj[s]["majority_percent"], 1)),
+        ("balanced accuracy (%)", lambda s: fmt(traj[s]["balanced_accuracy"], 1)),
+        ("chance (%)", lambda s: fmt(traj[s]["chance_percent"], 1)),
+        ("p (label permutation)", lambda s: fmt(traj[s]["p_permutation"], 4)),
         ("bins off", lambda s: fmt(traj[s]["bins_off"], 2)),
         ("paper bins off", lambda s: fmt(paper[s]["bins_off"], 1)),
-        ("chance (%)", lambda s: fmt(traj[s]["chance_percent"], 1)),
-        ("most frequent route (%)", lambda s: fmt(traj[s]["majority_percent"], 1)),
-        ("t", lambda s: fmt(traj[s]["t"], 2)),
-        ("p (one-sided)", lambda s: fmt(traj[s]["p"], 4)),
-        ("above chance", lambda s: "yes" if traj[s]["above_chance"] else "no"),
-        ("test laps", lambda s: str(traj[s]["n_laps"])),
+        ("paper's t-test vs chance: t", lambda s: fmt(traj[s]["t"], 2)),
+        ("paper's t-test: p (one-sided)", lambda s: fmt(traj[s]["p"], 4)),
     ]
+    for key, name in (("inputs", "inputs"), ("unevolved", "unevolved network")):
+        if all(key in traj[s].get("controls", {}) for s in segs):
+            lines += [
+                (
+                    f"{name}: balanced accuracy (%)",
+                    lambda s, k=key: fmt(traj[s]["controls"][k]["balanced_accuracy"], 1),
+                ),
+                (
+                    f"{name}: p (label permutation)",
+                    lambda s, k=key: fmt(traj[s]["controls"][k]["p_permutation"], 4),
+                ),
+                (
+                    f"RNN beyond {name}: p (paired)",
+                    lambda s, k=key: fmt(traj[s]["controls"][k]["p_rnn_beyond"], 4),
+                ),
+            ]
+    lines.append(("verdict", lambda s: route_verdict(traj[s])))
     return [
         Heading("Trajectory coding"),
         Paragraph(
@@ -449,7 +655,13 @@ def trajectory_blocks(traj: Mapping[str, Any]) -> list[Block]:
             "the training laps (mean per-bin Euclidean distance over the bins both visited). "
             "Prospective: the route about to be taken; retrospective: the route just taken. "
             "Bins off: distance from each visited bin to the best-matching bin of the predicted "
-            "route's reference."
+            "route's reference. Balanced accuracy: the mean over routes of the share of each "
+            "route's laps decoded right, which always answering the most frequent route cannot "
+            "raise above chance. p (label permutation): the test laps' routes permuted within "
+            "each agent (2000 permutations). The controls (the network's inputs, an unevolved "
+            "network) are decoded by the same rule; p (paired): one-sided paired permutation "
+            "test of the evolved network's balanced accuracy against the control's, test "
+            "trials swapped. A segment with fewer than 5 test laps on a route gets no verdict."
         ),
         Table(["", *segs], [[name, *(get(s) for s in segs)] for name, get in lines]),
     ]
@@ -788,15 +1000,18 @@ def analyze(
     out_dir.mkdir(parents=True, exist_ok=True)
     fig_dir = out_dir / "figures"
     n_bins = len(DEFAULT_MAZE.bin_centers)
+    sources = control_sources(trials_by_agent)
     results: dict[str, Any] = {
         "meta": {
             "agents": list(trials_by_agent),
             "trials_per_agent": {a: len(t) for a, t in trials_by_agent.items()},
             "n_train": n_train,
             "null_means": "undefined: not a number or infinite (e.g. no data)",
+            "decoding_setting": decoding_setting(trials_by_agent, n_train),
+            "controls": control_description(),
         },
-        "spatial_decoding": spatial_decoding_by_agent(trials_by_agent, n_train),
-        "trajectory_coding": trajectory_coding(trials_by_agent, n_train),
+        "spatial_decoding": spatial_decoding_by_agent(trials_by_agent, n_train, controls=sources),
+        "trajectory_coding": trajectory_coding(trials_by_agent, n_train, controls=sources),
         "order_effects": order_effects(trials_by_agent),
         "behaviour": {a: agent_behaviour(t) for a, t in trials_by_agent.items()},
         "memory": {
