@@ -36,6 +36,7 @@ from tmaze_analysis import topics as tp
 from tmaze_analysis.records import TrialArrays, TrialRecord
 from tmaze_analysis.topics import TOPICS, TopicSpec
 from tmaze_controller.sensors import CAMERA_HEIGHT, CAMERA_WIDTH, image_to_grey
+from tmaze_sim.events import EventError, count_field, parse_event
 
 _log = logging.getLogger(__name__)
 
@@ -856,7 +857,11 @@ class _EpisodeSplitter:
     takes over the rows read before it that are stamped at or after that time. The controller's
     messages answer a sensor stamp and may arrive after the sim has moved on, so one older than
     the current episode's first step still goes to the previous episode; rows are then matched
-    by header stamp. Messages before the first episode_start belong to no episode.
+    by header stamp. Messages before the first episode_start belong to no episode. An
+    episode_start with the stamp and seed of the current episode's is the simulator announcing
+    it again to a subscriber that joined late: the same episode goes on. A message that cannot
+    be part of a trial (an event that is not one, a command or activity of the wrong size, an
+    unreadable image) raises BagError, and the reader skips it.
     """
 
     def __init__(self) -> None:
@@ -873,16 +878,15 @@ class _EpisodeSplitter:
         current = self.episodes[-1] if self.episodes else self._prologue
         if topic == tp.EVENTS_TOPIC:
             try:
-                event = json.loads(msg.data)
-            except json.JSONDecodeError:
-                _log.warning("%s: skipping a %s message that is not JSON", source, topic)
-                return
-            if not isinstance(event, dict):
-                _log.warning("%s: skipping a %s message that is not a JSON object", source, topic)
-            elif event.get("event") == "episode_start":
+                event = parse_event(msg.data)
+            except EventError as exc:
+                raise BagError(f"a {topic} message that is not an event: {exc}") from None
+            if event.get("event") == "episode_start":
+                start = count_field(event, "stamp_ns")
+                if self.episodes and start is not None and _same_start(current.events[0], event):
+                    return  # announced again to a late subscriber
                 episode = _Episode(event, source)
-                start = event.get("stamp_ns")
-                if isinstance(start, int) and not isinstance(start, bool):
+                if start is not None:
                     episode.claim(current, start)
                 self.episodes.append(episode)
             elif self.episodes:
@@ -909,10 +913,31 @@ class _EpisodeSplitter:
         first = current.first_stamp
         if len(self.episodes) > 1 and (first is None or stamp < first):
             episode = self.episodes[-2]
-        if topic == tp.ACTIVITY_TOPIC:
-            episode.activity.append(stamp, msg.position, where)
-        elif topic == tp.WHEEL_TOPIC:
-            episode.wheel.append(stamp, msg.velocity, where)
+        values, width = (
+            (msg.position, tp.N_NEURONS) if topic == tp.ACTIVITY_TOPIC else (msg.velocity, 2)
+        )
+        if len(values) != width:
+            raise BagError(f"{topic} with {len(values)} values, a trial's have {width}")
+        (episode.activity if topic == tp.ACTIVITY_TOPIC else episode.wheel).append(
+            stamp, values, where
+        )
+
+
+def _same_start(a: Mapping[str, Any], b: Mapping[str, Any]) -> bool:
+    return a.get("stamp_ns") == b.get("stamp_ns") and a.get("seed") == b.get("seed")
+
+
+def _not_a_trial(episode: _Episode) -> str | None:
+    """Why an episode read from a bag is not a trial, or None if it is one."""
+    start, first = count_field(episode.events[0], "stamp_ns"), episode.first_stamp
+    if first is None:
+        return "no /odom message after its episode_start"
+    if start is not None and first > start:
+        return (
+            f"its readings begin {first - start} ns after its episode_start: the recording "
+            "began after the episode did"
+        )
+    return None
 
 
 def _maze_bin_index(xy: np.ndarray) -> np.ndarray:
@@ -972,6 +997,7 @@ def read_bag(
     files, custom = _bag_files(path)
     ts = typestore()
     splitter = _EpisodeSplitter()
+    skipped: list[str] = []
     for file in files:
         messages = _RawMessages(file, _READ_TOPICS)
         for topic, msgtype, data in messages:
@@ -982,18 +1008,38 @@ def read_bag(
                 msg = ts.deserialize_cdr(data, msgtype)
             except Exception as exc:  # rosbags' SerdeError and the struct errors beneath it
                 raise BagError(f"{file}: undecodable {topic} message: {exc}") from exc
-            splitter.add(topic, msg, file)
+            try:
+                splitter.add(topic, msg, file)
+            except (BagError, ValueError) as exc:  # one bad message, not a bad bag
+                skipped.append(str(exc))
         if messages.truncated and splitter.episodes:
             splitter.episodes[-1].truncated = True
+    if skipped:
+        _log.warning(
+            "%s: skipped %d messages that cannot be part of a trial (the first: %s)",
+            path,
+            len(skipped),
+            skipped[0],
+        )
     if splitter.orphans:
         _log.warning(
-            "%s: %d /odom messages lie outside every episode (no episode_start before them, "
-            "or after an episode_end); they are not read",
+            "%s: %d /odom messages lie outside every episode (no episode_start before them: the "
+            "recording began mid-episode, or after an episode_end); they are not read",
             path,
             splitter.orphans,
         )
     bins = bin_index if bin_index is not None else _maze_bin_index
-    return [episode.result(bins, custom) for episode in splitter.episodes]
+    trials = []
+    for episode in splitter.episodes:
+        why = _not_a_trial(episode)
+        if why is None:
+            try:
+                trials.append(episode.result(bins, custom))
+                continue
+            except (TypeError, ValueError) as exc:  # fields of its episode_end that are no numbers
+                why = f"its episode_end cannot be read ({exc})"
+        _log.warning("%s: the episode starting %s is not a trial: %s", path, episode.events[0], why)
+    return trials
 
 
 def _is_bag(path: Path) -> bool:

@@ -24,9 +24,10 @@ No callback ends the node on bad data: whatever one raises is logged and the mes
 and repeated warnings of one kind are logged at most once a second with a count (tmaze_cli.guard).
 
 Announcements: `autostart` starts the first episode once something subscribes to `task/events`
-(a controller, a recorder, the evolver), and whenever another subscriber is matched during an
-episode its `episode_start` is published again (the same event, stamp included), so a recorder
-that joins late still learns which episode it records; readers take a repeat as the same start.
+(a controller, a recorder, the evolver), or after 2 s without, and whenever another subscriber is
+matched during an episode its `episode_start` is published again (the same event, stamp
+included), so a recorder that joins late still learns which episode it records; readers take a
+repeat as the same start.
 
 Parameters: `lockstep`, `real_time_factor` and `autostart` are read-only (they shape the node at
 start-up); `max_steps` (1..10,000,000, read at each episode start), `trial_seed` (>= 0),
@@ -55,6 +56,7 @@ CONTROL_PERIOD_NS = round(epuck.CONTROL_PERIOD * 1e9)
 LOCKSTEP_RESEND_S = 0.5  # wall time without an answer before the readings are sent again
 RESENDS_BEFORE_WARNING = 3
 ANNOUNCE_PERIOD_S = 0.1  # how often new task/events subscribers are looked for
+AUTOSTART_WAIT_S = 2.0  # a lone simulator (driven by cmd_vel, watched on odom) starts anyway
 MAX_STEPS_LIMIT = 10_000_000
 REAL_TIME_FACTOR_RANGE = (0.01, 1000.0)
 # Service requests queued per service: 150 asynchronous calls at once are all answered.
@@ -169,7 +171,7 @@ class SimNode:
         self._resends = 0  # readings sent again without an answer, this step
         self._start_event: dict | None = None
         self._listeners = 0  # task/events subscribers when the episode was last announced
-        self._autostart = autostart
+        self._autostart_by = time.monotonic() + AUTOSTART_WAIT_S if autostart else None
         if self.lockstep:
             # a controller that joined late (or lost a message) gets the readings again
             n.create_timer(LOCKSTEP_RESEND_S, guard("resend", self._on_resend_timer))
@@ -312,9 +314,9 @@ class SimNode:
     def _on_announce_timer(self) -> None:
         """Start the first episode once someone listens; announce a running one to newcomers."""
         listeners = self.pub_events.get_subscription_count()
-        if self._autostart:
-            if listeners:
-                self._autostart = False
+        if self._autostart_by is not None:
+            if listeners or time.monotonic() > self._autostart_by:
+                self._autostart_by = None
                 self.start_episode(int(self.node.get_parameter("trial_seed").value))
             return
         if self.running and self._start_event is not None and listeners > self._listeners:
