@@ -23,6 +23,7 @@ setup(
         "ros-jazzy-common-interfaces>=5.3,<6",
         "mujoco>=4.0,<5",
         "numpy>=2.0,<3",
+        "numba>=0.61,<1",
         "mcap>=1.6,<2",
         "mcap-ros2-support>=0.5,<1",
         "rosbags>=0.10,<1",

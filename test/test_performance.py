@@ -3,6 +3,8 @@
 import numpy as np
 
 from tmaze_controller.sensors import image_to_grey, luma
+from tmaze_sim import robot as epuck
+from tmaze_sim.batch import BatchSimulator
 
 
 def test_camera_frame_block_means_equal_the_plain_mean():
@@ -16,3 +18,55 @@ def test_camera_frame_block_means_equal_the_plain_mean():
     padded = np.zeros((480, 1936), np.uint8)
     padded[:, :1920] = frame.reshape(480, 1920)
     assert np.array_equal(image_to_grey(padded.tobytes(), 640, 480, "rgb8", step=1936), grey)
+
+
+def _world_rays(origins, directions, pose):
+    """The body-frame rays (R, 3) of robots at pose (N, 3) in the world frame, (N, R, 3) each."""
+    c, s = np.cos(pose[:, 2])[:, None], np.sin(pose[:, 2])[:, None]
+    pnt = np.empty((len(pose), len(origins), 3))
+    pnt[..., 0] = pose[:, None, 0] + c * origins[:, 0] - s * origins[:, 1]
+    pnt[..., 1] = pose[:, None, 1] + s * origins[:, 0] + c * origins[:, 1]
+    pnt[..., 2] = origins[:, 2]
+    vec = np.zeros_like(pnt)
+    vec[..., 0] = c * directions[:, 0] - s * directions[:, 1]
+    vec[..., 1] = s * directions[:, 0] + c * directions[:, 1]
+    return pnt, vec
+
+
+def test_ray_kernel_equals_mj_ray():
+    """The grid-walking ray kernel returns mj_ray's distances and geoms bit for bit, for robots
+    anywhere (in corridors, against and inside walls, outside the maze) and any doors."""
+    n = 1500
+    sim = BatchSimulator(n, nthread=1)
+    sim.reset(np.arange(n))
+    rng = np.random.default_rng(7)
+    pose = rng.uniform((-0.2, -0.2, -4), (1.8, 1.5, 4), (n, 3))
+    bins = sim.maze.bin_centers[rng.integers(0, len(sim.maze.bin_centers), n // 2)]
+    pose[: n // 2, :2] = bins + rng.normal(0, 0.02, bins.shape)
+    pose[: n // 10, 2] = rng.integers(-4, 4, n // 10) * np.pi / 2  # rays along the axes
+    sim.task.door_closed[:] = rng.random(sim.task.door_closed.shape) < 0.5
+    sim._place_doors(np.arange(n))
+    sim._qpos[:] = pose
+    layout = sim.rays
+    groups = np.zeros(6, np.uint8)
+    groups[0] = 1
+    pnt, vec = _world_rays(layout.origins, layout.directions, pose)
+    body = sim.model.body("epuck").id
+    want_d, want_g = sim.batch.ray(pnt, vec, geomgroup=groups, bodyexclude=body)
+    rows = np.arange(n)
+    cutoff = np.full(len(layout.origins), np.inf)
+    got_d, got_g = sim.ray_grid.cast(
+        pose, rows, layout.origins, layout.directions, cutoff, sim.task.door_closed
+    )
+    assert np.array_equal(got_d, want_d) and np.array_equal(got_g, want_g)
+    assert (want_g >= 0).mean() > 0.8 and len(np.unique(want_g)) > 30
+    # with the IR cut-off, every hit within the sensors' range is still found exactly
+    cutoff[: layout.n_ir] = epuck.IR_MAX_RANGE
+    cut_d, _ = sim.ray_grid.cast(
+        pose, rows, layout.origins, layout.directions, cutoff, sim.task.door_closed
+    )
+    in_range = (want_d[:, : layout.n_ir] >= 0) & (want_d[:, : layout.n_ir] <= epuck.IR_MAX_RANGE)
+    assert in_range.sum() > 500
+    assert np.array_equal(cut_d[:, : layout.n_ir][in_range], want_d[:, : layout.n_ir][in_range])
+    beyond = (cut_d[:, : layout.n_ir] < 0) | (cut_d[:, : layout.n_ir] > epuck.IR_MAX_RANGE)
+    assert np.array_equal(beyond, ~in_range)

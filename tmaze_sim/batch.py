@@ -21,6 +21,7 @@ import numpy as np
 from mujoco.batch import Batch
 
 from . import robot as epuck
+from .kernels import RayGrid
 from .maze import DEFAULT_MAZE, Maze
 from .mjcf import SENSED_GROUP, build_model, door_state
 from .sensing import (
@@ -69,11 +70,14 @@ class BatchSimulator:
         self._ctrl = self.batch.bind("ctrl")
         self.rays = RayLayout()
         self.camera = self._camera_model()
-        self._body = self.model.body("epuck").id
-        self._groups = np.zeros(mujoco.mjNGROUP, np.uint8)
-        self._groups[SENSED_GROUP] = 1
         # doors open and close per simulation through their collision bits and geom group
         self._door_geoms = np.array([self.model.geom(d).id for d in maze.door_names])
+        self.ray_grid = self._ray_grid()
+        # IR rays look no further than the sensors' range: beyond it they read +inf
+        self._ray_cutoffs = np.r_[
+            np.full(self.rays.n_ir, epuck.IR_MAX_RANGE),
+            np.full(len(self.rays.origins) - self.rays.n_ir, np.inf),
+        ]
         self._door_conaffinity = self.batch.expand("geom_conaffinity")
         self._door_group = self.batch.expand("geom_group")
         self.logic = DoorLogic(maze)
@@ -89,6 +93,19 @@ class BatchSimulator:
         for p in self.maze.panels:
             zrange[m.geom(p.name).id] = (p.center[2] - p.half[2], p.center[2] + p.half[2])
         return CameraModel(grey, zrange, s.wall_grey, s.floor_grey, s.wall_height)
+
+    def _ray_grid(self) -> RayGrid:
+        """The geoms the sensors see (group SENSED_GROUP, static, doors while closed), filed for
+        the ray kernel; mj_ray on the same geoms gives the same numbers."""
+        m = self.model
+        data = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, data)
+        sensed = np.flatnonzero(m.geom_group == SENSED_GROUP)
+        if (m.geom_bodyid[sensed] != 0).any():
+            raise ValueError("sensed geoms must be static")
+        door_of = {int(g): k for k, g in enumerate(self._door_geoms)}
+        doors = np.array([door_of.get(int(g), -1) for g in sensed])
+        return RayGrid(sensed, doors, data.geom_xpos, data.geom_xmat, m.geom_size)
 
     # --- state -----------------------------------------------------------------------------
     @property
@@ -180,9 +197,13 @@ class BatchSimulator:
     def _sense(self, ids: np.ndarray) -> None:
         pose = self._qpos[ids]
         vel = self._qvel[ids]
-        pnt, vec = self.rays.world_rays(pose)
-        dist, geom = self.batch.ray(
-            pnt, vec, geomgroup=self._groups, bodyexclude=self._body, ids=ids
+        dist, geom = self.ray_grid.cast(
+            pose,
+            ids,
+            self.rays.origins,
+            self.rays.directions,
+            self._ray_cutoffs,
+            self.task.door_closed,
         )
         noise = sensor_noise(self.seeds[ids], self.task.steps[ids])
         r = self.readings

@@ -97,20 +97,6 @@ class RayLayout:
             [R.ir_ray_directions(), np.column_stack([col_dir, np.zeros(R.CAMERA_WIDTH)])]
         )
 
-    def world_rays(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Ray origins and directions (N, 18, 3) for robots at pose (N, 3) = x, y, yaw."""
-        c, s = np.cos(pose[:, 2])[:, None], np.sin(pose[:, 2])[:, None]
-        o, d = self.origins, self.directions
-        pnt = np.empty((len(pose), len(o), 3))
-        pnt[..., 0] = pose[:, None, 0] + c * o[:, 0] - s * o[:, 1]
-        pnt[..., 1] = pose[:, None, 1] + s * o[:, 0] + c * o[:, 1]
-        pnt[..., 2] = o[:, 2]
-        vec = np.empty_like(pnt)
-        vec[..., 0] = c * d[:, 0] - s * d[:, 1]
-        vec[..., 1] = s * d[:, 0] + c * d[:, 1]
-        vec[..., 2] = 0.0
-        return pnt, vec
-
 
 def ir_raw_noise_sd(distance: np.ndarray) -> np.ndarray:
     """Relative standard deviation of a raw IR reading at a true distance: the noise column of

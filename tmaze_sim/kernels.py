@@ -1,0 +1,281 @@
+"""Compiled (numba) kernels for the per-step work of the batch simulator.
+
+Each kernel computes exactly, bit for bit, what the numpy or MuJoCo code it replaces computed;
+only the number of calls (and of geoms a ray is tested against) goes down.
+
+Rays: `mj_ray` tests every geom of the model against every ray. The maze is made of boxes, so
+`RayGrid` files each sensed box under the cells of a 2-D grid it overlaps, and a ray walks the
+cells it crosses in order (Amanatides and Woo's traversal), testing only the boxes filed there
+with MuJoCo's own ray-box arithmetic (ray_box in MuJoCo's engine_ray.c), and stops once its
+nearest hit lies before the far side of the cell it is in: no box further on can be nearer.
+Ties go to the lower geom id, as in mj_ray. IR rays stop at a cut-off (a sensor reads +inf
+beyond its range, whatever lies there).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+MJ_MINVAL = 1e-15  # MuJoCo's mjMINVAL
+GRID_CELL = 0.05  # m
+GRID_MARGIN = 1e-6  # m: boxes are filed under every cell they come this close to
+PREFILTER_MARGIN = 1e-9  # m, far above the rounding error of either test
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _face(lp_i, lv_i, size_i, lp_j, lv_j, size_j, lp_k, lv_k, size_k, x):
+    """ray_box's test of the two faces normal to one axis; the nearer accepted hit, or x."""
+    if abs(lv_i) > MJ_MINVAL:
+        for side in (-1.0, 1.0):
+            sol = (side * size_i - lp_i) / lv_i
+            if sol >= 0:
+                q0 = lp_j + sol * lv_j
+                q1 = lp_k + sol * lv_k
+                if abs(q0) <= size_j and abs(q1) <= size_k and (x < 0 or sol < x):
+                    x = sol
+    return x
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _ray_box(pos, mat, size, b, p0, p1, p2, v0, v1, v2):
+    """MuJoCo's ray_box for box b: distance along the ray to the box, or -1."""
+    s0, s1, s2 = size[b, 0], size[b, 1], size[b, 2]
+    # bounding sphere test (ray_sphere with ray_quad)
+    ssz = s0 * s0 + s1 * s1 + s2 * s2
+    d0, d1, d2 = p0 - pos[b, 0], p1 - pos[b, 1], p2 - pos[b, 2]
+    a = v0 * v0 + v1 * v1 + v2 * v2
+    bb = v0 * d0 + v1 * d1 + v2 * d2
+    c = d0 * d0 + d1 * d1 + d2 * d2 - ssz
+    det = bb * bb - a * c
+    if det < MJ_MINVAL:
+        return -1.0
+    det = math.sqrt(det)
+    if not ((-bb - det) / a >= 0 or (-bb + det) / a >= 0):
+        return -1.0
+    # ray_map: the ray in the box frame
+    m0, m1, m2, m3, m4, m5 = mat[b, 0], mat[b, 1], mat[b, 2], mat[b, 3], mat[b, 4], mat[b, 5]
+    m6, m7, m8 = mat[b, 6], mat[b, 7], mat[b, 8]
+    l0 = m0 * d0 + m3 * d1 + m6 * d2
+    l1 = m1 * d0 + m4 * d1 + m7 * d2
+    l2 = m2 * d0 + m5 * d1 + m8 * d2
+    w0 = m0 * v0 + m3 * v1 + m6 * v2
+    w1 = m1 * v0 + m4 * v1 + m7 * v2
+    w2 = m2 * v0 + m5 * v1 + m8 * v2
+    x = _face(l0, w0, s0, l1, w1, s1, l2, w2, s2, -1.0)
+    x = _face(l1, w1, s1, l0, w0, s0, l2, w2, s2, x)
+    return _face(l2, w2, s2, l0, w0, s0, l1, w1, s1, x)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _may_hit(lo, hi, b, p0, p1, p2, inv0, inv1):
+    """Whether a horizontal ray can meet box b grown by PREFILTER_MARGIN: a cheap slab test
+    that never rejects a box ray_box would accept, so that ray_box runs on few boxes."""
+    if p2 < lo[b, 2] or p2 > hi[b, 2]:
+        return False
+    t_in, t_out = -math.inf, math.inf
+    if inv0 == math.inf:  # a ray along y: x must lie within the slab
+        if p0 < lo[b, 0] or p0 > hi[b, 0]:
+            return False
+    else:
+        t1, t2 = (lo[b, 0] - p0) * inv0, (hi[b, 0] - p0) * inv0
+        t_in, t_out = min(t1, t2), max(t1, t2)
+    if inv1 == math.inf:
+        if p1 < lo[b, 1] or p1 > hi[b, 1]:
+            return False
+    else:
+        t1, t2 = (lo[b, 1] - p1) * inv1, (hi[b, 1] - p1) * inv1
+        t_in, t_out = max(t_in, min(t1, t2)), min(t_out, max(t1, t2))
+    return t_in <= t_out and t_out >= 0
+
+
+@nb.njit(cache=True, error_model="numpy", _nrt=False)
+def _cast_all(p0, p1, p2, v0, v1, v2, row, closed, box_pos, box_mat, box_size, box_door):
+    """mj_ray's loop over every box (for a ray from outside the grid)."""
+    best, best_box = -1.0, -1
+    for bx in range(len(box_door)):
+        if box_door[bx] >= 0 and not closed[row, box_door[bx]]:
+            continue
+        d = _ray_box(box_pos, box_mat, box_size, bx, p0, p1, p2, v0, v1, v2)
+        if d >= 0 and (best < 0 or d < best):
+            best, best_box = d, bx
+    return best, best_box
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _cast(
+    p0,
+    p1,
+    p2,
+    v0,
+    v1,
+    v2,
+    cutoff,
+    row,
+    closed,
+    box_pos,
+    box_mat,
+    box_size,
+    box_door,
+    lo,
+    hi,
+    grid,
+    start,
+    items,
+):
+    """Nearest box hit of one ray: (distance, box index), (-1, -1) for none within cutoff."""
+    x0, y0, h, nx, ny = grid[0], grid[1], grid[2], int(grid[3]), int(grid[4])
+    best, best_box = -1.0, -1
+    fx, fy = (p0 - x0) / h, (p1 - y0) / h
+    if not (0 <= fx < nx and 0 <= fy < ny):  # outside the grid: test every box
+        return _cast_all(p0, p1, p2, v0, v1, v2, row, closed, box_pos, box_mat, box_size, box_door)
+    ix, iy = int(fx), int(fy)
+    inf = math.inf
+    inv0 = 1.0 / v0 if v0 != 0 else inf
+    inv1 = 1.0 / v1 if v1 != 0 else inf
+    if v0 > 0:
+        sx, tx, dtx = 1, ((ix + 1) * h + x0 - p0) / v0, h / v0
+    elif v0 < 0:
+        sx, tx, dtx = -1, (ix * h + x0 - p0) / v0, -h / v0
+    else:
+        sx, tx, dtx = 0, inf, inf
+    if v1 > 0:
+        sy, ty, dty = 1, ((iy + 1) * h + y0 - p1) / v1, h / v1
+    elif v1 < 0:
+        sy, ty, dty = -1, (iy * h + y0 - p1) / v1, -h / v1
+    else:
+        sy, ty, dty = 0, inf, inf
+    while True:
+        cell = iy * nx + ix
+        for k in range(start[cell], start[cell + 1]):
+            bx = items[k]
+            if box_door[bx] >= 0 and not closed[row, box_door[bx]]:
+                continue
+            if not _may_hit(lo, hi, bx, p0, p1, p2, inv0, inv1):
+                continue
+            d = _ray_box(box_pos, box_mat, box_size, bx, p0, p1, p2, v0, v1, v2)
+            if d >= 0 and (best < 0 or d < best or (d == best and bx < best_box)):
+                best, best_box = d, bx
+        t_exit = min(tx, ty)
+        if best >= 0 and best < t_exit - GRID_MARGIN:
+            break
+        if t_exit > cutoff:
+            break
+        if tx < ty:
+            ix += sx
+            tx += dtx
+        else:
+            iy += sy
+            ty += dty
+        if not (0 <= ix < nx and 0 <= iy < ny):
+            break
+    return best, best_box
+
+
+@nb.njit(cache=True, error_model="numpy", _nrt=False)
+def cast_rays(
+    pose,
+    cos_yaw,
+    sin_yaw,
+    rows,
+    origins,
+    directions,
+    cutoffs,
+    closed,
+    boxes,
+    grid,
+    cells,
+    out_d,
+    out_g,
+):
+    """Ray distances (len(rows), R) and geom ids of robots at pose (n, 3), with their yaw's
+    cosine and sine, rays given in the body frame (R, 3); -1 for no hit. boxes: (pos, mat,
+    size, door index or -1, geom id); closed: (N, doors) door state by row."""
+    box_pos, box_mat, box_size, box_door, box_geom, lo, hi = boxes
+    start, items = cells
+    n, nray = len(rows), len(origins)
+    for r in range(n):
+        x, y, c, s = pose[r, 0], pose[r, 1], cos_yaw[r], sin_yaw[r]
+        for j in range(nray):
+            o0, o1, v0, v1 = origins[j, 0], origins[j, 1], directions[j, 0], directions[j, 1]
+            # the world-frame ray, as RayLayout.world_rays computes it
+            p0 = x + c * o0 - s * o1
+            p1 = y + s * o0 + c * o1
+            w0 = c * v0 - s * v1
+            w1 = s * v0 + c * v1
+            d, bx = _cast(
+                p0, p1, origins[j, 2], w0, w1, 0.0, cutoffs[j], rows[r], closed,
+                box_pos, box_mat, box_size, box_door, lo, hi, grid, start, items,
+            )  # fmt: skip
+            out_d[r, j] = d
+            out_g[r, j] = box_geom[bx] if bx >= 0 else -1
+
+
+class RayGrid:
+    """The sensed boxes of a model and the grid that files them (see module docstring).
+
+    geoms: ids of the box geoms rays may hit; door_of: per geom its door index, or -1 for a
+    geom always sensed; xpos (ngeom, 3), xmat (ngeom, 9): their poses (static geoms)."""
+
+    def __init__(
+        self,
+        geoms: np.ndarray,
+        door_of: np.ndarray,
+        xpos: np.ndarray,
+        xmat: np.ndarray,
+        size: np.ndarray,
+    ) -> None:
+        order = np.argsort(geoms)  # ties go to the lower geom id, as in mj_ray
+        g = np.asarray(geoms)[order]
+        pos, mat, half = (np.ascontiguousarray(a[g], np.float64) for a in (xpos, xmat, size))
+        if not np.array_equal(mat, np.tile(np.eye(3).ravel(), (len(g), 1))):
+            raise ValueError("RayGrid files axis-aligned boxes only")
+        doors = np.asarray(door_of)[order].astype(np.int64)
+        lo, hi = pos - half - PREFILTER_MARGIN, pos + half + PREFILTER_MARGIN
+        self.boxes = (pos, mat, half, doors, g, lo, hi)
+        lo = (pos - half)[:, :2] - GRID_MARGIN
+        hi = (pos + half)[:, :2] + GRID_MARGIN
+        origin = lo.min(axis=0)
+        counts = np.ceil((hi.max(axis=0) - origin) / GRID_CELL).astype(int)
+        self.grid = np.array([*origin, GRID_CELL, *counts], np.float64)
+        first = np.floor((lo - origin) / GRID_CELL).astype(int)
+        last = np.minimum(np.floor((hi - origin) / GRID_CELL).astype(int), counts - 1)
+        filed: list[list[int]] = [[] for _ in range(counts[0] * counts[1])]
+        for b in range(len(g)):
+            for iy in range(first[b, 1], last[b, 1] + 1):
+                for ix in range(first[b, 0], last[b, 0] + 1):
+                    filed[iy * counts[0] + ix].append(b)
+        start = np.cumsum([0] + [len(c) for c in filed])
+        self.cells = (start.astype(np.int64), np.array([b for c in filed for b in c], np.int64))
+
+    def cast(
+        self,
+        pose: np.ndarray,
+        rows: np.ndarray,
+        origins: np.ndarray,
+        directions: np.ndarray,
+        cutoffs: np.ndarray,
+        closed: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Distances and geom ids (len(rows), R) of body-frame rays from robots at pose."""
+        pose = np.ascontiguousarray(pose, np.float64)
+        dist = np.empty((len(rows), len(origins)))
+        geom = np.empty((len(rows), len(origins)), np.int32)
+        cast_rays(
+            pose,
+            np.cos(pose[:, 2]),
+            np.sin(pose[:, 2]),
+            np.asarray(rows, np.int64),
+            origins,
+            directions,
+            cutoffs,
+            closed,
+            self.boxes,
+            self.grid,
+            self.cells,
+            dist,
+            geom,
+        )
+        return dist, geom
