@@ -26,6 +26,7 @@ from scipy import stats
 
 from tmaze_analysis.decoding import Trial
 from tmaze_analysis.memory import N_PERMUTATIONS, arm_frequencies, memory_statistic
+from tmaze_evolver.fast import WithReflex
 from tmaze_sim.batch import BatchSimulator
 from tmaze_sim.oracle import OraclePolicy, max_laps
 from tmaze_sim.rollout import run_trials
@@ -59,17 +60,24 @@ def run_oracle(
     if len(rows) != len(names) * len(seeds):
         raise ValueError("every baseline needs one arm list per seed")
     sim = BatchSimulator(len(rows), max_steps=max_steps, nthread=nthread)
-    outcomes = run_trials(sim, OraclePolicy(rows), np.tile(seeds, len(names)))
+    # the oracle drives the same robot as the agents, reflex included
+    policy = WithReflex(OraclePolicy(rows), len(rows))
+    outcomes = run_trials(sim, policy, np.tile(seeds, len(names)))
     k = len(seeds)
     return {name: outcomes[i * k : (i + 1) * k] for i, name in enumerate(names)}
 
 
 def behaviour_summary(
-    fitness: Sequence[float], steps: Sequence[int], sequences: Sequence[Sequence[int]]
+    fitness: Sequence[float],
+    steps: Sequence[int],
+    sequences: Sequence[Sequence[int]],
+    reflex: Sequence[float | None] = (),
 ) -> dict[str, Any]:
     """Mean and sd of fitness and steps over trials, mean distinct rewards and repeats (from the
-    reward sequences) and how many trials collected all four rewards."""
+    reward sequences), how many trials collected all four rewards, and the mean fraction of
+    steps on which the reflex changed the command (over the trials that report it)."""
     f, s = np.asarray(fitness, float), np.asarray(steps, float)
+    r = np.array([x for x in reflex if x is not None], float)
     rewards = np.array([len(set(q)) for q in sequences], float)
     repeats = np.array([len(q) for q in sequences], float) - rewards
 
@@ -88,6 +96,7 @@ def behaviour_summary(
         "repeats_mean": mean(repeats),
         "n_all_rewards": int((rewards == N_ARMS).sum()),
         "n_trials": len(f),
+        "reflex_active_fraction_mean": mean(r),
     }
 
 
@@ -96,8 +105,16 @@ def agent_behaviour(trials: Sequence[Trial]) -> dict[str, Any]:
     left out); steps are each trial's recorded control steps."""
     done = [t for t in trials if t.fitness is not None]
     return behaviour_summary(
-        [t.fitness for t in done], [len(t.pose) for t in done], [t.reward_sequence for t in done]
+        [t.fitness for t in done],
+        [len(t.pose) for t in done],
+        [t.reward_sequence for t in done],
+        [episode_end(t).get("reflex_active_fraction") for t in done],
     )
+
+
+def episode_end(trial: Trial) -> dict[str, Any]:
+    """A trial's episode_end event (its outcome as the simulator reported it), or {}."""
+    return next((e for e in reversed(trial.events) if e.get("event") == "episode_end"), {})
 
 
 def outcomes_behaviour(outcomes: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
@@ -106,6 +123,7 @@ def outcomes_behaviour(outcomes: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         [o["fitness"] for o in outcomes],
         [o["steps"] for o in outcomes],
         [o["reward_sequence"] for o in outcomes],
+        [o.get("reflex_active_fraction") for o in outcomes],
     )
 
 

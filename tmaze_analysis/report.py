@@ -748,12 +748,18 @@ BEHAVIOUR_HEADER = [
     "rewards",
     "repeats",
     "all four",
+    "reflex active",
     "revisit prob.",
     "memoryless null",
     "p (perm.)",
     "laps",
     "trials",
 ]
+
+
+def percent(fraction: float | None) -> str:
+    """A fraction as '12.3 %'; undefined as 'n/a'."""
+    return "n/a" if fraction is None or not math.isfinite(fraction) else f"{100 * fraction:.1f} %"
 
 
 def behaviour_row(name: str, s: Mapping[str, Any], m: Mapping[str, Any]) -> Row:
@@ -765,6 +771,7 @@ def behaviour_row(name: str, s: Mapping[str, Any], m: Mapping[str, Any]) -> Row:
         fmt(s["rewards_mean"], 2),
         fmt(s["repeats_mean"], 2),
         f"{s['n_all_rewards']} of {s['n_trials']}",
+        percent(s.get("reflex_active_fraction_mean")),
         fmt(m["observed"], 2),
         fmt(m["null_mean"], 2),
         fmt(m["p_permutation"], 3),
