@@ -5,6 +5,14 @@ import numpy as np
 from tmaze_controller.sensors import image_to_grey, luma
 from tmaze_sim import robot as epuck
 from tmaze_sim.batch import BatchSimulator
+from tmaze_sim.sensing import (
+    ACCEL_NOISE_COLS,
+    IR_NOISE,
+    PIXEL_NOISE_COLS,
+    accelerometer,
+    ir_distances,
+    sensor_noise,
+)
 
 
 def test_camera_frame_block_means_equal_the_plain_mean():
@@ -55,18 +63,52 @@ def test_ray_kernel_equals_mj_ray():
     want_d, want_g = sim.batch.ray(pnt, vec, geomgroup=groups, bodyexclude=body)
     rows = np.arange(n)
     cutoff = np.full(len(layout.origins), np.inf)
-    got_d, got_g = sim.ray_grid.cast(
-        pose, rows, layout.origins, layout.directions, cutoff, sim.task.door_closed
-    )
+    rays = (np.cos(pose[:, 2]), np.sin(pose[:, 2]), rows, layout.origins, layout.directions)
+    got_d, got_g = sim.ray_grid.cast(pose, *rays, cutoff, sim.task.door_closed)
     assert np.array_equal(got_d, want_d) and np.array_equal(got_g, want_g)
     assert (want_g >= 0).mean() > 0.8 and len(np.unique(want_g)) > 30
     # with the IR cut-off, every hit within the sensors' range is still found exactly
     cutoff[: layout.n_ir] = epuck.IR_MAX_RANGE
-    cut_d, _ = sim.ray_grid.cast(
-        pose, rows, layout.origins, layout.directions, cutoff, sim.task.door_closed
-    )
+    cut_d, _ = sim.ray_grid.cast(pose, *rays, cutoff, sim.task.door_closed)
     in_range = (want_d[:, : layout.n_ir] >= 0) & (want_d[:, : layout.n_ir] <= epuck.IR_MAX_RANGE)
     assert in_range.sum() > 500
     assert np.array_equal(cut_d[:, : layout.n_ir][in_range], want_d[:, : layout.n_ir][in_range])
     beyond = (cut_d[:, : layout.n_ir] < 0) | (cut_d[:, : layout.n_ir] > epuck.IR_MAX_RANGE)
     assert np.array_equal(beyond, ~in_range)
+
+
+def test_readings_kernel_equals_the_sensor_models():
+    """kernels.readings gives what sensing's numpy sensor models give, bit for bit."""
+    n = 400
+    sim = BatchSimulator(n, nthread=1)
+    sim.reset(np.arange(n) + 11)
+    rng = np.random.default_rng(5)
+    bins = sim.maze.bin_centers[rng.integers(0, len(sim.maze.bin_centers), n)]
+    pose = np.column_stack([bins + rng.normal(0, 0.015, bins.shape), rng.uniform(-4, 4, n)])
+    sim._qpos[:] = pose
+    sim._qvel[:] = rng.normal(0, 0.1, (n, 3))
+    sim._prev_velocity[:] = rng.normal(0, 0.1, (n, 2))
+    sim.task.steps[:] = rng.integers(0, 5000, n)
+    ids = np.flatnonzero(rng.random(n) < 0.7)
+    others = np.setdiff1d(np.arange(n), ids)
+    before = sim.readings.pose[others].copy()
+    sim._sense(ids)
+    c, s = np.cos(pose[ids, 2]), np.sin(pose[ids, 2])
+    lay = sim.rays
+    cut = sim._ray_cutoffs
+    dist, geom = sim.ray_grid.cast(
+        pose[ids], c, s, ids, lay.origins, lay.directions, cut, sim.task.door_closed
+    )
+    noise = sensor_noise(sim.seeds[ids], sim.task.steps[ids])
+    r = sim.readings
+    assert np.array_equal(r.ranges[ids], ir_distances(dist[:, :8], noise[:, IR_NOISE]))
+    assert np.isfinite(r.ranges[ids]).mean() > 0.2
+    image = sim.camera.image(dist[:, 8:], geom[:, 8:], noise[:, PIXEL_NOISE_COLS])
+    assert np.array_equal(r.image[ids], image)
+    vel, prev = sim._qvel[ids], sim._prev_velocity[ids]
+    accel = accelerometer(vel[:, :2], prev, pose[ids, 2], noise[:, ACCEL_NOISE_COLS])
+    assert np.array_equal(r.accel[ids], accel)
+    assert np.array_equal(r.pose[ids], pose[ids])
+    twist = np.column_stack([c * vel[:, 0] + s * vel[:, 1], vel[:, 2]])
+    assert np.array_equal(r.twist[ids], twist)
+    assert np.array_equal(r.pose[others], before)  # rows not asked for are left alone

@@ -21,19 +21,18 @@ import numpy as np
 from mujoco.batch import Batch
 
 from . import robot as epuck
-from .kernels import RayGrid
+from .kernels import RayGrid, readings
 from .maze import DEFAULT_MAZE, Maze
 from .mjcf import SENSED_GROUP, build_model, door_state
 from .sensing import (
-    ACCEL_NOISE_COLS,
+    ACCEL_NOISE,
+    BACKGROUND_GREY,
     CH_START,
-    IR_NOISE,
-    PIXEL_NOISE_COLS,
+    PIXEL_NOISE,
+    SHADING_LENGTH,
     CameraModel,
     RayLayout,
-    accelerometer,
     counter_uniform,
-    ir_distances,
     sensor_noise,
 )
 from .task import DoorLogic, TaskState
@@ -73,6 +72,30 @@ class BatchSimulator:
         # doors open and close per simulation through their collision bits and geom group
         self._door_geoms = np.array([self.model.geom(d).id for d in maze.door_names])
         self.ray_grid = self._ray_grid()
+        tables = (epuck.IR_TABLE_DISTANCE, epuck.IR_TABLE_RAW, epuck.IR_TABLE_NOISE)
+        reversed_tables = (epuck.IR_TABLE_RAW[::-1], epuck.IR_TABLE_DISTANCE[::-1])
+        self._ir_model = (
+            *(np.ascontiguousarray(t) for t in tables + reversed_tables),
+            epuck.IR_MAX_RANGE,
+        )
+        cam = self.camera
+        self._cam = (
+            np.ascontiguousarray(cam.tan_elevation[0]),
+            cam.cos_elevation,
+            np.ascontiguousarray(cam.floor_reach[0]),
+            cam.geom_grey,
+            cam.geom_zrange,
+            float(cam.backing_grey),
+            float(cam.floor_grey),
+            float(cam.wall_height),
+            float(epuck.CAMERA_POSITION[2]),
+            BACKGROUND_GREY,
+            SHADING_LENGTH,
+            PIXEL_NOISE,
+            ACCEL_NOISE,
+            epuck.CONTROL_PERIOD,
+            epuck.GRAVITY,
+        )
         # IR rays look no further than the sensors' range: beyond it they read +inf
         self._ray_cutoffs = np.r_[
             np.full(self.rays.n_ir, epuck.IR_MAX_RANGE),
@@ -196,9 +219,11 @@ class BatchSimulator:
 
     def _sense(self, ids: np.ndarray) -> None:
         pose = self._qpos[ids]
-        vel = self._qvel[ids]
+        c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
         dist, geom = self.ray_grid.cast(
             pose,
+            c,
+            s,
             ids,
             self.rays.origins,
             self.rays.directions,
@@ -207,11 +232,6 @@ class BatchSimulator:
         )
         noise = sensor_noise(self.seeds[ids], self.task.steps[ids])
         r = self.readings
-        n_ir = self.rays.n_ir
-        r.ranges[ids] = ir_distances(dist[:, :n_ir], noise[:, IR_NOISE])
-        r.image[ids] = self.camera.image(dist[:, n_ir:], geom[:, n_ir:], noise[:, PIXEL_NOISE_COLS])
-        prev = self._prev_velocity[ids]
-        r.accel[ids] = accelerometer(vel[:, :2], prev, pose[:, 2], noise[:, ACCEL_NOISE_COLS])
-        r.pose[ids] = pose
-        c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-        r.twist[ids] = np.column_stack([c * vel[:, 0] + s * vel[:, 1], vel[:, 2]])
+        out = (r.ranges, r.accel, r.image, r.pose, r.twist)
+        qpos, qvel, prev = self._qpos, self._qvel, self._prev_velocity
+        readings(ids, dist, geom, noise, qpos, qvel, prev, c, s, self._ir_model, self._cam, out)

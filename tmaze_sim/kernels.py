@@ -253,20 +253,22 @@ class RayGrid:
     def cast(
         self,
         pose: np.ndarray,
+        cos_yaw: np.ndarray,
+        sin_yaw: np.ndarray,
         rows: np.ndarray,
         origins: np.ndarray,
         directions: np.ndarray,
         cutoffs: np.ndarray,
         closed: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Distances and geom ids (len(rows), R) of body-frame rays from robots at pose."""
-        pose = np.ascontiguousarray(pose, np.float64)
+        """Distances and geom ids (len(rows), R) of body-frame rays from robots at pose (with
+        their yaws' cosines and sines); rows: the robots' batch rows, for the door state."""
         dist = np.empty((len(rows), len(origins)))
         geom = np.empty((len(rows), len(origins)), np.int32)
         cast_rays(
             pose,
-            np.cos(pose[:, 2]),
-            np.sin(pose[:, 2]),
+            cos_yaw,
+            sin_yaw,
             np.asarray(rows, np.int64),
             origins,
             directions,
@@ -279,3 +281,118 @@ class RayGrid:
             geom,
         )
         return dist, geom
+
+
+# --- counter-based noise ----------------------------------------------------------------------
+@nb.njit(cache=True, inline="always")
+def _splitmix64(x):
+    """The splitmix64 finaliser: a bijective 64-bit mix (wrapping arithmetic is intended)."""
+    x = x + np.uint64(0x9E3779B97F4A7C15)
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return x ^ (x >> np.uint64(31))
+
+
+@nb.njit(cache=True, _nrt=False)
+def _counter_bits(seed, step, channel_key, out):
+    for r in range(out.shape[0]):
+        key = _splitmix64(np.uint64(seed[r]) * np.uint64(0x632BE59BD9B4E019))
+        key = _splitmix64(key ^ (np.uint64(step[r]) + np.uint64(1)))
+        key = _splitmix64(key ^ channel_key)
+        for k in range(out.shape[1]):
+            out[r, k] = _splitmix64(key + np.uint64(k) * np.uint64(0xD1B54A32D192ED03))
+
+
+def counter_bits(seed: np.ndarray, step: np.ndarray, channel: int, n: int) -> np.ndarray:
+    """(N, n) 64-bit hashes of (trial seed, step, channel, index): one stream key per trial,
+    step and channel, then one mix per index."""
+    seed, step = np.asarray(seed, np.int64).reshape(-1), np.asarray(step, np.int64).reshape(-1)
+    out = np.empty((len(seed), n), np.uint64)
+    _counter_bits(seed, np.broadcast_to(step, seed.shape), np.uint64(channel << 32), out)
+    return out
+
+
+@nb.njit(cache=True, error_model="numpy", _nrt=False)
+def box_muller(bits, log_u1, normals):
+    """Box-Muller on the two 32-bit halves of each hash: normals (N, n) from the hashes (N, m)
+    and log_u1 = log of their upper halves as uniforms (computed by numpy, whose log is not
+    libm's). Column k < m is the cosine of pair k, column m + k its sine."""
+    m = bits.shape[1]
+    for r in range(normals.shape[0]):
+        for k in range(normals.shape[1]):
+            p = k if k < m else k - m
+            u2 = (np.float64(bits[r, p] & np.uint64(0xFFFFFFFF)) + 0.5) * (1.0 / 4294967296.0)
+            radius = math.sqrt(-2.0 * log_u1[r, p])
+            theta = 2.0 * np.pi * u2
+            normals[r, k] = radius * (math.cos(theta) if k < m else math.sin(theta))
+
+
+# --- readings --------------------------------------------------------------------------------
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _interp(x, xp, fp):
+    """np.interp(x, xp, fp) for one value, computed as numpy computes it."""
+    n = len(xp)
+    if math.isnan(x):
+        return x
+    if x < xp[0]:
+        return fp[0]
+    if x >= xp[n - 1]:
+        return fp[n - 1]
+    j = 0
+    while xp[j + 1] <= x:
+        j += 1
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    y = slope * (x - xp[j]) + fp[j]
+    if math.isnan(y):
+        y = slope * (x - xp[j + 1]) + fp[j + 1]
+        if math.isnan(y) and fp[j] == fp[j + 1]:
+            y = fp[j]
+    return y
+
+
+@nb.njit(cache=True, error_model="numpy", _nrt=False)
+def readings(rows, dist, geom, noise, qpos, qvel, prev_velocity, cos_yaw, sin_yaw, ir, cam, out):
+    """One step's readings of robots `rows`, as sensing.ir_distances, CameraModel.image and
+    sensing.accelerometer compute them, written into out = (ranges, accel, image, pose, twist)
+    at those rows. dist, geom (len(rows), 18): the rays' hits (8 IR, then 10 camera columns);
+    noise (len(rows), 91); qpos, qvel, prev_velocity: by row; ir, cam: the models' tables."""
+    ranges, accel, image, pose, twist = out
+    table_d, table_raw, table_sd, raw_rev, d_rev, max_range = ir
+    tan_e, cos_e, floor_reach, geom_grey, geom_zrange, backing, floor_grey, wall_height = cam[:8]
+    cam_z, background, shading_length, pixel_noise, accel_noise, period, gravity = cam[8:]
+    for r in range(len(rows)):
+        i = rows[r]
+        for k in range(8):  # IR: noise on the raw value, published as the distance
+            d = dist[r, k] if dist[r, k] >= 0 else math.inf
+            raw = _interp(d, table_d, table_raw)
+            noisy_raw = raw * (1.0 + _interp(d, table_d, table_sd) * noise[r, k])
+            noisy = _interp(noisy_raw, raw_rev, d_rev)
+            ranges[i, k] = np.float32(math.inf if d > max_range else noisy)
+        for col in range(10):  # camera: one column ray shades its 8 pixels
+            hit = dist[r, 8 + col] >= 0
+            s = dist[r, 8 + col] if hit else math.inf
+            g = max(geom[r, 8 + col], 0)
+            for row in range(8):
+                z = cam_z + s * tan_e[row, col]
+                on_surface = z >= geom_zrange[g, 0] and z <= geom_zrange[g, 1]
+                surface = geom_grey[g] if on_surface else backing
+                reach_floor = floor_reach[row, col]
+                sees_floor = reach_floor < s
+                visible = hit and z <= wall_height
+                grey = floor_grey if sees_floor else (surface if visible else background)
+                reach = reach_floor if sees_floor else (s if visible else 0.0)
+                shaded = grey / (1.0 + reach / cos_e[row, col] / shading_length)
+                value = np.rint(shaded + pixel_noise * noise[r, 11 + 10 * row + col])
+                image[i, row, col] = np.uint8(min(max(value, 0.0), 255.0))
+        c, s = cos_yaw[r], sin_yaw[r]
+        a0 = (qvel[i, 0] - prev_velocity[i, 0]) / period
+        a1 = (qvel[i, 1] - prev_velocity[i, 1]) / period
+        accel[i, 0] = c * a0 + s * a1 + accel_noise * noise[r, 8]
+        accel[i, 1] = -s * a0 + c * a1 + accel_noise * noise[r, 9]
+        accel[i, 2] = gravity + accel_noise * noise[r, 10]
+        for k in range(3):
+            pose[i, k] = qpos[i, k]
+        twist[i, 0] = c * qvel[i, 0] + s * qvel[i, 1]
+        twist[i, 1] = qvel[i, 2]

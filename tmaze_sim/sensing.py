@@ -1,14 +1,17 @@
 """What the e-puck's sensors read, computed once per control step for a whole batch.
 
-Rays: 8 IR rays at sensor height and 10 horizontal camera column rays, cast together with
-`mujoco.batch.Batch.ray`. The maze is made of vertical boxes on a flat floor, so one
-horizontal ray per camera column fixes every pixel of that column: a pixel sees the floor if
-its ray reaches the floor first, the wall (or the panel or door on it) the column ray hit if
-its ray meets that surface within its height, and the dark background above the walls. That
-is 18 rays instead of 88 for the same image (see `tmaze bench`).
+Rays: 8 IR rays at sensor height and 10 horizontal camera column rays, cast together (with
+MuJoCo's ray-box arithmetic, in `kernels.py`). The maze is made of vertical boxes on a flat
+floor, so one horizontal ray per camera column fixes every pixel of that column: a pixel sees
+the floor if its ray reaches the floor first, the wall (or the panel or door on it) the column
+ray hit if its ray meets that surface within its height, and the dark background above the
+walls. That is 18 rays instead of 88 for the same image.
 
 Noise is counter-based (a hash of trial seed, step and channel), so a trial's readings do not
 depend on which other trials share the batch, nor on the order they are computed in.
+
+The functions here state the sensor models; `kernels.readings` computes the same numbers, bit
+for bit (tested), for a whole batch in one compiled pass.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import robot as R  # noqa: N812
+from .kernels import box_muller, counter_bits
 
 BACKGROUND_GREY = 0.0  # above the walls: a dark room
 SHADING_LENGTH = 1.0  # m; grey falls to half at this distance (simple distance shading)
@@ -33,44 +37,20 @@ def sensor_noise(seed: np.ndarray, step: np.ndarray) -> np.ndarray:
     return counter_normal(seed, step, CH_SENSORS, 91)
 
 
-def _splitmix64(x: np.ndarray) -> np.ndarray:
-    """The splitmix64 finaliser: a bijective 64-bit mix (wrapping arithmetic is intended)."""
-    x = (x + np.uint64(0x9E3779B97F4A7C15)) & np.uint64(0xFFFFFFFFFFFFFFFF)
-    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    return x ^ (x >> np.uint64(31))
-
-
-def _trial_keys(seed: np.ndarray, step: np.ndarray, channel: int) -> np.ndarray:
-    """(N,) 64-bit stream keys, one per trial, step and channel."""
-    key = _splitmix64(np.asarray(seed, np.int64).astype(np.uint64) * np.uint64(0x632BE59BD9B4E019))
-    key = _splitmix64(key ^ (np.asarray(step, np.int64).astype(np.uint64) + np.uint64(1)))
-    return _splitmix64(key ^ np.uint64(channel << 32))
-
-
-def _bits(seed: np.ndarray, step: np.ndarray, channel: int, n: int) -> np.ndarray:
-    idx = np.arange(n, dtype=np.uint64) * np.uint64(0xD1B54A32D192ED03)
-    return _splitmix64(_trial_keys(seed, step, channel)[:, None] + idx[None, :])
-
-
 def counter_uniform(seed: np.ndarray, step: np.ndarray, channel: int, n: int) -> np.ndarray:
     """(N, n) uniforms in (0, 1), a pure function of (seed, step, channel, index)."""
-    with np.errstate(over="ignore"):
-        bits = _bits(seed, step, channel, n)
+    bits = counter_bits(seed, step, channel, n)
     return ((bits >> np.uint64(11)).astype(np.float64) + 0.5) / float(1 << 53)
 
 
 def counter_normal(seed: np.ndarray, step: np.ndarray, channel: int, n: int) -> np.ndarray:
     """(N, n) standard normals, a pure function of (seed, step, channel, index): Box-Muller on
-    the two 32-bit halves of one hash per pair of normals."""
-    with np.errstate(over="ignore"):
-        bits = _bits(seed, step, channel, (n + 1) // 2)
-    scale = 1.0 / 4294967296.0
-    u1 = ((bits >> np.uint64(32)).astype(np.float64) + 0.5) * scale
-    u2 = ((bits & np.uint64(0xFFFFFFFF)).astype(np.float64) + 0.5) * scale
-    r = np.sqrt(-2.0 * np.log(u1))
-    theta = 2.0 * np.pi * u2
-    return np.concatenate([r * np.cos(theta), r * np.sin(theta)], axis=1)[:, :n]
+    the two 32-bit halves of one hash per pair of normals (kernels.box_muller)."""
+    bits = counter_bits(seed, step, channel, (n + 1) // 2)
+    u1 = ((bits >> np.uint64(32)).astype(np.float64) + 0.5) * (1.0 / 4294967296.0)
+    normals = np.empty((len(bits), n))
+    box_muller(bits, np.log(u1), normals)
+    return normals
 
 
 def _camera_columns() -> tuple[np.ndarray, np.ndarray]:
