@@ -12,8 +12,8 @@ import pytest
 
 from tmaze_controller.genome import GENOME_LENGTH, load_genome
 from tmaze_evolver.checkpoint import (
-    ARRAYS_FILE,
     META_FILE,
+    PREVIOUS_META_FILE,
     CheckpointError,
     ConfigMismatchError,
     load_checkpoint,
@@ -212,23 +212,68 @@ def test_config_json_of_an_unstarted_run_is_checked_on_resume(tmp_path):
         run_evolution(TOY, tmp_path, ToyEvaluator(), resume=True, progress=False)
 
 
-def test_corrupt_or_missing_checkpoint_files_are_named(tmp_path):
+def _latest_arrays(run_dir):
+    return run_dir / json.loads((run_dir / META_FILE).read_text())["arrays_file"]
+
+
+def test_a_corrupt_latest_checkpoint_falls_back_to_the_previous_one(tmp_path, capsys):
     run_evolution(TOY, tmp_path, ToyEvaluator(), progress=False)
     run_dir = tmp_path / "run_0"
     expected = run_config(TOY, 0)
-    npz = (run_dir / ARRAYS_FILE).read_bytes()
-    (run_dir / ARRAYS_FILE).write_bytes(npz[:-10])
-    with pytest.raises(CheckpointError, match=ARRAYS_FILE):
-        load_checkpoint(run_dir, expected)
-    (run_dir / ARRAYS_FILE).unlink()
-    with pytest.raises(CheckpointError, match=ARRAYS_FILE):
-        load_checkpoint(run_dir, expected)
+    previous_arrays = json.loads((run_dir / PREVIOUS_META_FILE).read_text())["arrays_file"]
+    names = [META_FILE, PREVIOUS_META_FILE, _latest_arrays(run_dir).name, previous_arrays]
+    assert sorted(p.name for p in run_dir.glob("checkpoint*")) == sorted(names)
+    arrays = _latest_arrays(run_dir)
+    good = arrays.read_bytes()
+    arrays.write_bytes(good[:-10])
+    assert load_checkpoint(run_dir, expected).state["ga"]["generation"] == 4
+    assert arrays.name in capsys.readouterr().err
+    arrays.write_bytes(good)
+    meta = (run_dir / META_FILE).read_text()
     (run_dir / META_FILE).write_text("{not json")
-    with pytest.raises(CheckpointError, match=META_FILE):
+    assert load_checkpoint(run_dir, expected).state["ga"]["generation"] == 4
+    assert "previous checkpoint" in capsys.readouterr().err
+    (run_dir / PREVIOUS_META_FILE).write_text("[]")
+    with pytest.raises(CheckpointError, match=f"{META_FILE}.*{PREVIOUS_META_FILE}"):
         load_checkpoint(run_dir, expected)
-    (run_dir / META_FILE).unlink()
+    (run_dir / META_FILE).write_text(meta)
+    arrays.unlink()
+    with pytest.raises(CheckpointError, match="cannot read checkpoint arrays"):
+        load_checkpoint(run_dir, expected)
+    for name in (META_FILE, PREVIOUS_META_FILE):
+        (run_dir / name).unlink()
     with pytest.raises(CheckpointError, match="does not exist"):
         load_checkpoint(run_dir, expected)
+
+
+def test_resume_from_a_corrupt_latest_checkpoint_equals_the_uninterrupted_run(tmp_path):
+    stop = threading.Event()
+    run_evolution(
+        TOY,
+        tmp_path,
+        ToyEvaluator(),
+        progress=False,
+        stop=stop,
+        on_generation=lambda r: r.generation == 2 and stop.set(),
+    )
+    run_dir = tmp_path / "run_0"
+    (run_dir / META_FILE).write_bytes(b"\x00" * 20)  # generation 3's record, destroyed
+    (run_dir / ".checkpoint.json.k1ll3d.tmp").write_bytes(b"half a file")
+    run_evolution(TOY, tmp_path, ToyEvaluator(), resume=True, progress=False)
+    run_evolution(TOY, tmp_path / "full", ToyEvaluator(), progress=False)
+    assert read_rows(run_dir) == read_rows(tmp_path / "full" / "run_0")
+    assert not list(run_dir.glob("*.tmp")) and not list(run_dir.glob(".*.tmp"))
+
+
+def test_resume_refuses_generations_without_a_checkpoint(tmp_path):
+    run_evolution(TOY, tmp_path, ToyEvaluator(), progress=False)
+    run_dir = tmp_path / "run_0"
+    rows = (run_dir / "generations.csv").read_text()
+    for path in run_dir.glob("checkpoint*"):
+        path.unlink()
+    with pytest.raises(CheckpointError, match=r"5 generation.*no checkpoint"):
+        run_evolution(TOY, tmp_path, ToyEvaluator(), resume=True, progress=False)
+    assert (run_dir / "generations.csv").read_text() == rows  # not overwritten
 
 
 def test_several_runs_have_their_own_seeds_and_finished_runs_are_skipped(tmp_path):

@@ -3,15 +3,48 @@
 Each subcommand lives in its own module `tmaze_cli/cmd_<name>.py` with
 `register(subparsers)`, which adds its parser and sets `func`; `COMMANDS` lists them in the
 order `tmaze --help` shows. Heavy imports happen inside the commands, so `--help` is instant.
+
+Errors: a user's mistake (a bad option or value; a file or directory that is missing, exists,
+or cannot be created, read or written; a corrupt or mismatching checkpoint, bag or genome; a ROS
+graph that is not up) ends in one line, ``tmaze COMMAND: error: ...``, that names the cause and
+the fix. Tracebacks only with ``tmaze --debug``. Exit statuses (EXIT_STATUSES): 0 done, 1 an
+internal error (a bug), 2 a user error, 130 interrupted (or stopped at a checkpoint).
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import sys
 
 from .rosenv import apply_defaults
+
+EXIT_OK, EXIT_INTERNAL, EXIT_USER, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_STATUSES = {
+    EXIT_OK: "done",
+    EXIT_INTERNAL: "internal error (a bug: rerun with --debug and report the traceback)",
+    EXIT_USER: "user error: a bad option or value, file, directory, checkpoint, bag or genome, "
+    "or a ROS graph that is not up (the message says which, and how to fix it)",
+    EXIT_INTERRUPTED: "interrupted (evolution stops at a checkpoint; rerun with --resume)",
+}
+# Error types of modules a command may have imported; looked up only if it did (see _is_user_error).
+_USER_ERRORS = (
+    ("tmaze_evolver.checkpoint", "CheckpointError"),
+    ("tmaze_analysis.bag", "BagError"),
+    ("tmaze_evolver.ros_backend", "RosBackendError"),
+)
+# What to do about an OSError, by errno.
+_OS_FIXES = {
+    errno.ENOTDIR: "a part of this path is a file, not a directory; choose another path",
+    errno.EISDIR: "it is a directory where a file was expected; name a file",
+    errno.EACCES: "permission denied; choose a path you may write to, or change its permissions",
+    errno.EPERM: "not permitted; choose a path you may write to, or change its permissions",
+    errno.EROFS: "the file system is read-only; choose a path on a writable one",
+    errno.ENOSPC: "the disk is full; free some space or choose another disk",
+    errno.ENOENT: "no such file or directory; check the path",
+    errno.EEXIST: "it exists already; remove it or choose another path",
+}
 
 COMMANDS = (
     "reproduce",
@@ -32,6 +65,11 @@ def build_parser() -> argparse.ArgumentParser:
         prog="tmaze",
         description="Evolve recurrent-network e-puck controllers in a triple T-maze and "
         "analyse how they remember.",
+        epilog="exit status: "
+        + "; ".join(f"{code} {meaning}" for code, meaning in EXIT_STATUSES.items()),
+    )
+    p.add_argument(
+        "--debug", action="store_true", help="show the traceback of an error, not one line"
     )
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
@@ -39,17 +77,44 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _is_user_error(exc: BaseException) -> bool:
+    types: list[type] = [ValueError, OSError]
+    for module, name in _USER_ERRORS:
+        if module in sys.modules:
+            types.append(getattr(sys.modules[module], name))
+    return isinstance(exc, tuple(types))
+
+
+def error_line(exc: BaseException) -> str:
+    """One line naming the cause of an error and, for a file system error, the fix."""
+    if isinstance(exc, OSError) and exc.strerror and exc.errno in _OS_FIXES:
+        where = exc.filename if exc.filename is not None else ""
+        text = f"{where}: {_OS_FIXES[exc.errno]}" if where else _OS_FIXES[exc.errno]
+    else:
+        text = str(exc) or type(exc).__name__
+    return " ".join(text.split())
+
+
 def main(argv: list[str] | None = None) -> int:
     apply_defaults()
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (FileNotFoundError, FileExistsError, ValueError) as exc:
-        print(f"tmaze {args.command}: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print(f"tmaze {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        if args.debug:
+            raise
+        if _is_user_error(exc):
+            print(f"tmaze {args.command}: error: {error_line(exc)}", file=sys.stderr)
+            return EXIT_USER
+        print(
+            f"tmaze {args.command}: internal error: {type(exc).__name__}: {error_line(exc)} "
+            "(a bug: rerun with --debug for the traceback and report it)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

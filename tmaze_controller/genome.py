@@ -41,7 +41,9 @@ class GenomeError(ValueError):
 
 
 def _as_float_array(values: object) -> np.ndarray:
-    """Convert to a float64 array, refusing what cannot be read as numbers."""
+    """Convert to a float64 array, refusing what cannot be read as real numbers."""
+    if np.iscomplexobj(values):  # numpy would drop the imaginary parts with a mere warning
+        raise GenomeError("not a real-valued genome: it holds complex numbers")
     try:
         return np.array(values, dtype=np.float64)
     except (TypeError, ValueError) as error:
@@ -92,7 +94,9 @@ def _suffix(path: Path) -> str:
 
 def _atomic_write(path: Path, data: bytes) -> None:
     """Write via a temporary file and a rename: a node hot-loading `path` never sees half a file."""
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    descriptor, temporary = tempfile.mkstemp(
+        dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"
+    )
     try:
         with os.fdopen(descriptor, "wb") as handle:
             handle.write(data)
@@ -144,12 +148,48 @@ def _genome_from_json(path: Path) -> object:
     return document["genome"]
 
 
+# dtype kinds of a real-valued genome: floating point, signed and unsigned integers
+_REAL_KINDS = "fiu"
+
+
 def _genome_from_npy(path: Path) -> object:
-    """The array stored in a .npy file, never unpickling."""
+    """The array stored in a .npy file, never unpickling: its header is read first, and only
+    a file of real numbers is loaded (numpy's own message for anything else is about pickles)."""
     try:
+        with path.open("rb") as stream:
+            if stream.read(6) != b"\x93NUMPY":
+                raise GenomeError(
+                    f"genome file {path} is not a .npy file (no NumPy header); save genomes "
+                    "with numpy.save or tmaze_controller.genome.save_genome"
+                )
+            stream.seek(0)
+            version = np.lib.format.read_magic(stream)
+            read_header = (
+                np.lib.format.read_array_header_1_0
+                if version == (1, 0)
+                else np.lib.format.read_array_header_2_0
+            )
+            _, _, dtype = read_header(stream)
+        if dtype.kind not in _REAL_KINDS or dtype.hasobject:
+            raise GenomeError(
+                f"genome file {path} is not a real-valued genome: its values are {dtype} "
+                f"({_DTYPE_KINDS.get(dtype.kind, 'not numbers')}); a genome is "
+                f"{GENOME_LENGTH} float64 values"
+            )
         return np.load(path, allow_pickle=False)
+    except GenomeError:
+        raise
     except (ValueError, OSError, EOFError) as error:
         raise GenomeError(f"genome file {path} is not a readable .npy array: {error}") from None
+
+
+_DTYPE_KINDS = {
+    "c": "complex numbers",
+    "U": "text",
+    "S": "bytes",
+    "O": "Python objects",
+    "b": "booleans",
+}
 
 
 def load_genome(path: str | os.PathLike) -> np.ndarray:

@@ -1,10 +1,15 @@
-"""Evolution checkpoints: ``checkpoint.npz`` (arrays) + ``checkpoint.json`` (everything else).
+"""Evolution checkpoints: ``checkpoint-<hash>.npz`` (arrays) + ``checkpoint.json`` (the rest).
 
 No pickle: arrays are read with allow_pickle=False and the rest is plain JSON, so a checkpoint
-from an untrusted source cannot run code. Each file is written to a temporary file and moved
-into place with os.replace, so a process killed at any moment leaves the previous checkpoint
-or the new one, never half a file. The JSON records the SHA-256 of the .npz it belongs to, so a
-pair torn apart (killed between the two renames) is detected instead of silently mixed.
+from an untrusted source cannot run code. ``checkpoint.json`` is the commit record: it names its
+arrays file (named by its content's SHA-256, which it also records, so a torn or corrupt pair is
+detected instead of silently mixed). Saving keeps the one before as ``checkpoint.prev.json``
+(with its arrays), so a corrupt latest checkpoint falls back one generation, with a warning.
+
+Every file is written to a temporary file and moved into place with os.replace, so a process
+killed at any moment leaves the old file or the new one, never half a file. A kill during a
+write leaves its ``.NAME.*.tmp``; the next save, and a resume, remove it. Checkpoints written
+before the arrays file was named (``checkpoint.npz``) still load.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ import hashlib
 import io
 import json
 import os
+import sys
 import tempfile
 import zipfile
 from collections.abc import Mapping
@@ -22,8 +28,11 @@ from typing import Any
 
 import numpy as np
 
-ARRAYS_FILE = "checkpoint.npz"
+ARRAYS_FILE = "checkpoint.npz"  # the arrays of a checkpoint whose JSON names no arrays file
 META_FILE = "checkpoint.json"
+PREVIOUS_META_FILE = "checkpoint.prev.json"
+_ARRAYS_PATTERN = "checkpoint-*.npz"
+TEMPORARY_PATTERN = ".*.tmp"
 FORMAT = "tmaze-evolution-checkpoint"
 VERSION = 1
 
@@ -62,6 +71,14 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         raise
 
 
+def remove_temporaries(directory: Path) -> list[Path]:
+    """Delete what atomic writes killed mid-way left in directory (``.NAME.*.tmp``)."""
+    removed = [p for p in Path(directory).glob(TEMPORARY_PATTERN) if p.is_file()]
+    for p in removed:
+        p.unlink(missing_ok=True)
+    return removed
+
+
 def json_bytes(obj: Any) -> bytes:
     """Strict JSON (NaN and infinity refused: they are not JSON), indented for humans."""
     return (json.dumps(obj, indent=2, allow_nan=False) + "\n").encode()
@@ -88,8 +105,9 @@ def describe_differences(stored: Mapping[str, Any], expected: Mapping[str, Any])
 
 
 def has_checkpoint(run_dir: Path) -> bool:
-    """Whether run_dir holds a checkpoint (its JSON file is the commit record)."""
-    return (Path(run_dir) / META_FILE).is_file()
+    """Whether run_dir holds a checkpoint, the latest or the previous one (their JSON files are
+    the commit records)."""
+    return any((Path(run_dir) / name).is_file() for name in (META_FILE, PREVIOUS_META_FILE))
 
 
 def save_checkpoint(
@@ -98,29 +116,78 @@ def save_checkpoint(
     state: Mapping[str, Any],
     arrays: Mapping[str, np.ndarray],
 ) -> None:
-    """Write arrays to checkpoint.npz, then config and (JSON-able) state to checkpoint.json."""
+    """Write the arrays, keep the current checkpoint as the previous one, then commit the new
+    one (config and JSON-able state) to checkpoint.json; arrays no record names are deleted."""
     run_dir = Path(run_dir)
+    remove_temporaries(run_dir)
     buffer = io.BytesIO()
     np.savez(buffer, allow_pickle=False, **{k: np.asarray(v) for k, v in arrays.items()})
     npz = buffer.getvalue()
+    sha = hashlib.sha256(npz).hexdigest()
     meta = {
         "format": FORMAT,
         "version": VERSION,
-        "arrays_sha256": hashlib.sha256(npz).hexdigest(),
+        "arrays_file": f"checkpoint-{sha[:16]}.npz",
+        "arrays_sha256": sha,
         "config": dict(config),
         "state": dict(state),
     }
     # Encode before writing anything, so that a non-serialisable state leaves the old pair intact.
     meta_bytes = json_bytes(meta)
-    atomic_write_bytes(run_dir / ARRAYS_FILE, npz)
-    atomic_write_bytes(run_dir / META_FILE, meta_bytes)
+    atomic_write_bytes(run_dir / meta["arrays_file"], npz)
+    latest = run_dir / META_FILE
+    try:
+        _read_meta(latest)
+    except CheckpointError:
+        pass  # none yet, or corrupt: the previous one stays what it is
+    else:
+        atomic_write_bytes(run_dir / PREVIOUS_META_FILE, latest.read_bytes())
+    atomic_write_bytes(latest, meta_bytes)
+    named = {_arrays_name(run_dir / m) for m in (META_FILE, PREVIOUS_META_FILE)}
+    for old in [*run_dir.glob(_ARRAYS_PATTERN), run_dir / ARRAYS_FILE]:
+        if old.name not in named:
+            old.unlink(missing_ok=True)
+
+
+def _arrays_name(meta_path: Path) -> str | None:
+    try:
+        return _read_meta(meta_path).get("arrays_file", ARRAYS_FILE)
+    except CheckpointError:
+        return None
 
 
 def load_checkpoint(run_dir: Path, expected_config: Mapping[str, Any]) -> Checkpoint:
-    """Load the checkpoint in run_dir, refusing one written for a different configuration."""
+    """Load the checkpoint in run_dir, refusing one written for a different configuration.
+
+    A latest checkpoint that is missing or corrupt falls back to the previous one, with a
+    warning on stderr; CheckpointError if neither can be used."""
     run_dir = Path(run_dir)
-    meta_path, npz_path = run_dir / META_FILE, run_dir / ARRAYS_FILE
+    try:
+        return _load(run_dir / META_FILE, expected_config)
+    except ConfigMismatchError:
+        raise
+    except CheckpointError as latest:
+        afresh = f"Move {run_dir} away (or delete it) to start this run afresh"
+        previous = run_dir / PREVIOUS_META_FILE
+        if not previous.is_file():
+            raise CheckpointError(f"{latest}; no previous checkpoint either. {afresh}") from latest
+        try:
+            checkpoint = _load(previous, expected_config)
+        except CheckpointError as exc:
+            raise CheckpointError(
+                f"{latest}; and the previous checkpoint cannot be used either: {exc}. {afresh}"
+            ) from exc
+        print(
+            f"warning: {latest}; resuming from the previous checkpoint, {previous.name} "
+            "(one generation earlier)",
+            file=sys.stderr,
+        )
+        return checkpoint
+
+
+def _load(meta_path: Path, expected_config: Mapping[str, Any]) -> Checkpoint:
     meta = _read_meta(meta_path)
+    npz_path = meta_path.parent / Path(str(meta.get("arrays_file", ARRAYS_FILE))).name
     differing = config_differences(meta["config"], expected_config)
     if differing:
         raise ConfigMismatchError(

@@ -4,8 +4,9 @@ Layout of an output directory, one folder per independent run k::
 
     out_dir/run_<k>/config.json        the full configuration of this run (incl. its seed)
                     generations.csv    one row per generation (see CSV_COLUMNS)
-                    checkpoint.npz     GA arrays after the last finished generation
+                    checkpoint-*.npz   GA arrays after the last finished generations
                     checkpoint.json    config, generation, GA state (rng included), best so far
+                    checkpoint.prev.json  the one before (a corrupt latest falls back to it)
                     best_genome.npy    best-so-far genome (tmaze_controller.genome.save_genome)
                     best_genome.json   the same as a tmaze-genome v1 document, plus "fitness"
                                        and "generation"; both load with load_genome
@@ -45,6 +46,7 @@ from tmaze_controller.genome import (
     save_genome,
 )
 from tmaze_evolver.checkpoint import (
+    CheckpointError,
     ConfigMismatchError,
     atomic_write_bytes,
     config_differences,
@@ -52,6 +54,7 @@ from tmaze_evolver.checkpoint import (
     has_checkpoint,
     json_bytes,
     load_checkpoint,
+    remove_temporaries,
     save_checkpoint,
 )
 from tmaze_evolver.evaluation import EvaluationResult, Evaluator, trial_seeds_for_generation
@@ -316,6 +319,7 @@ def run_one(
     this_run = run_config(config, run_index)
     run_seed = this_run["run_seed"]
     run_dir.mkdir(parents=True, exist_ok=True)
+    remove_temporaries(run_dir)  # what a kill mid-write left
     if resume and has_checkpoint(run_dir):
         checkpoint = load_checkpoint(run_dir, this_run)
         ga = GeneticAlgorithm.from_state(
@@ -327,6 +331,8 @@ def run_one(
             ga.generation
         )
     else:
+        if resume:
+            _refuse_generations_without_checkpoint(run_dir / CSV_NAME)
         _check_config_file(run_dir / CONFIG_NAME, this_run)
         atomic_write_bytes(run_dir / CONFIG_NAME, json_bytes(this_run))
         atomic_write_bytes(run_dir / CSV_NAME, _csv_line(list(CSV_COLUMNS)).encode())
@@ -485,6 +491,17 @@ def _truncate_csv(path: Path, generations_done: int) -> None:
         if generation.isdigit() and int(generation) < generations_done:
             kept.append(line)
     atomic_write_bytes(path, "".join(kept).encode())
+
+
+def _refuse_generations_without_checkpoint(path: Path) -> None:
+    """Resuming a run whose generations.csv has rows but whose checkpoint is gone would restart
+    it and overwrite them: refuse instead."""
+    lines = path.read_text().splitlines() if path.is_file() else []
+    if len(lines) > 1:
+        raise CheckpointError(
+            f"{path} records {len(lines) - 1} generation(s) but {path.parent} has no checkpoint "
+            "to resume them from (deleted?); move the run directory away to start it afresh"
+        )
 
 
 def _check_config_file(path: Path, this_run: dict[str, Any]) -> None:
