@@ -136,7 +136,11 @@ def test_lockstep_recording_equals_the_demo_bag(ros_context, tmp_path):
     start = live.events[0]["stamp_ns"]
     assert np.array_equal(live.stamp_ns, want.stamp_ns + start) and live.stamp_ns[0] == start
     assert [e["event"] for e in want.events] == ["episode_start", "lap_start", "episode_end"]
-    assert live.events == [{**want.events[0], "stamp_ns": start}, *want.events[1:]]
+    # The reflex runs in the controller node, so the sim's episode_end cannot report how often
+    # it acted; the demo (one process) does. Every other field is the same.
+    *before, end = want.events[1:]
+    end = {k: v for k, v in end.items() if k != "reflex_active_fraction"}
+    assert live.events == [{**want.events[0], "stamp_ns": start}, *before, end]
     assert (live.fitness, live.reward_sequence) == (want.fitness, want.reward_sequence)
 
     live_times, want_times = log_times(tmp_path / "live"), log_times(demo_bag)

@@ -150,7 +150,9 @@ def test_ros_lockstep_equals_the_fast_evaluator(ros_context):
         spin_until(ex, lambda s=sim: s.node.count_subscribers("ps0") > 0)
         sim.start_episode(seed)
         assert spin_until(ex, lambda s=sim: not s.running, timeout=60)
-        assert sim.last_outcome == outcomes[k]
+        # the reflex runs in the controller node: the sim cannot report how often it acted
+        fast_outcome = {n: v for n, v in outcomes[k].items() if n != "reflex_active_fraction"}
+        assert sim.last_outcome == fast_outcome
         assert np.array_equal(sim.readings.pose[0], final_poses[k])
         ends = lambda k=k: [e["event"] for e in events].count("episode_end") == k + 1  # noqa: E731
         assert spin_until(ex, ends, timeout=5)
