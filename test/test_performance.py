@@ -2,7 +2,22 @@
 
 import numpy as np
 
-from tmaze_controller.sensors import image_to_grey, luma
+from tmaze_controller.avoidance import (
+    avoidance_wheel_speeds,
+    motor_command,
+    reflex_changed_command,
+    reflex_reference,
+    wheel_command,
+)
+from tmaze_controller.sensors import (
+    accelerometer_input,
+    camera_input,
+    controller_inputs,
+    image_to_grey,
+    luma,
+    network_inputs,
+    proximity_input,
+)
 from tmaze_sim import robot as epuck
 from tmaze_sim.batch import BatchSimulator
 from tmaze_sim.sensing import (
@@ -112,3 +127,32 @@ def test_readings_kernel_equals_the_sensor_models():
     twist = np.column_stack([c * vel[:, 0] + s * vel[:, 1], vel[:, 2]])
     assert np.array_equal(r.twist[ids], twist)
     assert np.array_equal(r.pose[others], before)  # rows not asked for are left alone
+
+
+def _with_glitches(rng, a, fraction=0.05):
+    """a copy of a with some entries NaN, +inf or -inf."""
+    a = a.copy()
+    mask = rng.random(a.shape) < fraction
+    a[mask] = rng.choice([np.nan, np.inf, -np.inf], mask.sum())
+    return a
+
+
+def test_controller_kernels_equal_the_numpy_functions():
+    rng = np.random.default_rng(11)
+    n = 3000
+    ranges = _with_glitches(rng, rng.uniform(-0.01, 0.09, (n, 8))).astype(np.float32)
+    accel = _with_glitches(rng, rng.normal(0, 30, (n, 3)))
+    image = rng.integers(0, 256, (n, 8, 10), dtype=np.uint8)
+    x = network_inputs(ranges, accel, image)
+    parts = proximity_input(ranges), accelerometer_input(accel), camera_input(image)
+    assert np.array_equal(x, controller_inputs(*parts))
+    p = _with_glitches(rng, rng.uniform(0, 1.05, (n, 8)))
+    p[: n // 2] = proximity_input(rng.uniform(0.0, 0.03, (n // 2, 8)))  # the reflex's range
+    avoid = avoidance_wheel_speeds(p)
+    with np.errstate(over="ignore"):  # the numpy reference overflows on +-inf, as intended
+        reference = reflex_reference(p)
+    assert np.array_equal(avoid, reference) and (avoid != 0).mean() > 0.3
+    y = _with_glitches(rng, rng.normal(0, 5, (n, 2)))
+    wheels, changed = wheel_command(y, avoid)
+    assert np.array_equal(wheels, motor_command(y, avoid))
+    assert np.array_equal(changed, reflex_changed_command(y, avoid)) and 0 < changed.mean() < 1

@@ -20,9 +20,12 @@ two front sensors (17 degrees off the axis, never on it) picks the side to turn 
 
 import numpy as np
 
+from tmaze_controller import kernels
 from tmaze_controller.sensors import N_PROXIMITY, raw_to_distance
 from tmaze_sim.robot import (
     IR_RAW_MAX,
+    IR_TABLE_DISTANCE,
+    IR_TABLE_RAW,
     IR_YAW_DEG,
     WHEEL_SPEED_MAX,
     WHEEL_SPEED_MIN,
@@ -60,6 +63,14 @@ def avoidance_wheel_speeds(proximity_input: np.ndarray) -> np.ndarray:
     p = np.asarray(proximity_input, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != N_PROXIMITY:
         raise ValueError(f"proximity input must have shape (N, 8), got {p.shape}")
+    # kernels.avoidance computes, in one pass, what reflex_reference computes
+    out = np.empty((len(p), 2))
+    kernels.avoidance(p, _REFLEX, out)
+    return out
+
+
+def reflex_reference(p: np.ndarray) -> np.ndarray:
+    """avoidance_wheel_speeds of (N, 8) float64 proximity inputs, from the named functions."""
     clearance = contact_clearance(np.nan_to_num(p, nan=0.0))
     closest = clearance.argmin(axis=1)
     strength = contact_strength(clearance[np.arange(len(p)), closest])
@@ -67,6 +78,19 @@ def avoidance_wheel_speeds(proximity_input: np.ndarray) -> np.ndarray:
     drive = -AVOID_DRIVE_GAIN * strength * np.cos(theta)
     turn = -AVOID_TURN_GAIN * strength * np.sign(theta)
     return differential_wheel_speeds(drive, turn)
+
+
+_REFLEX = (
+    np.ascontiguousarray(IR_TABLE_RAW[::-1]),
+    np.ascontiguousarray(IR_TABLE_DISTANCE[::-1]),
+    IR_RAW_MAX,
+    CONTACT_DISTANCE,
+    np.cos(SENSOR_YAW),
+    np.sign(SENSOR_YAW),
+    AVOID_ONSET_CLEARANCE,
+    AVOID_DRIVE_GAIN,
+    AVOID_TURN_GAIN,
+)
 
 
 def differential_wheel_speeds(drive: np.ndarray, turn: np.ndarray) -> np.ndarray:
@@ -89,6 +113,15 @@ def finite_or_zero(network_y: np.ndarray) -> np.ndarray:
 def motor_command(network_y: np.ndarray, avoidance: np.ndarray) -> np.ndarray:
     """Wheel speeds (N, 2): network output + avoidance, clipped to [-3.14, 6.28] rad/s."""
     return clip_wheel_speeds(finite_or_zero(network_y) + avoidance)
+
+
+def wheel_command(network_y: np.ndarray, avoidance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(motor_command, reflex_changed_command) of (N, 2) network outputs and reflex terms, in one
+    compiled pass (the same numbers)."""
+    y = np.asarray(network_y, dtype=np.float64)
+    wheels, changed = np.empty((len(y), 2)), np.empty(len(y), bool)
+    kernels.wheel_command(y, avoidance, WHEEL_SPEED_MIN, WHEEL_SPEED_MAX, wheels, changed)
+    return wheels, changed
 
 
 def reflex_changed_command(network_y: np.ndarray, avoidance: np.ndarray) -> np.ndarray:

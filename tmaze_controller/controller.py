@@ -16,11 +16,7 @@ from tmaze_controller.ablation import (
     apply_weight_ablation,
     parse_ablation,
 )
-from tmaze_controller.avoidance import (
-    avoidance_wheel_speeds,
-    motor_command,
-    reflex_changed_command,
-)
+from tmaze_controller.avoidance import avoidance_wheel_speeds, wheel_command
 from tmaze_controller.genome import N_NEURONS
 from tmaze_controller.network import rnn_step, unpack_genomes
 from tmaze_controller.sensors import controller_inputs
@@ -98,7 +94,11 @@ class Controller:
         the walls. `proximity_reflex` feeds it the shuffled values, `reflex_off` removes it.
         `reflex_active` (N,) says whether the reflex changed each row's command this step.
         """
-        x = controller_inputs(proximity, accelerometer, camera)
+        return self.step_inputs(controller_inputs(proximity, accelerometer, camera))
+
+    def step_inputs(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The same step from the joined network input x (N, 91) (sensors.controller_inputs, or
+        sensors.network_inputs of raw readings)."""
         x_net = apply_input_ablation(x, self.ablation, self._rngs)
         # A weight ablation reshuffles its matrix at every step, like the sensor groups.
         weights = apply_weight_ablation(self.weights, self.ablation, self._rngs)
@@ -107,5 +107,5 @@ class Controller:
         avoidance = avoidance_wheel_speeds(reflex_input[:, SENSOR_GROUPS[Ablation.PROXIMITY]])
         if self.ablation is Ablation.REFLEX_OFF:
             avoidance = np.zeros_like(avoidance)
-        self.reflex_active = reflex_changed_command(y, avoidance)
-        return motor_command(y, avoidance), self._r.copy()
+        wheels, self.reflex_active = wheel_command(y, avoidance)
+        return wheels, self._r.copy()

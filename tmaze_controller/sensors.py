@@ -8,6 +8,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from tmaze_controller import kernels
 from tmaze_sim.robot import GRAVITY, IR_RAW_MAX, IR_TABLE_DISTANCE, IR_TABLE_RAW
 
 N_PROXIMITY = 8
@@ -179,6 +180,19 @@ def camera_input(grey: object) -> np.ndarray:
     return g.reshape(*g.shape[:-2], N_CAMERA) / GREY_MAX
 
 
+def network_inputs(ranges: np.ndarray, accel: np.ndarray, image: np.ndarray) -> np.ndarray:
+    """x (N, 91) from raw readings, IR distances (N, 8), accelerations (N, 3) m/s^2 and grey
+    images (N, 8, 10): controller_inputs(proximity_input, accelerometer_input, camera_input) of
+    them, computed in one compiled pass (kernels.network_inputs, the same numbers)."""
+    n = len(ranges)
+    expected = ((n, N_PROXIMITY), (n, N_ACCELEROMETER), (n, CAMERA_HEIGHT, CAMERA_WIDTH))
+    if (np.shape(ranges), np.shape(accel), np.shape(image)) != expected:
+        raise ValueError(f"readings must have shapes {expected}")
+    x = np.empty((n, N_PROXIMITY + N_ACCELEROMETER + N_CAMERA))
+    kernels.network_inputs(ranges, accel, image, _INPUT_TABLES, x)
+    return x
+
+
 def controller_inputs(proximity: object, accelerometer: object, camera: object) -> np.ndarray:
     """Join preprocessed inputs (..., 8), (..., 3), (..., 80) into x (..., 91) in SPEC order."""
     parts = [np.asarray(p, dtype=np.float64) for p in (proximity, accelerometer, camera)]
@@ -189,3 +203,14 @@ def controller_inputs(proximity: object, accelerometer: object, camera: object) 
         if part.shape[-1:] != (width,):
             raise ValueError(f"{name} input must have shape (..., {width}), got {part.shape}")
     return np.concatenate(parts, axis=-1)
+
+
+_INPUT_TABLES = (
+    np.ascontiguousarray(IR_TABLE_DISTANCE),
+    np.ascontiguousarray(IR_TABLE_RAW),
+    IR_RAW_MAX,
+    GRAVITY,
+    ACCEL_REST_G,
+    ACCEL_LIMIT_G,
+    GREY_MAX,
+)

@@ -17,7 +17,7 @@ from tmaze_controller.avoidance import (
 )
 from tmaze_controller.controller import Controller
 from tmaze_controller.genome import validate_genomes
-from tmaze_controller.sensors import accelerometer_input, camera_input, proximity_input
+from tmaze_controller.sensors import network_inputs, proximity_input
 from tmaze_sim.batch import BatchSimulator, Readings
 from tmaze_sim.rollout import Policy, StepHook, run_trials
 
@@ -50,11 +50,8 @@ class RNNPolicy:
         self.reflex_steps[ids] = 0
 
     def __call__(self, readings: Readings, ids: np.ndarray) -> np.ndarray:
-        wheels, self.activities = self.controller.step(
-            proximity_input(readings.ranges),
-            accelerometer_input(readings.accel),
-            camera_input(readings.image),
-        )
+        x = network_inputs(readings.ranges, readings.accel, readings.image)
+        wheels, self.activities = self.controller.step_inputs(x)
         self.reflex_steps[ids] += self.controller.reflex_active[ids]
         return wheels[ids]
 

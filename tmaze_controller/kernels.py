@@ -1,0 +1,91 @@
+"""Compiled (numba) kernels of the controller's per-step glue: sensor readings -> network input,
+and the reflex and wheel command around the network.
+
+Each computes, bit for bit (tested), what the numpy functions of sensors.py and avoidance.py
+compute, in one pass over the batch instead of a dozen numpy calls.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+FLOAT_MAX = float(np.finfo(np.float64).max)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _interp(x, xp, fp):
+    """np.interp(x, xp, fp) for one value, computed as numpy computes it."""
+    n = len(xp)
+    if math.isnan(x):
+        return x
+    if x < xp[0]:
+        return fp[0]
+    if x >= xp[n - 1]:
+        return fp[n - 1]
+    j = 0
+    while xp[j + 1] <= x:
+        j += 1
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    y = slope * (x - xp[j]) + fp[j]
+    if math.isnan(y):
+        y = slope * (x - xp[j + 1]) + fp[j + 1]
+        if math.isnan(y) and fp[j] == fp[j + 1]:
+            y = fp[j]
+    return y
+
+
+@nb.njit(cache=True, error_model="numpy", _nrt=False)
+def network_inputs(ranges, accel, image, tables, x):
+    """x (N, 91) = [proximity_input, accelerometer_input, camera_input] of raw readings: IR
+    distances (N, 8), accelerations (N, 3) m/s^2, grey images (N, 8, 10)."""
+    table_d, table_raw, raw_max, gravity, rest, limit, grey_max = tables
+    for r in range(x.shape[0]):
+        for k in range(8):
+            d = np.float64(ranges[r, k])
+            x[r, k] = _interp(math.inf if math.isnan(d) else d, table_d, table_raw) / raw_max
+        for k in range(3):
+            a = np.float64(accel[r, k])
+            g = rest[k] if math.isnan(a) else a / gravity
+            x[r, 8 + k] = min(max(g, -limit), limit)
+        for row in range(8):
+            for col in range(10):
+                x[r, 11 + 10 * row + col] = np.float64(image[r, row, col]) / grey_max
+
+
+@nb.njit(cache=True, error_model="numpy", _nrt=False)
+def avoidance(p, reflex, out):
+    """avoidance_wheel_speeds of proximity inputs p (N, 8), into out (N, 2)."""
+    raw_rev, d_rev, raw_max, contact, cos_yaw, sign_yaw, onset, k_drive, k_turn = reflex
+    for r in range(p.shape[0]):
+        closest, least = 0, math.inf
+        for k in range(8):
+            v = p[r, k]
+            # nan_to_num(p, nan=0.0): NaN reads as far, +-inf as the largest floats
+            v = 0.0 if math.isnan(v) else min(max(v, -FLOAT_MAX), FLOAT_MAX)
+            clearance = _interp(v * raw_max, raw_rev, d_rev) - contact[k]
+            if k == 0 or clearance < least:
+                closest, least = k, clearance
+        strength = min(max(1.0 - least / onset, 0.0), 1.0)
+        drive = -k_drive * strength * cos_yaw[closest]
+        turn = -k_turn * strength * sign_yaw[closest]
+        out[r, 0] = drive - turn
+        out[r, 1] = drive + turn
+
+
+@nb.njit(cache=True, error_model="numpy", _nrt=False)
+def wheel_command(network_y, avoid, low, high, wheels, changed):
+    """motor_command and reflex_changed_command in one pass: wheels (N, 2) and whether the
+    reflex changed each row's command (N,)."""
+    for r in range(network_y.shape[0]):
+        changed[r] = False
+        for k in range(2):
+            y = network_y[r, k]
+            y = y if math.isfinite(y) else 0.0
+            wheels[r, k] = min(max(y + avoid[r, k], low), high)
+            if wheels[r, k] != min(max(y, low), high):
+                changed[r] = True
