@@ -485,7 +485,16 @@ def comparison_rows(results: Mapping[str, Any]) -> list[Row]:
     if "evolution" in results:
         rows += evolution_rows(results["evolution"])
     if "ablation" in results:
-        rows += ablation_rows(results["ablation"])
+        ablation = ablation_rows(results["ablation"])
+        evo = results.get("evolution")
+        if evo is not None and not evo.get("paper_budget"):
+            # an ablation's effect depends on how far evolution got: agents of a smaller budget
+            # are not the paper's agents
+            reason = f"not comparable: agents of {budget_text(evo.get('budgets') or [])}"
+            for row in ablation:
+                if row[3] != "not run":
+                    row[-1] = reason
+        rows += ablation
     if "memory" in results:
         rows += memory_rows(results["memory"])
     setting = results.get("meta", {}).get("decoding_setting", {})
