@@ -1,4 +1,5 @@
-"""Test isolation: every test session gets its own ROS_DOMAIN_ID and localhost-only discovery.
+"""Test isolation: every test session gets its own ROS_DOMAIN_ID and loopback-only DDS (the
+tmaze default, tmaze_cli.rosenv: every socket on 127.0.0.1).
 
 Set at import time, before any test imports rclpy, and inherited by every subprocess a test starts.
 The domain is held with a lock file for the whole session, so test sessions running side by side
@@ -14,6 +15,8 @@ from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
 import pytest
+
+from tmaze_cli.rosenv import apply_defaults
 
 if TYPE_CHECKING:
     from rclpy.context import Context
@@ -40,9 +43,15 @@ def claim_domain_id() -> tuple[int, IO[bytes]]:
 
 DOMAIN_ID, _DOMAIN_LOCK = claim_domain_id()
 os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-for name in ("ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY", "ROS_DISCOVERY_SERVER"):
+for name in (
+    "ROS_STATIC_PEERS",
+    "ROS_LOCALHOST_ONLY",
+    "ROS_DISCOVERY_SERVER",
+    "ROS_AUTOMATIC_DISCOVERY_RANGE",
+    "FASTRTPS_DEFAULT_PROFILES_FILE",
+):
     os.environ.pop(name, None)
+apply_defaults()
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 

@@ -9,6 +9,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from tmaze_cli import rosenv
+
 MIN_FREE_DISK = 2 * 1024**3  # a paper-preset study writes about a GiB of bags
 DDS_TIMEOUT = 10.0  # s for discovery, one message and one service call
 # rcl's accepted values; unset means SUBNET.
@@ -122,7 +124,7 @@ def check_dds() -> Check:
 
 
 def check_discovery() -> Check:
-    """The discovery range, domain and static peers in force (tmaze defaults to LOCALHOST)."""
+    """The discovery range, domain and static peers in force (tmaze defaults to loopback only)."""
     rng = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "SUBNET"
     domain = os.environ.get("ROS_DOMAIN_ID") or "0"
     peers = os.environ.get("ROS_STATIC_PEERS", "")
@@ -140,6 +142,19 @@ def check_discovery() -> Check:
             f"ROS_DOMAIN_ID={domain!r} is not a domain ID",
             f"set ROS_DOMAIN_ID to an integer 0..{MAX_DOMAIN_ID} (0..101 is safe on Linux)",
         )
+    if rosenv.loopback_only():
+        detail = (
+            f"loopback only (tmaze's Fast DDS profile: every socket on 127.0.0.1), "
+            f"ROS_DOMAIN_ID {domain}; {rosenv.OPEN_SWITCH} opens it to the network"
+        )
+        if peers:
+            return Check(
+                "discovery",
+                False,
+                f"{detail}, so ROS_STATIC_PEERS={peers!r} cannot be reached",
+                f"export {rosenv.OPEN_SWITCH} to reach them (or unset ROS_STATIC_PEERS)",
+            )
+        return Check("discovery", True, detail)
     return Check(
         "discovery",
         True,

@@ -1,0 +1,145 @@
+"""Loopback means loopback: by default every socket of a tmaze node (and of this test session's
+own DDS participant) is bound to 127.0.0.0/8, read from the sockets' own addresses in
+/proc/net; ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, the one switch, opens the graph."""
+
+from __future__ import annotations
+
+import ipaddress
+import os
+import socket
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tmaze_cli import rosenv
+
+rclpy = pytest.importorskip("rclpy")
+
+REPO = Path(__file__).resolve().parents[1]
+SIM = "import sys; from tmaze_sim.node import main; sys.exit(main())"
+
+
+def bound_addresses(pid: int) -> list[tuple[str, str, int]]:
+    """(protocol, local address, port) of every IPv4/IPv6 UDP and TCP socket of a process."""
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    found = []
+    for proto in ("udp", "udp6", "tcp", "tcp6"):
+        table = Path(f"/proc/{pid}/net/{proto}")
+        if not table.exists():
+            continue
+        for line in table.read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[9] not in inodes:
+                continue
+            address, port = fields[1].split(":")
+            raw = bytes.fromhex(address)
+            if len(raw) == 4:
+                ip = socket.inet_ntop(socket.AF_INET, struct.pack("<I", int(address, 16)))
+            else:  # four little-endian 32-bit words
+                words = struct.unpack("<4I", raw)
+                ip = socket.inet_ntop(socket.AF_INET6, struct.pack(">4I", *words))
+            found.append((proto, ip, int(port, 16)))
+    return found
+
+
+def beyond_loopback(addresses):
+    return [a for a in addresses if not ipaddress.ip_address(a[1]).is_loopback]
+
+
+def test_the_parser_reads_a_known_socket():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        assert ("udp", "127.0.0.1", port) in bound_addresses(os.getpid())
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("0.0.0.0", 0))
+        assert beyond_loopback(bound_addresses(os.getpid()))
+
+
+def test_defaults_choose_the_loopback_profile_unless_widened():
+    env: dict[str, str] = {}
+    rosenv.apply_defaults(env)
+    assert rosenv.loopback_only(env) and env[rosenv.RANGE] == "SYSTEM_DEFAULT"
+    again = dict(env)
+    rosenv.apply_defaults(again)  # a child process applying them again changes nothing
+    assert again == env
+    for widened in ({rosenv.RANGE: "SUBNET"}, {rosenv.PROFILES: "/mine.xml"}):
+        env = dict(widened)
+        rosenv.apply_defaults(env)
+        assert not rosenv.loopback_only(env)
+
+
+def _start_sim(env: dict[str, str]) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-c", SIM, "--ros-args", "-p", "autostart:=false"],
+        cwd=REPO,
+        env={**env, "PYTHONPATH": str(REPO)},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
+def _sockets_once_up(proc: subprocess.Popen) -> list[tuple[str, str, int]]:
+    """The node's sockets once its participant has opened its unicast ports."""
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, "the node exited"
+        found = bound_addresses(proc.pid)
+        if sum(1 for a in found if a[0] == "udp") >= 3:
+            time.sleep(0.5)  # let it finish opening them
+            return bound_addresses(proc.pid)
+        time.sleep(0.1)
+    raise AssertionError("the node opened no DDS sockets")
+
+
+@pytest.mark.parametrize("widen", [False, True])
+def test_a_node_binds_nothing_beyond_loopback_unless_the_switch_is_set(widen):
+    # A fresh shell: none of tmaze's defaults applied yet (conftest applied them to this one).
+    env = {k: v for k, v in os.environ.items() if k not in (rosenv.RANGE, rosenv.PROFILES)}
+    if widen:
+        env[rosenv.RANGE] = "SUBNET"
+    proc = _start_sim(env)
+    try:
+        found = _sockets_once_up(proc)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+    if widen:
+        assert beyond_loopback(found), found
+    else:
+        assert found and not beyond_loopback(found), found
+
+
+def test_this_sessions_participant_is_on_loopback_and_talks_to_a_node(ros_context):
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    node = rclpy.create_node("loopback_probe", context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    got = []
+    node.create_subscription(String, "task/events", got.append, 10)
+    proc = _start_sim({k: v for k, v in os.environ.items() if k != rosenv.RANGE})
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not node.count_publishers("task/events"):
+            executor.spin_once(timeout_sec=0.1)
+        assert node.count_publishers("task/events") == 1  # discovery over loopback works
+        udp = [a for a in bound_addresses(os.getpid()) if a[0].startswith("udp")]
+        assert udp and not beyond_loopback(udp), udp
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+        executor.shutdown()
+        node.destroy_node()
