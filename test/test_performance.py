@@ -9,6 +9,7 @@ from tmaze_controller.avoidance import (
     reflex_reference,
     wheel_command,
 )
+from tmaze_controller.genome import GENOME_LENGTH
 from tmaze_controller.sensors import (
     accelerometer_input,
     camera_input,
@@ -18,6 +19,8 @@ from tmaze_controller.sensors import (
     network_inputs,
     proximity_input,
 )
+from tmaze_evolver.fast import FastEvaluator, result_from_outcomes
+from tmaze_evolver.ga import initial_population
 from tmaze_sim import robot as epuck
 from tmaze_sim.batch import BatchSimulator
 from tmaze_sim.sensing import (
@@ -156,3 +159,15 @@ def test_controller_kernels_equal_the_numpy_functions():
     wheels, changed = wheel_command(y, avoid)
     assert np.array_equal(wheels, motor_command(y, avoid))
     assert np.array_equal(changed, reflex_changed_command(y, avoid)) and 0 < changed.mean() < 1
+
+
+def test_lanes_give_the_outcomes_of_one_batch():
+    """evaluate's lanes (one batch per core, in threads) give what one batch gives."""
+    genomes = initial_population(5, GENOME_LENGTH, np.random.default_rng(2), scale=0.3)
+    seeds = np.array([4, 9])
+    lanes = FastEvaluator(nthread=2)
+    assert lanes.lanes == 2
+    outcomes, _ = FastEvaluator(nthread=1).run(genomes, seeds, 120)
+    assert lanes._run_lanes(genomes, seeds, 120, 2) == outcomes
+    got, want = lanes.evaluate(genomes, seeds, 120), result_from_outcomes(outcomes, 5, 2)
+    assert np.array_equal(got.fitness, want.fitness) and np.array_equal(got.steps, want.steps)

@@ -39,7 +39,7 @@ def _interp(x, xp, fp):
     return y
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False)
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
 def network_inputs(ranges, accel, image, tables, x):
     """x (N, 91) = [proximity_input, accelerometer_input, camera_input] of raw readings: IR
     distances (N, 8), accelerations (N, 3) m/s^2, grey images (N, 8, 10)."""
@@ -57,7 +57,7 @@ def network_inputs(ranges, accel, image, tables, x):
                 x[r, 11 + 10 * row + col] = np.float64(image[r, row, col]) / grey_max
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False)
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
 def avoidance(p, reflex, out):
     """avoidance_wheel_speeds of proximity inputs p (N, 8), into out (N, 2)."""
     raw_rev, d_rev, raw_max, contact, cos_yaw, sign_yaw, onset, k_drive, k_turn = reflex
@@ -77,7 +77,7 @@ def avoidance(p, reflex, out):
         out[r, 1] = drive + turn
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False)
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
 def wheel_command(network_y, avoid, low, high, wheels, changed):
     """motor_command and reflex_changed_command in one pass: wheels (N, 2) and whether the
     reflex changed each row's command (N,)."""

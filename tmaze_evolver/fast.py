@@ -7,6 +7,9 @@ same physics, task and network code the ROS nodes use.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from tmaze_controller.ablation import Ablation
@@ -77,12 +80,28 @@ class WithReflex:
 
 
 class FastEvaluator:
-    """`Evaluator` back-end (see evaluation.py) on all cores of this machine."""
+    """`Evaluator` back-end (see evaluation.py) on all cores of this machine (nthread=0) or on
+    nthread of them.
+
+    `evaluate` runs the population in lanes, one batch simulator on one core per lane (the
+    genomes split between them), each lane in its own Python thread: the physics and the
+    compiled sensing and control kernels release the GIL, so a lane's numpy glue overlaps the
+    other lanes' physics instead of leaving cores idle. A row's trial does not depend on which
+    rows share its batch, so the outcomes are those of one batch. `run` uses one batch on every
+    core, as it returns the one policy and calls the step hook in order."""
 
     def __init__(self, nthread: int = 0, ablation: str | Ablation = Ablation.NONE) -> None:
         self.nthread = nthread
         self.ablation = ablation
         self._sims: dict[int, BatchSimulator] = {}
+        self._lane_sims: dict[tuple[int, ...], list[BatchSimulator]] = {}
+        self._pool: ThreadPoolExecutor | None = None
+        self._pool_size = 0
+
+    @property
+    def lanes(self) -> int:
+        """How many lanes `evaluate` runs."""
+        return self.nthread or os.cpu_count() or 1
 
     def simulator(self, n: int, max_steps: int) -> BatchSimulator:
         """A batch simulator of n rows, built once and reused across generations."""
@@ -117,8 +136,39 @@ class FastEvaluator:
     def evaluate(
         self, genomes: np.ndarray, trial_seeds: np.ndarray, max_steps: int
     ) -> EvaluationResult:
-        outcomes, _ = self.run(genomes, trial_seeds, max_steps)
-        return result_from_outcomes(outcomes, len(np.atleast_2d(genomes)), len(trial_seeds))
+        genomes = validate_genomes(genomes)
+        seeds = np.asarray(trial_seeds, np.int64).reshape(-1)
+        lanes = min(self.lanes, len(genomes))
+        if lanes < 2:
+            outcomes, _ = self.run(genomes, seeds, max_steps)
+        else:
+            outcomes = self._run_lanes(genomes, seeds, max_steps, lanes)
+        return result_from_outcomes(outcomes, len(genomes), len(seeds))
+
+    def _run_lanes(
+        self, genomes: np.ndarray, seeds: np.ndarray, max_steps: int, lanes: int
+    ) -> list[dict]:
+        """Outcomes (genome-major) of every genome on every seed, run in `lanes` lanes."""
+        if max_steps < 1:
+            raise ValueError(f"max_steps must be at least 1, got {max_steps}")
+        parts = np.array_split(np.arange(len(genomes)), lanes)
+        sizes = tuple(len(p) * len(seeds) for p in parts)
+        if sizes not in self._lane_sims:
+            self._lane_sims = {sizes: [BatchSimulator(n, max_steps, nthread=1) for n in sizes]}
+        if self._pool_size != lanes:
+            self._pool = ThreadPoolExecutor(lanes, thread_name_prefix="tmaze-lane")
+            self._pool_size = lanes
+
+        def lane(k: int) -> list[dict]:
+            sim = self._lane_sims[sizes][k]
+            sim.task.max_steps = max_steps
+            policy = RNNPolicy(
+                genomes[parts[k]], rows_per_genome=len(seeds), ablation=self.ablation
+            )
+            policy.trial_seeds = np.tile(seeds, len(parts[k]))
+            return run_trials(sim, policy, policy.trial_seeds)
+
+        return [o for part in self._pool.map(lane, range(lanes)) for o in part]
 
 
 def result_from_outcomes(outcomes: list[dict], n_genomes: int, n_trials: int) -> EvaluationResult:

@@ -91,7 +91,7 @@ def _may_hit(lo, hi, b, p0, p1, p2, inv0, inv1):
     return t_in <= t_out and t_out >= 0
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False)
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
 def _cast_all(p0, p1, p2, v0, v1, v2, row, closed, box_pos, box_mat, box_size, box_door):
     """mj_ray's loop over every box (for a ray from outside the grid)."""
     best, best_box = -1.0, -1
@@ -174,7 +174,7 @@ def _cast(
     return best, best_box
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False)
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
 def cast_rays(
     pose,
     cos_yaw,
@@ -293,7 +293,7 @@ def _splitmix64(x):
     return x ^ (x >> np.uint64(31))
 
 
-@nb.njit(cache=True, _nrt=False)
+@nb.njit(cache=True, _nrt=False, nogil=True)
 def _counter_bits(seed, step, channel_key, out):
     for r in range(out.shape[0]):
         key = _splitmix64(np.uint64(seed[r]) * np.uint64(0x632BE59BD9B4E019))
@@ -312,19 +312,21 @@ def counter_bits(seed: np.ndarray, step: np.ndarray, channel: int, n: int) -> np
     return out
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False)
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
 def box_muller(bits, log_u1, normals):
     """Box-Muller on the two 32-bit halves of each hash: normals (N, n) from the hashes (N, m)
     and log_u1 = log of their upper halves as uniforms (computed by numpy, whose log is not
     libm's). Column k < m is the cosine of pair k, column m + k its sine."""
-    m = bits.shape[1]
+    m, n = bits.shape[1], normals.shape[1]
     for r in range(normals.shape[0]):
-        for k in range(normals.shape[1]):
-            p = k if k < m else k - m
+        for p in range(m):
             u2 = (np.float64(bits[r, p] & np.uint64(0xFFFFFFFF)) + 0.5) * (1.0 / 4294967296.0)
             radius = math.sqrt(-2.0 * log_u1[r, p])
             theta = 2.0 * np.pi * u2
-            normals[r, k] = radius * (math.cos(theta) if k < m else math.sin(theta))
+            if p < n:
+                normals[r, p] = radius * math.cos(theta)
+            if m + p < n:
+                normals[r, m + p] = radius * math.sin(theta)
 
 
 # --- readings --------------------------------------------------------------------------------
@@ -352,7 +354,7 @@ def _interp(x, xp, fp):
     return y
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False)
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
 def readings(rows, dist, geom, noise, qpos, qvel, prev_velocity, cos_yaw, sin_yaw, ir, cam, out):
     """One step's readings of robots `rows`, as sensing.ir_distances, CameraModel.image and
     sensing.accelerometer compute them, written into out = (ranges, accel, image, pose, twist)
