@@ -40,7 +40,9 @@ class StudyConfig:
     seed: int = 0
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The study as study.json holds it; the evolution's trial timeout is repeated at the
+        top level beside the demo's and the ablation's, so the three read side by side."""
+        return {**asdict(self), "max_steps": self.evolution.max_steps}
 
 
 STUDY_PRESETS: dict[str, StudyConfig] = {
