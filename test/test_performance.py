@@ -1,5 +1,7 @@
 """The shortcuts taken for speed give the numbers of the plain computations they replace."""
 
+from dataclasses import replace
+
 import numpy as np
 
 from tmaze_controller.avoidance import (
@@ -22,7 +24,16 @@ from tmaze_controller.sensors import (
 from tmaze_evolver.fast import FastEvaluator, result_from_outcomes
 from tmaze_evolver.ga import initial_population
 from tmaze_sim import robot as epuck
+from tmaze_sim.accuracy import (
+    MAX_LAP_ERROR_M,
+    MAX_LAP_ERROR_RAD,
+    MAX_PENETRATION_M,
+    MAX_SPEED_AFTER_STOP,
+    route_errors,
+    wall_contact,
+)
 from tmaze_sim.batch import BatchSimulator
+from tmaze_sim.mjcf import PHYSICS
 from tmaze_sim.sensing import (
     ACCEL_NOISE_COLS,
     IR_NOISE,
@@ -171,3 +182,16 @@ def test_lanes_give_the_outcomes_of_one_batch():
     assert lanes._run_lanes(genomes, seeds, 120, 2) == outcomes
     got, want = lanes.evaluate(genomes, seeds, 120), result_from_outcomes(outcomes, 5, 2)
     assert np.array_equal(got.fitness, want.fitness) and np.array_equal(got.steps, want.steps)
+
+
+def test_physics_settings_are_the_cheapest_accurate_ones():
+    """The substeps in use keep every oracle lap within 2 mm and 1 degree of the 1 ms
+    reference, wall contacts stay physical, and one substep fewer misses the laps."""
+    position, heading = route_errors(PHYSICS)
+    assert position <= MAX_LAP_ERROR_M and heading <= MAX_LAP_ERROR_RAD, (position, heading)
+    for yaw in (np.pi, 0.75 * np.pi):  # head-on, and scraping along the door at 45 degrees
+        contact = wall_contact(PHYSICS, yaw)
+        assert contact["penetration_m"] < MAX_PENETRATION_M, contact
+        assert contact["speed_after_stop"] < MAX_SPEED_AFTER_STOP, contact
+    fewer = replace(PHYSICS, substeps=PHYSICS.substeps - 1)
+    assert route_errors(fewer)[0] > MAX_LAP_ERROR_M

@@ -5,8 +5,9 @@
     while not sim.done.all():
         obs = sim.step(wheel_speeds)       # (N, 2) rad/s; finished trials are left alone
 
-Each control step runs 4 physics substeps of 16 ms on `mujoco.batch.Batch` for the trials
-still running, then casts their sensor rays in one batched call and applies the task's rules.
+Each control step runs the physics substeps of `mjcf.PHYSICS` (4 of 16 ms) on
+`mujoco.batch.Batch` for the trials still running, then casts their sensor rays in one batched
+call and applies the task's rules.
 A trial's results depend only on its seed and its commands: not on N, on the thread count or
 on which trials share the batch (MuJoCo's batch is bit-identical to a loop over one MjData,
 and noise is counter-based). A single trial is N = 1 of the same code.
@@ -23,7 +24,7 @@ from mujoco.batch import Batch
 from . import robot as epuck
 from .kernels import RayGrid, readings
 from .maze import DEFAULT_MAZE, Maze
-from .mjcf import SENSED_GROUP, build_model, door_state
+from .mjcf import PHYSICS, SENSED_GROUP, PhysicsSettings, build_model, door_state
 from .sensing import (
     ACCEL_NOISE,
     BACKGROUND_GREY,
@@ -58,11 +59,17 @@ class BatchSimulator:
     """See module docstring. `nthread=0` uses every core."""
 
     def __init__(
-        self, n: int, max_steps: int = 5000, maze: Maze = DEFAULT_MAZE, nthread: int = 0
+        self,
+        n: int,
+        max_steps: int = 5000,
+        maze: Maze = DEFAULT_MAZE,
+        nthread: int = 0,
+        physics: PhysicsSettings = PHYSICS,
     ) -> None:
         self.n = n
         self.maze = maze
-        self.model = build_model(maze)
+        self.physics = physics
+        self.model = build_model(maze, physics)
         self.batch = Batch(self.model, nsim=n, nthread=nthread)
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
@@ -191,7 +198,7 @@ class BatchSimulator:
         self._ctrl[ids, 1] = 0.0
         self._ctrl[ids, 2] = angular
         self._prev_velocity[ids] = self._qvel[ids, :2]
-        self.batch.step(ids, nstep=epuck.SUBSTEPS)
+        self.batch.step(ids, nstep=self.physics.substeps)
         events = self.task.update(ids, self._qpos[ids, :2])
         self._place_doors(ids)
         self._sense(ids)

@@ -15,6 +15,7 @@ out (`door_state_fields`); static geometry costs MuJoCo far less per step than 2
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from xml.sax.saxutils import quoteattr
 
 import mujoco
@@ -35,6 +36,30 @@ TURN_KV, TURN_TORQUE = 0.008, 0.078
 # rays are horizontal; the camera's floor pixels are shaded from geometry, see sensing.py)
 SENSED_GROUP, ROBOT_GROUP, MARKER_GROUP = 0, 1, 2
 OPEN_DOOR_GROUP = 3  # geom group of an open door: not sensed, not drawn with the walls
+
+
+@dataclass(frozen=True)
+class PhysicsSettings:
+    """How MuJoCo integrates a control period: `substeps` steps of CONTROL_PERIOD / substeps."""
+
+    substeps: int = 4
+    integrator: str = "implicitfast"
+    solver: str = "Newton"
+    iterations: int = 100
+    ls_iterations: int = 50
+
+    @property
+    def timestep(self) -> float:
+        return R.CONTROL_PERIOD / self.substeps
+
+
+# The cheapest settings whose oracle laps stay within 2 mm and 1 degree of the 1 ms reference on
+# every route, wall contacts staying physical (test_performance.py; `tmaze bench` reports the
+# error): 3 substeps miss by 10 mm, 2 by 16 mm (the drive's 10 ms time constant needs steps of
+# at most 16 ms), Euler misses at any step (it treats the velocity servos explicitly), implicit
+# equals implicitfast at a higher cost, and the solvers cost the same within noise.
+PHYSICS = PhysicsSettings()
+REFERENCE_PHYSICS = PhysicsSettings(substeps=round(R.CONTROL_PERIOD / 0.001))  # 1 ms steps
 
 
 def _grey(value: int) -> str:
@@ -71,7 +96,7 @@ def _robot_xml() -> str:
     </body>"""
 
 
-def maze_mjcf(maze: Maze = DEFAULT_MAZE) -> str:
+def maze_mjcf(maze: Maze = DEFAULT_MAZE, physics: PhysicsSettings = PHYSICS) -> str:
     """The MJCF text of the world: floor, walls, landmark panels, doors, home, rewards, robot."""
     s = maze.spec
     walls = "\n    ".join(_box_geom(w, s.wall_grey, 0, _WALL) for w in maze.walls)
@@ -93,7 +118,9 @@ def maze_mjcf(maze: Maze = DEFAULT_MAZE) -> str:
     cx, cy = s.size[0] / 2, s.size[1] / 2
     return f"""<mujoco model="tmaze">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{R.PHYSICS_TIMESTEP}" integrator="implicitfast" gravity="0 0 -{R.GRAVITY}"
+  <option timestep="{physics.timestep!r}" integrator="{physics.integrator}"
+          solver="{physics.solver}" iterations="{physics.iterations}"
+          ls_iterations="{physics.ls_iterations}" gravity="0 0 -{R.GRAVITY}"
           cone="pyramidal" jacobian="dense">
     <flag energy="disable"/>
   </option>
@@ -125,9 +152,9 @@ def maze_mjcf(maze: Maze = DEFAULT_MAZE) -> str:
 """
 
 
-def build_model(maze: Maze = DEFAULT_MAZE) -> mujoco.MjModel:
+def build_model(maze: Maze = DEFAULT_MAZE, physics: PhysicsSettings = PHYSICS) -> mujoco.MjModel:
     """Compile the world; raises mujoco's ValueError with MuJoCo's message on a bad model."""
-    return mujoco.MjModel.from_xml_string(maze_mjcf(maze))
+    return mujoco.MjModel.from_xml_string(maze_mjcf(maze, physics))
 
 
 def door_state(closed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -13,9 +13,7 @@ WHEEL_RADIUS = 0.02
 AXLE_LENGTH = 0.052
 WHEEL_SPEED_MIN, WHEEL_SPEED_MAX = -3.14, 6.28  # rad/s, the paper's range
 
-CONTROL_PERIOD = 0.064  # s
-PHYSICS_TIMESTEP = 0.016  # s; SPEC 3: substeps of at most 16 ms
-SUBSTEPS = round(CONTROL_PERIOD / PHYSICS_TIMESTEP)
+CONTROL_PERIOD = 0.064  # s (the physics substeps: mjcf.PHYSICS)
 GRAVITY = 9.81
 
 IR_HEIGHT = 0.033
