@@ -66,6 +66,11 @@ def node_main(
 
     The signals are caught here, not by rclpy: its handler can fire while the executor builds
     its wait set and then never wake it, so the spin polls a flag every 0.1 s instead.
+
+    The node spins on rclpy's EventsExecutor, which dispatches each message as it arrives from
+    C++; the SingleThreadedExecutor rebuilds its wait set in Python for every callback, and a
+    lockstep step (13 messages out of the simulator, 11 callbacks in the controller) took 3.3
+    ms on it against 1.9 ms here (`tmaze bench`, ros_lockstep_rtf 19 -> 33).
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
@@ -76,7 +81,7 @@ def node_main(
 
     import rclpy
     from rclpy.exceptions import ParameterException
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
@@ -88,7 +93,7 @@ def node_main(
     wrapper = None
     try:
         wrapper = make(overrides)
-        executor = SingleThreadedExecutor()
+        executor = EventsExecutor()
         executor.add_node(wrapper.node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
