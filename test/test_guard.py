@@ -88,4 +88,21 @@ def test_a_cmd_vel_that_overflows_as_wheel_speeds_is_refused(linear, angular):
 
 def test_an_ordinary_cmd_vel_converts():
     wheels, problem = twist_command(0.05, 0.0)
-    assert problem is None and np.allclose(wheels, [2.5, 2.5])
+    assert problem is None and np.allclose(wheels, [2.5, 2.5], atol=0.0068)  # one motor step
+
+
+def test_cmd_vel_is_read_as_the_epuck_ros2_driver_reads_it():
+    """The driver's arithmetic: (2 v -+ w L) / (2 r) with L = 0.05685 m and r = 0.02 m, whole
+    motor steps of 0.0068 rad/s truncated toward zero, at most 1108 of them; the controller's
+    cmd_vel for wheel speeds [1, 5] comes back as [1, 5] to within one step."""
+    from tmaze_controller.controller import twist_from_wheel_speeds
+
+    wheels, problem = twist_command(0.05, 1.0)
+    left, right = (0.1 - 0.05685) / 0.04, (0.1 + 0.05685) / 0.04
+    assert problem is None
+    assert np.array_equal(wheels, [int(left / 0.0068) * 0.0068, int(right / 0.0068) * 0.0068])
+    wheels, _ = twist_command(-10.0, 0.0)
+    assert np.array_equal(wheels, [-1108 * 0.0068] * 2)
+    linear, angular = twist_from_wheel_speeds(np.array([1.0, 5.0]))
+    wheels, _ = twist_command(float(linear), float(angular))
+    assert np.all(np.abs(wheels - [1.0, 5.0]) < 0.0068)

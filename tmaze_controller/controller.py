@@ -20,10 +20,9 @@ from tmaze_controller.avoidance import avoidance_wheel_speeds, wheel_command
 from tmaze_controller.genome import N_NEURONS
 from tmaze_controller.network import rnn_step, unpack_genomes
 from tmaze_controller.sensors import controller_inputs
-from tmaze_sim.robot import WHEEL_RADIUS
+from tmaze_sim.robot import DRIVER_WHEEL_DISTANCE as WHEEL_DISTANCE
+from tmaze_sim.robot import DRIVER_WHEEL_RADIUS as WHEEL_RADIUS
 from tmaze_sim.robot import twist_from_wheel_speeds as epuck_twist
-
-WHEEL_DISTANCE = 0.05685  # m, the e-puck driver's default (epuck_ros2), for cmd_vel
 
 
 def twist_from_wheel_speeds(

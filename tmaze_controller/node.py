@@ -47,7 +47,12 @@ import numpy as np
 from tmaze_cli.guard import ThrottledLog, guarded
 from tmaze_cli.rosenv import node_main
 from tmaze_controller.ablation import Ablation, parse_ablation
-from tmaze_controller.controller import WHEEL_DISTANCE, Controller, twist_from_wheel_speeds
+from tmaze_controller.controller import (
+    WHEEL_DISTANCE,
+    WHEEL_RADIUS,
+    Controller,
+    twist_from_wheel_speeds,
+)
 from tmaze_controller.genome import N_NEURONS, load_genome, validate_genome
 from tmaze_controller.sensors import (
     N_PROXIMITY,
@@ -57,7 +62,7 @@ from tmaze_controller.sensors import (
     proximity_input,
 )
 from tmaze_sim.events import EventError, count_field, parse_event
-from tmaze_sim.robot import CONTROL_PERIOD, WHEEL_RADIUS
+from tmaze_sim.robot import CONTROL_PERIOD
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence

@@ -75,9 +75,10 @@ def command_problem(names: Sequence[str], velocity: Sequence[float]) -> str | No
 
 
 def twist_command(linear: float, angular: float) -> tuple[np.ndarray, str | None]:
-    """Wheel speeds of a cmd_vel, checked after the conversion (1e308 m/s overflows to inf)."""
+    """Wheel speeds of a cmd_vel as the epuck_ros2 driver sets them (tmaze_sim.robot), checked
+    after the conversion (1e308 m/s overflows to inf)."""
     with np.errstate(over="ignore", invalid="ignore"):
-        wheels = epuck.wheel_speeds_from_twist(float(linear), float(angular))
+        wheels = epuck.driver_wheel_speeds(float(linear), float(angular))
     if not np.isfinite(wheels).all():
         return np.zeros(2), f"not finite as wheel speeds: linear.x {linear}, angular.z {angular}"
     return wheels, None

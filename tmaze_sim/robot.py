@@ -13,6 +13,15 @@ WHEEL_RADIUS = 0.02
 AXLE_LENGTH = 0.052
 WHEEL_SPEED_MIN, WHEEL_SPEED_MAX = -3.14, 6.28  # rad/s, the paper's range
 
+# How the epuck_ros2 driver turns a cmd_vel into motor commands (its driver.cpp defaults): its
+# own wheel distance and radius, then whole motor steps of 0.0068 rad/s, at most 1108 of them.
+# The simulator's cmd_vel goes through the same arithmetic, so a controller cannot tell the two
+# apart; the controller converts with the same constants.
+DRIVER_WHEEL_DISTANCE = 0.05685
+DRIVER_WHEEL_RADIUS = 0.02
+DRIVER_MOTOR_STEP = 0.0068  # rad/s per motor speed unit
+DRIVER_MAX_MOTOR_STEPS = 1108
+
 CONTROL_PERIOD = 0.064  # s (the physics substeps: mjcf.PHYSICS)
 GRAVITY = 9.81
 
@@ -66,6 +75,19 @@ def wheel_speeds_from_twist(
     """The inverse: body velocity -> (2,) left, right wheel speeds (rad/s)."""
     half = angular * axle / 2
     return np.array([linear - half, linear + half]) / wheel_radius
+
+
+def driver_wheel_speeds(linear: float, angular: float) -> np.ndarray:
+    """(2,) left, right wheel speeds (rad/s) that the epuck_ros2 driver sets for a cmd_vel:
+    the differential drive with its constants, clipped to +-1108 motor steps and truncated to a
+    whole step (C++'s double -> int conversion); non-finite input stays non-finite."""
+    wheels = wheel_speeds_from_twist(linear, angular, DRIVER_WHEEL_RADIUS, DRIVER_WHEEL_DISTANCE)
+    if not np.isfinite(wheels).all():
+        return wheels
+    steps = np.trunc(
+        np.clip(wheels / DRIVER_MOTOR_STEP, -DRIVER_MAX_MOTOR_STEPS, DRIVER_MAX_MOTOR_STEPS)
+    )
+    return steps * DRIVER_MOTOR_STEP
 
 
 def ir_ray_directions() -> np.ndarray:
