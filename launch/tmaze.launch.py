@@ -1,60 +1,132 @@
 """Bring up the tmaze graph on a ROS 2 Jazzy install (after `colcon build`):
 
-    ros2 launch tmaze tmaze.launch.py genome_file:=best_genome.npy [lockstep:=false
-        real_time_factor:=1.0] [record:=/tmp/bag] [trial_seed:=0]
+    ros2 launch tmaze tmaze.launch.py                       # the sim and the bundled genome
+    ros2 launch tmaze tmaze.launch.py lockstep:=false real_time_factor:=2 record:=/tmp/bag
+    ros2 launch tmaze tmaze.launch.py robot:=real namespace:=/epuck genome_file:=best.npy
 
-The simulator and the controller (and, with `record`, the recorder) run as separate nodes,
-the same as `tmaze up --processes`.
+robot:=sim (default) runs the simulator, the controller and (with `record`) the recorder as
+separate nodes, the same as `tmaze up --processes`; robot:=real runs the controller (and the
+recorder) against the epuck_ros2 driver, with the parameters of config/epuck_real.yaml and the
+driver's camera topic remapped in (`camera/image_raw` -> `image_raw`). The nodes live in
+`namespace`. Arguments left empty keep the node's default (or what `params_file` sets, a ROS 2
+parameters file applied to every node before the arguments); the others are converted to the
+parameter's type here, so `real_time_factor:=2` is the double 2.0. `use_sim_time` (default true)
+applies to the controller and the recorder with the simulator; sim_node publishes /clock and
+never runs on it, and on the real robot every node runs on the wall clock.
 """
 
+from pathlib import Path
+
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration, PythonExpression
-from launch_ros.actions import Node
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+
+PACKAGE = "tmaze"
+REAL_ROBOT_PARAMS = "epuck_real.yaml"
+# The epuck_ros2 camera node publishes `image_raw` (relative: under the driver's namespace).
+REAL_ROBOT_REMAPS = [("camera/image_raw", "image_raw")]
+
+# name -> (default, description, type of the parameter it sets; None: not a node parameter)
+ARGUMENTS = {
+    "robot": ("sim", "sim: the MuJoCo simulator; real: an e-puck with epuck_ros2", None),
+    "genome_file": ("", "genome .npy or .json (empty: the bundled example genome)", str),
+    "lockstep": ("", "the simulator waits for each command (default true)", bool),
+    "real_time_factor": ("", "free-running speed, lockstep:=false (default 1.0)", float),
+    "trial_seed": ("", "trial seed of the first episode (default 0)", int),
+    "max_steps": ("", "episode timeout in control steps (default 5000)", int),
+    "record": ("", "bag directory to record into (empty: no recording)", str),
+    "namespace": ("", "ROS namespace of every node", None),
+    "use_sim_time": ("true", "controller and recorder follow /clock (robot:=sim)", bool),
+    "params_file": ("", "ROS 2 parameters file for every node, applied first", None),
+}
+CHOICES = {"robot": ["sim", "real"]}
+
+
+def typed(value: str, kind: type) -> object:
+    """A launch argument's text as the parameter's type ('2' -> 2.0 for a double)."""
+    if kind is bool:
+        if value.lower() not in ("true", "false"):
+            raise ValueError(f"expected true or false, got {value!r}")
+        return value.lower() == "true"
+    return kind(value)
+
+
+def share_directory() -> Path:
+    """The installed share/tmaze (config/ and launch/)."""
+    from ament_index_python.packages import get_package_share_directory
+
+    return Path(get_package_share_directory(PACKAGE))
+
+
+def nodes(context: object) -> list:
+    """The nodes for the arguments given (run by launch once the arguments are known)."""
+    from launch_ros.actions import Node
+
+    value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    given = {
+        name: typed(value[name], kind)
+        for name, (_, _, kind) in ARGUMENTS.items()
+        if kind is not None and value[name] != ""
+    }
+    share = share_directory()
+    genome = given.get("genome_file") or str(share / "config" / "example_genome.json")
+    real = value["robot"] == "real"
+    files = [value["params_file"]] if value["params_file"] else []
+    use_sim_time = False if real else given["use_sim_time"]
+    common = {"namespace": value["namespace"], "output": "screen"}
+
+    def pick(*names: str) -> dict:
+        return {n: given[n] for n in names if n in given}
+
+    controller_parameters = [*files, {"genome_file": genome, "use_sim_time": use_sim_time}]
+    if real:
+        controller_parameters.insert(0, str(share / "config" / REAL_ROBOT_PARAMS))
+    else:
+        controller_parameters[-1].update(pick("lockstep"))
+    actions = [
+        Node(
+            package=PACKAGE,
+            executable="controller_node",
+            name="tmaze_controller",
+            parameters=controller_parameters,
+            remappings=REAL_ROBOT_REMAPS if real else [],
+            **common,
+        )
+    ]
+    if not real:
+        sim = pick("lockstep", "real_time_factor", "trial_seed", "max_steps")
+        actions.insert(
+            0,
+            Node(
+                package=PACKAGE,
+                executable="sim_node",
+                name="tmaze_sim",
+                parameters=[*files, sim],
+                **common,
+            ),
+        )
+    if value["record"]:
+        actions.append(
+            Node(
+                package=PACKAGE,
+                executable="recorder_node",
+                name="tmaze_recorder",
+                parameters=[*files, {"output": value["record"], "use_sim_time": use_sim_time}],
+                **common,
+            )
+        )
+    return actions
 
 
 def generate_launch_description() -> LaunchDescription:
-    args = {
-        "genome_file": ("", "genome .npy or .json for the controller"),
-        "lockstep": ("true", "the simulator waits for each command"),
-        "real_time_factor": ("1.0", "free-running speed (lockstep:=false)"),
-        "trial_seed": ("0", "trial seed of the first episode"),
-        "max_steps": ("5000", "episode timeout in control steps"),
-        "record": ("", "bag directory to record into (empty: no recording)"),
-    }
-    cfg = {name: LaunchConfiguration(name) for name in args}
     return LaunchDescription(
         [
             *(
-                DeclareLaunchArgument(n, default_value=d, description=h)
-                for n, (d, h) in args.items()
+                DeclareLaunchArgument(
+                    name, default_value=default, description=text, choices=CHOICES.get(name)
+                )
+                for name, (default, text, _) in ARGUMENTS.items()
             ),
-            Node(
-                package="tmaze",
-                executable="sim_node",
-                name="tmaze_sim",
-                parameters=[
-                    {
-                        "lockstep": cfg["lockstep"],
-                        "real_time_factor": cfg["real_time_factor"],
-                        "trial_seed": cfg["trial_seed"],
-                        "max_steps": cfg["max_steps"],
-                    }
-                ],
-            ),
-            Node(
-                package="tmaze",
-                executable="controller_node",
-                name="tmaze_controller",
-                parameters=[{"genome_file": cfg["genome_file"], "lockstep": cfg["lockstep"]}],
-            ),
-            Node(
-                package="tmaze",
-                executable="recorder_node",
-                name="tmaze_recorder",
-                parameters=[{"output": cfg["record"]}],
-                condition=IfCondition(PythonExpression(["'", cfg["record"], "' != ''"])),
-            ),
+            OpaqueFunction(function=nodes),
         ]
     )

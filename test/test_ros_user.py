@@ -4,10 +4,14 @@ configuration, frames, parameters and namespaces."""
 from __future__ import annotations
 
 import ast
+import importlib.util
 import re
 import sys
+import types
 from pathlib import Path
 
+import pytest
+import yaml
 from catkin_pkg.package import parse_package
 
 REPO = Path(__file__).resolve().parents[1]
@@ -83,3 +87,108 @@ def test_the_readme_pip_line_installs_every_pip_only_dependency_as_setup_py_pins
     pins = install_requires()
     for distribution in (*PIP_ONLY.values(), "mcap-ros2-support"):
         assert f"'{pins[distribution]}'" in lines[0], distribution
+
+
+# --- the launch file, loaded with stand-ins for launch and launch_ros (not on PyPI) -----------
+
+
+class Recorded:
+    """A stand-in launch class: keeps its arguments."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+class StubConfiguration(Recorded):
+    def perform(self, context):
+        return context[self.args[0]]
+
+
+@pytest.fixture
+def launch_file(monkeypatch):
+    """The launch file's module, its launch imports answered by recording stand-ins."""
+    stubs = {
+        "launch": {"LaunchDescription": Recorded},
+        "launch.actions": {"DeclareLaunchArgument": Recorded, "OpaqueFunction": Recorded},
+        "launch.substitutions": {"LaunchConfiguration": StubConfiguration},
+        "launch_ros": {},
+        "launch_ros.actions": {"Node": Recorded},
+    }
+    for name, attributes in stubs.items():
+        module = types.ModuleType(name)
+        module.__dict__.update(attributes)
+        monkeypatch.setitem(sys.modules, name, module)
+    spec = importlib.util.spec_from_file_location("tmaze_launch", REPO / "launch/tmaze.launch.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    monkeypatch.setattr(module, "share_directory", lambda: REPO)  # the source tree's layout
+    return module
+
+
+def launched(module, **arguments):
+    """The launch file's arguments (name -> default) and its nodes (executable -> kwargs) for
+    these arguments (the rest at their defaults)."""
+    description = module.generate_launch_description()
+    declared, opaque = description.args[0][:-1], description.args[0][-1]
+    defaults = {a.args[0]: a.kwargs["default_value"] for a in declared}
+    context = {**defaults, **arguments}
+    nodes = {n.kwargs["executable"]: n.kwargs for n in opaque.kwargs["function"](context)}
+    return defaults, nodes
+
+
+def merged(parameters):
+    """The dictionaries of a Node's parameters list, merged in order (files left out)."""
+    out = {}
+    for p in parameters:
+        if isinstance(p, dict):
+            out |= p
+    return out
+
+
+def test_the_launch_defaults_drive_the_sim_with_the_bundled_genome(launch_file):
+    defaults, nodes = launched(launch_file)
+    assert {"namespace", "use_sim_time", "params_file", "record", "robot"} <= set(defaults)
+    assert set(nodes) == {"sim_node", "controller_node"}
+    controller = merged(nodes["controller_node"]["parameters"])
+    assert Path(controller["genome_file"]) == REPO / "config/example_genome.json"
+    assert Path(controller["genome_file"]).is_file()
+    assert controller["use_sim_time"] is True
+    assert "use_sim_time" not in merged(nodes["sim_node"]["parameters"])
+
+
+def test_launch_arguments_arrive_typed_and_namespaced(launch_file):
+    _, nodes = launched(
+        launch_file,
+        real_time_factor="2",
+        lockstep="false",
+        trial_seed="3",
+        namespace="/robot1",
+        record="/tmp/bag",
+        params_file="/tmp/p.yaml",
+        use_sim_time="false",
+    )
+    sim = merged(nodes["sim_node"]["parameters"])
+    assert sim == {"real_time_factor": 2.0, "lockstep": False, "trial_seed": 3}
+    assert type(sim["real_time_factor"]) is float and type(sim["trial_seed"]) is int
+    assert merged(nodes["controller_node"]["parameters"])["lockstep"] is False
+    assert merged(nodes["recorder_node"]["parameters"]) == {
+        "output": "/tmp/bag",
+        "use_sim_time": False,
+    }
+    for node in nodes.values():
+        assert node["namespace"] == "/robot1" and node["parameters"][0] == "/tmp/p.yaml"
+    with pytest.raises(ValueError, match="true or false"):
+        launched(launch_file, lockstep="maybe")
+
+
+def test_robot_real_runs_the_controller_from_the_shipped_config(launch_file):
+    _, nodes = launched(launch_file, robot="real", record="/tmp/bag")
+    assert set(nodes) == {"controller_node", "recorder_node"}
+    controller = nodes["controller_node"]
+    assert Path(controller["parameters"][0]) == REPO / "config/epuck_real.yaml"
+    assert controller["remappings"] == [("camera/image_raw", "image_raw")]
+    assert merged(controller["parameters"])["use_sim_time"] is False
+    assert merged(nodes["recorder_node"]["parameters"])["use_sim_time"] is False
+    shipped = yaml.safe_load((REPO / "config/epuck_real.yaml").read_text())
+    parameters = shipped["tmaze_controller"]["ros__parameters"]
+    assert parameters["lockstep"] is False and parameters["command_interface"] == "cmd_vel"
