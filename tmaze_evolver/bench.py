@@ -8,8 +8,9 @@
 - step_cost_core_us: where a robot step's time goes, in microseconds of one core: each part
   timed alone on the evaluator's final batch (physics on one core; rays; camera: the one
   compiled pass that shades the camera and computes the IR and accelerometer models; noise;
-  network; task: rules and doors), `total` the evaluator's wall time per robot step times the
-  cores it ran on, and `rest` what the parts leave of it (input and reflex kernels, Python);
+  network; task: rules and doors), `total` the evaluator's CPU time per robot step, `rest`
+  what the parts leave of it (input and reflex kernels, Python glue), and `idle` the cores'
+  time the evaluation did not use (waiting, or taken by other processes);
 - paper_run_hours_estimate: one paper-preset run (every trial timing out) at the measured
   evaluator throughput;
 - physics_substeps, reference_error_mm / _deg: the physics settings and their oracle laps'
@@ -84,6 +85,12 @@ def _best_time(f: Callable[[], object], repeats: int = 5, number: int = 20) -> f
     return best
 
 
+def _cpu_s() -> float:
+    """CPU time of this process, every thread, in seconds."""
+    t = os.times()
+    return t.user + t.system
+
+
 def _final_batch(ev: FastEvaluator) -> BatchSimulator:
     """One simulator holding the final states (and doors) of the evaluator's lanes."""
     lanes = next(iter(ev._lane_sims.values()))
@@ -106,9 +113,9 @@ def bench_evaluator() -> dict:
     genomes = initial_population(POPULATION, 7150, np.random.default_rng(0), scale=0.3)
     ev = FastEvaluator()
     ev.evaluate(genomes, np.arange(TRIALS), 5)  # warm up: models, threads, compiled kernels
-    t0 = time.perf_counter()
+    cpu0, t0 = _cpu_s(), time.perf_counter()
     result = ev.evaluate(genomes, np.arange(TRIALS), STEPS)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _cpu_s() - cpu0
     steps = int(result.steps.sum())
     evaluator_sps = steps / wall
 
@@ -153,9 +160,11 @@ def bench_evaluator() -> dict:
         "task": _best_time(task_step),
     }
     cost = {k: round(v / n * 1e6, 2) for k, v in parts.items()}
-    total = wall / steps * ev.lanes * 1e6
+    total = cpu / steps * 1e6
     cost["rest"] = round(total - sum(cost.values()), 2)
     cost["total"] = round(total, 2)
+    # what the cores did not spend on us while the evaluation ran: waits, others' load
+    cost["idle"] = round(wall * (os.cpu_count() or 1) / steps * 1e6 - total, 2)
     return {
         "evaluator_steps_per_s": round(evaluator_sps),
         "physics_steps_per_s": round(1.0 / physics_s),

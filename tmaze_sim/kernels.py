@@ -20,7 +20,7 @@ import numba as nb
 import numpy as np
 
 MJ_MINVAL = 1e-15  # MuJoCo's mjMINVAL
-GRID_CELL = 0.05  # m
+GRID_CELL = 0.1  # m (0.05 and 0.2 measured slower)
 GRID_MARGIN = 1e-6  # m: boxes are filed under every cell they come this close to
 PREFILTER_MARGIN = 1e-9  # m, far above the rounding error of either test
 
