@@ -110,6 +110,7 @@ class BatchSimulator:
         ]
         self._door_conaffinity = self.batch.expand("geom_conaffinity")
         self._door_group = self.batch.expand("geom_group")
+        self._doors_placed = np.ones((n, len(self._door_geoms)), bool)  # closed, as compiled
         self.logic = DoorLogic(maze)
         self.task = TaskState(n, self.logic, max_steps)
         self.seeds = np.zeros(n, np.int64)
@@ -206,7 +207,14 @@ class BatchSimulator:
 
     # --- internals -------------------------------------------------------------------------
     def _place_doors(self, ids: np.ndarray) -> None:
-        conaffinity, group = door_state(self.task.door_closed[ids])
+        """Give the doors of rows `ids` their task state, in the rows whose doors changed."""
+        closed = self.task.door_closed[ids]
+        changed = (closed != self._doors_placed[ids]).any(axis=1)
+        if not changed.any():
+            return
+        ids, closed = ids[changed], closed[changed]
+        self._doors_placed[ids] = closed
+        conaffinity, group = door_state(closed)
         rows = self._door_conaffinity[ids]
         rows[:, self._door_geoms] = conaffinity
         self._door_conaffinity[ids] = rows
