@@ -50,7 +50,8 @@ PLACE_VIEW = np.random.default_rng(99).integers(0, 256, (N_BINS + 1, 8, 10)).ast
 
 # --- synthetic trials ----------------------------------------------------------------------
 def route_waypoints(arm: int) -> np.ndarray:
-    """Corridor centre-line polyline of one lap to reward `arm` and back home (SPEC 2 flow)."""
+    """Corridor centre-line polyline of one lap to reward `arm` and back home (the flow of
+    docs/design.md §5)."""
     t2 = MAZE.junction("T2L" if arm <= 2 else "T2R").center
     t3 = MAZE.junction(f"T3_{arm}").center
     ret_x = MAZE.corridor("seg8-1" if arm <= 2 else "seg8-2").start[0]

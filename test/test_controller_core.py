@@ -60,7 +60,8 @@ def random_inputs(rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 def naive_step(genome, x, r_prev):
-    """SPEC 5 written out per neuron, reading the genome by its row-major layout."""
+    """Paper eq. 1 (docs/design.md §6.2) written out per neuron, reading the genome by its row-major
+    layout."""
     w_xr = lambda k, i: genome[k * 50 + i]  # noqa: E731
     w_rr = lambda j, i: genome[91 * 50 + j * 50 + i]  # noqa: E731
     w_ry = lambda i, o: genome[91 * 50 + 50 * 50 + i * 2 + o]  # noqa: E731

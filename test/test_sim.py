@@ -62,7 +62,7 @@ def test_seven_junctions_four_rewards_about_a_hundred_bins():
         ("seg8-2", 1.54, 0.06, 1.19),
     ],
 )
-def test_named_segments_lie_where_the_spec_puts_them(name, x, ylo, yhi):
+def test_named_segments_lie_where_the_design_puts_them(name, x, ylo, yhi):
     bins = MAZE.segment_bins[name]
     assert len(bins) > 0
     c = MAZE.bin_centers[bins]

@@ -1,4 +1,4 @@
-"""The ablation experiment (SPEC 9, paper Table 1) on the fast evaluator.
+"""The ablation experiment (docs/design.md §10.7, paper Table 1) on the fast evaluator.
 
     result = run_ablations(genomes, agents, n_trials=20, max_steps=5000, seed=0)
     write_ablation_results(result, "ablation/")

@@ -1,5 +1,6 @@
-"""Ablation statistics (SPEC 9, paper Table 1): mean +- t-based 95 % CI per condition and
-metric, Wilcoxon rank-sum test of each ablation against no ablation, Bonferroni-corrected.
+"""Ablation statistics (docs/design.md §10.7, paper Table 1): mean +- t-based 95 % CI per
+condition and metric, Wilcoxon rank-sum test of each ablation against no ablation,
+Bonferroni-corrected.
 
 Input: {condition: {"fitness": values, "steps": values}}, one value per trial (the paper pooled
 5 agents x 20 trials per condition). The threshold is alpha / (number of ablations compared with

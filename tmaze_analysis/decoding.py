@@ -1,4 +1,5 @@
-"""Spatial decoding of the robot's bin from RNN population activity (SPEC 9, paper Methods).
+"""Spatial decoding of the robot's bin from RNN population activity (docs/design.md §10.1, paper
+Methods).
 
 Per trial, a bins x neurons matrix of mean activity; the reference is the mean over the first
 `n_train` trials of an agent; every visited bin of a later (test) trial is decoded as the

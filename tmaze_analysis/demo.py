@@ -1,4 +1,4 @@
-"""Demo trials of one genome on the fast evaluator, written as one bag per trial (SPEC 8).
+"""Demo trials of one genome on the fast evaluator, one bag per trial (docs/design.md §9).
 
     summary = record_demo("best_genome.npy", n_trials=20, out_dir="demo")  # demo/trial_000/ ...
 

@@ -1,4 +1,4 @@
-"""The analysis pipeline and its report: every result beside the paper's number (SPEC 12).
+"""The analysis pipeline and its report: every result beside the paper's (docs/design.md §13).
 
 `analyze` runs every analysis on {agent: trials}, draws the figures and writes `results.json`
 and the report (markdown, and HTML with the figures embedded). In `results.json` every value is
@@ -70,8 +70,8 @@ from tmaze_sim.maze import DEFAULT_MAZE
 
 N_TRAIN = 15
 
-# The paper's numbers (SPEC 12). Ablation: (mean, 95 % CI) over 5 agents x 20 trials, and the
-# metrics the paper marks significant.
+# The paper's numbers (docs/design.md §13). Ablation: (mean, 95 % CI) over 5 agents x 20 trials,
+# and the metrics the paper marks significant.
 PAPER: dict[str, Any] = {
     "evolution": {"final_fitness": 5.0, "final_steps": 3500.0},
     "ablation": {

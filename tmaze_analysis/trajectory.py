@@ -1,4 +1,4 @@
-"""Trajectory-dependent (route) coding on the named segments (SPEC 9, paper Table 2).
+"""Trajectory-dependent (route) coding on the named segments (docs/design.md §10.2, paper Table 2).
 
 A lap runs from one `lap_start` event to the next (or to the end of the trial); its route is
 the arm of its first reward event. Laps without a reward (a trial that timed out mid-lap) have
@@ -63,7 +63,7 @@ from tmaze_analysis.permutation import mean_class_rate, paired_swap_p
 from tmaze_sim.maze import DEFAULT_MAZE, Maze
 
 # Routes that pass each segment, and whether the segment lies before (prospective) or after
-# (retrospective) the reward: a fact of the maze's one-way flow (SPEC 2).
+# (retrospective) the reward: a fact of the maze's one-way flow (docs/design.md §5).
 SEGMENT_ROUTES: dict[str, tuple[int, ...]] = {
     "seg1": (1, 2, 3, 4),
     "seg3-1": (1, 2),

@@ -1,4 +1,5 @@
-"""`tmaze ablate`: the seven ablation conditions of SPEC 9 per agent, as the paper's Table 1."""
+"""`tmaze ablate`: every ablation condition of docs/design.md §6.6 per agent (the paper's Table 1
+and two of ours), tested as in docs/design.md §10.7."""
 
 from __future__ import annotations
 

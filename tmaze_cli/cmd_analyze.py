@@ -1,4 +1,4 @@
-"""`tmaze analyze`: bags -> the paper's analyses, figures, results.json and report (SPEC 9).
+"""`tmaze analyze`: bags -> the analyses of docs/design.md §10, figures, results.json and report.
 
 Each BAG_OR_DIR argument is one agent: a bag (rosbag2 directory or .mcap file) or a directory of
 bags (e.g. the --out of `tmaze demo`), whose episodes are that agent's trials in name order (the

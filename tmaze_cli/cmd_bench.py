@@ -1,4 +1,4 @@
-"""`tmaze bench`: performance figures (SPEC 11), in under a minute."""
+"""`tmaze bench`: performance figures (docs/design.md §12), in under a minute."""
 
 import argparse
 import json

@@ -1,4 +1,4 @@
-"""`tmaze evolve`: evolve controllers (SPEC 6) with the in-process or the Ray back-end."""
+"""`tmaze evolve`: evolve controllers (docs/design.md §7) in-process or on the Ray back-end."""
 
 from __future__ import annotations
 

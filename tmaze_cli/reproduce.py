@@ -23,7 +23,7 @@ from tmaze_controller.ablation import Ablation
 from tmaze_evolver.run import PRESETS, EvolutionConfig, estimate_duration, format_duration
 
 STAGES = ("evolution", "agents", "demo", "ablation", "report")
-DEMO_TRIALS = 20  # SPEC 9: the first 15 build the references, the last 5 are tested
+DEMO_TRIALS = 20  # docs/design.md §10: the first 15 build the references, the last 5 are tested
 DEMO_STEPS_PER_S = 4_000  # recorded control steps per second (simulation + bag writing)
 ABLATION_STEPS_PER_S = 8_000  # weight ablations reshuffle a matrix at every step
 

@@ -35,7 +35,7 @@ class Ablation(StrEnum):
 PAPER_ABLATIONS = tuple(Ablation)[:7]
 
 
-# Columns of the 91-value input x (SPEC 5 order).
+# Columns of the 91-value input x (in the order of docs/design.md §6.1).
 SENSOR_GROUPS = {
     Ablation.PROXIMITY: slice(0, 8),
     Ablation.PROXIMITY_REFLEX: slice(0, 8),

@@ -1,4 +1,4 @@
-"""Genome layout, validation and storage (SPEC 5).
+"""Genome layout, validation and storage (docs/design.md §6.3).
 
 A genome is 7150 float64 values: W_xr (91 x 50, row-major), then W_rr (50 x 50, row-major; its
 diagonal is carried but unused), then W_ry (50 x 2). Files are `.npy` (no pickle) or `.json`.
@@ -37,7 +37,7 @@ SUFFIXES = (".npy", ".json")
 
 
 class GenomeError(ValueError):
-    """A genome (or genome file) that does not match the SPEC 5 layout."""
+    """A genome (or genome file) that does not match the layout of docs/design.md §6.3."""
 
 
 def _as_float_array(values: object) -> np.ndarray:

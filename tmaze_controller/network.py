@@ -1,4 +1,4 @@
-"""The paper's leaky recurrent network (SPEC 5), batched over independent rows.
+"""The paper's leaky recurrent network (eq. 1, docs/design.md §6.2), batched over independent rows.
 
 synIn_i(t) = sum_k W_xr[k,i] x_k(t) + sum_{j != i} W_rr[j,i] R_j(t-1)
 R_i(t)     = (1 - p) tanh(synIn_i(t)) + p R_i(t-1),   p = LEAK, R(0) = 0
@@ -86,7 +86,7 @@ class RNNWeights:
 
 
 def unpack_genomes(genomes: object, rows_per_genome: int = 1) -> RNNWeights:
-    """Split (G, 7150) genomes into weight matrices (SPEC 5 layout, row-major blocks).
+    """Split (G, 7150) genomes into weight matrices (docs/design.md §6.3 layout, row-major blocks).
 
     With rows_per_genome = T, the batch has G * T rows, genome-major (rows g*T .. g*T+T-1 run
     genome g), e.g. one genome's T trials side by side.

@@ -1,7 +1,10 @@
-"""Sensor preprocessing into the network's 91 inputs (SPEC 3 and 5), vectorised over leading axes.
+"""Sensor preprocessing into the network's 91 inputs (docs/design.md §6.1), vectorised over leading
+axes.
 
-The same functions serve the simulator (distances -> raw IR values), the fast evaluator and the
-controller node (ROS messages -> inputs), so every path produces identical numbers.
+The same functions serve the fast evaluator, the controller node (ROS messages -> inputs) and the
+analysis's rebuilt inputs, so every path produces identical numbers. The simulator does not use
+them: it publishes distances, as the e-puck driver does (tmaze_sim.sensing, with the table of
+tmaze_sim.robot).
 """
 
 from functools import lru_cache
@@ -194,7 +197,8 @@ def network_inputs(ranges: np.ndarray, accel: np.ndarray, image: np.ndarray) -> 
 
 
 def controller_inputs(proximity: object, accelerometer: object, camera: object) -> np.ndarray:
-    """Join preprocessed inputs (..., 8), (..., 3), (..., 80) into x (..., 91) in SPEC order."""
+    """Join preprocessed inputs (..., 8), (..., 3), (..., 80) into x (..., 91) in the order of
+    docs/design.md §6.1."""
     parts = [np.asarray(p, dtype=np.float64) for p in (proximity, accelerometer, camera)]
     widths = (N_PROXIMITY, N_ACCELEROMETER, N_CAMERA)
     for name, part, width in zip(

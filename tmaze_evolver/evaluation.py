@@ -19,7 +19,7 @@ _TRIAL_SEED_DTYPE = np.uint32
 
 @dataclass(frozen=True)
 class EvaluationResult:
-    """Per-trial outcomes of P genomes x T trials (SPEC section 4); all arrays are (P, T).
+    """Per-trial outcomes of P genomes x T trials (docs/design.md §5); all arrays are (P, T).
 
     fitness: rewards + routes_completed / reward_visits (0 if no visit) - 0.2 repeats.
     steps: control steps the trial ran (<= max_steps). rewards: distinct rewards obtained (0..4).

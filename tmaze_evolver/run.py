@@ -85,7 +85,7 @@ _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 @dataclass(frozen=True)
 class EvolutionConfig:
-    """Everything that determines an evolution; the defaults are the paper's (SPEC section 6)."""
+    """Everything that determines an evolution; the defaults are the paper's (docs/design.md §7)."""
 
     runs: int = 5
     generations: int = 200
@@ -120,7 +120,8 @@ class EvolutionConfig:
         self.ga_config()  # validates the GA parameters now rather than at the first generation
 
     def ga_config(self) -> GAConfig:
-        """The genetic-algorithm part of this configuration, for controller genomes (SPEC 5)."""
+        """The genetic-algorithm part of this configuration, for controller genomes
+        (docs/design.md §6.3)."""
         ga_names = {f.name for f in fields(GAConfig)}
         params = {k: v for k, v in asdict(self).items() if k in ga_names}
         return GAConfig(genome_length=GENOME_LENGTH, **params)

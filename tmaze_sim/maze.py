@@ -1,6 +1,6 @@
 """The triple T-maze as one declarative description, and everything derived from it.
 
-`MazeDescription` says only what a person would draw (SPEC 2): corridor centre lines, the
+`MazeDescription` says only what a person would draw (docs/design.md §3): corridor centre lines, the
 T-junctions and which of their branches carry doors, home, reward sites, landmark panels,
 the bin grid and the named segments. Walls, door boxes, junction zones, analysis bins and
 segment bins are all computed from it, never restated; `DEFAULT_MAZE` is the paper's maze.
@@ -327,7 +327,7 @@ def _grid_shape(spec: MazeDescription) -> tuple[int, int]:
 
 
 def _analysis_bins(spec: MazeDescription) -> tuple[np.ndarray, np.ndarray]:
-    """Bins of the grid whose centres lie in a corridor (SPEC 2)."""
+    """Bins of the grid whose centres lie in a corridor (docs/design.md §3)."""
     bw, bh = spec.bin_size
     ncol, nrow = _grid_shape(spec)
     rects = _free_rectangles(spec)
@@ -342,7 +342,7 @@ def _analysis_bins(spec: MazeDescription) -> tuple[np.ndarray, np.ndarray]:
 
 
 def paper_maze_description() -> MazeDescription:
-    """The triple T-maze of SPEC 2 (after the paper's Figures 1 and 3)."""
+    """The triple T-maze of docs/design.md §3 (after the paper's Figures 1 and 3)."""
     xs_reward = (0.22, 0.66, 0.94, 1.38)
     y_bottom, y_t1, y_t2, y_top = 0.06, 0.57, 0.88, 1.19
     x_w, x_e, x_home = 0.06, 1.54, 0.80

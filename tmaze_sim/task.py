@@ -1,4 +1,4 @@
-"""The task's rules (SPEC 4), for N trials at once: doors, reward visits, routes, fitness.
+"""The task's rules (docs/design.md §5) for N trials at once: doors, reward visits, routes, fitness.
 
 A lap runs H -> stem -> T1 -> T2 -> reward vertical k -> T3_k -> nearer return -> H. Doors
 make it one-way: past a junction, or a turn of the return path, the branch's door closes behind
