@@ -22,9 +22,9 @@ from tmaze_analysis.ablation_stats import LABELS, METRIC_LABELS, METRICS
 from tmaze_analysis.decoding import Trial
 from tmaze_analysis.order import STRONG_TRANSITION
 from tmaze_sim.maze import DEFAULT_MAZE, Box, Maze
+from tmaze_sim.task import REWARD_RADIUS  # drawn as the visit circle (docs/design.md §5)
 
 DPI = 120
-REWARD_RADIUS = 0.06  # SPEC 4: a visit is the robot's centre within 0.06 m of the site
 MISSING_COLOUR = "#e8e8e8"
 # Arms on the corners of a square, in cyclic order, so that every pair has its own arrow.
 ARM_POSITIONS = {1: (0.0, 1.0), 2: (1.0, 1.0), 3: (1.0, 0.0), 4: (0.0, 0.0)}
