@@ -14,11 +14,16 @@ Parameters
                     activity means nothing to a new one).
   lockstep          (read-only) true: compute once per complete sensor set (8 ranges, imu, image
                     with one header.stamp), as the simulator's lockstep mode expects; false: a timer
-                    every 64 ms computes from the latest readings (a real robot, whose sensors carry
-                    their own stamps), skipping ticks without any new reading so that a stalled
-                    sensor stream lets the robot's stale-command watchdog stop the wheels.
+                    every 64 ms computes from the latest reading of each sensor, whatever its rate
+                    (a real robot: the driver's camera sends 10 frames a second, its other sensors
+                    one set every 64 ms), skipping ticks without any new reading; until every
+                    input has been heard it logs which it waits for (once, then every 5 s).
   command_interface (read-only) wheel_velocities | cmd_vel
-  wheel_radius, wheel_distance  (m, defaults 0.02, 0.05685) for cmd_vel:
+  input_timeout     (s, default 0.5) free-running: once any input is older than this, a zero
+                    command (once) until the inputs come back; the epuck_ros2 driver has no
+                    watchdog of its own. A zero command is also sent when the node shuts down
+                    (SIGINT, SIGTERM), except in lockstep on wheel_velocities.
+  wheel_radius, wheel_distance  (m, defaults 0.02, 0.05685: the driver's) for cmd_vel:
                     linear.x = r (wl + wr) / 2, angular.z = r (wr - wl) / L
   ablation, ablation_seed       SPEC 9 ablations; shuffles are seeded from (ablation_seed, the
                     episode's trial seed) exactly as in the fast evaluator.
@@ -35,7 +40,6 @@ rclpy is imported only once `main` has applied the tmaze ROS environment default
 from __future__ import annotations
 
 import argparse
-import math
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from functools import cache, partial
@@ -46,6 +50,7 @@ import numpy as np
 
 from tmaze_cli.guard import ThrottledLog, guarded
 from tmaze_cli.rosenv import node_main
+from tmaze_cli.rosparams import descriptor
 from tmaze_controller.ablation import Ablation, parse_ablation
 from tmaze_controller.controller import (
     WHEEL_DISTANCE,
@@ -53,7 +58,7 @@ from tmaze_controller.controller import (
     Controller,
     twist_from_wheel_speeds,
 )
-from tmaze_controller.genome import N_NEURONS, load_genome, validate_genome
+from tmaze_controller.genome import GENOME_LENGTH, N_NEURONS, load_genome, validate_genome
 from tmaze_controller.sensors import (
     N_PROXIMITY,
     accelerometer_input,
@@ -80,13 +85,18 @@ QUEUE_DEPTH = 10
 MAX_PENDING_SETS = 8
 # Answers kept by stamp: a duplicate cannot trigger a second step, a re-sent set gets the answer.
 ANSWERED_MEMORY = 16
+INPUT_TIMEOUT_S = 0.5  # diff_drive_controller's cmd_vel timeout
+WAITING_LOG_PERIOD_S = 5.0  # "waiting for ..." again at most this often
+STOP_ACK_TIMEOUT_S = 1.0  # how long shutting down waits for the zero command to be received
+SOURCES = (*RANGE_TOPICS, "imu", "camera")
 
 
 @cache
 def _ros() -> SimpleNamespace:
     """rclpy and the message types, imported on first use: after main's apply_defaults()."""
     from geometry_msgs.msg import Twist
-    from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+    from rcl_interfaces.msg import SetParametersResult
+    from rclpy.duration import Duration
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import Image, Imu, JointState, Range
@@ -94,12 +104,12 @@ def _ros() -> SimpleNamespace:
     from std_srvs.srv import Trigger
 
     return SimpleNamespace(
+        Duration=Duration,
         Image=Image,
         Imu=Imu,
         JointState=JointState,
         Node=Node,
         Parameter=Parameter,
-        ParameterDescriptor=ParameterDescriptor,
         Range=Range,
         SetParametersResult=SetParametersResult,
         String=String,
@@ -134,6 +144,16 @@ class SensorSet:
         )
 
 
+@cache
+def _warm_up() -> None:
+    """Run one throwaway step, once per process, before any reading arrives: the compiled
+    kernels load on their first call (0.5 s here), which would otherwise stall the first
+    callback, and free-running the readings queued behind it would look older than
+    input_timeout."""
+    readings = SensorSet([0.0] * N_PROXIMITY, np.zeros(3), np.zeros((8, 10)))
+    Controller(np.zeros(GENOME_LENGTH)).step(*readings.inputs())
+
+
 def _stamp_key(stamp: object) -> tuple[int, int]:
     """(sec, nanosec) of a builtin_interfaces/Time, orderable and hashable."""
     return (int(stamp.sec), int(stamp.nanosec))
@@ -144,13 +164,6 @@ def _event_fields(data: object) -> tuple[object, int | None, int | None]:
     EventError for a message that is not an event."""
     event = parse_event(data)
     return event.get("event"), count_field(event, "seed"), count_field(event, "stamp_ns")
-
-
-def _positive_length(name: str, value: float) -> float:
-    """A finite, positive length in metres, or a ValueError naming the parameter."""
-    if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name} must be a positive length in metres, got {value}")
-    return float(value)
 
 
 class ControllerNode:
@@ -179,15 +192,19 @@ class ControllerNode:
         self._answers: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()
         self._latest = SensorSet()
         self._fresh = False
+        self._received_ns: dict[str, int] = {}  # free-running: node-clock time of each input
+        self._stopped = False  # free-running: a zero command was sent for stale inputs
         self._last_stamp_ns: int | None = None  # stamp of the last readings answered
         self._episode_stamp_ns: int | None = None  # stamp_ns of the episode_start reset for
         self.log = ThrottledLog(self.node.get_logger())
+        self._waiting_log = ThrottledLog(self.node.get_logger(), WAITING_LOG_PERIOD_S)
         try:
             self._declare_parameters()
         except Exception:
             self.node.destroy_node()  # a refused start-up parameter must not leak a live node
             raise
         self._create_interfaces()
+        _warm_up()
         if self._controller is None:
             self._warn_no_genome()
 
@@ -195,24 +212,55 @@ class ControllerNode:
         """Declare every parameter; start-up values pass the same callback as later changes."""
         ros = _ros()
         self.node.add_on_set_parameters_callback(self._on_set_parameters)
-        read_only = ros.ParameterDescriptor(read_only=True)
-        self.lockstep = bool(self.node.declare_parameter("lockstep", True, read_only).value)
-        self.command_interface = str(
-            self.node.declare_parameter("command_interface", COMMAND_INTERFACES[0], read_only).value
+        declare = self.node.declare_parameter
+        self.lockstep = bool(
+            declare(
+                "lockstep",
+                True,
+                descriptor(
+                    "true: one step per complete sensor set of one stamp (the simulator's "
+                    "lockstep); false: a 64 ms timer steps on the latest readings (a real robot)",
+                    read_only=True,
+                ),
+            ).value
         )
-        for name, default in (
-            ("wheel_radius", WHEEL_RADIUS),
-            ("wheel_distance", WHEEL_DISTANCE),
-            ("ablation", Ablation.NONE.value),
-            ("ablation_seed", 0),
-            ("genome_file", ""),
+        self.command_interface = str(
+            declare(
+                "command_interface",
+                COMMAND_INTERFACES[0],
+                descriptor(f"one of {', '.join(COMMAND_INTERFACES)}", read_only=True),
+            ).value
+        )
+        length = (1e-3, 1.0)  # m: a wheel or an axle
+        for name, default, text in (
+            ("wheel_radius", WHEEL_RADIUS, "m, converts wheel speeds to cmd_vel"),
+            ("wheel_distance", WHEEL_DISTANCE, "m, converts wheel speeds to cmd_vel"),
         ):
-            self.node.declare_parameter(name, default)
+            declare(name, default, descriptor(text, floats=length))
+        declare(
+            "input_timeout",
+            INPUT_TIMEOUT_S,
+            descriptor(
+                "s: free-running, a zero command once any input is older than this",
+                floats=(0.01, 3600.0),
+            ),
+        )
+        declare(
+            "ablation",
+            Ablation.NONE.value,
+            descriptor(f"one of {', '.join(a.value for a in Ablation)}"),
+        )
+        declare(
+            "ablation_seed",
+            0,
+            descriptor("seeds the ablation shuffles with each trial seed", integers=(0, 2**63 - 1)),
+        )
+        declare("genome_file", "", descriptor("a .npy or .json genome to load (empty: none)"))
         # Declared after genome_file, so a start-up `genome` wins over a start-up file.
-        self.node.declare_parameter(
+        declare(
             "genome",
             ros.Parameter.Type.DOUBLE_ARRAY,
-            ros.ParameterDescriptor(description="7150 genes: W_xr 91x50, W_rr 50x50, W_ry 50x2"),
+            descriptor("7150 genes: W_xr 91x50, W_rr 50x50, W_ry 50x2"),
         )
 
     def _create_interfaces(self) -> None:
@@ -233,14 +281,27 @@ class ControllerNode:
         self.node.create_subscription(
             ros.String, "task/events", guard("task/events", self._on_event), QUEUE_DEPTH
         )
-        for index, topic in enumerate(RANGE_TOPICS):
+        # Free-running, only the latest reading of each sensor counts (a 640x480 frame queued
+        # behind newer ones is stale); lockstep must not drop one.
+        depth = QUEUE_DEPTH if self.lockstep else 1
+        subscriptions = [
             self.node.create_subscription(
-                ros.Range, topic, guard(topic, partial(self._on_range, index)), QUEUE_DEPTH
+                ros.Range, topic, guard(topic, partial(self._on_range, index)), depth
             )
-        self.node.create_subscription(ros.Imu, "imu", guard("imu", self._on_imu), QUEUE_DEPTH)
-        self.node.create_subscription(
-            ros.Image, "camera/image_raw", guard("camera/image_raw", self._on_image), QUEUE_DEPTH
+            for index, topic in enumerate(RANGE_TOPICS)
+        ]
+        subscriptions.append(
+            self.node.create_subscription(ros.Imu, "imu", guard("imu", self._on_imu), depth)
         )
+        subscriptions.append(
+            self.node.create_subscription(
+                ros.Image, "camera/image_raw", guard("camera/image_raw", self._on_image), depth
+            )
+        )
+        # The names as resolved (namespace, remaps), for the log.
+        self._topic_names = {
+            s: sub.topic_name for s, sub in zip(SOURCES, subscriptions, strict=True)
+        }
         self.node.create_service(ros.Trigger, "~/reset", guard("reset", self._on_reset))
         if not self.lockstep:
             self.node.create_timer(CONTROL_PERIOD, guard("step", self._on_timer))
@@ -251,8 +312,19 @@ class ControllerNode:
         return self._controller
 
     def destroy(self) -> None:
-        """Destroy the underlying rclpy node."""
+        """Stop the robot (a zero command, waited for until received), then destroy the node.
+
+        epuck_ros2's driver keeps the last cmd_vel for ever, so leaving without a zero would
+        leave a real robot driving; in lockstep on wheel_velocities the simulator only steps
+        on answers to its readings, so there is nothing to stop."""
+        if self.command_interface == "cmd_vel" or not self.lockstep:
+            self._publish_stop()
+            self._command_publisher.wait_for_all_acked(_ros().Duration(seconds=STOP_ACK_TIMEOUT_S))
         self.node.destroy_node()
+
+    def _publish_stop(self) -> None:
+        """A zero command, stamped now."""
+        self._publish_command(np.zeros(2), self.node.get_clock().now().to_msg())
 
     # --- parameters ----------------------------------------------------------------------------
 
@@ -270,13 +342,11 @@ class ControllerNode:
                 elif name == "ablation":
                     ablation = parse_ablation(value)
                 elif name == "ablation_seed":
-                    if value < 0:
-                        raise ValueError(f"ablation_seed must be non-negative, got {value}")
                     seed = int(value)
                 elif name == "wheel_radius":
-                    radius = _positive_length(name, value)
+                    radius = float(value)
                 elif name == "wheel_distance":
-                    distance = _positive_length(name, value)
+                    distance = float(value)
                 elif name == "command_interface" and value not in COMMAND_INTERFACES:
                     raise ValueError(f"command_interface must be one of {COMMAND_INTERFACES}")
         except Exception as error:  # GenomeError, ValueError, an unreadable file: refused
@@ -308,6 +378,7 @@ class ControllerNode:
         self._pending.clear()
         self._answers.clear()  # a new episode may restart the clock and reuse old stamps
         self._latest = SensorSet()
+        self._received_ns.clear()
         self._fresh = False
 
     def _on_reset(self, request: object, response: object) -> object:
@@ -354,6 +425,7 @@ class ControllerNode:
         if not self.lockstep:
             store(self._latest)
             self._latest.stamps[source] = key
+            self._received_ns[source] = self.node.get_clock().now().nanoseconds
             self._fresh = True
             return
         if key not in self._pending and len(self._pending) >= MAX_PENDING_SETS:
@@ -410,10 +482,29 @@ class ControllerNode:
         self._record("camera", msg.header.stamp, store)
 
     def _on_timer(self) -> None:
-        """Free-running: one step from the latest readings, if any arrived since the last one."""
-        if not (self._fresh and self._latest.complete()):
+        """Free-running: one step from the latest readings, if any arrived since the last one;
+        a zero command once any input is older than input_timeout, and a log line (once, then
+        every few seconds) naming the inputs still missing."""
+        missing = [s for s in SOURCES if s not in self._received_ns]
+        if missing:
+            names = ", ".join(self._topic_names[s] for s in missing)
+            self._waiting_log.warning("waiting", f"waiting for {names} (no reading yet)")
             return
-        self._fresh = False
+        now = self.node.get_clock().now().nanoseconds
+        timeout_ns = self.node.get_parameter("input_timeout").value * 1e9
+        stale = [s for s in SOURCES if now - self._received_ns[s] > timeout_ns]
+        if stale:
+            if not self._stopped:
+                self._stopped = True
+                self._publish_stop()
+                names = ", ".join(self._topic_names[s] for s in stale)
+                self.node.get_logger().warning(
+                    f"no reading from {names} for input_timeout: zero command sent"
+                )
+            return
+        if not self._fresh:
+            return
+        self._fresh = self._stopped = False
         sec, nanosec = max(self._latest.stamps.values())
         stamp = _ros().JointState().header.stamp
         stamp.sec, stamp.nanosec = sec, nanosec

@@ -47,6 +47,7 @@ import numpy as np
 from tmaze_analysis import topics as T  # noqa: N812
 from tmaze_cli.guard import ThrottledLog, guarded
 from tmaze_cli.rosenv import node_main
+from tmaze_cli.rosparams import descriptor as _descriptor
 
 from . import robot as epuck
 from .batch import BatchSimulator, Readings
@@ -82,26 +83,6 @@ def twist_command(linear: float, angular: float) -> tuple[np.ndarray, str | None
     if not np.isfinite(wheels).all():
         return np.zeros(2), f"not finite as wheel speeds: linear.x {linear}, angular.z {angular}"
     return wheels, None
-
-
-def _descriptor(
-    description: str,
-    *,
-    read_only: bool = False,
-    integers: tuple[int, int] | None = None,
-    floats: tuple[float, float] | None = None,
-) -> object:
-    """A ParameterDescriptor; rclpy refuses a value outside the range (also at start-up)."""
-    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-
-    d = ParameterDescriptor(description=description, read_only=read_only)
-    if integers is not None:
-        d.integer_range = [IntegerRange(from_value=integers[0], to_value=integers[1], step=1)]
-    if floats is not None:
-        d.floating_point_range = [
-            FloatingPointRange(from_value=floats[0], to_value=floats[1], step=0.0)
-        ]
-    return d
 
 
 class SimNode:

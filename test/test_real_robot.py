@@ -1,0 +1,167 @@
+"""A real e-puck end to end: controller_node, started from config/epuck_real.yaml as a user would
+start it, against a stand-in for the epuck_ros2 driver and camera (their topic names, types,
+QoS, frame ids, rates; the camera publishes only while someone subscribes). The robot must
+drive once images come, stop when the driver goes silent, and stop when the controller is
+interrupted (the driver has no cmd_vel watchdog).
+
+Latencies are printed, not asserted (speed belongs to `tmaze bench`); the waits below are
+deadlines for the test, not speed requirements."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+REPO = Path(__file__).resolve().parents[1]
+DRIVER_PERIOD_S = 0.064  # the driver's PERIOD_MS
+CAMERA_PERIOD_S = 0.1  # the camera's default framerate, 10
+WIDTH, HEIGHT = 640, 480
+DEADLINE_S = 30.0
+
+
+class StandInDriver:
+    """epuck_ros2's driver and camera: ps0..ps7 (Range, INFRARED, 0.009..0.025 m) and imu every
+    64 ms, image_raw (rgb8 640x480) at 10 Hz while subscribed; depth-1 reliable publishers and a
+    depth-1 cmd_vel subscription, as the C++ nodes create them."""
+
+    def __init__(self, context):
+        from geometry_msgs.msg import Twist
+        from rclpy.executors import SingleThreadedExecutor
+        from sensor_msgs.msg import Image, Imu, Range
+
+        self.Range, self.Imu, self.Image = Range, Imu, Image
+        self.node = rclpy.create_node("epuck_driver", context=context)
+        self.ranges = [self.node.create_publisher(Range, f"ps{i}", 1) for i in range(8)]
+        self.imu = self.node.create_publisher(Imu, "imu", 1)
+        self.image = self.node.create_publisher(Image, "image_raw", 1)
+        self.commands: list[tuple[float, Twist]] = []
+        self.node.create_subscription(
+            Twist, "cmd_vel", lambda m: self.commands.append((time.monotonic(), m)), 1
+        )
+        self.sensors_on = True
+        self.camera_on = False
+        self.first_image: float | None = None
+        rng = np.random.default_rng(0)
+        self.pixels = rng.integers(0, 256, (HEIGHT, WIDTH, 3), dtype=np.uint8).tobytes()
+        self.node.create_timer(DRIVER_PERIOD_S, self._sensors)
+        self.node.create_timer(CAMERA_PERIOD_S, self._camera)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def _sensors(self):
+        if not self.sensors_on:
+            return
+        stamp = self.node.get_clock().now().to_msg()
+        for i, pub in enumerate(self.ranges):
+            m = self.Range()
+            m.header.stamp, m.header.frame_id = stamp, f"ps{i}"
+            m.radiation_type = self.Range.INFRARED
+            m.min_range, m.max_range, m.field_of_view = 0.009, 0.025, float(np.deg2rad(15))
+            m.range = 0.025 if i not in (0, 7) else 0.02
+            pub.publish(m)
+        imu = self.Imu()
+        imu.header.stamp = stamp
+        imu.linear_acceleration.z = 9.81
+        self.imu.publish(imu)
+
+    def _camera(self):
+        if not (self.sensors_on and self.camera_on and self.image.get_subscription_count()):
+            return
+        m = self.Image()
+        m.header.stamp = self.node.get_clock().now().to_msg()
+        m.header.frame_id = "pipuck_image_raw"
+        m.height, m.width, m.encoding, m.step = HEIGHT, WIDTH, "rgb8", WIDTH * 3
+        m.data = self.pixels
+        self.image.publish(m)
+        if self.first_image is None:
+            self.first_image = time.monotonic()
+
+    def wait(self, predicate, timeout=DEADLINE_S) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not predicate():
+            time.sleep(0.01)
+        return predicate()
+
+    def close(self):
+        self._stop.set()
+        self._thread.join()
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def is_zero(twist) -> bool:
+    return twist.linear.x == 0.0 and twist.angular.z == 0.0
+
+
+def test_the_controller_drives_a_stand_in_epuck_and_stops_it(ros_context, tmp_path):
+    driver = StandInDriver(ros_context)
+    log = (tmp_path / "controller.log").open("w+")
+    controller = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from tmaze_controller.node import main; sys.exit(main())",
+            "--ros-args",
+            "--params-file",
+            str(REPO / "config/epuck_real.yaml"),
+            "-r",
+            "camera/image_raw:=image_raw",
+            "-p",
+            f"genome_file:={REPO / 'config/example_genome.json'}",
+        ],
+        env=os.environ,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        # The camera sends nothing yet: the controller says what it waits for, and sits still.
+        assert driver.wait(lambda: "waiting for /image_raw" in Path(log.name).read_text()), Path(
+            log.name
+        ).read_text()
+        assert not driver.commands
+        driver.camera_on = True
+        assert driver.wait(lambda: any(not is_zero(t) for _, t in driver.commands))
+        first = next(at for at, t in driver.commands if not is_zero(t))
+        print(f"first command {first - driver.first_image:.3f} s after the first image")
+
+        driver.sensors_on = False
+        silent, before = time.monotonic(), len(driver.commands)
+        assert driver.wait(lambda: any(is_zero(t) for _, t in driver.commands[before:]))
+        stop = next(at for at, t in driver.commands[before:] if is_zero(t))
+        print(f"zero command {stop - silent:.3f} s after the driver went silent")
+        time.sleep(0.3)
+        assert is_zero(driver.commands[-1][1]), "commands went on without inputs"
+
+        driver.sensors_on = True
+        assert driver.wait(lambda: not is_zero(driver.commands[-1][1]))
+        interrupted = time.monotonic()
+        driver.sensors_on = False  # from here on, only the shutdown can send a zero in time
+        before = len(driver.commands)
+        controller.send_signal(signal.SIGINT)
+        assert controller.wait(timeout=DEADLINE_S) == 0
+        assert driver.wait(lambda: is_zero(driver.commands[-1][1]))
+        stop = next(at for at, t in driver.commands[before:] if is_zero(t))
+        print(f"zero command {stop - interrupted:.3f} s after SIGINT")
+    finally:
+        if controller.poll() is None:
+            controller.kill()
+            controller.wait()
+        driver.close()
+        log.close()
