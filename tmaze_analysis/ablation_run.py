@@ -41,6 +41,7 @@ from tmaze_analysis.ablation_stats import (
 from tmaze_analysis.demo import demo_trial_seeds, file_sha256
 from tmaze_controller.ablation import Ablation
 from tmaze_evolver.fast import FastEvaluator
+from tmaze_sim.task import TIMEOUT_STEPS
 
 CONDITIONS: tuple[Ablation, ...] = tuple(Ablation)  # "none" first: the control
 TRIALS_FILE = "ablation_trials.csv"
@@ -94,7 +95,7 @@ def run_ablations(
     genomes: np.ndarray,
     agents: Sequence[str],
     n_trials: int,
-    max_steps: int = 5000,
+    max_steps: int = TIMEOUT_STEPS,
     seed: int = 0,
     *,
     nthread: int = 0,

@@ -59,6 +59,7 @@ from tmaze_evolver.fast import RNNPolicy
 from tmaze_sim import robot as epuck
 from tmaze_sim.batch import BatchSimulator, Readings
 from tmaze_sim.rollout import run_trials
+from tmaze_sim.task import TIMEOUT_STEPS
 
 _log = logging.getLogger(__name__)
 
@@ -123,7 +124,7 @@ class DemoRecording:
         return cls(
             pose=np.zeros((*shape, 3)),
             twist=np.zeros((*shape, 2)),
-            ranges=np.zeros((*shape, 8), np.float32),
+            ranges=np.zeros((*shape, epuck.N_IR), np.float32),
             accel=np.zeros((*shape, 3)),
             image=np.zeros((*shape, IMAGE_HEIGHT, IMAGE_WIDTH), np.uint8),
             wheel=np.zeros((*shape, 2)),
@@ -268,7 +269,7 @@ def record_demo(
     n_trials: int,
     out_dir: str | os.PathLike[str],
     *,
-    max_steps: int = 5000,
+    max_steps: int = TIMEOUT_STEPS,
     seed: int = 0,
     ablation: str | Ablation = Ablation.NONE,
     agent: str | None = None,

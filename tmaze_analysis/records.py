@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from tmaze_analysis.topics import IMAGE_HEIGHT, IMAGE_WIDTH, N_NEURONS
+from tmaze_sim.robot import CONTROL_PERIOD, N_IR
 
 
 @dataclass
@@ -22,13 +23,13 @@ class TrialRecord:
     seed: int
     pose: np.ndarray  # (T, 3) x, y [m], yaw [rad]
     twist: np.ndarray  # (T, 2) forward speed v [m/s], yaw rate w [rad/s]
-    ranges: np.ndarray  # (T, 8) proximity distance [m], inf when nothing within range
+    ranges: np.ndarray  # (T, N_IR) proximity distance [m], inf when nothing within range
     accel: np.ndarray  # (T, 3) linear acceleration [m/s^2], gravity included
-    images: np.ndarray  # (T, 8, 10) uint8 grey camera, rows top to bottom
+    images: np.ndarray  # (T, IMAGE_HEIGHT, IMAGE_WIDTH) uint8 grey camera, rows top to bottom
     wheel: np.ndarray  # (T, 2) left, right wheel velocity [rad/s]
-    activity: np.ndarray  # (T, 50) neuron activities
+    activity: np.ndarray  # (T, N_NEURONS) neuron activities
     events: list[dict[str, Any]]
-    dt: float = 0.064  # s
+    dt: float = CONTROL_PERIOD  # s
     t0_ns: int = 0
     metadata: dict[str, Any] | None = None
 
@@ -38,7 +39,7 @@ class TrialRecord:
         shapes = {
             "pose": (n, 3),
             "twist": (n, 2),
-            "ranges": (n, 8),
+            "ranges": (n, N_IR),
             "accel": (n, 3),
             "images": (n, IMAGE_HEIGHT, IMAGE_WIDTH),
             "wheel": (n, 2),
@@ -78,11 +79,11 @@ class TrialArrays:
     pose: np.ndarray  # (T, 3) x, y, yaw
     twist: np.ndarray  # (T, 2) v, w
     bin: np.ndarray  # (T,) int analysis bin, -1 outside the maze's bins
-    activity: np.ndarray  # (T, 50)
+    activity: np.ndarray  # (T, N_NEURONS)
     wheel: np.ndarray  # (T, 2)
-    ranges: np.ndarray  # (T, 8) proximity distances [m] as published, inf when nothing in range
+    ranges: np.ndarray  # (T, N_IR) proximity distances [m] as published, inf when nothing in range
     accel: np.ndarray  # (T, 3) linear acceleration [m/s^2]
-    grey: np.ndarray  # (T, 8, 10) camera image as the controller reduces it, grey 0..255
+    grey: np.ndarray  # (T, IMAGE_HEIGHT, IMAGE_WIDTH) grey 0..255, as the controller reduces it
     events: list[dict[str, Any]]
     reward_sequence: list[int]
     fitness: float | None = None

@@ -67,6 +67,7 @@ from tmaze_analysis.memory import ALPHA, memory_statistic, memory_verdict
 from tmaze_analysis.order import order_effects
 from tmaze_analysis.trajectory import SEGMENT_ROUTES, SIGNIFICANCE, trajectory_coding
 from tmaze_sim.maze import DEFAULT_MAZE
+from tmaze_sim.task import TIMEOUT_STEPS
 
 N_TRAIN = 15
 
@@ -230,7 +231,7 @@ def evolution_rows(evo: Mapping[str, Any]) -> list[Row]:
 
 
 # The paper's decoding setting: 5 agents x 20 trials of at most 5000 steps, 15 building references.
-PAPER_DECODING_SETTING = {"trials_per_agent": 20, "n_train": 15, "max_steps": 5000}
+PAPER_DECODING_SETTING = {"trials_per_agent": 20, "n_train": 15, "max_steps": TIMEOUT_STEPS}
 
 
 def decoding_setting(

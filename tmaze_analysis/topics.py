@@ -24,6 +24,9 @@ from typing import Any, Literal
 
 import yaml
 
+from tmaze_controller.genome import N_NEURONS
+from tmaze_sim.robot import CAMERA_HEIGHT, CAMERA_WIDTH, IR_MAX_RANGE, N_IR
+
 Reliability = Literal["reliable", "best_effort"]
 Durability = Literal["volatile", "transient_local"]
 
@@ -75,7 +78,7 @@ class TopicSpec:
     qos: QosProfile = DEFAULT_QOS
 
 
-RANGE_TOPICS: tuple[str, ...] = tuple(f"/ps{i}" for i in range(8))
+RANGE_TOPICS: tuple[str, ...] = tuple(f"/ps{i}" for i in range(N_IR))
 IMU_TOPIC = "/imu"
 CAMERA_TOPIC = "/camera/image_raw"
 ODOM_TOPIC = "/odom"
@@ -99,17 +102,16 @@ TOPICS: MappingProxyType[str, TopicSpec] = MappingProxyType({s.name: s for s in 
 """Every topic of a tmaze trial, by fully qualified name, in the order a step publishes them."""
 
 # Message constants shared by the simulator node and the bag writer.
-RANGE_FRAMES: tuple[str, ...] = tuple(f"ps{i}" for i in range(8))
+RANGE_FRAMES: tuple[str, ...] = tuple(f"ps{i}" for i in range(N_IR))
 RANGE_RADIATION_TYPE = 1  # sensor_msgs/Range INFRARED
 RANGE_FIELD_OF_VIEW = 0.26  # rad
 RANGE_MIN = 0.0  # m
-RANGE_MAX = 0.07  # m
+RANGE_MAX = IR_MAX_RANGE  # m
 BASE_FRAME = "base_link"
 CAMERA_FRAME = "camera"
 ODOM_FRAME = "odom"
-IMAGE_WIDTH = 10
-IMAGE_HEIGHT = 8
+IMAGE_WIDTH = CAMERA_WIDTH
+IMAGE_HEIGHT = CAMERA_HEIGHT
 IMAGE_ENCODING = "mono8"
 WHEEL_JOINTS: tuple[str, str] = ("left_wheel_joint", "right_wheel_joint")
-N_NEURONS = 50
 NEURON_NAMES: tuple[str, ...] = tuple(f"n{i:02d}" for i in range(N_NEURONS))

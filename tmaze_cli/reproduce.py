@@ -21,6 +21,7 @@ from pathlib import Path
 
 from tmaze_controller.ablation import Ablation
 from tmaze_evolver.run import PRESETS, EvolutionConfig, estimate_duration, format_duration
+from tmaze_sim.task import TIMEOUT_STEPS
 
 STAGES = ("evolution", "agents", "demo", "ablation", "report")
 DEMO_TRIALS = 20  # docs/design.md §10: the first 15 build the references, the last 5 are tested
@@ -34,9 +35,9 @@ class StudyConfig:
 
     evolution: EvolutionConfig
     demo_trials: int = DEMO_TRIALS
-    demo_steps: int = 5000
+    demo_steps: int = TIMEOUT_STEPS
     ablation_trials: int = 20
-    ablation_steps: int = 5000
+    ablation_steps: int = TIMEOUT_STEPS
     seed: int = 0
 
     def to_dict(self) -> dict:

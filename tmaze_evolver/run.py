@@ -66,6 +66,7 @@ from tmaze_evolver.validation import (
     validation_seeds,
     write_agent,
 )
+from tmaze_sim.task import TIMEOUT_STEPS
 
 # The fast evaluator's throughput while evolving on the 2-core machine (measured: evolving
 # robots touch walls more than the random ones of `tmaze bench`, and contacts cost physics).
@@ -91,7 +92,7 @@ class EvolutionConfig:
     generations: int = 200
     population: int = 50
     trials: int = 5
-    max_steps: int = 5000
+    max_steps: int = TIMEOUT_STEPS
     seed: int = 0
     elite_fraction: float = 0.1
     mutation_rate: float = 0.06
@@ -153,7 +154,9 @@ PRESETS: dict[str, EvolutionConfig] = {
     # four-lap trial takes about 2350 steps, so memory can pay), at 30 % of its generations and
     # 60 % of its population: a first look at learning in about 10 minutes on 2 cores, not the
     # paper's result (see the README).
-    "quick": EvolutionConfig(runs=1, generations=30, population=30, trials=3, max_steps=5000),
+    "quick": EvolutionConfig(
+        runs=1, generations=30, population=30, trials=3, max_steps=TIMEOUT_STEPS
+    ),
     # 5 x 200 x 50 x 5 x 5000 = 1.25 G steps at most: about 22 h at 16,000 steps/s.
     "paper": EvolutionConfig(),
 }
@@ -339,6 +342,10 @@ def run_one(
         atomic_write_bytes(run_dir / CSV_NAME, _csv_line(list(CSV_COLUMNS)).encode())
         ga = GeneticAlgorithm(config.ga_config(), run_seed)
         elapsed = 0.0
+        # A checkpoint before the first generation: a kill between a generation's CSV row and
+        # its checkpoint then always leaves one to resume from (rows without one mean deletion).
+        arrays, ga_state = ga.state_dict()
+        save_checkpoint(run_dir, this_run, {"ga": ga_state, "elapsed_s": elapsed}, arrays)
         candidates = Candidates.empty(config.validation_candidates, GENOME_LENGTH)
 
     bar = tqdm(

@@ -1,6 +1,8 @@
-"""The e-puck: dimensions, sensor placement and the IR response table.
+"""The e-puck (docs/design.md §4): dimensions and wheel limits, sensor placement, the IR response
+table with Webots' noise column, the camera, and the epuck_ros2 driver's cmd_vel arithmetic.
 
-Everything here is plain data; `mjcf.py` turns it into MuJoCo bodies and `sensing.py` into rays.
+Plain data and small pure functions; `mjcf.py` turns them into MuJoCo bodies, `sensing.py` into
+rays and sensor models.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ GRAVITY = 9.81
 
 IR_HEIGHT = 0.033
 IR_YAW_DEG = np.array([-17.2, -45.9, -90.0, -151.5, 151.2, 90.0, 45.8, 17.1])
+N_IR = len(IR_YAW_DEG)  # ps0..ps7
 IR_POSITIONS = np.array(
     [
         [0.030, -0.010],
@@ -93,7 +96,7 @@ def driver_wheel_speeds(linear: float, angular: float) -> np.ndarray:
 def ir_ray_directions() -> np.ndarray:
     """(8, 3) unit directions of the IR sensors in the body frame (horizontal)."""
     yaw = np.deg2rad(IR_YAW_DEG)
-    return np.stack([np.cos(yaw), np.sin(yaw), np.zeros(8)], axis=1)
+    return np.stack([np.cos(yaw), np.sin(yaw), np.zeros(N_IR)], axis=1)
 
 
 def ir_contact_distances() -> np.ndarray:
@@ -106,4 +109,4 @@ def ir_contact_distances() -> np.ndarray:
 
 def ir_ray_origins() -> np.ndarray:
     """(8, 3) IR sensor positions in the body frame (z above the floor)."""
-    return np.column_stack([IR_POSITIONS, np.full(8, IR_HEIGHT)])
+    return np.column_stack([IR_POSITIONS, np.full(N_IR, IR_HEIGHT)])

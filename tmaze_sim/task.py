@@ -19,6 +19,7 @@ import numpy as np
 from . import robot as epuck
 from .maze import DIRECTIONS, Maze
 
+TIMEOUT_STEPS = 5000  # control steps (320 s): the paper's trial timeout
 REWARD_RADIUS = 0.06  # m: a visit is the robot's centre within this of a reward site
 HOME_RADIUS = 0.06  # m: reaching home, likewise
 N_ARMS = 4
