@@ -25,8 +25,8 @@ Parameters
                     (SIGINT, SIGTERM), except in lockstep on wheel_velocities.
   wheel_radius, wheel_distance  (m, defaults 0.02, 0.05685: the driver's) for cmd_vel:
                     linear.x = r (wl + wr) / 2, angular.z = r (wr - wl) / L
-  ablation, ablation_seed       SPEC 9 ablations; shuffles are seeded from (ablation_seed, the
-                    episode's trial seed) exactly as in the fast evaluator.
+  ablation, ablation_seed       the ablations of docs/design.md §6.6; shuffles are seeded from
+                    (ablation_seed, the episode's trial seed) exactly as in the fast evaluator.
 Without a genome the node publishes nothing and warns once.
 
 In lockstep the last answers are kept: readings the simulator sends again (because our answer
