@@ -1,4 +1,4 @@
-"""The `tmaze` command line: one subcommand per job (SPEC 10).
+"""The `tmaze` command line: one subcommand per job (docs/design.md §11).
 
 Each subcommand lives in its own module `tmaze_cli/cmd_<name>.py` with
 `register(subparsers)`, which adds its parser and sets `func`; `COMMANDS` lists them in the
