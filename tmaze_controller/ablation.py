@@ -31,10 +31,6 @@ class Ablation(StrEnum):
     REFLEX_OFF = "reflex_off"
 
 
-# The conditions the paper ran (Table 1); the others are this project's controls.
-PAPER_ABLATIONS = tuple(Ablation)[:7]
-
-
 # Columns of the 91-value input x (in the order of docs/design.md §6.1).
 SENSOR_GROUPS = {
     Ablation.PROXIMITY: slice(0, 8),
