@@ -463,6 +463,7 @@ def reject_constant(name: str):
     raise AssertionError(f"results.json holds {name}")
 
 
+@pytest.mark.slow
 def test_analyze_writes_every_section_figure_and_report(tmp_path, route_coded):
     runs = [
         write_run(tmp_path / f"run{i}", [1 + i, 3, 4.5], [5000, 4000, 3200 + 100 * i])

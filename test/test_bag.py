@@ -494,6 +494,7 @@ RECORDER = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_sigkill_mid_write_loses_at_most_about_a_second(tmp_path: Path) -> None:
     rate = 100  # control steps per second of wall time
     path = tmp_path / "killed"

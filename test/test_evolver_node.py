@@ -216,6 +216,7 @@ def test_start_refuses_a_bad_configuration(ros_context, tmp_path):
         client.close()
 
 
+@pytest.mark.slow
 def test_ros_lockstep_rtf_runs_the_nodes_as_separate_processes():
     """The `tmaze bench` probe: sim and controller as child processes, one timed episode."""
     result = measure_ros_lockstep_rtf(steps=20)

@@ -8,6 +8,7 @@ import pytest
 from tmaze_cli.main import main
 
 
+@pytest.mark.slow
 def test_smoke_study_end_to_end_then_resumed(tmp_path: Path, capsys):
     out = tmp_path / "study"
     assert main(["reproduce", "--preset", "smoke", "--out", str(out), "--quiet"]) == 0

@@ -194,6 +194,7 @@ def _tmaze(*args):
     return subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
 
 
+@pytest.mark.slow
 def test_trial_command_perfect_route_is_reproducible():
     a = json.loads(_tmaze("trial", "--policy", "route:1,4,3,2", "--seed", "1", "--json"))
     b = json.loads(_tmaze("trial", "--policy", "route:1,4,3,2", "--seed", "1", "--json"))
@@ -202,6 +203,7 @@ def test_trial_command_perfect_route_is_reproducible():
     assert a["steps"] < 5000 and a["reward_sequence"] == [1, 4, 3, 2]
 
 
+@pytest.mark.slow
 def test_trial_command_counts_a_repeat():
     out = json.loads(_tmaze("trial", "--policy", "route:1,1,2,3,4", "--seed", "1", "--json"))
     assert out["repeats"] == 1 and out["reward_visits"] == 5 and out["rewards"] == 4
