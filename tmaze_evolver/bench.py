@@ -72,16 +72,18 @@ def machine() -> dict:
     }
 
 
-def _best_time(f: Callable[[], object], repeats: int = 5, number: int = 20) -> float:
-    """Least mean wall time of `number` calls of f over `repeats` tries (others' load on a
-    shared machine only ever adds time)."""
+def _best_time(
+    f: Callable[[], object], repeats: int = 5, number: int = 20, clock=time.perf_counter
+) -> float:
+    """Least mean time of `number` calls of f over `repeats` tries (others' load on a shared
+    machine only ever adds time); clock=time.thread_time counts this thread's CPU only."""
     f()
     best = np.inf
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         for _ in range(number):
             f()
-        best = min(best, (time.perf_counter() - t0) / number)
+        best = min(best, (clock() - t0) / number)
     return best
 
 
@@ -151,14 +153,15 @@ def bench_evaluator() -> dict:
     out = (r_.ranges, r_.accel, r_.image, r_.pose, r_.twist)
     state = (sim._qpos, sim._qvel, sim._prev_velocity, c, s)
     models = (sim._ir_model, sim._cam)
-    parts = {
-        "physics": _best_time(lambda: sim.batch.step(ids, nstep=substeps)),
-        "rays": _best_time(lambda: sim.ray_grid.cast(*rays)),
-        "camera": _best_time(lambda: readings(ids, dist, geom, noise, *state, *models, out)),
-        "noise": _best_time(lambda: sensor_noise(sim.seeds, sim.task.steps)),
-        "network": _best_time(lambda: rnn_step(weights, x, r)),
-        "task": _best_time(task_step),
+    parts = {  # each on this thread (the batch has one), in CPU time
+        "physics": lambda: sim.batch.step(ids, nstep=substeps),
+        "rays": lambda: sim.ray_grid.cast(*rays),
+        "camera": lambda: readings(ids, dist, geom, noise, *state, *models, out),
+        "noise": lambda: sensor_noise(sim.seeds, sim.task.steps),
+        "network": lambda: rnn_step(weights, x, r),
+        "task": task_step,
     }
+    parts = {k: _best_time(f, clock=time.thread_time) for k, f in parts.items()}
     cost = {k: round(v / n * 1e6, 2) for k, v in parts.items()}
     total = cpu / steps * 1e6
     cost["rest"] = round(total - sum(cost.values()), 2)
