@@ -22,9 +22,11 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
+from tmaze_analysis import scene
 from tmaze_analysis import topics as tp
 from tmaze_analysis.bag import BagError, BagWriter, read_bag, read_bags, typestore, write_trial_bag
 from tmaze_analysis.records import TrialRecord
+from tmaze_sim.offline import replay_task
 
 REPO = Path(__file__).resolve().parents[1]
 DT_NS = 64_000_000
@@ -98,10 +100,28 @@ def bag(tmp_path_factory: pytest.TempPathFactory, trial: TrialRecord) -> Path:
     return write_trial_bag(tmp_path_factory.mktemp("bags") / "trial_03", trial)
 
 
+BAG_TOPICS = {**tp.TOPICS, **{s.name: s for s in scene.SCENE_TOPICS}}
+
+
 def expected_counts(trial: TrialRecord) -> dict[str, int]:
-    counts = dict.fromkeys(tp.TOPICS, trial.n_steps)
+    counts = dict.fromkeys(BAG_TOPICS, trial.n_steps)
     counts[tp.EVENTS_TOPIC] = len(trial.events)
+    counts[scene.TF_STATIC_TOPIC] = 1
+    # the maze at step 0 and after every step that opened or closed a door
+    doors = replay_task(trial.pose, trial.seed, max_steps=trial.n_steps - 1).door_closed
+    counts[scene.MARKERS_TOPIC] = 1 + int((doors[1:] != doors[:-1]).any(axis=1).sum())
     return counts
+
+
+def header_stamp(topic: str, msg: object) -> object:
+    """The stamp a message carries: its header's, the clock's, its first transform's or marker's."""
+    if topic == tp.CLOCK_TOPIC:
+        return msg.clock
+    if topic in (scene.TF_TOPIC, scene.TF_STATIC_TOPIC):
+        return msg.transforms[0].header.stamp
+    if topic == scene.MARKERS_TOPIC:
+        return msg.markers[0].header.stamp
+    return msg.header.stamp
 
 
 def test_layout(bag: Path) -> None:
@@ -113,19 +133,16 @@ def test_rosbags_reads_every_message(bag: Path, trial: TrialRecord) -> None:
     counts: Counter[str] = Counter()
     with Reader(bag) as reader:
         assert {c.topic: c.msgtype for c in reader.connections} == {
-            s.name: s.msgtype for s in tp.TOPICS.values()
+            s.name: s.msgtype for s in BAG_TOPICS.values()
         }
         clock = next(c for c in reader.connections if c.topic == tp.CLOCK_TOPIC)
         assert clock.ext.offered_qos_profiles[0].reliability.name == "BEST_EFFORT"
         for connection, log_time, raw in reader.messages():
             msg = ts.deserialize_cdr(raw, connection.msgtype)
             counts[connection.topic] += 1
-            if connection.topic == tp.CLOCK_TOPIC:
-                stamp = msg.clock
-            elif connection.topic == tp.EVENTS_TOPIC:
+            if connection.topic == tp.EVENTS_TOPIC:
                 continue
-            else:
-                stamp = msg.header.stamp
+            stamp = header_stamp(connection.topic, msg)
             # Header stamps and log times are the same simulation time t_k.
             assert stamp.sec * 1_000_000_000 + stamp.nanosec == log_time
             assert (log_time - T0_NS) % DT_NS == 0
@@ -137,7 +154,7 @@ def test_rosbags_reads_every_message(bag: Path, trial: TrialRecord) -> None:
                 assert (msg.min_range, msg.max_range) == (0.0, pytest.approx(0.07))
                 assert msg.range == pytest.approx(trial.ranges[k, 5], rel=1e-6)
             elif connection.topic == tp.IMU_TOPIC:
-                assert msg.header.frame_id == "base_link"
+                assert msg.header.frame_id == "imu"
                 assert msg.orientation_covariance[0] == msg.angular_velocity_covariance[0] == -1
                 accel = msg.linear_acceleration
                 assert [accel.x, accel.y, accel.z] == trial.accel[k].tolist()
@@ -176,7 +193,7 @@ def test_mcap_ros2_decoder_reads_every_message(bag: Path, trial: TrialRecord) ->
             if schema_name in JAZZY_HASHES:
                 assert channel.metadata["topic_type_hash"] == JAZZY_HASHES[schema_name]
             qos = yaml.safe_load(channel.metadata["offered_qos_profiles"])
-            assert qos == tp.TOPICS[channel.topic].qos.rosbag2_profiles()
+            assert qos == BAG_TOPICS[channel.topic].qos.rosbag2_profiles()
         for _, channel, _, decoded in reader.iter_decoded_messages():
             counts[channel.topic] += 1
             if channel.topic == tp.EVENTS_TOPIC:

@@ -14,6 +14,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
+from tmaze_analysis import scene
 from tmaze_analysis import topics as tp
 from tmaze_analysis.bag import read_bags, typestore
 from tmaze_analysis.demo import agent_names, demo_trial_seeds
@@ -78,9 +79,13 @@ def fast() -> InMemory:
     return InMemory(moving_genome())
 
 
-def expected_counts(n_events: int) -> dict[str, int]:
-    counts = dict.fromkeys(tp.TOPICS, STEPS)
+def expected_counts(n_events: int, counted: Counter[str]) -> dict[str, int]:
+    """Every topic once a step but the events, /tf_static once, and the maze at least once
+    (again whenever a door moved)."""
+    counts = dict.fromkeys([*tp.TOPICS, scene.TF_TOPIC], STEPS)
     counts[tp.EVENTS_TOPIC] = n_events
+    counts[scene.TF_STATIC_TOPIC] = 1
+    counts[scene.MARKERS_TOPIC] = max(counted[scene.MARKERS_TOPIC], 1)
     return counts
 
 
@@ -99,16 +104,16 @@ def test_rosbags_decodes_every_message(demo_dir: Path, fast: InMemory) -> None:
         counts: Counter[str] = Counter()
         with Reader(bag) as reader:
             assert {c.topic: c.msgtype for c in reader.connections} == {
-                s.name: s.msgtype for s in tp.TOPICS.values()
+                s.name: s.msgtype for s in (*tp.TOPICS.values(), *scene.SCENE_TOPICS)
             }
             for connection, log_time, raw in reader.messages():
                 msg = ts.deserialize_cdr(raw, connection.msgtype)
                 counts[connection.topic] += 1
                 assert log_time % DT_NS == 0
-                if connection.topic not in (tp.CLOCK_TOPIC, tp.EVENTS_TOPIC):
+                if hasattr(msg, "header"):
                     assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == log_time
         # the task events of the run, framed by episode_start and episode_end
-        assert counts == expected_counts(len(fast.events[i]) + 2)
+        assert counts == expected_counts(len(fast.events[i]) + 2, counts)
 
 
 def test_mcap_ros2_decodes_every_message(demo_dir: Path, fast: InMemory) -> None:
@@ -120,7 +125,7 @@ def test_mcap_ros2_decodes_every_message(demo_dir: Path, fast: InMemory) -> None
             for _, channel, _, decoded in reader.iter_decoded_messages():
                 assert decoded is not None
                 counts[channel.topic] += 1
-        assert counts == expected_counts(len(fast.events[i]) + 2)
+        assert counts == expected_counts(len(fast.events[i]) + 2, counts)
 
 
 def test_metadata_matches_file(demo_dir: Path, genome_file: Path) -> None:

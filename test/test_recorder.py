@@ -25,6 +25,7 @@ from rosbags.rosbag2 import Reader  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
+from tmaze_analysis import scene  # noqa: E402
 from tmaze_analysis import topics as tp  # noqa: E402
 from tmaze_analysis.bag import (  # noqa: E402
     BagError,
@@ -146,10 +147,12 @@ def test_lockstep_recording_equals_the_demo_bag(ros_context, tmp_path):
     live_times, want_times = log_times(tmp_path / "live"), log_times(demo_bag)
     assert live_times.pop("/cmd_vel", []) == []
     assert live_times.keys() == want_times.keys()
+    # The maze is published when the doors move, and recorded at the latest time seen then.
+    assert live_times.pop(scene.MARKERS_TOPIC) and want_times.pop(scene.MARKERS_TOPIC)
     for topic, times in want_times.items():
         shifted = [t + start for t in times]
-        if topic != tp.EVENTS_TOPIC:  # the readings after the last command, and their answer
-            shifted.append(start + steps * DT_NS)
+        if topic not in (tp.EVENTS_TOPIC, scene.TF_STATIC_TOPIC):
+            shifted.append(start + steps * DT_NS)  # the readings after the last command
         assert live_times[topic] == shifted, topic
 
 
@@ -352,7 +355,9 @@ def test_log_times_are_simulation_time_whatever_the_arrival_order():
     assert next(iter(specs)) == tp.EVENTS_TOPIC  # subscribed first
     kinds = {name: log_time_kind(spec) for name, spec in specs.items()}
     assert kinds[tp.EVENTS_TOPIC] is LogTime.EVENT and kinds["/cmd_vel"] is LogTime.LATEST
-    assert {kinds[n] for n in specs if n not in (tp.EVENTS_TOPIC, "/cmd_vel")} == {LogTime.STAMP}
+    latest = {"/cmd_vel", *(s.name for s in scene.SCENE_TOPICS)}  # no stamp in front
+    assert {kinds[n] for n in latest} == {LogTime.LATEST}
+    assert {kinds[n] for n in specs if n not in {tp.EVENTS_TOPIC, *latest}} == {LogTime.STAMP}
 
     clock = SimClock()
     stamp = t["builtin_interfaces/msg/Time"](sec=3, nanosec=200_000_000)

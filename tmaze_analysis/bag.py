@@ -434,7 +434,7 @@ def _imu_layout() -> _Layout:
         unknown[0] = -1.0  # covariance[0] = -1: this estimate is not provided
         accel = v["accel"]
         return t["sensor_msgs/msg/Imu"](
-            header=_header(v, tp.BASE_FRAME),
+            header=_header(v, tp.IMU_FRAME),
             orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
             orientation_covariance=unknown,
             angular_velocity=t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
@@ -534,7 +534,8 @@ def _event_bytes(event: Mapping[str, Any]) -> bytes:
 def write_trial_bag(
     path: str | os.PathLike[str], trial: TrialRecord, overwrite: bool = False
 ) -> Path:
-    """Write one trial to a bag with every topic of ``TOPICS``, all on the simulation clock.
+    """Write one trial to a bag with every topic of ``TOPICS`` and the scene (/tf, /tf_static,
+    /maze/markers: tmaze_analysis.scene), all on the simulation clock.
 
     Step k's messages carry header stamp and log time ``t0_ns + k * dt``, in the order the live
     graph publishes them: /clock, an ``episode_start`` event of that step, the sensors, /odom, the
@@ -581,12 +582,18 @@ def write_trial_bag(
     custom = {
         str(k): json.dumps(v, default=_json_default) for k, v in (trial.metadata or {}).items()
     }
-    with BagWriter(path, TOPICS, overwrite=overwrite, custom_data=custom) as bag:
+    from tmaze_analysis import scene  # it builds on this module
+
+    stamps_ns = trial.t0_ns + dt_ns * np.arange(n, dtype=np.int64)
+    frames = scene.trial_scene(stamps_ns, trial.pose, trial.seed)
+    topics = [*TOPICS.values(), *scene.SCENE_TOPICS]
+    with BagWriter(path, topics, overwrite=overwrite, custom_data=custom) as bag:
         for k in range(n):
             items = [(t, per_topic[t][k]) for t in before]
             items += event_items(k, starts=True)
             items += [(t, per_topic[t][k]) for t in after]
             items += event_items(k, starts=False)
+            items += frames[k]
             bag._write_many(items, trial.t0_ns + k * dt_ns)
         for step in sorted(s for s in events if s >= n):
             items = event_items(step, starts=True) + event_items(step, starts=False)

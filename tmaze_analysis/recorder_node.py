@@ -50,6 +50,7 @@ from functools import partial
 from types import MappingProxyType, TracebackType
 from typing import TYPE_CHECKING, Self
 
+from tmaze_analysis import scene
 from tmaze_analysis import topics as tp
 from tmaze_analysis.bag import BagError, BagWriter, typestore
 from tmaze_analysis.topics import TOPICS, TopicSpec
@@ -66,7 +67,11 @@ if TYPE_CHECKING:
 NODE_NAME = "tmaze_recorder"
 CMD_VEL_TOPIC = "/cmd_vel"
 RECORDABLE: Mapping[str, TopicSpec] = MappingProxyType(
-    {**TOPICS, CMD_VEL_TOPIC: TopicSpec(CMD_VEL_TOPIC, "geometry_msgs/msg/Twist")}
+    {
+        **TOPICS,
+        CMD_VEL_TOPIC: TopicSpec(CMD_VEL_TOPIC, "geometry_msgs/msg/Twist"),
+        **{spec.name: spec for spec in scene.SCENE_TOPICS},
+    }
 )
 """Every topic the recorder knows the type and QoS of."""
 DEFAULT_TOPICS: tuple[str, ...] = tuple(RECORDABLE)
@@ -165,6 +170,15 @@ def _message_class(msgtype: str) -> type:
     return getattr(importlib.import_module(f"{package}.msg"), name)
 
 
+def _has_type(msgtype: str) -> bool:
+    """Whether rclpy can have this message type (its Python package is installed)."""
+    try:
+        _message_class(msgtype)
+    except ImportError:
+        return False
+    return True
+
+
 def _qos(spec: TopicSpec) -> object:
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -214,8 +228,19 @@ class Recorder:
         except BaseException:
             self._release()
             raise
+        # Without tf2_msgs (no wheel on the package index) /tf cannot be subscribed: the bag
+        # gets it from /odom (odom -> base_link at each pose) and /tf_static from the robot's
+        # sensor poses with the first /odom, as tmaze demo writes them.
+        names = {spec.name for spec in specs}
+        self._derive_tf = scene.TF_TYPE in {s.msgtype for s in specs} and not _has_type(
+            scene.TF_TYPE
+        )
+        self._tf_static_due = self._derive_tf and scene.TF_STATIC_TOPIC in names
+        self._tf_from_odom = self._derive_tf and {scene.TF_TOPIC, tp.ODOM_TOPIC} <= names
         try:
             for spec in specs:
+                if self._derive_tf and spec.msgtype == scene.TF_TYPE:
+                    continue
                 self._subscriptions.append(
                     self.node.create_subscription(
                         _message_class(spec.msgtype),
@@ -256,9 +281,19 @@ class Recorder:
             return
         try:
             self.bag.write(topic, data, log_time)
+            if topic == tp.ODOM_TOPIC and self._derive_tf:
+                self._write_tf(data, log_time)
         except BagError:
             if not self._closed:  # a message served while closing is simply not recorded
                 raise
+
+    def _write_tf(self, odom: bytes, log_time: int) -> None:
+        """/tf_static (once) and /tf for one recorded /odom."""
+        if self._tf_static_due:
+            self._tf_static_due = False
+            self.bag.write(scene.TF_STATIC_TOPIC, scene.tf_static_cdr(log_time), log_time)
+        if self._tf_from_odom:
+            self.bag.write(scene.TF_TOPIC, scene.odom_tf_cdr_from_odom(odom), log_time)
 
     def close(self) -> None:
         """Finish the bag, then drop the subscriptions (and the recorder's own node)."""

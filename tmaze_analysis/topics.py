@@ -26,6 +26,13 @@ import yaml
 
 from tmaze_controller.genome import N_NEURONS
 from tmaze_sim.robot import CAMERA_HEIGHT, CAMERA_WIDTH, IR_MAX_RANGE, N_IR
+from tmaze_sim.scene import (  # noqa: F401 (re-exported: the messages' frame ids)
+    BASE_FRAME,
+    CAMERA_FRAME,
+    IMU_FRAME,
+    ODOM_FRAME,
+    RANGE_FRAMES,
+)
 
 Reliability = Literal["reliable", "best_effort"]
 Durability = Literal["volatile", "transient_local"]
@@ -101,15 +108,12 @@ _SPECS = (
 TOPICS: MappingProxyType[str, TopicSpec] = MappingProxyType({s.name: s for s in _SPECS})
 """Every topic of a tmaze trial, by fully qualified name, in the order a step publishes them."""
 
-# Message constants shared by the simulator node and the bag writer.
-RANGE_FRAMES: tuple[str, ...] = tuple(f"ps{i}" for i in range(N_IR))
+# Message constants shared by the simulator node and the bag writer; the frame ids are
+# tmaze_sim.scene's (imported above).
 RANGE_RADIATION_TYPE = 1  # sensor_msgs/Range INFRARED
 RANGE_FIELD_OF_VIEW = 0.26  # rad
 RANGE_MIN = 0.0  # m
 RANGE_MAX = IR_MAX_RANGE  # m
-BASE_FRAME = "base_link"
-CAMERA_FRAME = "camera"
-ODOM_FRAME = "odom"
 IMAGE_WIDTH = CAMERA_WIDTH
 IMAGE_HEIGHT = CAMERA_HEIGHT
 IMAGE_ENCODING = "mono8"

@@ -44,6 +44,7 @@ from functools import partial
 
 import numpy as np
 
+from tmaze_analysis import scene
 from tmaze_analysis import topics as T  # noqa: N812
 from tmaze_cli.guard import ThrottledLog, guarded
 from tmaze_cli.rosenv import node_main
@@ -52,6 +53,7 @@ from tmaze_cli.rosparams import descriptor as _descriptor
 from . import robot as epuck
 from .batch import BatchSimulator, Readings
 from .rollout import trial_outcomes
+from .scene import maze_markers
 
 CONTROL_PERIOD_NS = round(epuck.CONTROL_PERIOD * 1e9)
 LOCKSTEP_RESEND_S = 0.5  # wall time without an answer before the readings are sent again
@@ -125,6 +127,7 @@ class SimNode:
         self.pub_odom = n.create_publisher(Odometry, "odom", depth)
         clock_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.pub_clock = n.create_publisher(Clock, "/clock", clock_qos)
+        self._create_scene_publishers()
         guard = partial(guarded, self.log)
         n.create_subscription(
             JointState, "wheel_velocities", guard("wheel_velocities", self._on_wheels), depth
@@ -204,6 +207,47 @@ class SimNode:
         n.declare_parameter(
             "autostart", True, _descriptor("start an episode at start-up", read_only=True)
         )
+        self.marker_bins = bool(
+            n.declare_parameter(
+                "marker_bins",
+                False,
+                _descriptor("maze/markers shows the analysis bins too", read_only=True),
+            ).value
+        )
+
+    def _create_scene_publishers(self) -> None:
+        """The maze as latched markers (relative `maze/markers`, odom frame), and with tf2_msgs
+        (a ROS 2 install; it has no wheel on the package index) /tf and a latched /tf_static.
+        All are published as CDR built from the message definitions (tmaze_analysis.scene),
+        the same bytes the bags hold."""
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        from visualization_msgs.msg import MarkerArray
+
+        n = self.node
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_markers = n.create_publisher(MarkerArray, "maze/markers", latched)
+        self._doors_shown: np.ndarray | None = None
+        try:
+            from tf2_msgs.msg import TFMessage
+        except ImportError:
+            self.pub_tf = None
+            n.get_logger().info(
+                "no tf2_msgs Python package: no /tf or /tf_static (bags still get them); "
+                "the maze markers are in the odom frame"
+            )
+            return
+        self.pub_tf = n.create_publisher(TFMessage, "/tf", QoSProfile(depth=100))
+        self.pub_tf_static = n.create_publisher(TFMessage, "/tf_static", latched)
+        self.pub_tf_static.publish(scene.tf_static_cdr(0))
+
+    def _publish_maze(self) -> None:
+        """The maze markers, when the doors differ from those last shown."""
+        doors = self.sim.task.door_closed[0]
+        if self._doors_shown is not None and np.array_equal(doors, self._doors_shown):
+            return
+        self._doors_shown = doors.copy()
+        markers = maze_markers(self.sim.maze, doors, bins=self.marker_bins)
+        self.pub_markers.publish(scene.markers_cdr(markers, self.time_ns, T.ODOM_FRAME))
 
     def destroy(self) -> None:
         self.node.destroy_node()
@@ -228,6 +272,7 @@ class SimNode:
         self._listeners = self.pub_events.get_subscription_count()
         self._event(self._start_event)
         self._publish_readings()
+        self._publish_maze()
 
     def _finish(self) -> None:
         out = trial_outcomes(self.sim)[0]
@@ -317,6 +362,7 @@ class SimNode:
         self.time_ns += CONTROL_PERIOD_NS
         self._resends = 0
         self._publish_readings()
+        self._publish_maze()
         for _, ev in events:
             self._event(ev)
         if self.sim.done[0]:
@@ -339,7 +385,7 @@ class SimNode:
             )
             self._ranges.append(r)
         self._imu = m["Imu"]()
-        self._imu.header.frame_id = T.BASE_FRAME
+        self._imu.header.frame_id = T.IMU_FRAME
         self._imu.orientation_covariance[0] = -1.0
         self._imu.angular_velocity_covariance[0] = -1.0
         self._image = m["Image"]()
@@ -378,6 +424,8 @@ class SimNode:
         pose.orientation.z, pose.orientation.w = float(np.sin(yaw / 2)), float(np.cos(yaw / 2))
         odom.twist.twist.linear.x, odom.twist.twist.angular.z = r.twist[0].tolist()
         self.pub_odom.publish(odom)
+        if self.pub_tf is not None:
+            self.pub_tf.publish(scene.odom_tf_cdr(np.array([self.time_ns]), r.pose[:1])[0])
 
 
 def _parser() -> argparse.ArgumentParser:
