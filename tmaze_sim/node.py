@@ -157,14 +157,29 @@ class SimNode:
         self._start_event: dict | None = None
         self._listeners = 0  # task/events subscribers when the episode was last announced
         self._autostart_by = time.monotonic() + AUTOSTART_WAIT_S if autostart else None
+        self._matched: tuple[int, ...] = ()
+        self._matched_since = time.monotonic()
+        # The simulator makes sim time (/clock) and never runs on it: on use_sim_time its timers
+        # would wait for the clock they drive (lockstep: no resend, a deadlock; free-running:
+        # each step's /clock fires the next at once, 38.7x instead of 1x).
+        from rclpy.clock import Clock as RosClock
+        from rclpy.clock import ClockType
+
+        steady = RosClock(clock_type=ClockType.STEADY_TIME)
         if self.lockstep:
             # a controller that joined late (or lost a message) gets the readings again
-            n.create_timer(LOCKSTEP_RESEND_S, guard("resend", self._on_resend_timer))
+            n.create_timer(LOCKSTEP_RESEND_S, guard("resend", self._on_resend_timer), clock=steady)
         else:
             n.create_timer(
-                epuck.CONTROL_PERIOD / self.real_time_factor, guard("step", self._on_timer)
+                epuck.CONTROL_PERIOD / self.real_time_factor,
+                guard("step", self._on_timer),
+                clock=steady,
             )
-        n.create_timer(ANNOUNCE_PERIOD_S, guard("announce", self._on_announce_timer))
+        n.create_timer(ANNOUNCE_PERIOD_S, guard("announce", self._on_announce_timer), clock=steady)
+        if n.get_parameter("use_sim_time").value:
+            n.get_logger().info(
+                "use_sim_time ignored: sim_node publishes /clock and steps on the steady clock"
+            )
         self._on_announce_timer()
 
     def _declare_parameters(self) -> None:
