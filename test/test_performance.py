@@ -33,15 +33,19 @@ from tmaze_sim.accuracy import (
     wall_contact,
 )
 from tmaze_sim.batch import BatchSimulator
+from tmaze_sim.kernels import task_flags
+from tmaze_sim.maze import DEFAULT_MAZE as MAZE
 from tmaze_sim.mjcf import PHYSICS
 from tmaze_sim.sensing import (
     ACCEL_NOISE_COLS,
     IR_NOISE,
     PIXEL_NOISE_COLS,
     accelerometer,
+    counter_normal,
     ir_distances,
     sensor_noise,
 )
+from tmaze_sim.task import HOME_RADIUS, REWARD_RADIUS, DoorLogic
 
 
 def test_camera_frame_block_means_equal_the_plain_mean():
@@ -195,3 +199,63 @@ def test_physics_settings_are_the_cheapest_accurate_ones():
         assert contact["speed_after_stop"] < MAX_SPEED_AFTER_STOP, contact
     fewer = replace(PHYSICS, substeps=PHYSICS.substeps - 1)
     assert route_errors(fewer)[0] > MAX_LAP_ERROR_M
+
+
+def _splitmix64(x):
+    x = x + np.uint64(0x9E3779B97F4A7C15)
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return x ^ (x >> np.uint64(31))
+
+
+def test_noise_kernels_equal_the_numpy_hash_and_box_muller():
+    """counter_normal: splitmix64 keys per (seed, step, channel), one mix per pair, Box-Muller
+    on the two 32-bit halves; the kernels give exactly what numpy gives."""
+    rng = np.random.default_rng(13)
+    seed, step = rng.integers(-(2**40), 2**40, 3000), rng.integers(-1, 6000, 3000)
+    with np.errstate(over="ignore"):
+        key = _splitmix64(seed.astype(np.uint64) * np.uint64(0x632BE59BD9B4E019))
+        key = _splitmix64(key ^ (step.astype(np.uint64) + np.uint64(1)))
+        key = _splitmix64(key ^ np.uint64(1 << 32))
+        bits = _splitmix64(
+            key[:, None] + np.arange(46, dtype=np.uint64) * np.uint64(0xD1B54A32D192ED03)
+        )
+    scale = 1.0 / 4294967296.0
+    u1 = ((bits >> np.uint64(32)).astype(np.float64) + 0.5) * scale
+    u2 = ((bits & np.uint64(0xFFFFFFFF)).astype(np.float64) + 0.5) * scale
+    r, theta = np.sqrt(-2.0 * np.log(u1)), 2.0 * np.pi * u2
+    want = np.concatenate([r * np.cos(theta), r * np.sin(theta)], axis=1)[:, :91]
+    assert np.array_equal(counter_normal(seed, step, 1, 91), want)
+
+
+def test_task_kernel_equals_the_numpy_tests():
+    """kernels.task_flags: the rule tests of TaskState.update, as numpy states them."""
+    rng = np.random.default_rng(17)
+    n = 4000
+    logic = DoorLogic(MAZE)
+    xy = rng.uniform((0, 0), MAZE.spec.size, (n, 2))
+    phase = rng.integers(0, 3, n)
+    visited_lap = rng.random((n, 4)) < 0.3
+    ids = np.arange(n)
+    flags, arm = np.empty((n, 3), bool), np.empty(n, np.int64)
+    passed, entering = np.empty((n, len(logic.behind_door)), bool), np.empty((n, 4), bool)
+    task_flags(ids, xy, phase, visited_lap, logic.rules, flags, passed, entering, arm)
+    x, y = xy[:, 0], xy[:, 1]
+    lap = (phase == 0) & (np.abs(x - logic.stem_x) < logic.half_width)
+    lap &= y > logic.home[1] + logic.pass_distance
+    p = np.where(lap, 1, phase)
+    rel = xy[:, None, :] - logic.behind_center[None]
+    along = (rel * logic.behind_direction[None]).sum(axis=2)
+    across = np.abs(
+        rel[..., 0] * logic.behind_direction[:, 1] - rel[..., 1] * logic.behind_direction[:, 0]
+    )
+    want_passed = (p != 0)[:, None] & (along > logic.pass_distance) & (across < logic.half_width)
+    d = np.linalg.norm(xy[:, None, :] - MAZE.reward_sites[None], axis=2)
+    want_entering = (d < REWARD_RADIUS) & ~(visited_lap & ~lap[:, None])
+    top = (p == 1) & (y > logic.top_y - logic.half_width)
+    p = np.where(top, 2, p)
+    home = (p == 2) & (np.linalg.norm(xy - logic.home[None], axis=1) < HOME_RADIUS)
+    assert np.array_equal(flags, np.column_stack([lap, top, home]))
+    assert np.array_equal(passed, want_passed) and np.array_equal(entering, want_entering)
+    assert np.array_equal(arm, np.abs(x[:, None] - logic.t3_x[None]).argmin(axis=1))
+    assert min(lap.sum(), top.sum(), want_passed.sum(), want_entering.sum()) > 0

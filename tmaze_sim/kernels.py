@@ -398,3 +398,54 @@ def readings(rows, dist, geom, noise, qpos, qvel, prev_velocity, cos_yaw, sin_ya
             pose[i, k] = qpos[i, k]
         twist[i, 0] = c * qvel[i, 0] + s * qvel[i, 1]
         twist[i, 1] = qvel[i, 2]
+
+
+# --- task rules ------------------------------------------------------------------------------
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+def task_flags(ids, xy, phase, visited_lap, rules, flags, passed, entering, arm):
+    """The tests of one step's task rules for trials `ids` at xy (len(ids), 2), in the order
+    TaskState.update applies them (a lap start makes the trial outbound for the later tests, a
+    lap start forgets the lap's visits, reaching the top makes it return): per row, flags[r] =
+    (lap start, top reached, home reached); passed (len(ids), doors behind), entering
+    (len(ids), 4) and the nearest top junction `arm`. Returns which of lap, passed, entering,
+    top, home hold for any row, as bits 1, 2, 4, 8, 16."""
+    stem_x, half_width, lap_y, pass_distance, top_y, reward_radius, home, home_radius = rules[:8]
+    centers, directions, sites, t3_x = rules[8:]
+    out, ret = 1, 2  # Phase.OUTBOUND, Phase.RETURN
+    any_flags = 0
+    for r in range(len(ids)):
+        i = ids[r]
+        x, y = xy[r, 0], xy[r, 1]
+        p = phase[i]
+        lap = p == 0 and abs(x - stem_x) < half_width and y > lap_y
+        if lap:
+            p = out
+            any_flags |= 1
+        for b in range(len(centers)):
+            rel0, rel1 = x - centers[b, 0], y - centers[b, 1]
+            along = rel0 * directions[b, 0] + rel1 * directions[b, 1]
+            across = abs(rel0 * directions[b, 1] - rel1 * directions[b, 0])
+            passed[r, b] = p != 0 and along > pass_distance and across < half_width
+            if passed[r, b]:
+                any_flags |= 2
+        for a in range(len(sites)):
+            dx, dy = x - sites[a, 0], y - sites[a, 1]
+            inside = math.sqrt(dx * dx + dy * dy) < reward_radius
+            entering[r, a] = inside and (lap or not visited_lap[i, a])
+            if entering[r, a]:
+                any_flags |= 4
+        top = p == out and y > top_y
+        nearest, gap = 0, abs(x - t3_x[0])
+        for k in range(1, len(t3_x)):
+            if abs(x - t3_x[k]) < gap:
+                nearest, gap = k, abs(x - t3_x[k])
+        arm[r] = nearest
+        if top:
+            p = ret
+            any_flags |= 8
+        dx, dy = x - home[0], y - home[1]
+        at_home = p == ret and math.sqrt(dx * dx + dy * dy) < home_radius
+        if at_home:
+            any_flags |= 16
+        flags[r, 0], flags[r, 1], flags[r, 2] = lap, top, at_home
+    return any_flags

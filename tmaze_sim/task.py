@@ -17,6 +17,7 @@ from enum import IntEnum
 import numpy as np
 
 from . import robot as epuck
+from .kernels import task_flags
 from .maze import DIRECTIONS, Maze
 
 TIMEOUT_STEPS = 5000  # control steps (320 s): the paper's trial timeout
@@ -87,6 +88,21 @@ class DoorLogic:
         self.stem_x, self.home = s.home[0], np.array(s.home)
         self.half_width = m.half_width
         self.boxes = m.doors
+        # the numbers kernels.task_flags tests against, in its order
+        self.rules = (
+            float(self.stem_x),
+            float(self.half_width),
+            float(self.home[1] + self.pass_distance),
+            float(self.pass_distance),
+            float(self.top_y - self.half_width),
+            REWARD_RADIUS,
+            self.home,
+            HOME_RADIUS,
+            np.ascontiguousarray(self.behind_center),
+            np.ascontiguousarray(self.behind_direction),
+            np.ascontiguousarray(m.reward_sites, dtype=np.float64),
+            np.ascontiguousarray(self.t3_x, dtype=np.float64),
+        )
 
 
 class TaskState:
@@ -137,55 +153,48 @@ class TaskState:
         events: list[tuple[int, dict]] = []
         self.steps[ids] += 1
         x, y = xy[:, 0], xy[:, 1]
-        phase = self.phase[ids]
+        # every test below, computed for all rows in one compiled pass (kernels.task_flags)
+        n = len(ids)
+        flags, arm = np.empty((n, 3), bool), np.empty(n, np.int64)
+        passed = np.empty((n, len(L.behind_door)), bool)
+        entering = np.empty((n, N_ARMS), bool)
+        xy, ids = np.ascontiguousarray(xy, np.float64), np.asarray(ids, np.int64)
+        found = task_flags(
+            ids, xy, self.phase, self.visited_lap, L.rules, flags, passed, entering, arm
+        )
 
         # leaving home northward starts a lap: every outbound door opens again
-        lap = (phase == Phase.HOME) & (np.abs(x - L.stem_x) < L.half_width)
-        lap &= y > L.home[1] + L.pass_distance
-        for i in ids[lap]:
+        for i in ids[flags[:, 0]] if found & 1 else ():
             self.phase[i] = Phase.OUTBOUND
             self.lap_arm[i] = -1
             self.visited_lap[i] = False
             self.door_wanted[i] = False
             self.door_wanted[i, L.home_doors] = True
             events.append((int(i), {"event": "lap_start", "step": int(self.steps[i])}))
-        phase = self.phase[ids]
 
         # a door closes behind a robot that got past a turn into the door's branch
-        out = phase == Phase.OUTBOUND
-        away = phase != Phase.HOME
-        rel = xy[:, None, :] - L.behind_center[None]  # (n, doors, 2)
-        along = (rel * L.behind_direction[None]).sum(axis=2)
-        across = np.abs(
-            rel[..., 0] * L.behind_direction[:, 1] - rel[..., 1] * L.behind_direction[:, 0]
-        )
-        passed = away[:, None] & (along > L.pass_distance) & (across < L.half_width)
-        if passed.any():
+        if found & 2:
             wanted = self.door_wanted[ids]
             wanted[:, L.behind_door] |= passed
             self.door_wanted[ids] = wanted
 
         # reward visits: entering a site's radius, once per lap
-        d = np.linalg.norm(xy[:, None, :] - L.maze.reward_sites[None], axis=2)
-        entering = (d < REWARD_RADIUS) & ~self.visited_lap[ids]
-        for row, arm in zip(*np.nonzero(entering), strict=True):
+        for row, visit in zip(*np.nonzero(entering), strict=True) if found & 4 else ():
             i = ids[row]
-            repeat = bool(self.visited[i, arm])
-            self.visited_lap[i, arm] = True
-            self.visited[i, arm] = True
-            self.lap_arm[i] = arm
+            repeat = bool(self.visited[i, visit])
+            self.visited_lap[i, visit] = True
+            self.visited[i, visit] = True
+            self.lap_arm[i] = visit
             self.reward_visits[i] += 1
             self.repeats[i] += repeat
             self.rewards[i] += not repeat
-            self.reward_sequence[i].append(int(arm) + 1)
-            ev = {"event": "reward", "step": int(self.steps[i]), "arm": int(arm) + 1}
+            self.reward_sequence[i].append(int(visit) + 1)
+            ev = {"event": "reward", "step": int(self.steps[i]), "arm": int(visit) + 1}
             events.append((int(i), {**ev, "repeat": repeat}))
 
         # into T3_k's square: tops of all reward verticals and the far side close (before the
         # robot can reach the far door), home's door on the return side opens
-        top = out & (y > L.top_y - L.half_width)
-        arm = np.abs(x[:, None] - L.t3_x[None]).argmin(axis=1)
-        for row in np.flatnonzero(top):
+        for row in np.flatnonzero(flags[:, 1]) if found & 8 else ():
             i, k = ids[row], arm[row]
             self.phase[i] = Phase.RETURN
             self.door_wanted[i, L.top_doors] = True
@@ -193,10 +202,7 @@ class TaskState:
             self.door_wanted[i, L.home_door_for_arm[k]] = False
 
         # home again: a route is complete if the lap had a visit; home's doors close
-        home = (self.phase[ids] == Phase.RETURN) & (
-            np.linalg.norm(xy - L.home[None], axis=1) < HOME_RADIUS
-        )
-        for i in ids[home]:
+        for i in ids[flags[:, 2]] if found & 16 else ():
             self.phase[i] = Phase.HOME
             self.door_wanted[i, L.home_doors] = True
             if self.lap_arm[i] >= 0:
