@@ -100,7 +100,7 @@ def bag(tmp_path_factory: pytest.TempPathFactory, trial: TrialRecord) -> Path:
     return write_trial_bag(tmp_path_factory.mktemp("bags") / "trial_03", trial)
 
 
-BAG_TOPICS = {**tp.TOPICS, **{s.name: s for s in scene.SCENE_TOPICS}}
+BAG_TOPICS = {s.name: s for s in scene.DEMO_BAG_TOPICS}
 
 
 def expected_counts(trial: TrialRecord) -> dict[str, int]:

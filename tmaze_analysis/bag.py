@@ -586,8 +586,7 @@ def write_trial_bag(
 
     stamps_ns = trial.t0_ns + dt_ns * np.arange(n, dtype=np.int64)
     frames = scene.trial_scene(stamps_ns, trial.pose, trial.seed)
-    topics = [*TOPICS.values(), *scene.SCENE_TOPICS]
-    with BagWriter(path, topics, overwrite=overwrite, custom_data=custom) as bag:
+    with BagWriter(path, scene.DEMO_BAG_TOPICS, overwrite=overwrite, custom_data=custom) as bag:
         for k in range(n):
             items = [(t, per_topic[t][k]) for t in before]
             items += event_items(k, starts=True)

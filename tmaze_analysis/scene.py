@@ -15,7 +15,7 @@ from functools import cache
 import numpy as np
 
 from tmaze_analysis.bag import _Layout, _layout, typestore
-from tmaze_analysis.topics import QosProfile, TopicSpec
+from tmaze_analysis.topics import TOPICS, QosProfile, TopicSpec
 from tmaze_sim.maze import DEFAULT_MAZE
 from tmaze_sim.offline import replay_task
 from tmaze_sim.scene import (
@@ -40,6 +40,8 @@ SCENE_TOPICS = (
     TopicSpec(TF_STATIC_TOPIC, TF_TYPE, LATCHED),
     TopicSpec(MARKERS_TOPIC, MARKERS_TYPE, LATCHED),
 )
+DEMO_BAG_TOPICS: tuple[TopicSpec, ...] = (*TOPICS.values(), *SCENE_TOPICS)
+"""Every topic of a tmaze demo bag."""
 
 
 def _time(stamp_ns: int) -> object:

@@ -37,6 +37,7 @@ from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
 from tmaze_cli.rosenv import node_main
+from tmaze_cli.rosparams import descriptor
 
 from .evaluation import Evaluator
 from .fast import FastEvaluator
@@ -57,7 +58,6 @@ PROGRESS_DEPTH = 100  # a subscriber that lags a few generations still sees ever
 @cache
 def _ros() -> SimpleNamespace:
     """rclpy and the interfaces, imported on first use: after main's apply_defaults()."""
-    from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from std_msgs.msg import String
@@ -66,7 +66,6 @@ def _ros() -> SimpleNamespace:
     return SimpleNamespace(
         Node=Node,
         Parameter=Parameter,
-        ParameterDescriptor=ParameterDescriptor,
         String=String,
         Trigger=Trigger,
     )
@@ -117,16 +116,30 @@ class EvolverNode:
         """Create the node, declare its parameters and services; start if autostart."""
         ros = _ros()
         self.node = ros.Node(NODE_NAME, context=context, parameter_overrides=parameter_overrides)
-        n, describe = self.node, ros.ParameterDescriptor
-        n.declare_parameter("preset", DEFAULT_PRESET, describe(description=str(sorted(PRESETS))))
+        n = self.node
+        # Everything but autostart is read by each ~/start, so it may change between runs.
+        n.declare_parameter(
+            "preset", DEFAULT_PRESET, descriptor(f"one of {', '.join(sorted(PRESETS))}")
+        )
         for name in OVERRIDES:
             n.declare_parameter(
-                name, ros.Parameter.Type.INTEGER, describe(description="unset: the preset's")
+                name,
+                ros.Parameter.Type.INTEGER,
+                descriptor(
+                    f"overrides the preset's {name} (unset: the preset's)",
+                    integers=((0, 2**63 - 1) if name == "seed" else (1, 2**31 - 1)),
+                ),
             )
-        n.declare_parameter("out_dir", "", describe(description="output directory (required)"))
-        n.declare_parameter("resume", False)
-        n.declare_parameter("backend", BACKENDS[0], describe(description=" | ".join(BACKENDS)))
-        autostart = bool(n.declare_parameter("autostart", False).value)
+        n.declare_parameter("out_dir", "", descriptor("output directory (required)"))
+        n.declare_parameter(
+            "resume", False, descriptor("continue the runs in out_dir from their checkpoints")
+        )
+        n.declare_parameter("backend", BACKENDS[0], descriptor(f"one of {', '.join(BACKENDS)}"))
+        autostart = bool(
+            n.declare_parameter(
+                "autostart", False, descriptor("start an evolution at start-up", read_only=True)
+            ).value
+        )
         self._progress = n.create_publisher(ros.String, "~/progress", PROGRESS_DEPTH)
         n.create_service(ros.Trigger, "~/start", self._on_start)
         n.create_service(ros.Trigger, "~/stop", self._on_stop)
