@@ -3,6 +3,7 @@ are given, in bags and live, and the laps a bag without task events still has.""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import subprocess
@@ -15,7 +16,7 @@ from rosbags.rosbag2 import Reader
 
 from tmaze_analysis import scene
 from tmaze_analysis import topics as tp
-from tmaze_analysis.bag import typestore, write_trial_bag
+from tmaze_analysis.bag import BagWriter, read_bag, typestore, write_trial_bag
 from tmaze_analysis.demo import run_demo_trials
 from tmaze_controller.genome import load_genome
 from tmaze_sim import robot
@@ -179,3 +180,38 @@ def test_the_foxglove_layout_shows_topics_a_bag_has():
     for plot in ("Plot!ranges", "Plot!activity"):
         named |= {p["value"].split(".")[0] for p in panels[plot]["paths"]}
     assert named <= bag_topics, named - bag_topics
+
+
+def test_a_bag_without_task_events_gets_the_laps_its_events_had(demo_trial, tmp_path):
+    """tmaze analyze on a bag whose /task/events were not recorded: the laps, rewards and
+    routes come from /odom through the task's rules, as the bag's own events had them."""
+    (want,) = read_bag(write_trial_bag(tmp_path / "with", demo_trial))
+    silent = dataclasses.replace(demo_trial, events=[])
+    (got,) = read_bag(write_trial_bag(tmp_path / "without", silent))
+
+    def laps(events):
+        return [{k: v for k, v in e.items() if k != "stamp_ns"} for e in events[1:-1]]
+
+    assert laps(got.events) == laps(want.events) and len(laps(want.events)) >= 3
+    assert got.reward_sequence == want.reward_sequence == [2]
+    assert (got.rewards, got.routes_completed, got.repeats) == (1, 1, 0)
+    # the last pose reads as the readings after the last command, as in a recording
+    assert np.array_equal(got.pose, want.pose[:-1]) and got.seed is None
+
+
+def test_a_namespaced_bag_reads_under_its_namespace(demo_trial, tmp_path):
+    demo = write_trial_bag(tmp_path / "demo", demo_trial)
+    specs = {
+        s.name: dataclasses.replace(s, name=f"/robot1{s.name}")
+        for s in scene.DEMO_BAG_TOPICS
+        if s.name not in ("/clock", "/tf", "/tf_static")
+    }
+    with Reader(demo) as reader, BagWriter(tmp_path / "ns", list(specs.values())) as bag:
+        for connection, t, data in reader.messages():
+            if connection.topic in specs:
+                bag.write(specs[connection.topic].name, data, t)
+    (want,) = read_bag(demo)
+    (got,) = read_bag(tmp_path / "ns", namespace="/robot1")
+    assert got.events == want.events and np.array_equal(got.activity, want.activity)
+    assert np.array_equal(got.pose, want.pose) and np.array_equal(got.grey, want.grey)
+    assert read_bag(tmp_path / "ns") == []  # nothing at the root

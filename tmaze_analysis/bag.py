@@ -880,6 +880,29 @@ class _EpisodeSplitter:
         before = len(np.unique(self._prologue.odom.stamps[: self._prologue.odom.n]))
         return before + sum(e.surplus for e in self.episodes)
 
+    def reconstruct(self, source: Path) -> bool:
+        """Make the messages read before any episode_start one episode, its events those of the
+        task's rules replayed over its /odom path (tmaze_sim.offline: what the simulator would
+        have announced; the path must be in the maze's frame); whether there was a path. Its
+        last /odom row counts as the readings after the last command, as in a recording."""
+        from tmaze_sim.offline import replay_task
+
+        rows = self._prologue
+        stamps, first = np.unique(rows.odom.stamps[: rows.odom.n], return_index=True)
+        if not len(stamps):
+            return False
+        poses = rows.odom.values[: rows.odom.n][first][:, :3]
+        replay = replay_task(poses, seed=None, max_steps=max(len(poses) - 1, 1))
+        start = {**replay.events[0], "stamp_ns": int(stamps[0])}
+        episode = _Episode(start, source)
+        episode.claim(rows, int(stamps[0]))
+        episode.events += replay.events[1:]
+        episode.end = replay.events[-1]
+        episode.odom_at_end = episode.odom.n
+        self.episodes.append(episode)
+        self._prologue = _Episode({}, Path())
+        return True
+
     def add(self, topic: str, msg: Any, source: Path) -> None:
         current = self.episodes[-1] if self.episodes else self._prologue
         if topic == tp.EVENTS_TOPIC:
@@ -990,23 +1013,29 @@ def _bag_files(path: Path) -> tuple[list[Path], dict[str, Any]]:
 
 
 def read_bag(
-    path: str | os.PathLike[str], *, bin_index: BinIndex | None = None
+    path: str | os.PathLike[str], *, bin_index: BinIndex | None = None, namespace: str = ""
 ) -> list[TrialArrays]:
     """Read the episodes of one bag (a rosbag2 directory or a single .mcap file).
 
     ``bin_index`` maps (T, 2) positions to analysis bins; the default is
     ``tmaze_sim.maze.DEFAULT_MAZE.bin_index``. Memory stays proportional to the episodes' arrays:
     only /odom, the sensors, /rnn/activity, /wheel_velocities and /task/events are decoded, one
-    at a time.
+    at a time. ``namespace`` (e.g. ``/robot1``): read the topics under it (``/robot1/odom``...),
+    as a recorder in that namespace records them. A bag without task events (a real robot's, or
+    one that did not record them) is read as one episode whose events are the task's rules
+    replayed over its /odom path (`_EpisodeSplitter.reconstruct`).
     """
     path = Path(path)
     files, custom = _bag_files(path)
     ts = typestore()
     splitter = _EpisodeSplitter()
     skipped: list[str] = []
+    prefix = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    wanted = frozenset(prefix + t for t in _READ_TOPICS)
     for file in files:
-        messages = _RawMessages(file, _READ_TOPICS)
+        messages = _RawMessages(file, wanted)
         for topic, msgtype, data in messages:
+            topic = topic[len(prefix) :]
             expected = TOPICS[topic].msgtype
             if msgtype != expected:
                 raise BagError(f"{file}: {topic} has type {msgtype!r}, expected {expected!r}")
@@ -1020,6 +1049,12 @@ def read_bag(
                 skipped.append(str(exc))
         if messages.truncated and splitter.episodes:
             splitter.episodes[-1].truncated = True
+    if not splitter.episodes and splitter.reconstruct(files[0]):
+        _log.warning(
+            "%s: no task events: one episode, its laps, rewards and routes reconstructed from "
+            "/odom with the task's rules",
+            path,
+        )
     if skipped:
         _log.warning(
             "%s: skipped %d messages that cannot be part of a trial (the first: %s)",
@@ -1058,9 +1093,11 @@ def read_bags(
     paths_or_dirs: str | os.PathLike[str] | Iterable[str | os.PathLike[str]],
     *,
     bin_index: BinIndex | None = None,
+    namespace: str = "",
 ) -> list[TrialArrays]:
     """Read the episodes of several bags; a directory that is not a bag contributes each of its
-    subdirectories that is one (holding metadata.yaml or a .mcap file), in name order."""
+    subdirectories that is one (holding metadata.yaml or a .mcap file), in name order; the
+    topics under ``namespace`` (see `read_bag`)."""
     if isinstance(paths_or_dirs, str | os.PathLike):
         paths_or_dirs = [paths_or_dirs]
     trials: list[TrialArrays] = []
@@ -1074,5 +1111,5 @@ def read_bags(
         else:
             raise BagError(f"{path}: no such bag")
         for bag in bags:
-            trials.extend(read_bag(bag, bin_index=bin_index))
+            trials.extend(read_bag(bag, bin_index=bin_index, namespace=namespace))
     return trials

@@ -1,10 +1,13 @@
 """`recorder_node` (ROS node `tmaze_recorder`): the live graph's topics into a rosbag2 MCAP bag.
 
 Parameters
-  topics     string[]; the topics to record (absolute names; a missing leading ``/`` is added).
-             Default: everything the simulator and controller publish, the ``TOPICS`` table
-             (/clock and /task/events included) and /cmd_vel (declared in the bag even when no
-             controller publishes it, since a bag's topics are fixed when it is opened).
+  topics     string[]; the topics to record: relative names are resolved in the node's
+             namespace (``recorder_node --ros-args -r __ns:=/robot1`` records /robot1/odom ...),
+             absolute ones kept; the bag holds the resolved names (``tmaze analyze --namespace``
+             reads them). Default: everything the simulator and controller publish, relative
+             (the ``TOPICS`` table, task/events included, and cmd_vel, declared in the bag even
+             when no controller publishes it, since a bag's topics are fixed when it is opened),
+             the maze markers, and /clock, /tf and /tf_static (global).
   output     the bag directory to create (required).
   overwrite  false (default): refuse an existing bag, and exit with status 2.
 
@@ -40,6 +43,7 @@ a topic loses the older ones, as any subscriber would.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import os
 import struct
@@ -56,6 +60,7 @@ from tmaze_analysis.bag import BagError, BagWriter, typestore
 from tmaze_analysis.topics import TOPICS, TopicSpec
 from tmaze_cli.guard import ThrottledLog
 from tmaze_cli.rosenv import node_main
+from tmaze_cli.rosparams import descriptor
 from tmaze_sim.events import count_field, parse_event
 from tmaze_sim.robot import CONTROL_PERIOD
 
@@ -74,7 +79,11 @@ RECORDABLE: Mapping[str, TopicSpec] = MappingProxyType(
     }
 )
 """Every topic the recorder knows the type and QoS of."""
-DEFAULT_TOPICS: tuple[str, ...] = tuple(RECORDABLE)
+# Relative, so a recorder in a namespace records that robot's topics; /clock and tf are global.
+GLOBAL_TOPICS = frozenset({tp.CLOCK_TOPIC, scene.TF_TOPIC, scene.TF_STATIC_TOPIC})
+DEFAULT_TOPICS: tuple[str, ...] = tuple(
+    name if name in GLOBAL_TOPICS else name.lstrip("/") for name in RECORDABLE
+)
 CONTROL_PERIOD_NS = round(CONTROL_PERIOD * 1e9)
 # Reader-side history per topic: about 3 s of a free-running sim at 20x real time, so a recorder
 # that stalls briefly (a chunk being compressed) loses nothing.
@@ -214,17 +223,29 @@ class Recorder:
         """Open the bag (BagError if it exists and not ``overwrite``) and subscribe."""
         from rclpy.node import Node
 
-        specs = topic_specs(topics)
+        given = list(topics)
+        specs = topic_specs(given)
         self._own_node = not isinstance(node_or_context, Node)
         self.node: Node = (
             Node(NODE_NAME, context=node_or_context) if self._own_node else node_or_context
         )
+        # Relative names are the node's namespace's, as `ros2 bag record` resolves them; the bag
+        # holds the resolved names (/robot1/odom for a recorder in /robot1).
+        resolved = {
+            "/" + t.lstrip("/"): t if t.startswith("/") else self.node.resolve_topic_name(t)
+            for t in given
+        }
+        self._names = {spec.name: resolved[spec.name] for spec in specs}
         self.clock = SimClock()
         self.log = ThrottledLog(self.node.get_logger())
         self._closed = False
         self._subscriptions: list[Subscription] = []
         try:
-            self.bag = BagWriter(output, specs, overwrite=overwrite)
+            self.bag = BagWriter(
+                output,
+                [dataclasses.replace(spec, name=self._names[spec.name]) for spec in specs],
+                overwrite=overwrite,
+            )
         except BaseException:
             self._release()
             raise
@@ -244,8 +265,8 @@ class Recorder:
                 self._subscriptions.append(
                     self.node.create_subscription(
                         _message_class(spec.msgtype),
-                        spec.name,
-                        partial(self._on_message, spec.name, log_time_kind(spec)),
+                        self._names[spec.name],
+                        partial(self._on_message, self._names[spec.name], log_time_kind(spec)),
                         _qos(spec),
                         raw=True,
                     )
@@ -281,7 +302,7 @@ class Recorder:
             return
         try:
             self.bag.write(topic, data, log_time)
-            if topic == tp.ODOM_TOPIC and self._derive_tf:
+            if self._derive_tf and topic == self._names.get(tp.ODOM_TOPIC):
                 self._write_tf(data, log_time)
         except BagError:
             if not self._closed:  # a message served while closing is simply not recorded
@@ -291,9 +312,10 @@ class Recorder:
         """/tf_static (once) and /tf for one recorded /odom."""
         if self._tf_static_due:
             self._tf_static_due = False
-            self.bag.write(scene.TF_STATIC_TOPIC, scene.tf_static_cdr(log_time), log_time)
+            tf_static = self._names[scene.TF_STATIC_TOPIC]
+            self.bag.write(tf_static, scene.tf_static_cdr(log_time), log_time)
         if self._tf_from_odom:
-            self.bag.write(scene.TF_TOPIC, scene.odom_tf_cdr_from_odom(odom), log_time)
+            self.bag.write(self._names[scene.TF_TOPIC], scene.odom_tf_cdr_from_odom(odom), log_time)
 
     def close(self) -> None:
         """Finish the bag, then drop the subscriptions (and the recorder's own node)."""
@@ -331,17 +353,26 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _declare_read_only(
+    node: Node, name: str, default: object, text: str, **ranges: object
+) -> object:
+    """Declare a start-up parameter, read-only, and return its value."""
+    return node.declare_parameter(name, default, descriptor(text, read_only=True, **ranges)).value
+
+
 class RecorderNode:
     """The `tmaze_recorder` node of `recorder_node`: parameters in, a Recorder on its node."""
 
-    def __init__(self, parameter_overrides: list) -> None:
+    def __init__(self, parameter_overrides: list, context: Context | None = None) -> None:
         from rclpy.node import Node
 
-        self.node = Node(NODE_NAME, parameter_overrides=parameter_overrides)
+        self.node = Node(NODE_NAME, context=context, parameter_overrides=parameter_overrides)
+        # All read-only: the bag is opened, and its topics fixed, at start-up.
+        declare = partial(_declare_read_only, self.node)
         try:
-            topics = self.node.declare_parameter("topics", list(DEFAULT_TOPICS)).value
-            output = str(self.node.declare_parameter("output", "").value)
-            overwrite = bool(self.node.declare_parameter("overwrite", False).value)
+            topics = declare("topics", list(DEFAULT_TOPICS), "topics to record")
+            output = str(declare("output", "", "bag directory to create (required)"))
+            overwrite = bool(declare("overwrite", False, "replace an existing bag"))
             if not output:
                 raise ValueError("no bag directory: set the parameter output (or --output)")
             self.recorder = Recorder(self.node, output, topics, overwrite)

@@ -5,6 +5,9 @@ bags (e.g. the --out of `tmaze demo`), whose episodes are that agent's trials in
 first --train build the references, the rest are tested). The agent is named after the `agent`
 recorded in the bags' metadata by `tmaze demo` when all its bags agree and the names of all
 arguments differ, else after the argument's directory name.
+
+Bags without task events (a real robot's) are read as one episode each, its laps, rewards and
+routes reconstructed from /odom with the simulator's task rules (tmaze_analysis.bag.read_bag).
 """
 
 from __future__ import annotations
@@ -34,6 +37,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--train", type=int, default=15, help="trials per agent that build the references (15)"
     )
     p.add_argument("--out", required=True, help="output directory")
+    p.add_argument(
+        "--namespace",
+        default="",
+        metavar="NS",
+        help="read the topics under this ROS namespace (/robot1/odom ...), as a recorder in it "
+        "records them",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -70,9 +80,10 @@ def agent_name(path: Path, trials: Sequence[TrialArrays]) -> str | None:
 
 
 def load_agents(
-    paths: Sequence[Path], n_train: int, progress: bool = True
+    paths: Sequence[Path], n_train: int, progress: bool = True, namespace: str = ""
 ) -> dict[str, list[TrialArrays]]:
-    """{agent: trials} of each argument's bags (see the module docstring), checked."""
+    """{agent: trials} of each argument's bags (see the module docstring; their topics under
+    `namespace`), checked."""
     from tqdm import tqdm
 
     from tmaze_analysis.bag import read_bag
@@ -86,7 +97,7 @@ def load_agents(
         for path, bags in listed:
             trials = []
             for bag in bags:
-                trials.extend(read_bag(bag))
+                trials.extend(read_bag(bag, namespace=namespace))
                 bar.update(1)
             loaded.append((path, trials))
     named = [agent_name(p, trials) for p, trials in loaded]
@@ -125,7 +136,9 @@ def run(args: argparse.Namespace) -> int:
             raise FileNotFoundError(f"{r}: no generations.csv (is it a run directory of evolve?)")
     ablation = values_by_condition(read_ablation_trials(args.ablation)) if args.ablation else None
     try:
-        agents = load_agents([Path(b) for b in args.bags], args.train, not args.quiet)
+        agents = load_agents(
+            [Path(b) for b in args.bags], args.train, not args.quiet, args.namespace
+        )
     except BagError as exc:
         # main reports ValueErrors as one-line errors; a BagError already names the file
         raise ValueError(str(exc)) from exc

@@ -29,14 +29,18 @@ class TaskReplay:
 
 
 def replay_task(
-    poses: np.ndarray, seed: int = 0, max_steps: int = TIMEOUT_STEPS, maze: Maze = DEFAULT_MAZE
+    poses: np.ndarray,
+    seed: int | None = 0,
+    max_steps: int = TIMEOUT_STEPS,
+    maze: Maze = DEFAULT_MAZE,
 ) -> TaskReplay:
     """Run the task over poses (T, 3) (x, y, yaw; row 0 the start, row k after control step
-    k) as BatchSimulator does: reset at row 0, one update per later row until the task ends."""
+    k) as BatchSimulator does: reset at row 0, one update per later row until the task ends.
+    The seed only labels the events (the rules do not use it); None: unknown, left out."""
     task = TaskState(1, DoorLogic(maze), max_steps)
     row = np.array([0])
     task.reset(row)
-    events = [{"event": "episode_start", "step": 0, "seed": int(seed)}]
+    events = [{"event": "episode_start", "step": 0}]
     closed = [task.door_closed[0].copy()]
     xy = np.asarray(poses, np.float64)[:, :2]
     for k in range(1, len(xy)):
@@ -45,6 +49,10 @@ def replay_task(
         events += [event for _, event in task.update(row, xy[k : k + 1])]
         closed.append(task.door_closed[0].copy())
     # trial_outcomes reads a simulator's task, seeds and size; this replay is a simulator of one
-    outcome = trial_outcomes(SimpleNamespace(task=task, seeds=np.array([seed]), n=1))[0]
+    outcome = trial_outcomes(SimpleNamespace(task=task, seeds=np.array([seed or 0]), n=1))[0]
+    if seed is None:
+        del outcome["seed"]
+    else:
+        events[0]["seed"] = int(seed)
     events.append({"event": "episode_end", "step": outcome["steps"], **outcome})
     return TaskReplay(events, np.array(closed), outcome)
