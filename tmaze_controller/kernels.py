@@ -12,31 +12,9 @@ import math
 import numba as nb
 import numpy as np
 
+from tmaze_sim.kernels import interp_scalar
+
 FLOAT_MAX = float(np.finfo(np.float64).max)
-
-
-@nb.njit(cache=True, inline="always", error_model="numpy")
-def _interp(x, xp, fp):
-    """np.interp(x, xp, fp) for one value, computed as numpy computes it."""
-    n = len(xp)
-    if math.isnan(x):
-        return x
-    if x < xp[0]:
-        return fp[0]
-    if x >= xp[n - 1]:
-        return fp[n - 1]
-    j = 0
-    while xp[j + 1] <= x:
-        j += 1
-    if xp[j] == x:
-        return fp[j]
-    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
-    y = slope * (x - xp[j]) + fp[j]
-    if math.isnan(y):
-        y = slope * (x - xp[j + 1]) + fp[j + 1]
-        if math.isnan(y) and fp[j] == fp[j + 1]:
-            y = fp[j]
-    return y
 
 
 @nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
@@ -47,7 +25,7 @@ def network_inputs(ranges, accel, image, tables, x):
     for r in range(x.shape[0]):
         for k in range(8):
             d = np.float64(ranges[r, k])
-            x[r, k] = _interp(math.inf if math.isnan(d) else d, table_d, table_raw) / raw_max
+            x[r, k] = interp_scalar(math.inf if math.isnan(d) else d, table_d, table_raw) / raw_max
         for k in range(3):
             a = np.float64(accel[r, k])
             g = rest[k] if math.isnan(a) else a / gravity
@@ -67,7 +45,7 @@ def avoidance(p, reflex, out):
             v = p[r, k]
             # nan_to_num(p, nan=0.0): NaN reads as far, +-inf as the largest floats
             v = 0.0 if math.isnan(v) else min(max(v, -FLOAT_MAX), FLOAT_MAX)
-            clearance = _interp(v * raw_max, raw_rev, d_rev) - contact[k]
+            clearance = interp_scalar(v * raw_max, raw_rev, d_rev) - contact[k]
             if k == 0 or clearance < least:
                 closest, least = k, clearance
         strength = min(max(1.0 - least / onset, 0.0), 1.0)

@@ -331,7 +331,7 @@ def box_muller(bits, log_u1, normals):
 
 # --- readings --------------------------------------------------------------------------------
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _interp(x, xp, fp):
+def interp_scalar(x, xp, fp):
     """np.interp(x, xp, fp) for one value, computed as numpy computes it."""
     n = len(xp)
     if math.isnan(x):
@@ -368,9 +368,9 @@ def readings(rows, dist, geom, noise, qpos, qvel, prev_velocity, cos_yaw, sin_ya
         i = rows[r]
         for k in range(8):  # IR: noise on the raw value, published as the distance
             d = dist[r, k] if dist[r, k] >= 0 else math.inf
-            raw = _interp(d, table_d, table_raw)
-            noisy_raw = raw * (1.0 + _interp(d, table_d, table_sd) * noise[r, k])
-            noisy = _interp(noisy_raw, raw_rev, d_rev)
+            raw = interp_scalar(d, table_d, table_raw)
+            noisy_raw = raw * (1.0 + interp_scalar(d, table_d, table_sd) * noise[r, k])
+            noisy = interp_scalar(noisy_raw, raw_rev, d_rev)
             ranges[i, k] = np.float32(math.inf if d > max_range else noisy)
         for col in range(10):  # camera: one column ray shades its 8 pixels
             hit = dist[r, 8 + col] >= 0
