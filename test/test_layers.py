@@ -33,10 +33,12 @@ KNOWN_UPWARD = {
     ("tmaze_controller.node", "tmaze_cli.rosenv"),
     ("tmaze_controller.node", "tmaze_cli.rosparams"),
     ("tmaze_evolver.node", "tmaze_cli.rosenv"),
+    ("tmaze_evolver.node", "tmaze_cli.rosparams"),
     ("tmaze_evolver.ros_backend", "tmaze_cli.guard"),
     ("tmaze_evolver.ros_bench", "tmaze_cli.rosenv"),
     ("tmaze_analysis.recorder_node", "tmaze_cli.guard"),
     ("tmaze_analysis.recorder_node", "tmaze_cli.rosenv"),
+    ("tmaze_analysis.recorder_node", "tmaze_cli.rosparams"),
 }
 
 

@@ -54,6 +54,7 @@ COMMANDS = (
     "analyze",
     "trial",
     "up",
+    "replay",
     "bench",
     "maze",
     "doctor",

@@ -1,0 +1,91 @@
+"""Play a bag back into a live ROS graph, the way `ros2 bag play --clock` would, for users
+without rosbag2 (`tmaze replay BAG`).
+
+Every recorded topic but the controller's own (its commands and activity: a live controller is
+what the replay is for) is published again as the recorded CDR bytes, at the recorded pace (log
+time) scaled by ``rate``, with each topic's QoS as tmaze offers it (the maze and /tf_static
+latched); /clock is published from the log times, so nodes on use_sim_time follow the bag's
+time. A topic whose message type has no Python package here (tf2_msgs from pip) is skipped.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections.abc import Iterable
+from pathlib import Path
+
+from rosbags.rosbag2 import Reader
+
+from tmaze_analysis import topics as tp
+from tmaze_analysis.recorder_node import CMD_VEL_TOPIC, RECORDABLE, _message_class, _qos
+from tmaze_analysis.topics import TopicSpec
+
+# What a live controller publishes itself.
+CONTROLLER_TOPICS = frozenset({tp.WHEEL_TOPIC, tp.ACTIVITY_TOPIC, CMD_VEL_TOPIC})
+SLEEP_SLICE_S = 0.05  # a stop request is seen within this
+
+
+def _spec(topic: str, msgtype: str) -> TopicSpec:
+    """The topic's tmaze QoS (by its name without a namespace), else the default."""
+    for name, spec in RECORDABLE.items():
+        if topic == name or topic.endswith(name):
+            return TopicSpec(topic, msgtype, spec.qos)
+    return TopicSpec(topic, msgtype)
+
+
+class Player:
+    """The bag's publishers on ``node`` (an rclpy Node), created at once so that discovery can
+    match them before `play`. Topics ending in one of ``skip`` are left out, and so are the
+    controller's and /clock (`play` makes it from the log times)."""
+
+    def __init__(self, node: object, bag: str | os.PathLike[str], skip: Iterable[str] = ()) -> None:
+        from rosgraph_msgs.msg import Clock
+
+        self.node, self.bag = node, Path(bag)
+        left_out = (*CONTROLLER_TOPICS, tp.CLOCK_TOPIC, *skip)
+        self.publishers: dict[str, object] = {}
+        with Reader(self.bag) as reader:
+            for c in reader.connections:
+                if c.topic.endswith(left_out) or c.topic in self.publishers:
+                    continue
+                try:
+                    kind = _message_class(c.msgtype)
+                except ImportError:
+                    node.get_logger().warning(f"{c.topic}: no Python type {c.msgtype}; skipped")
+                    continue
+                self.publishers[c.topic] = node.create_publisher(
+                    kind, c.topic, _qos(_spec(c.topic, c.msgtype))
+                )
+        self._clock = node.create_publisher(Clock, tp.CLOCK_TOPIC, _qos(tp.TOPICS[tp.CLOCK_TOPIC]))
+
+    def play(
+        self, rate: float = 1.0, clock: bool = True, stop: threading.Event | None = None
+    ) -> dict[str, int]:
+        """Publish the messages at ``rate`` x their recorded pace (and /clock, with ``clock``)
+        until the bag ends or ``stop`` is set; returns the messages published per topic."""
+        from rosgraph_msgs.msg import Clock
+
+        if not rate > 0:
+            raise ValueError(f"rate must be positive, got {rate}")
+        stop = stop or threading.Event()
+        counts: dict[str, int] = {}
+        with Reader(self.bag) as reader:
+            wanted = [c for c in reader.connections if c.topic in self.publishers]
+            start_wall, first, last_clock = time.monotonic(), None, None
+            for connection, log_time, data in reader.messages(wanted):
+                first = log_time if first is None else first
+                due = start_wall + (log_time - first) / 1e9 / rate
+                while not stop.is_set() and (wait := due - time.monotonic()) > 0:
+                    time.sleep(min(wait, SLEEP_SLICE_S))
+                if stop.is_set():
+                    break
+                if clock and log_time != last_clock:
+                    message = Clock()
+                    message.clock.sec, message.clock.nanosec = divmod(log_time, 10**9)
+                    self._clock.publish(message)
+                    last_clock = log_time
+                self.publishers[connection.topic].publish(bytes(data))
+                counts[connection.topic] = counts.get(connection.topic, 0) + 1
+        return counts
