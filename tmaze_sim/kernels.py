@@ -10,6 +10,11 @@ with MuJoCo's own ray-box arithmetic (ray_box in MuJoCo's engine_ray.c), and sto
 nearest hit lies before the far side of the cell it is in: no box further on can be nearer.
 Ties go to the lower geom id, as in mj_ray. IR rays stop at a cut-off (a sensor reads +inf
 beyond its range, whatever lies there).
+
+The kernels take their output arrays from the caller and run without numba's reference counting
+(_nrt=False: counting the arrays passed to the per-ray helpers made the ray kernel 3 times
+slower), with numpy's floating-point error model (IEEE results, no division checks) and without
+the GIL, so that a lane's kernels run beside another lane's Python (tmaze_evolver.fast).
 """
 
 from __future__ import annotations
