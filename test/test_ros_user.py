@@ -3,6 +3,7 @@ configuration, frames, parameters and namespaces."""
 
 from __future__ import annotations
 
+import argparse
 import ast
 import importlib.util
 import re
@@ -192,3 +193,14 @@ def test_robot_real_runs_the_controller_from_the_shipped_config(launch_file):
     shipped = yaml.safe_load((REPO / "config/epuck_real.yaml").read_text())
     parameters = shipped["tmaze_controller"]["ros__parameters"]
     assert parameters["lockstep"] is False and parameters["command_interface"] == "cmd_vel"
+
+
+def test_every_tmaze_command_says_what_it_does_in_one_line():
+    from tmaze_cli.main import COMMANDS, build_parser
+
+    parser = build_parser()
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    helps = {choice.dest: choice.help for choice in sub._choices_actions}
+    assert set(helps) == set(COMMANDS)
+    for name, text in helps.items():
+        assert text and "\n" not in text and len(text) <= 80, name

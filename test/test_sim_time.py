@@ -3,6 +3,10 @@ that joins late, or restarts, picks the loop up."""
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -81,3 +85,43 @@ def test_a_late_and_a_restarted_controller_pick_up_the_lockstep_loop(ros_context
     finally:
         ex.shutdown()
         sim.destroy()
+
+
+def test_sim_node_logs_its_start_its_episodes_and_its_end():
+    """A lone free-running sim_node starts an episode by itself (after 5 s without listeners)."""
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from tmaze_sim.node import main; sys.exit(main())",
+            "--free-running",
+            "--real-time-factor",
+            "10",
+            "--ros-args",
+            "-p",
+            "max_steps:=5",
+        ],
+        env=os.environ,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    lines = []
+    try:
+        for line in proc.stderr:
+            lines.append(line)
+            if "episode 1 ended" in line:
+                break
+        proc.send_signal(signal.SIGINT)
+        lines += proc.communicate(timeout=30)[1].splitlines()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = "".join(lines)
+    for said in (
+        "simulator up: free-running at 10x",
+        "episode 1 started: seed 0",
+        "episode 1 ended after 5 steps",
+        "simulator down after 1 episodes",
+    ):
+        assert said in text, text

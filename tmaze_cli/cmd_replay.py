@@ -9,7 +9,7 @@ from pathlib import Path
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "replay",
-        help="play a bag's topics and /clock into a live controller, like ros2 bag play --clock",
+        help="play a bag's topics and /clock into a live graph (like ros2 bag play --clock)",
         description="Publish a recorded bag's messages (all but the controller's commands and "
         "activity) at their recorded pace, and /clock from their log times, so a controller_node "
         "(use_sim_time:=true for a free-running one) runs on the recorded readings.",

@@ -180,6 +180,16 @@ class SimNode:
             n.get_logger().info(
                 "use_sim_time ignored: sim_node publishes /clock and steps on the steady clock"
             )
+        mode = "lockstep" if self.lockstep else f"free-running at {self.real_time_factor:g}x"
+        n.get_logger().info(
+            f"simulator up: {mode}, episodes of at most {self.max_steps} steps, "
+            + (
+                f"the first with seed {n.get_parameter('trial_seed').value} once a controller or "
+                "recorder listens"
+                if autostart
+                else "waiting for ~/reset_episode"
+            )
+        )
         self._on_announce_timer()
 
     def _declare_parameters(self) -> None:
@@ -265,6 +275,8 @@ class SimNode:
         self.pub_markers.publish(scene.markers_cdr(markers, self.time_ns, T.ODOM_FRAME))
 
     def destroy(self) -> None:
+        state = "one running" if self.running else "none running"
+        self.node.get_logger().info(f"simulator down after {self.episodes} episodes ({state})")
         self.node.destroy_node()
 
     # --- episodes ------------------------------------------------------------------------
@@ -288,12 +300,20 @@ class SimNode:
         self._event(self._start_event)
         self._publish_readings()
         self._publish_maze()
+        self.node.get_logger().info(
+            f"episode {self.episodes} started: seed {seed}, at most {self.sim.task.max_steps} steps"
+        )
 
     def _finish(self) -> None:
         out = trial_outcomes(self.sim)[0]
         self.last_outcome = out
         self.running = False
         self._event({"event": "episode_end", "step": out["steps"], **out})
+        self.node.get_logger().info(
+            f"episode {self.episodes} ended after {out['steps']} steps: fitness "
+            f"{out['fitness']:.2f}, rewards {out['rewards']}, repeats {out['repeats']}, "
+            f"routes {out['routes_completed']}, arms {out['reward_sequence']}"
+        )
 
     def _on_reset(self, request: object, response: object) -> object:
         seed = int(self.node.get_parameter("trial_seed").value)
