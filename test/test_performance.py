@@ -259,3 +259,20 @@ def test_task_kernel_equals_the_numpy_tests():
     assert np.array_equal(passed, want_passed) and np.array_equal(entering, want_entering)
     assert np.array_equal(arm, np.abs(x[:, None] - logic.t3_x[None]).argmin(axis=1))
     assert min(lap.sum(), top.sum(), want_passed.sum(), want_entering.sum()) > 0
+
+
+def test_collisions_without_the_midphase_are_the_same():
+    """Robots pressed into walls for 200 steps: the same states, bit for bit, with the midphase
+    BVH on (MuJoCo's default) and off (PHYSICS)."""
+    states = []
+    for physics in (PHYSICS, replace(PHYSICS, midphase=True)):
+        sim = BatchSimulator(40, nthread=1, physics=physics)
+        sim.reset(np.arange(40))
+        wheels = np.random.default_rng(3).uniform(-3, 6.28, (40, 2))
+        closest = np.inf
+        for _ in range(200):
+            readings, _ = sim.step(wheels)
+            closest = min(closest, float(readings.ranges.min()))
+        assert closest < 0.008  # in contact: a sensor then reads 3.5 to 6 mm
+        states.append(sim.batch.state.copy())
+    assert np.array_equal(states[0], states[1])

@@ -189,6 +189,7 @@ def bench_physics_accuracy() -> dict:
     return {
         "physics_substeps": PHYSICS.substeps,
         "physics_integrator": PHYSICS.integrator,
+        "physics_midphase": PHYSICS.midphase,
         "reference_error_mm": round(position * 1000, 3),
         "reference_error_deg": round(float(np.degrees(heading)), 3),
     }

@@ -47,6 +47,7 @@ class PhysicsSettings:
     solver: str = "Newton"
     iterations: int = 100
     ls_iterations: int = 50
+    midphase: bool = False  # the BVH over the world's boxes, before narrow-phase collision
 
     @property
     def timestep(self) -> float:
@@ -57,7 +58,9 @@ class PhysicsSettings:
 # every route, wall contacts staying physical (test_performance.py; `tmaze bench` reports the
 # error): 3 substeps miss by 10 mm, 2 by 16 mm (the drive's 10 ms time constant needs steps of
 # at most 16 ms), Euler misses at any step (it treats the velocity servos explicitly), implicit
-# equals implicitfast at a higher cost, and the solvers cost the same within noise.
+# equals implicitfast at a higher cost, and the solvers cost the same within noise. One sphere
+# against 45 boxes collides 8 % faster without the midphase BVH, finding the same contacts (the
+# same trajectories bit for bit, tested).
 PHYSICS = PhysicsSettings()
 REFERENCE_PHYSICS = PhysicsSettings(substeps=round(R.CONTROL_PERIOD / 0.001))  # 1 ms steps
 
@@ -122,7 +125,7 @@ def maze_mjcf(maze: Maze = DEFAULT_MAZE, physics: PhysicsSettings = PHYSICS) -> 
           solver="{physics.solver}" iterations="{physics.iterations}"
           ls_iterations="{physics.ls_iterations}" gravity="0 0 -{R.GRAVITY}"
           cone="pyramidal" jacobian="dense">
-    <flag energy="disable"/>
+    <flag energy="disable" midphase="{"enable" if physics.midphase else "disable"}"/>
   </option>
   <size memory="2M"/>
   <default>
