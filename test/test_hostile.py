@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 import time
 from types import SimpleNamespace
 from typing import ClassVar
@@ -105,8 +106,25 @@ def graph(ros_context, tmp_path):
     recorder = Recorder(ros_context, tmp_path / "bag")
     hostile = Hostile(ros_context)
     ex = SingleThreadedExecutor(context=ros_context)
-    for n in (sim.node, ctl.node, recorder.node, hostile.node):
+    for n in (sim.node, ctl.node, hostile.node):
         ex.add_node(n)
+    # The recorder on an executor of its own, as in a process of its own: on this one it would
+    # hold up the loop while it drains the 1000-deep queues of a flood. Whatever escapes its
+    # callbacks is kept and fails the test.
+    recorder_errors: list[BaseException] = []
+    recorder_ex = SingleThreadedExecutor(context=ros_context)
+    recorder_ex.add_node(recorder.node)
+    stop = threading.Event()
+
+    def spin_recorder() -> None:
+        while not stop.is_set():
+            try:
+                recorder_ex.spin_once(timeout_sec=0.05)
+            except Exception as exc:  # an escaped callback error: the failure
+                recorder_errors.append(exc)
+
+    thread = threading.Thread(target=spin_recorder, daemon=True)
+    thread.start()
     assert spin_until(
         ex,
         lambda: (
@@ -115,15 +133,24 @@ def graph(ros_context, tmp_path):
             and sim.node.count_publishers("wheel_velocities") >= 2
         ),
     )
-    g = SimpleNamespace(sim=sim, ctl=ctl, recorder=recorder, hostile=hostile, ex=ex, bag=None)
+
+    def close_recorder() -> None:
+        stop.set()
+        thread.join(timeout=5)
+        recorder.close()
+
+    g = SimpleNamespace(
+        sim=sim, ctl=ctl, recorder=recorder, hostile=hostile, ex=ex, close_recorder=close_recorder
+    )
     try:
         yield g
     finally:
-        recorder.close()
+        close_recorder()
+        recorder_ex.shutdown()
         ex.shutdown()
         for n in (sim.node, ctl.node, hostile.node):
             n.destroy_node()
-    g.bag = tmp_path / "bag"
+    assert not recorder_errors, recorder_errors
 
 
 def ranges(stamp_sec, stamp_ns):
@@ -287,18 +314,27 @@ def test_fuzz_every_subscribed_topic(graph):
         tried += 1
         for _ in range(4):  # its callbacks, and the lockstep loop's, before the next one
             g.ex.spin_once(timeout_sec=0.002)
-    # Floods: 1000 valid commands with stamps that answer nothing, and 1000 stray readings.
+    # Floods, 1 s at 1000 Hz each: valid commands with stamps that answer nothing, and stray
+    # readings. While it lasts a flood can push the controller's answer out of the simulator's
+    # queue again and again (and all nodes share this thread); once it ends, the re-sent
+    # readings and the re-sent answer must get the loop going again.
     flood = JointState(name=["left_wheel_joint", "right_wheel_joint"], velocity=[6.0, -3.0])
     stray = Range(range=0.02)
+    start = time.monotonic()
     for k in range(1000):
         g.hostile.pubs["wheel_velocities"].publish(set_stamp(flood, 1000 + k))
         g.hostile.pubs[f"ps{k % 8}"].publish(set_stamp(stray, 5000 + k // 8))
-        if k % 20 == 0:
-            g.ex.spin_once(timeout_sec=0.0)
+        while time.monotonic() < start + (k + 1) / 1000:
+            g.ex.spin_once(timeout_sec=0.0005)
     tried += 2
     assert spin_until(g.ex, lambda: not g.sim.running, timeout=60), "the episode hung"
-    # A burst of 150 asynchronous resets: every one answered.
-    client = g.hostile.node.create_client(Trigger, "/tmaze_sim/reset_episode")
+    # A burst of 150 asynchronous resets: every one answered (the client's queue must hold all
+    # the answers too: rclpy's default keeps 10).
+    client = g.hostile.node.create_client(
+        Trigger,
+        "/tmaze_sim/reset_episode",
+        qos_profile=QoSProfile(depth=sim_module.SERVICE_QUEUE_DEPTH),
+    )
     assert client.wait_for_service(timeout_sec=5)
     futures = [client.call_async(Trigger.Request()) for _ in range(150)]
     assert spin_until(g.ex, lambda: all(f.done() for f in futures), timeout=30)
@@ -312,8 +348,12 @@ def test_fuzz_every_subscribed_topic(graph):
     warnings = g.sim.log.counts | g.ctl.log.counts | g.recorder.log.counts
     assert warnings["wheel_velocities"] and warnings["cmd_vel lockstep"]
     assert warnings["task/events"] and warnings["camera/image_raw"]
-    spin_for(g.ex, 0.3)  # the recorder takes the episode_end
-    g.recorder.close()
+    # The recorder (on its own thread) may still be draining the floods: wait until it is done.
+    counts: dict[str, int] = {}
+    while counts != g.recorder.message_counts:
+        counts = g.recorder.message_counts
+        spin_for(g.ex, 0.5)
+    g.close_recorder()
     with Reader(g.recorder.bag.path) as reader:
         assert reader.message_count > 1000
     trials = read_bag(g.recorder.bag.path)
@@ -332,6 +372,7 @@ def test_an_overflowing_cmd_vel_does_not_end_a_free_running_sim(ros_context):
     )
     pub_node = rclpy.create_node("driver", context=ros_context)
     pub = pub_node.create_publisher(Twist, "cmd_vel", 10)
+    pub_node.create_subscription(String, "task/events", lambda m: None, 10)  # autostart: a listener
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(sim.node)
     ex.add_node(pub_node)
@@ -403,6 +444,7 @@ def test_unanswered_readings_are_sent_again_with_a_warning(ros_context, monkeypa
     listener = rclpy.create_node("listener", context=ros_context)
     odom = []
     listener.create_subscription(Odometry, "odom", odom.append, 50)
+    listener.create_subscription(String, "task/events", lambda m: None, 10)  # autostart: a listener
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(sim.node)
     ex.add_node(listener)

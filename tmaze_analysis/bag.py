@@ -1,11 +1,14 @@
 """rosbag2-compatible MCAP bags (Jazzy, metadata version 9), written and read without ROS.
 
 A bag is a directory ``<name>/`` holding ``<name>_0.mcap`` (profile ``ros2``, ``cdr`` messages,
-``ros2msg`` schemas with every dependency's definition appended, rosbag2's channel metadata) and
-``metadata.yaml``. rosbags provides the types, CDR serialisation, schema text and type hashes;
-mcap writes the file. The writer flushes its open chunk and rewrites metadata.yaml every
-``flush_period_s`` of wall time, so a killed process loses at most that much; the reader reads
-such a footerless file up to its last complete chunk.
+``ros2msg`` schemas with every dependency's definition appended, rosbag2's channel metadata),
+``<name>_1.mcap`` ... when split (``max_duration_s``, rosbag2's max_bag_duration: a file is
+finished and the next begun once its messages span that much log time), and ``metadata.yaml``.
+rosbags provides the types, CDR serialisation, schema text and type hashes; mcap writes the
+files. The writer flushes its open chunk and rewrites metadata.yaml every ``flush_period_s`` of
+wall time, so a killed process loses at most that much; the reader reads such a footerless file
+up to its last complete chunk, and `recover_bag` (``tmaze bag recover``) rewrites it into a
+finished file that every MCAP reader opens.
 """
 
 from __future__ import annotations
@@ -26,7 +29,9 @@ from typing import Any, Self
 
 import numpy as np
 import yaml
-from mcap.reader import NonSeekingReader
+from mcap.reader import NonSeekingReader, make_reader
+from mcap.records import Channel, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.typesys import Stores, get_typestore
@@ -108,15 +113,92 @@ def _topic_specs(topics: Iterable[str | TopicSpec]) -> list[TopicSpec]:
     return specs
 
 
+@dataclass
+class _FileStats:
+    """What metadata.yaml says about one .mcap file of a bag."""
+
+    name: str
+    start_ns: int | None = None
+    end_ns: int = 0
+    count: int = 0
+    first_ns: int | None = None  # the log time of its first message, where its duration counts
+
+    def note(self, log_time_ns: int, n: int = 1) -> None:
+        if self.first_ns is None:
+            self.first_ns = log_time_ns
+        if self.start_ns is None or log_time_ns < self.start_ns:
+            self.start_ns = log_time_ns
+        self.end_ns = max(self.end_ns, log_time_ns)
+        self.count += n
+
+
+def bag_information(
+    files: list[_FileStats],
+    topics: list[dict[str, Any]],
+    custom_data: Mapping[str, str] | None,
+) -> dict[str, Any]:
+    """``rosbag2_bagfile_information`` (version 9), keys in the order rosbag2 writes them.
+
+    ``topics``: one ``{"topic_metadata": {...}, "message_count": n}`` entry per topic."""
+    starts = [f.start_ns for f in files if f.count and f.start_ns is not None]
+    start = min(starts) if starts else 0
+    total = sum(f.count for f in files)
+    end = max((f.end_ns for f in files if f.count), default=start)
+
+    def span(f: _FileStats) -> dict[str, Any]:
+        first = f.start_ns if f.count and f.start_ns is not None else 0
+        return {
+            "path": f.name,
+            "starting_time": {"nanoseconds_since_epoch": first},
+            "duration": {"nanoseconds": f.end_ns - first if f.count else 0},
+            "message_count": f.count,
+        }
+
+    return {
+        "version": 9,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": end - start if total else 0},
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": total,
+        "topics_with_message_count": topics,
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [f.name for f in files],
+        "files": [span(f) for f in files],
+        "custom_data": dict(custom_data or {}) or None,
+        "ros_distro": "jazzy",
+    }
+
+
+def write_metadata(directory: Path, information: Mapping[str, Any]) -> None:
+    """metadata.yaml, written aside and renamed: a crash never leaves half of one."""
+    tmp = directory / _METADATA_TMP
+    text = yaml.dump(
+        {"rosbag2_bagfile_information": dict(information)}, Dumper=_YAML_DUMPER, sort_keys=False
+    )
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(directory / METADATA_FILE)
+
+
+def _finish_mcap(writer: Writer, information: Mapping[str, Any]) -> None:
+    # rosbag2's MCAP plugin keeps the bag metadata in the file too (`ros2 bag reindex`).
+    serialized = yaml.dump(dict(information), Dumper=_YAML_DUMPER, sort_keys=False)
+    writer.add_metadata("rosbag2", {"serialized_metadata": serialized})
+    writer.finish()
+
+
 class BagWriter:
-    """Write a rosbag2 MCAP bag, one ``<name>_0.mcap`` file; use as a context manager.
+    """Write a rosbag2 MCAP bag, ``<name>_0.mcap`` (then ``_1`` ... if split); use as a context
+    manager.
 
     ``write`` stores already-serialised CDR bytes as they are (what a recorder receives);
     ``write_message`` serialises a rosbags message object first. Messages go into zstd chunks of
     at most about ``chunk_size`` bytes. A background thread flushes the open chunk and rewrites
     metadata.yaml every ``flush_period_s`` seconds of wall time while there is news, so a process
     killed at any moment leaves a bag whose last complete chunk is at most that old.
-    ``custom_data`` (str -> str) goes to metadata.yaml as rosbag2's custom_data.
+    ``custom_data`` (str -> str) goes to metadata.yaml as rosbag2's custom_data. With
+    ``max_duration_s``, a message whose log time is that far past its file's first one finishes
+    the file and goes into the next, so only the last file of a killed recording is unfinished.
     """
 
     def __init__(
@@ -128,37 +210,21 @@ class BagWriter:
         custom_data: Mapping[str, str] | None = None,
         flush_period_s: float = FLUSH_PERIOD_S,
         chunk_size: int = CHUNK_SIZE,
+        max_duration_s: float | None = None,
     ) -> None:
-        """Create the bag directory and the MCAP file, and declare every topic."""
+        """Create the bag directory and the first MCAP file, and declare every topic."""
         self.path = Path(path)
         specs = _topic_specs(topics)
+        if max_duration_s is not None and not max_duration_s > 0:
+            raise BagError(f"max_duration_s must be positive, got {max_duration_s}")
+        self._max_duration_ns = None if max_duration_s is None else round(max_duration_s * 1e9)
+        self._chunk_size = chunk_size
         self._custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
         _prepare_directory(self.path, overwrite)
-        self._file_name = f"{self.path.name}_0.mcap"
-        self._stream = (self.path / self._file_name).open("xb")
-        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._writer.start(profile="ros2", library=_LIBRARY)
-        self._specs: dict[str, TopicSpec] = {}
-        self._channels: dict[str, int] = {}
-        self._counts: dict[str, int] = {}
-        schema_ids: dict[str, int] = {}
-        for spec in specs:
-            text, type_hash = _schema(spec.msgtype)
-            if spec.msgtype not in schema_ids:
-                schema_ids[spec.msgtype] = self._writer.register_schema(
-                    spec.msgtype, "ros2msg", text
-                )
-            metadata = {
-                "offered_qos_profiles": spec.qos.rosbag2_yaml(),
-                "topic_type_hash": type_hash,
-            }
-            self._channels[spec.name] = self._writer.register_channel(
-                spec.name, "cdr", schema_ids[spec.msgtype], metadata
-            )
-            self._specs[spec.name] = spec
-            self._counts[spec.name] = 0
-        self._start_ns: int | None = None
-        self._end_ns = 0
+        self._specs: dict[str, TopicSpec] = {spec.name: spec for spec in specs}
+        self._counts: dict[str, int] = dict.fromkeys(self._specs, 0)
+        self._files: list[_FileStats] = []
+        self._open_file()
         self._lock = threading.Lock()
         self._dirty = False
         self._closed = False
@@ -192,6 +258,54 @@ class BagWriter:
         with self._lock:
             return dict(self._counts)
 
+    @property
+    def files(self) -> list[Path]:
+        """The bag's .mcap files so far, the open one last."""
+        with self._lock:
+            return [self.path / f.name for f in self._files]
+
+    def _open_file(self) -> None:
+        """Begin the next .mcap file, declaring every topic in it."""
+        stats = _FileStats(f"{self.path.name}_{len(self._files)}.mcap")
+        self._stream = (self.path / stats.name).open("xb")
+        self._writer = Writer(
+            self._stream, chunk_size=self._chunk_size, compression=CompressionType.ZSTD
+        )
+        self._writer.start(profile="ros2", library=_LIBRARY)
+        self._stream.flush()  # the header on disk at once: a file killed now is empty, not cut
+        self._channels: dict[str, int] = {}
+        schema_ids: dict[str, int] = {}
+        for spec in self._specs.values():
+            text, type_hash = _schema(spec.msgtype)
+            if spec.msgtype not in schema_ids:
+                schema_ids[spec.msgtype] = self._writer.register_schema(
+                    spec.msgtype, "ros2msg", text
+                )
+            metadata = {
+                "offered_qos_profiles": spec.qos.rosbag2_yaml(),
+                "topic_type_hash": type_hash,
+            }
+            self._channels[spec.name] = self._writer.register_channel(
+                spec.name, "cdr", schema_ids[spec.msgtype], metadata
+            )
+        self._files.append(stats)
+
+    def _finish_file(self) -> None:
+        self._writer.flush()
+        _finish_mcap(self._writer, self._bag_information())
+        self._stream.close()
+
+    def _roll_if_due(self, log_time_ns: int) -> None:
+        """Finish the open file and begin the next if this message is ``max_duration_s`` past
+        the file's first one (not its earliest: a stray old stamp must not split every message)."""
+        first = self._files[-1].first_ns
+        if self._max_duration_ns is None or first is None:
+            return
+        if log_time_ns - first >= self._max_duration_ns:
+            self._finish_file()
+            self._open_file()
+            self._write_metadata()
+
     def write(
         self,
         topic: str,
@@ -202,12 +316,11 @@ class BagWriter:
         """Append one serialised message; ``log_time_ns`` is the receive (or simulation) time."""
         with self._lock:
             self._check_open()
-            channel = self._channels.get(topic)
-            if channel is None:
+            if topic not in self._channels:
                 raise BagError(
                     f"{self.path}: topic {topic!r} was not declared when opening the bag"
                 )
-            self._append(channel, topic, serialized_cdr, log_time_ns, publish_time_ns)
+            self._append(topic, serialized_cdr, log_time_ns, publish_time_ns)
 
     def write_message(
         self, topic: str, msg: object, log_time_ns: int, publish_time_ns: int | None = None
@@ -223,30 +336,30 @@ class BagWriter:
         """Append several messages with one log time under one lock (the trial writer's path)."""
         with self._lock:
             self._check_open()
+            if not items:
+                return
+            self._roll_if_due(log_time_ns)
             add = self._writer.add_message
             for topic, data in items:
                 add(self._channels[topic], log_time_ns, data, log_time_ns)
                 self._counts[topic] += 1
-            if items:
-                self._note_time(log_time_ns)
+            self._note_time(log_time_ns, len(items))
 
     def _append(
         self,
-        channel: int,
         topic: str,
         data: bytes | memoryview,
         log_time_ns: int,
         publish_time_ns: int | None,
     ) -> None:
         publish = log_time_ns if publish_time_ns is None else publish_time_ns
-        self._writer.add_message(channel, log_time_ns, data, publish)
+        self._roll_if_due(log_time_ns)
+        self._writer.add_message(self._channels[topic], log_time_ns, data, publish)
         self._counts[topic] += 1
         self._note_time(log_time_ns)
 
-    def _note_time(self, log_time_ns: int) -> None:
-        if self._start_ns is None or log_time_ns < self._start_ns:
-            self._start_ns = log_time_ns
-        self._end_ns = max(self._end_ns, log_time_ns)
+    def _note_time(self, log_time_ns: int, n: int = 1) -> None:
+        self._files[-1].note(log_time_ns, n)
         self._dirty = True
 
     def flush(self) -> None:
@@ -264,12 +377,7 @@ class BagWriter:
         self._stop.set()
         self._flusher.join()
         with self._lock:
-            self._writer.flush()
-            serialized = yaml.dump(self._bag_information(), Dumper=_YAML_DUMPER, sort_keys=False)
-            # rosbag2's MCAP plugin keeps the bag metadata in the file too (`ros2 bag reindex`).
-            self._writer.add_metadata("rosbag2", {"serialized_metadata": serialized})
-            self._writer.finish()
-            self._stream.close()
+            self._finish_file()
             self._write_metadata()
         if self._error is not None:
             raise BagError(f"{self.path}: a background flush failed") from self._error
@@ -297,54 +405,23 @@ class BagWriter:
                     return
 
     def _bag_information(self) -> dict[str, Any]:
-        """``rosbag2_bagfile_information`` (version 9), keys in the order rosbag2 writes them."""
-        total = sum(self._counts.values())
-        start = self._start_ns if self._start_ns is not None else 0
-        duration = self._end_ns - start if total else 0
-        return {
-            "version": 9,
-            "storage_identifier": "mcap",
-            "duration": {"nanoseconds": duration},
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": total,
-            "topics_with_message_count": [
-                {
-                    "topic_metadata": {
-                        "name": spec.name,
-                        "type": spec.msgtype,
-                        "serialization_format": "cdr",
-                        "offered_qos_profiles": spec.qos.rosbag2_profiles(),
-                        "type_description_hash": _schema(spec.msgtype)[1],
-                    },
-                    "message_count": self._counts[spec.name],
-                }
-                for spec in self._specs.values()
-            ],
-            "compression_format": "",
-            "compression_mode": "",
-            "relative_file_paths": [self._file_name],
-            "files": [
-                {
-                    "path": self._file_name,
-                    "starting_time": {"nanoseconds_since_epoch": start},
-                    "duration": {"nanoseconds": duration},
-                    "message_count": total,
-                }
-            ],
-            "custom_data": dict(self._custom_data) or None,
-            "ros_distro": "jazzy",
-        }
+        topics = [
+            {
+                "topic_metadata": {
+                    "name": spec.name,
+                    "type": spec.msgtype,
+                    "serialization_format": "cdr",
+                    "offered_qos_profiles": spec.qos.rosbag2_profiles(),
+                    "type_description_hash": _schema(spec.msgtype)[1],
+                },
+                "message_count": self._counts[spec.name],
+            }
+            for spec in self._specs.values()
+        ]
+        return bag_information(self._files, topics, self._custom_data)
 
     def _write_metadata(self) -> None:
-        # Written aside and renamed, so a crash never leaves a half-written metadata.yaml.
-        tmp = self.path / _METADATA_TMP
-        text = yaml.dump(
-            {"rosbag2_bagfile_information": self._bag_information()},
-            Dumper=_YAML_DUMPER,
-            sort_keys=False,
-        )
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(self.path / METADATA_FILE)
+        write_metadata(self.path, self._bag_information())
 
 
 @dataclass(frozen=True)
@@ -628,9 +705,12 @@ class _RawMessages:
     of its last complete chunk; ``truncated`` then tells whether the file ended mid-record.
     """
 
-    def __init__(self, file: Path, topics: frozenset[str]) -> None:
+    def __init__(self, file: Path, topics: frozenset[str], empty_ok: bool = False) -> None:
+        """``empty_ok``: a file cut before its first chunk holds nothing, not an error (the
+        last file of a split bag, begun just before its recorder was killed)."""
         self.file = file
         self.topics = topics
+        self.empty_ok = empty_ok
         self.truncated = False
 
     def __iter__(self) -> Iterator[tuple[str, str, bytes]]:
@@ -675,7 +755,7 @@ class _RawMessages:
                         f"{self.file}: corrupt or not MCAP at byte {stream.tell()} of {size} "
                         f"({exc!r}); {total} messages readable before it (rosbags: {why})"
                     ) from exc
-                if total == 0:
+                if total == 0 and not self.empty_ok:
                     raise BagError(
                         f"{self.file}: ends before its first complete chunk ({exc!r}); "
                         f"no message readable (rosbags: {why})"
@@ -1033,7 +1113,7 @@ def read_bag(
     prefix = "/" + namespace.strip("/") if namespace.strip("/") else ""
     wanted = frozenset(prefix + t for t in _READ_TOPICS)
     for file in files:
-        messages = _RawMessages(file, wanted)
+        messages = _RawMessages(file, wanted, empty_ok=len(files) > 1 and file == files[-1])
         for topic, msgtype, data in messages:
             topic = topic[len(prefix) :]
             expected = TOPICS[topic].msgtype
@@ -1113,3 +1193,185 @@ def read_bags(
         for bag in bags:
             trials.extend(read_bag(bag, bin_index=bin_index, namespace=namespace))
     return trials
+
+
+# ------------------------------------------------------------------------------------ recovering
+
+
+@dataclass(frozen=True)
+class FileRecovery:
+    """What `recover_bag` did to one .mcap file."""
+
+    file: Path
+    recovered: bool  # False: it was finished already and is kept as it is
+    messages: int
+    lost_bytes: int  # the unfinished record at the end (part of a chunk), dropped
+
+
+def _summary(file: Path) -> Any:
+    """The file's summary if it ends in one and a footer (then every MCAP reader opens it)."""
+    try:
+        with file.open("rb") as stream:
+            return make_reader(stream).get_summary()
+    except Exception:  # the end magic, footer or summary missing or cut: not finished
+        return None
+
+
+def _whole_records(file: Path) -> tuple[Header, list[Schema | Channel | Message | Metadata], int]:
+    """The file's header, its records up to its last whole chunk, and the bytes they span."""
+    header, records, good = None, [], 0
+    with file.open("rb") as stream:
+        size = os.fstat(stream.fileno()).st_size
+        try:
+            for record in StreamReader(stream, validate_crcs=True).records:
+                if isinstance(record, Header):
+                    header = record
+                elif isinstance(record, Schema | Channel | Message | Metadata):
+                    records.append(record)
+                good = stream.tell()
+        except Exception as exc:  # a record cut off by the end of the file, or a corrupt one
+            # What tells truncation from corruption is that the failing read hit the end.
+            if stream.tell() < size:
+                raise BagError(
+                    f"{file}: corrupt at byte {good} of {size}, not unfinished: {exc}"
+                ) from exc
+    if header is None:
+        raise BagError(f"{file}: not an MCAP file, or cut before the end of its header")
+    return header, records, good
+
+
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _cut_before_its_header(file: Path) -> bool:
+    """A file begun just before a kill: shorter than the magic and header record, and what it
+    holds of them is theirs (no message can be in it)."""
+    with file.open("rb") as stream:
+        start = stream.read(len(_MCAP_MAGIC))
+        try:
+            whole = next(iter(StreamReader(stream, skip_magic=True).records), None)
+        except Exception:  # cut inside the header record
+            whole = None
+    return _MCAP_MAGIC.startswith(start) and not isinstance(whole, Header)
+
+
+class _Rewrite:
+    """A finished copy of an unfinished file's whole records, beside it until renamed over it."""
+
+    def __init__(self, file: Path, stats: _FileStats) -> None:
+        header, records, good = _whole_records(file)
+        self.file, self.lost_bytes = file, file.stat().st_size - good
+        self.tmp = file.with_name(f".{file.name}.recovering")
+        self.stream = self.tmp.open("wb")
+        self.writer = Writer(self.stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        self.writer.start(profile=header.profile, library=header.library)
+        self.channels: dict[int, tuple[str, str, dict[str, str], int]] = {}
+        schemas: dict[int, tuple[int, str]] = {}
+        ids: dict[int, int] = {}
+        for r in records:
+            if isinstance(r, Schema) and r.id not in schemas:
+                schemas[r.id] = (self.writer.register_schema(r.name, r.encoding, r.data), r.name)
+            elif isinstance(r, Channel) and r.id not in ids:
+                schema_id, type_name = schemas.get(r.schema_id, (0, ""))
+                ids[r.id] = self.writer.register_channel(
+                    r.topic, r.message_encoding, schema_id, dict(r.metadata)
+                )
+                self.channels[r.id] = (r.topic, type_name, dict(r.metadata), 0)
+            elif isinstance(r, Message) and r.channel_id in ids:
+                self.writer.add_message(
+                    ids[r.channel_id], r.log_time, r.data, r.publish_time, r.sequence
+                )
+                topic, type_name, metadata, n = self.channels[r.channel_id]
+                self.channels[r.channel_id] = (topic, type_name, metadata, n + 1)
+                stats.note(r.log_time)
+            elif isinstance(r, Metadata):
+                self.writer.add_metadata(r.name, dict(r.metadata))
+
+    def commit(self, information: Mapping[str, Any]) -> None:
+        _finish_mcap(self.writer, information)
+        self.stream.flush()
+        os.fsync(self.stream.fileno())
+        self.stream.close()
+        self.tmp.replace(self.file)
+
+
+def recover_bag(path: str | os.PathLike[str]) -> list[FileRecovery]:
+    """Rewrite every unfinished .mcap file of a bag (a recorder killed mid-file) into a finished
+    one that rosbags, mcap and Foxglove open, keeping every whole chunk, and metadata.yaml to
+    match; finished files are kept as they are, and a file cut before the end of its header
+    (begun just before the kill: nothing in it) is deleted. Returns one entry per file."""
+    path = Path(path)
+    files = [path] if path.is_file() else _bag_files(path)[0]
+    results: list[FileRecovery] = []
+    for file in [f for f in files if _cut_before_its_header(f)]:
+        results.append(FileRecovery(file, True, 0, file.stat().st_size))
+        file.unlink()  # nothing to keep; no reader would open it
+        files.remove(file)
+    stats = [_FileStats(f.name) for f in files]
+    topics = _TopicTable()
+    rewrites: list[_Rewrite] = []
+    for file, stat in zip(files, stats, strict=True):
+        summary = _summary(file)
+        if summary is None:
+            rewrite = _Rewrite(file, stat)
+            for topic, type_name, metadata, n in rewrite.channels.values():
+                topics.add(topic, type_name, metadata, n)
+            rewrites.append(rewrite)
+            results.append(FileRecovery(file, True, stat.count, rewrite.lost_bytes))
+            continue
+        counts = summary.statistics.channel_message_counts
+        for channel_id, channel in summary.channels.items():
+            schema = summary.schemas.get(channel.schema_id)
+            type_name = schema.name if schema else ""
+            topics.add(channel.topic, type_name, channel.metadata, counts.get(channel_id, 0))
+        st = summary.statistics
+        stat.count, stat.start_ns, stat.end_ns = (
+            st.message_count,
+            st.message_start_time,
+            st.message_end_time,
+        )
+        results.append(FileRecovery(file, False, stat.count, 0))
+    information = bag_information(stats, topics.entries(), _raw_custom_data(path))
+    for rewrite in rewrites:
+        rewrite.commit(information)
+    if path.is_dir():
+        write_metadata(path, information)
+    return results
+
+
+def _raw_custom_data(path: Path) -> Mapping[str, str] | None:
+    """The custom_data of a bag's metadata.yaml as written (strings), if it can be read."""
+    try:
+        info = yaml.safe_load((path / METADATA_FILE).read_text(encoding="utf-8"))
+        return info["rosbag2_bagfile_information"].get("custom_data")
+    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError, UnicodeDecodeError):
+        return None
+
+
+class _TopicTable:
+    """The topics of a bag's files for metadata.yaml: QoS and type hash from their channels."""
+
+    def __init__(self) -> None:
+        self._meta: dict[str, dict[str, Any]] = {}
+        self._counts: dict[str, int] = {}
+
+    def add(self, topic: str, type_name: str, metadata: Mapping[str, str], n: int) -> None:
+        self._counts[topic] = self._counts.get(topic, 0) + n
+        if topic in self._meta:
+            return
+        try:
+            qos = yaml.safe_load(metadata.get("offered_qos_profiles", "")) or []
+        except yaml.YAMLError:
+            qos = []
+        self._meta[topic] = {
+            "name": topic,
+            "type": type_name,
+            "serialization_format": "cdr",
+            "offered_qos_profiles": qos,
+            "type_description_hash": metadata.get("topic_type_hash", ""),
+        }
+
+    def entries(self) -> list[dict[str, Any]]:
+        return [
+            {"topic_metadata": m, "message_count": self._counts[t]} for t, m in self._meta.items()
+        ]

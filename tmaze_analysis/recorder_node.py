@@ -10,8 +10,12 @@ Parameters
              the maze markers, and /clock, /tf and /tf_static (global).
   output     the bag directory to create (required).
   overwrite  false (default): refuse an existing bag, and exit with status 2.
+  max_bag_duration  s of log (simulation) time per .mcap file (default 300; 0: one file): a
+             longer recording is split, rosbag2's max_bag_duration, so that a killed recorder
+             leaves only its last file unfinished (``tmaze bag recover`` finishes that one).
 
-In-process (``tmaze up --record DIR``): ``Recorder(node_or_context, output, topics, overwrite)``
+In-process (``tmaze up --record DIR``): ``Recorder(node_or_context, output, topics, overwrite,
+max_duration_s)``
 subscribes on a given node, or on a `tmaze_recorder` node of its own in a given context, and
 ``close()`` finishes the bag.
 
@@ -89,6 +93,7 @@ CONTROL_PERIOD_NS = round(CONTROL_PERIOD * 1e9)
 # that stalls briefly (a chunk being compressed) loses nothing.
 SUBSCRIPTION_DEPTH = 1000
 _STAMP_TYPES = frozenset({"std_msgs/msg/Header", "builtin_interfaces/msg/Time"})
+MAX_BAG_DURATION_S = 300.0
 MAX_LOG_TIME_NS = 2**63  # MCAP log times are unsigned 64-bit; keep clear of the top bit
 
 
@@ -219,8 +224,10 @@ class Recorder:
         output: str | os.PathLike[str],
         topics: Iterable[str] = DEFAULT_TOPICS,
         overwrite: bool = False,
+        max_duration_s: float | None = MAX_BAG_DURATION_S,
     ) -> None:
-        """Open the bag (BagError if it exists and not ``overwrite``) and subscribe."""
+        """Open the bag (BagError if it exists and not ``overwrite``) and subscribe; a new .mcap
+        file every ``max_duration_s`` of log time (None: one file)."""
         from rclpy.node import Node
 
         given = list(topics)
@@ -245,6 +252,7 @@ class Recorder:
                 output,
                 [dataclasses.replace(spec, name=self._names[spec.name]) for spec in specs],
                 overwrite=overwrite,
+                max_duration_s=max_duration_s,
             )
         except BaseException:
             self._release()
@@ -345,6 +353,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--output", help="bag directory to create (sets output)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing bag")
     p.add_argument(
+        "--max-bag-duration",
+        type=float,
+        metavar="S",
+        help=f"s of sim time per .mcap file (sets max_bag_duration; {MAX_BAG_DURATION_S:.0f} by "
+        "default, 0: one file)",
+    )
+    p.add_argument(
         "--topics",
         nargs="+",
         metavar="TOPIC",
@@ -373,9 +388,17 @@ class RecorderNode:
             topics = declare("topics", list(DEFAULT_TOPICS), "topics to record")
             output = str(declare("output", "", "bag directory to create (required)"))
             overwrite = bool(declare("overwrite", False, "replace an existing bag"))
+            duration = float(
+                declare(
+                    "max_bag_duration",
+                    MAX_BAG_DURATION_S,
+                    "s of sim time per .mcap file (0: one file)",
+                    floats=(0.0, 1e9),
+                )
+            )
             if not output:
                 raise ValueError("no bag directory: set the parameter output (or --output)")
-            self.recorder = Recorder(self.node, output, topics, overwrite)
+            self.recorder = Recorder(self.node, output, topics, overwrite, duration or None)
         except BagError as exc:
             self.node.destroy_node()
             raise ValueError(str(exc)) from exc
@@ -405,6 +428,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "output": a.output,
             "overwrite": True if a.overwrite else None,
             "topics": a.topics,
+            "max_bag_duration": a.max_bag_duration,
         },
         RecorderNode,
     )

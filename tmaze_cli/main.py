@@ -56,6 +56,7 @@ COMMANDS = (
     "up",
     "replay",
     "bench",
+    "bag",
     "maze",
     "doctor",
 )

@@ -82,6 +82,9 @@ NEURON_NAMES = tuple(f"n{i:02d}" for i in range(N_NEURONS))
 RANGE_TOPICS = tuple(f"ps{i}" for i in range(N_PROXIMITY))
 QUEUE_DEPTH = 10
 # Partial sensor sets kept while waiting for the rest of a stamp; older ones were lost messages.
+# When full, the set stamped farthest from the last readings answered goes (the simulator's
+# next readings are one control period later, or the same ones again): a flood of stray
+# readings cannot push out the set the loop waits for.
 MAX_PENDING_SETS = 8
 # Answers kept by stamp: a duplicate cannot trigger a second step, a re-sent set gets the answer.
 ANSWERED_MEMORY = 16
@@ -429,7 +432,7 @@ class ControllerNode:
             self._fresh = True
             return
         if key not in self._pending and len(self._pending) >= MAX_PENDING_SETS:
-            self._pending.popitem(last=False)
+            del self._pending[self._least_likely_set()]
         readings = self._pending.setdefault(key, SensorSet())
         store(readings)
         if readings.complete():
@@ -450,6 +453,13 @@ class ControllerNode:
                 self._answers[key] = answer
                 if len(self._answers) > ANSWERED_MEMORY:
                     self._answers.popitem(last=False)
+
+    def _least_likely_set(self) -> tuple[int, int]:
+        """The pending stamp farthest from the last one answered (the oldest before any)."""
+        last = self._last_stamp_ns
+        if last is None:
+            return next(iter(self._pending))
+        return max(self._pending, key=lambda k: abs(k[0] * 10**9 + k[1] - last))
 
     def _on_range(self, index: int, msg: object) -> None:
         """ps<index>: the distance reading, converted through the IR table at step time."""

@@ -24,10 +24,12 @@ No callback ends the node on bad data: whatever one raises is logged and the mes
 and repeated warnings of one kind are logged at most once a second with a count (tmaze_cli.guard).
 
 Announcements: `autostart` starts the first episode once something subscribes to `task/events`
-(a controller, a recorder, the evolver), or after 2 s without, and whenever another subscriber is
-matched during an episode its `episode_start` is published again (the same event, stamp
-included), so a recorder that joins late still learns which episode it records; readers take a
-repeat as the same start.
+(a controller, a recorder, the evolver) and the subscriptions to every topic of the node have
+stopped changing for 0.5 s (discovery matches a recorder's topics one by one), or after 5 s
+without subscribers; and whenever another subscriber is matched during an episode its
+`episode_start` is published again (the same event, stamp included), so a recorder that joins
+late still learns which episode it records (the bag reader takes a repeat as the same start,
+and says that an episode whose first steps were not recorded is not a trial).
 
 Parameters: `lockstep`, `real_time_factor` and `autostart` are read-only (they shape the node at
 start-up); `max_steps` (1..10,000,000, read at each episode start), `trial_seed` (>= 0),
@@ -59,7 +61,8 @@ CONTROL_PERIOD_NS = round(epuck.CONTROL_PERIOD * 1e9)
 LOCKSTEP_RESEND_S = 0.5  # wall time without an answer before the readings are sent again
 RESENDS_BEFORE_WARNING = 3
 ANNOUNCE_PERIOD_S = 0.1  # how often new task/events subscribers are looked for
-AUTOSTART_WAIT_S = 2.0  # a lone simulator (driven by cmd_vel, watched on odom) starts anyway
+AUTOSTART_SETTLE_S = 0.5  # matched subscriptions unchanged this long: discovery is done
+AUTOSTART_WAIT_S = 5.0  # a lone simulator (driven by cmd_vel, watched on odom) starts anyway
 MAX_STEPS_LIMIT = 10_000_000
 REAL_TIME_FACTOR_RANGE = (0.01, 1000.0)
 # Service requests queued per service: 150 asynchronous calls at once are all answered.
@@ -377,7 +380,13 @@ class SimNode:
         """Start the first episode once someone listens; announce a running one to newcomers."""
         listeners = self.pub_events.get_subscription_count()
         if self._autostart_by is not None:
-            if listeners or time.monotonic() > self._autostart_by:
+            now = time.monotonic()
+            publishers = (*self.pub_ranges, self.pub_imu, self.pub_image, self.pub_odom)
+            matched = (listeners, *(p.get_subscription_count() for p in publishers))
+            if matched != self._matched:
+                self._matched, self._matched_since = matched, now
+            settled = listeners and now - self._matched_since >= AUTOSTART_SETTLE_S
+            if settled or now > self._autostart_by:
                 self._autostart_by = None
                 self.start_episode(int(self.node.get_parameter("trial_seed").value))
             return
