@@ -3,6 +3,7 @@
 from dataclasses import replace
 
 import numpy as np
+from mujoco.batch import Batch
 
 from tmaze_controller.avoidance import (
     avoidance_wheel_speeds,
@@ -35,7 +36,7 @@ from tmaze_sim.accuracy import (
 from tmaze_sim.batch import BatchSimulator
 from tmaze_sim.kernels import task_flags
 from tmaze_sim.maze import DEFAULT_MAZE as MAZE
-from tmaze_sim.mjcf import PHYSICS
+from tmaze_sim.mjcf import OPEN_DOOR_GROUP, PHYSICS, SENSED_GROUP
 from tmaze_sim.sensing import (
     ACCEL_NOISE_COLS,
     IR_NOISE,
@@ -86,14 +87,19 @@ def test_ray_kernel_equals_mj_ray():
     pose[: n // 2, :2] = bins + rng.normal(0, 0.02, bins.shape)
     pose[: n // 10, 2] = rng.integers(-4, 4, n // 10) * np.pi / 2  # rays along the axes
     sim.task.door_closed[:] = rng.random(sim.task.door_closed.shape) < 0.5
-    sim._place_doors(np.arange(n))
-    sim._qpos[:] = pose
+    # mj_ray on the whole scene, open doors moved out of the sensed group as the simulator did
+    scene = Batch(sim.scene, nsim=n, nthread=1)
+    scene.bind("qpos")[:] = pose
+    doors = [sim.scene.geom(name).id for name in sim.maze.door_names]
+    scene.expand("geom_group")[:, doors] = np.where(
+        sim.task.door_closed, SENSED_GROUP, OPEN_DOOR_GROUP
+    )
     layout = sim.rays
     groups = np.zeros(6, np.uint8)
-    groups[0] = 1
+    groups[SENSED_GROUP] = 1
     pnt, vec = _world_rays(layout.origins, layout.directions, pose)
-    body = sim.model.body("epuck").id
-    want_d, want_g = sim.batch.ray(pnt, vec, geomgroup=groups, bodyexclude=body)
+    body = sim.scene.body("epuck").id
+    want_d, want_g = scene.ray(pnt, vec, geomgroup=groups, bodyexclude=body)
     rows = np.arange(n)
     cutoff = np.full(len(layout.origins), np.inf)
     rays = (np.cos(pose[:, 2]), np.sin(pose[:, 2]), rows, layout.origins, layout.directions)

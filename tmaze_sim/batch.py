@@ -69,7 +69,10 @@ class BatchSimulator:
         self.n = n
         self.maze = maze
         self.physics = physics
-        self.model = build_model(maze, physics)
+        # the model stepped lacks the scenery the sensors see (panels, floor); rays and the camera
+        # read it from the whole scene
+        self.model = build_model(maze, physics, scenery=False)
+        self.scene = build_model(maze, physics)
         self.batch = Batch(self.model, nsim=n, nthread=nthread)
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
@@ -118,7 +121,7 @@ class BatchSimulator:
         self.readings: Readings | None = None
 
     def _camera_model(self) -> CameraModel:
-        m, s = self.model, self.maze.spec
+        m, s = self.scene, self.maze.spec
         grey = m.geom_rgba[:, 0] * 255.0
         zrange = np.tile([0.0, s.wall_height], (m.ngeom, 1))
         for p in self.maze.panels:
@@ -127,14 +130,14 @@ class BatchSimulator:
 
     def _ray_grid(self) -> RayGrid:
         """The geoms the sensors see (group SENSED_GROUP, static, doors while closed), filed for
-        the ray kernel; mj_ray on the same geoms gives the same numbers."""
-        m = self.model
+        the ray kernel; mj_ray on the scene gives the same numbers."""
+        m = self.scene
         data = mujoco.MjData(m)
         mujoco.mj_kinematics(m, data)
         sensed = np.flatnonzero(m.geom_group == SENSED_GROUP)
         if (m.geom_bodyid[sensed] != 0).any():
             raise ValueError("sensed geoms must be static")
-        door_of = {int(g): k for k, g in enumerate(self._door_geoms)}
+        door_of = {m.geom(name).id: k for k, name in enumerate(self.maze.door_names)}
         doors = np.array([door_of.get(int(g), -1) for g in sensed])
         return RayGrid(sensed, doors, data.geom_xpos, data.geom_xmat, m.geom_size)
 

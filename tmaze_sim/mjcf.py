@@ -99,13 +99,26 @@ def _robot_xml() -> str:
     </body>"""
 
 
-def maze_mjcf(maze: Maze = DEFAULT_MAZE, physics: PhysicsSettings = PHYSICS) -> str:
-    """The MJCF text of the world: floor, walls, landmark panels, doors, home, rewards, robot."""
+def maze_mjcf(
+    maze: Maze = DEFAULT_MAZE, physics: PhysicsSettings = PHYSICS, scenery: bool = True
+) -> str:
+    """The MJCF text of the world: floor, walls, landmark panels, doors, home, rewards, robot.
+
+    scenery=False leaves out the floor and the panels, which collide with nothing: the model to
+    step (every static geom costs MuJoCo's kinematics and broad phase each substep), the
+    trajectories the same."""
     s = maze.spec
     walls = "\n    ".join(_box_geom(w, s.wall_grey, 0, _WALL) for w in maze.walls)
     panels = "\n    ".join(
         _box_geom(p, lm.grey, 0, 0) for p, lm in zip(maze.panels, s.landmarks, strict=True)
     )
+    floor = (
+        f'<geom name="floor" type="plane" pos="{s.size[0] / 2} {s.size[1] / 2} 0" '
+        f'size="{s.size[0] / 2 + 0.1} {s.size[1] / 2 + 0.1} 0.1" rgba="{_grey(s.floor_grey)}" '
+        f'contype="0" conaffinity="0" group="{MARKER_GROUP}"/>'
+    )
+    if not scenery:
+        panels = floor = ""
     doors = "\n    ".join(_box_geom(d, s.door_grey, 0, _WALL) for d in maze.doors)
     markers = "\n    ".join(
         [
@@ -133,8 +146,7 @@ def maze_mjcf(maze: Maze = DEFAULT_MAZE, physics: PhysicsSettings = PHYSICS) -> 
   </default>
   <worldbody>
     <light pos="{cx} {cy} 3" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" pos="{cx} {cy} 0" size="{cx + 0.1} {cy + 0.1} 0.1"
-          rgba="{_grey(s.floor_grey)}" contype="0" conaffinity="0" group="{MARKER_GROUP}"/>
+    {floor}
     {walls}
     {panels}
     {markers}
@@ -155,9 +167,12 @@ def maze_mjcf(maze: Maze = DEFAULT_MAZE, physics: PhysicsSettings = PHYSICS) -> 
 """
 
 
-def build_model(maze: Maze = DEFAULT_MAZE, physics: PhysicsSettings = PHYSICS) -> mujoco.MjModel:
-    """Compile the world; raises mujoco's ValueError with MuJoCo's message on a bad model."""
-    return mujoco.MjModel.from_xml_string(maze_mjcf(maze, physics))
+def build_model(
+    maze: Maze = DEFAULT_MAZE, physics: PhysicsSettings = PHYSICS, scenery: bool = True
+) -> mujoco.MjModel:
+    """Compile the world (see maze_mjcf); raises mujoco's ValueError with MuJoCo's message on a
+    bad model."""
+    return mujoco.MjModel.from_xml_string(maze_mjcf(maze, physics, scenery))
 
 
 def door_state(closed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
