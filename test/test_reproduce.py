@@ -47,3 +47,44 @@ def test_every_preset_has_an_estimate(preset):
     est = estimate(STUDY_PRESETS[preset])
     assert set(est) >= {"evolution", "demo", "ablation", "report"}
     assert all(v >= 0 for v in est.values())
+
+
+@pytest.mark.slow
+def test_a_study_from_bundled_agents_skips_evolution(tmp_path: Path, capsys):
+    evolved = tmp_path / "evolved"
+    assert main(["evolve", "--preset", "smoke", "--out", str(evolved)]) == 0
+    bundled = tmp_path / "agents"
+    bundled.mkdir()
+    for k in (0, 1):  # two bundled runs (the same run twice): two agents, a band over runs
+        run = bundled / f"run_{k}"
+        run.mkdir()
+        for name in ("agent_genome.json", "generations.csv", "config.json"):
+            (run / name).write_bytes((evolved / "run_0" / name).read_bytes())
+    capsys.readouterr()
+    out = tmp_path / "study"
+    argv = ["reproduce", "--preset", "smoke", "--agents", str(bundled), "--out", str(out)]
+    assert main([*argv, "--quiet"]) == 0
+    assert "skipped: 2 bundled run(s)" in capsys.readouterr().out
+    assert not (out / "evolution").exists()
+    results = json.loads((out / "report" / "results.json").read_text())
+    assert results["evolution"]["n_runs"] == 2 and results["meta"]["agents"] == [
+        "agent_0",
+        "agent_1",
+    ]
+    assert "baselines" in results and "memory" in results
+
+
+@pytest.mark.parametrize("layout", ["missing", "empty", "no genome", "bad genome"])
+def test_a_missing_or_malformed_agent_directory_is_one_line_error(tmp_path: Path, capsys, layout):
+    bundled = tmp_path / "agents"
+    if layout != "missing":
+        bundled.mkdir()
+    if layout in ("no genome", "bad genome"):
+        (bundled / "run_0").mkdir()
+        (bundled / "run_0" / "generations.csv").write_text("generation,best\n")
+    if layout == "bad genome":
+        (bundled / "run_0" / "agent_genome.json").write_text('{"genome": [1, 2]}')
+    argv = ["reproduce", "--preset", "smoke", "--agents", str(bundled), "--out", str(tmp_path)]
+    assert main([*argv, "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("tmaze reproduce: error: --agents") and "\n" not in err

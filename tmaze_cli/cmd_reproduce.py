@@ -23,6 +23,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="study directory")
     p.add_argument("--runs", type=int, help="override the preset's number of evolution runs")
     p.add_argument("--generations", type=int, help="override the preset's generations")
+    p.add_argument(
+        "--agents",
+        help="a directory of bundled runs (run_<k>/ with agent_genome.json or best_genome.json "
+        "and generations.csv, e.g. config/agents/paper): skip evolution, start from their agents",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -30,5 +35,5 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from .reproduce import Study, study_for
 
-    study = study_for(args.preset, runs=args.runs, generations=args.generations)
+    study = study_for(args.preset, agents=args.agents, runs=args.runs, generations=args.generations)
     return Study(study, Path(args.out), progress=not args.quiet).run()

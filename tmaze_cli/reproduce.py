@@ -39,6 +39,7 @@ class StudyConfig:
     ablation_trials: int = 20
     ablation_steps: int = TIMEOUT_STEPS
     seed: int = 0
+    agents: str | None = None  # a directory of bundled runs: evolution is skipped
 
     def to_dict(self) -> dict:
         """The study as study.json holds it; the evolution's trial timeout is repeated at the
@@ -56,11 +57,46 @@ STUDY_PRESETS: dict[str, StudyConfig] = {
 }
 
 
+AGENT_GENOMES = ("agent_genome.json", "best_genome.json")  # the validated agent first
+
+
+def agent_genome_file(run_dir: Path) -> Path:
+    """A bundled run's agent: its validated choice, else its best-so-far genome."""
+    for name in AGENT_GENOMES:
+        if (run_dir / name).is_file():
+            return run_dir / name
+    raise ValueError(f"{run_dir} holds no agent ({' or '.join(AGENT_GENOMES)})")
+
+
+def bundled_runs(agents_dir: str | Path) -> list[Path]:
+    """The run_<k>/ directories of a directory of bundled agents, each checked: its agent
+    genome loads and its generations.csv reads. A ValueError names the first that does not."""
+    from tmaze_analysis.curves import read_generations
+    from tmaze_controller.genome import load_genome
+
+    root = Path(agents_dir)
+    if not root.is_dir():
+        raise ValueError(f"--agents {root}: not a directory")
+    runs = sorted(
+        (d for d in root.iterdir() if d.is_dir() and d.name.startswith("run_")),
+        key=lambda d: d.name,
+    )
+    if not runs:
+        raise ValueError(f"--agents {root}: no run_<k>/ directories")
+    for run in runs:
+        try:
+            load_genome(agent_genome_file(run))
+            read_generations(run)
+        except (OSError, ValueError, KeyError, IndexError) as exc:
+            raise ValueError(f"--agents: {run} is not a bundled run: {exc}") from None
+    return runs
+
+
 def estimate(study: StudyConfig) -> dict[str, float]:
     """Seconds each stage should take on this machine class (upper bounds: trials may end early)."""
     agents = study.evolution.runs
     return {
-        "evolution": estimate_duration(study.evolution),
+        "evolution": 0.0 if study.agents else estimate_duration(study.evolution),
         "demo": agents * study.demo_trials * study.demo_steps / DEMO_STEPS_PER_S,
         "ablation": len(Ablation)
         * agents
@@ -102,6 +138,13 @@ class Study:
         (d / f"{stage}.done").write_text(json.dumps({"seconds": round(seconds, 1)}))
 
     @property
+    def run_dirs(self) -> list[Path]:
+        """Where each run's generations.csv and agent are: the study's own, or bundled ones."""
+        if self.study.agents:
+            return bundled_runs(self.study.agents)
+        return [self.out / "evolution" / f"run_{k}" for k in range(self.study.evolution.runs)]
+
+    @property
     def agent_files(self) -> list[Path]:
         return [self.out / "agents" / f"agent_{k}.npy" for k in range(self.study.evolution.runs)]
 
@@ -131,6 +174,12 @@ class Study:
 
     # --- stages --------------------------------------------------------------------------
     def _stage_evolution(self) -> bool:
+        if self.study.agents:
+            print(
+                f"[evolution] skipped: {len(self.run_dirs)} bundled run(s) in {self.study.agents}",
+                flush=True,
+            )
+            return True
         from tmaze_evolver.fast import FastEvaluator
         from tmaze_evolver.run import run_evolution
 
@@ -146,11 +195,10 @@ class Study:
     def _stage_agents(self) -> None:
         """Each run's agent is its validated choice (tmaze_evolver.validation)."""
         from tmaze_controller.genome import load_genome, save_genome
-        from tmaze_evolver.validation import AGENT_NAME
 
         (self.out / "agents").mkdir(exist_ok=True)
-        for k, dest in enumerate(self.agent_files):
-            save_genome(dest, load_genome(self.out / "evolution" / f"run_{k}" / AGENT_NAME))
+        for run, dest in zip(self.run_dirs, self.agent_files, strict=True):
+            save_genome(dest, load_genome(agent_genome_file(run)))
 
     def _stage_demo(self) -> None:
         from tmaze_analysis.demo import record_demo
@@ -199,7 +247,7 @@ class Study:
             n_train=15,
             progress=self.progress,
         )
-        runs = [self.out / "evolution" / f"run_{k}" for k in range(self.study.evolution.runs)]
+        runs = self.run_dirs
         ablation = values_by_condition(read_ablation_trials(self.out / "ablation"))
         results = analyze(
             agents,
@@ -223,8 +271,13 @@ def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
     return out
 
 
-def study_for(preset: str, **overrides: int) -> StudyConfig:
-    """A study preset with evolution overrides (runs, generations, ...) applied."""
+def study_for(preset: str, agents: str | None = None, **overrides: int | None) -> StudyConfig:
+    """A study preset with evolution overrides (runs, generations, ...) applied; with `agents`,
+    a directory of bundled runs, the study starts from their agents (one per run)."""
     study = STUDY_PRESETS[preset]
     evo = {k: v for k, v in overrides.items() if v is not None}
+    if agents is not None:
+        root = str(Path(agents).resolve())
+        evo["runs"] = len(bundled_runs(root))
+        study = replace(study, agents=root)
     return replace(study, evolution=replace(study.evolution, **evo)) if evo else study
