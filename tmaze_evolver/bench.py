@@ -44,6 +44,7 @@ from .ga import initial_population
 from .run import PRESETS, estimate_duration
 
 POPULATION, TRIALS, STEPS = 50, 5, 400
+ROS_STEPS = 2000  # one lockstep episode this long, timed whole
 TARGETS = {
     "evaluator_over_physics": "<= 1.5",
     "ros_lockstep_rtf": ">= 30",
@@ -209,7 +210,7 @@ def run_bench(ros: bool = True) -> dict:
     if ros:
         from .ros_bench import measure_ros_lockstep_rtf
 
-        r = measure_ros_lockstep_rtf()
+        r = measure_ros_lockstep_rtf(steps=ROS_STEPS)
         out["ros_lockstep_rtf"] = round(r["rtf"], 2)
         out["ros_lockstep_steps"] = r["steps"]
         out["ros_step_ms"] = round(r["wall_s"] / r["steps"] * 1e3, 3)
