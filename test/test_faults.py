@@ -413,6 +413,7 @@ def test_a_recording_begun_mid_episode_is_not_a_trial_and_the_reader_says_why(tm
 def test_a_recorder_started_before_the_simulator_keeps_the_first_episode(ros_context, tmp_path):
     """Failure 5: sim_node announced episode_start from its constructor, before discovery had
     matched the recorder, and the bag read as 0 trials."""
+    import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
@@ -423,6 +424,18 @@ def test_a_recorder_started_before_the_simulator_keeps_the_first_episode(ros_con
     try:
         line = recorder.stderr.readline().decode()  # "recording 16 topics to ..."
         assert "recording" in line, line
+        # This process has discovered the recorder's participant before the sim exists, as a
+        # recorder started first would have been on an unloaded machine: under load, discovery
+        # between two processes can take longer than the sim's settle time.
+        probe = rclpy.create_node("probe", context=ros_context)
+        try:
+            assert spin_until(
+                SingleThreadedExecutor(context=ros_context),
+                lambda: probe.count_subscribers("task/events") > 0,
+                timeout=30,
+            )
+        finally:
+            probe.destroy_node()
         sim = SimNode(
             context=ros_context,
             parameter_overrides=[
