@@ -63,9 +63,10 @@ def avoidance_wheel_speeds(proximity_input: np.ndarray) -> np.ndarray:
     p = np.asarray(proximity_input, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != N_PROXIMITY:
         raise ValueError(f"proximity input must have shape (N, 8), got {p.shape}")
-    # kernels.avoidance computes, in one pass, what reflex_reference computes
+    # kernels.avoidance computes, in one pass, what reflex_reference computes (on a contiguous
+    # copy: one compiled version whatever the caller's layout)
     out = np.empty((len(p), 2))
-    kernels.avoidance(p, _REFLEX, out)
+    kernels.avoidance(np.ascontiguousarray(p), _REFLEX, out)
     return out
 
 

@@ -57,6 +57,9 @@ class Controller:
         self.ablation_seed = int(ablation_seed)
         self._trial_seeds = list(range(self.n_rows))
         self.reset(trial_seeds)
+        # load (on a fresh install, compile: seconds) the reflex and command kernels now, rather
+        # than inside the first control step
+        wheel_command(np.zeros((1, 2)), avoidance_wheel_speeds(np.zeros((1, 8))))
 
     @property
     def n_rows(self) -> int:

@@ -119,6 +119,7 @@ class BatchSimulator:
         self.seeds = np.zeros(n, np.int64)
         self._prev_velocity = np.zeros((n, 2))
         self.readings: Readings | None = None
+        self._warm_kernels()
 
     def _camera_model(self) -> CameraModel:
         m, s = self.scene, self.maze.spec
@@ -127,6 +128,16 @@ class BatchSimulator:
         for p in self.maze.panels:
             zrange[m.geom(p.name).id] = (p.center[2] - p.half[2], p.center[2] + p.half[2])
         return CameraModel(grey, zrange, s.wall_grey, s.floor_grey, s.wall_height)
+
+    def _warm_kernels(self) -> None:
+        """Run the compiled kernels once on no rows: a process loads (or, on a fresh install,
+        compiles, about 5 s) them here rather than inside its first timed step."""
+        none = np.empty(0, np.int64)
+        self.start_pose(none)
+        self.readings = self._empty_readings()
+        self._sense(none)
+        self.task.update(none, np.empty((0, 2)))
+        self.readings = None
 
     def _ray_grid(self) -> RayGrid:
         """The geoms the sensors see (group SENSED_GROUP, static, doors while closed), filed for
