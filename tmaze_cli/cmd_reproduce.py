@@ -18,7 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--preset",
         choices=list(STUDY_PRESETS),
         default="quick",
-        help="smoke (< 1 min), quick (~20 min), paper (the full protocol)",
+        help="smoke (< 1 min), quick (about 12 min on 2 cores), paper (the full protocol: hours)",
     )
     p.add_argument("--out", required=True, help="study directory")
     p.add_argument("--runs", type=int, help="override the preset's number of evolution runs")
