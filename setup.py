@@ -1,5 +1,6 @@
 """tmaze: one ROS 2 (ament_python) package, also installable with pip into a plain venv."""
 
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -16,7 +17,9 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*")),
+        # the parameter files, layout and bundled genome; the bundled runs (config/agents/)
+        # are read from the source tree
+        (f"share/{PACKAGE}/config", [f for f in glob("config/*") if os.path.isfile(f)]),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
     ],
     install_requires=[
