@@ -68,9 +68,10 @@ from tmaze_evolver.validation import (
 )
 from tmaze_sim.task import TIMEOUT_STEPS
 
-# The fast evaluator's throughput while evolving on the 2-core machine (measured: evolving
-# robots touch walls more than the random ones of `tmaze bench`, and contacts cost physics).
-DEFAULT_STEPS_PER_S = 16_000.0
+# The fast evaluator's throughput while evolving on the 2-core machine, as an upper bound of
+# steps over wall time: the fresh-clone quick study's 13.5 M steps took 499 s (27,000 steps/s;
+# the bundled paper run, whose late trials end early, reached 47,800 on a quieter machine).
+DEFAULT_STEPS_PER_S = 27_000.0
 
 CSV_NAME = "generations.csv"
 CONFIG_NAME = "config.json"
@@ -157,7 +158,8 @@ PRESETS: dict[str, EvolutionConfig] = {
     "quick": EvolutionConfig(
         runs=1, generations=30, population=30, trials=3, max_steps=TIMEOUT_STEPS
     ),
-    # 5 x 200 x 50 x 5 x 5000 = 1.25 G steps at most: about 22 h at 16,000 steps/s.
+    # 5 x 200 x 50 x 5 x 5000 = 1.25 G steps at most: under 13 h at 27,000 steps/s (one run of
+    # config/agents/paper took 87 min).
     "paper": EvolutionConfig(),
 }
 
