@@ -109,6 +109,17 @@ def _cast_all(p0, p1, p2, v0, v1, v2, row, closed, box_pos, box_mat, box_size, b
     return best, best_box
 
 
+@nb.njit(cache=True, inline="always")
+def _axis_walk(v, i, h, origin, p):
+    """One axis of the grid walk for a ray at p moving v per unit: the cell step (+1, -1, 0),
+    the ray distance to the next cell border, and the distance between borders."""
+    if v > 0:
+        return 1, ((i + 1) * h + origin - p) / v, h / v
+    if v < 0:
+        return -1, (i * h + origin - p) / v, -h / v
+    return 0, math.inf, math.inf
+
+
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _cast(
     p0,
@@ -140,18 +151,8 @@ def _cast(
     inf = math.inf
     inv0 = 1.0 / v0 if v0 != 0 else inf
     inv1 = 1.0 / v1 if v1 != 0 else inf
-    if v0 > 0:
-        sx, tx, dtx = 1, ((ix + 1) * h + x0 - p0) / v0, h / v0
-    elif v0 < 0:
-        sx, tx, dtx = -1, (ix * h + x0 - p0) / v0, -h / v0
-    else:
-        sx, tx, dtx = 0, inf, inf
-    if v1 > 0:
-        sy, ty, dty = 1, ((iy + 1) * h + y0 - p1) / v1, h / v1
-    elif v1 < 0:
-        sy, ty, dty = -1, (iy * h + y0 - p1) / v1, -h / v1
-    else:
-        sy, ty, dty = 0, inf, inf
+    sx, tx, dtx = _axis_walk(v0, ix, h, x0, p0)
+    sy, ty, dty = _axis_walk(v1, iy, h, y0, p1)
     while True:
         cell = iy * nx + ix
         for k in range(start[cell], start[cell + 1]):
