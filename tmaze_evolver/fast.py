@@ -13,11 +13,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from tmaze_controller.ablation import Ablation
-from tmaze_controller.avoidance import (
-    avoidance_wheel_speeds,
-    motor_command,
-    reflex_changed_command,
-)
+from tmaze_controller.avoidance import avoidance_wheel_speeds, wheel_command
 from tmaze_controller.controller import Controller
 from tmaze_controller.genome import validate_genomes
 from tmaze_controller.sensors import network_inputs, proximity_input
@@ -75,8 +71,9 @@ class WithReflex:
     def __call__(self, readings: Readings, ids: np.ndarray) -> np.ndarray:
         wheels = self.policy(readings, ids)
         avoidance = avoidance_wheel_speeds(proximity_input(readings.ranges[ids]))
-        self.reflex_steps[ids] += reflex_changed_command(wheels, avoidance)
-        return motor_command(wheels, avoidance)
+        command, changed = wheel_command(wheels, avoidance)
+        self.reflex_steps[ids] += changed
+        return command
 
 
 class FastEvaluator:
