@@ -12,7 +12,7 @@ setup(
     version="0.1.0",
     description="Evolving recurrent-network e-puck controllers in a triple T-maze (MuJoCo + ROS 2)",
     packages=find_packages(include=["tmaze_*"]),
-    package_data={"tmaze_cli": ["fastdds_loopback.xml"]},
+    package_data={"tmaze_ros": ["fastdds_loopback.xml"]},
     python_requires=">=3.11,<3.13",
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),

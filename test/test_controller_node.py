@@ -9,13 +9,14 @@ import pytest
 
 from tmaze_controller.controller import Controller, twist_from_wheel_speeds
 from tmaze_controller.genome import GENOME_LENGTH
-from tmaze_controller.node import NEURON_NAMES, WHEEL_JOINTS, ControllerNode, main
+from tmaze_controller.node import ControllerNode, main
 from tmaze_controller.sensors import (
     accelerometer_input,
     camera_input,
     image_to_grey,
     proximity_input,
 )
+from tmaze_ros import topics as tp
 
 DISTANCES = [0.004, 0.012, 0.03, 0.07, 0.2, 0.05, 0.02, 0.008]
 ACCELERATION = (0.3, -0.2, 9.7)
@@ -156,11 +157,11 @@ def test_one_sensor_set_gives_one_command_equal_to_the_core(rig):
     assert len(r.commands) == 1 and len(r.activities) == 1
     wheels, activity = core_step(reference, IMAGE)
     command = r.commands[0]
-    assert list(command.name) == list(WHEEL_JOINTS)
+    assert list(command.name) == list(tp.WHEEL_JOINTS)
     assert np.array_equal(np.array(command.velocity), wheels[0])
     assert (command.header.stamp.sec, command.header.stamp.nanosec) == (3, 64_000_000)
     state = r.activities[0]
-    assert list(state.name) == list(NEURON_NAMES) and state.header.stamp == command.header.stamp
+    assert list(state.name) == list(tp.NEURON_NAMES) and state.header.stamp == command.header.stamp
     assert np.array_equal(np.array(state.position), activity[0])
 
     # The same stamp again (the simulator re-sending readings whose answer it lost) is answered

@@ -14,8 +14,6 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
-from tmaze_analysis import scene
-from tmaze_analysis import topics as tp
 from tmaze_analysis.bag import read_bags, typestore
 from tmaze_analysis.demo import agent_names, demo_trial_seeds
 from tmaze_cli.main import main
@@ -24,6 +22,8 @@ from tmaze_controller.genome import save_genome
 from tmaze_controller.sensors import accelerometer_input, camera_input, proximity_input
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.ga import initial_population
+from tmaze_ros import scene
+from tmaze_ros import topics as tp
 
 TRIALS, STEPS, SEED = 2, 150, 4
 DT_NS = 64_000_000

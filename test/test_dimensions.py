@@ -31,7 +31,7 @@ TIMEOUT_PENDING = {
 # Modules whose dimensions all come from their owners: none of these literals in their code.
 # (topics.py's 10 is also its QoS depth, so its camera size is checked by name below.)
 CONVERTED = {
-    "tmaze_analysis/topics.py": {robot.N_IR, genome.N_NEURONS, robot.IR_MAX_RANGE},
+    "tmaze_ros/topics.py": {robot.N_IR, genome.N_NEURONS, robot.IR_MAX_RANGE},
     "tmaze_analysis/records.py": {
         robot.N_IR,
         robot.CAMERA_WIDTH,
@@ -84,7 +84,7 @@ def test_converted_modules_write_no_dimension(module):
 
 
 def test_the_topic_contract_names_its_sizes_by_their_owners():
-    tree = ast.parse((REPO / "tmaze_analysis/topics.py").read_text(encoding="utf-8"))
+    tree = ast.parse((REPO / "tmaze_ros/topics.py").read_text(encoding="utf-8"))
     assigned = {
         n.targets[0].id: n.value
         for n in tree.body

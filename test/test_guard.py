@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from tmaze_cli.guard import ThrottledLog, guarded
+from tmaze_ros.guard import ThrottledLog, guarded
 from tmaze_sim.events import MAX_EVENT_CHARS, EventError, count_field, parse_event
 from tmaze_sim.node import twist_command
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from tmaze_cli import rosenv
+from tmaze_ros import env as ros_env
 
 rclpy = pytest.importorskip("rclpy")
 
@@ -69,15 +69,15 @@ def test_the_parser_reads_a_known_socket():
 
 def test_defaults_choose_the_loopback_profile_unless_widened():
     env: dict[str, str] = {}
-    rosenv.apply_defaults(env)
-    assert rosenv.loopback_only(env) and env[rosenv.RANGE] == "SYSTEM_DEFAULT"
+    ros_env.apply_defaults(env)
+    assert ros_env.loopback_only(env) and env[ros_env.RANGE] == "SYSTEM_DEFAULT"
     again = dict(env)
-    rosenv.apply_defaults(again)  # a child process applying them again changes nothing
+    ros_env.apply_defaults(again)  # a child process applying them again changes nothing
     assert again == env
-    for widened in ({rosenv.RANGE: "SUBNET"}, {rosenv.PROFILES: "/mine.xml"}):
+    for widened in ({ros_env.RANGE: "SUBNET"}, {ros_env.PROFILES: "/mine.xml"}):
         env = dict(widened)
-        rosenv.apply_defaults(env)
-        assert not rosenv.loopback_only(env)
+        ros_env.apply_defaults(env)
+        assert not ros_env.loopback_only(env)
 
 
 def _start_sim(env: dict[str, str]) -> subprocess.Popen:
@@ -106,9 +106,9 @@ def _sockets_once_up(proc: subprocess.Popen) -> list[tuple[str, str, int]]:
 @pytest.mark.parametrize("widen", [False, True])
 def test_a_node_binds_nothing_beyond_loopback_unless_the_switch_is_set(widen):
     # A fresh shell: none of tmaze's defaults applied yet (conftest applied them to this one).
-    env = {k: v for k, v in os.environ.items() if k not in (rosenv.RANGE, rosenv.PROFILES)}
+    env = {k: v for k, v in os.environ.items() if k not in (ros_env.RANGE, ros_env.PROFILES)}
     if widen:
-        env[rosenv.RANGE] = "SUBNET"
+        env[ros_env.RANGE] = "SUBNET"
     proc = _start_sim(env)
     try:
         found = _sockets_once_up(proc)
@@ -130,7 +130,7 @@ def test_this_sessions_participant_is_on_loopback_and_talks_to_a_node(ros_contex
     executor.add_node(node)
     got = []
     node.create_subscription(String, "task/events", got.append, 10)
-    proc = _start_sim({k: v for k, v in os.environ.items() if k != rosenv.RANGE})
+    proc = _start_sim({k: v for k, v in os.environ.items() if k != ros_env.RANGE})
     try:
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and not node.count_publishers("task/events"):

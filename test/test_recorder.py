@@ -25,8 +25,6 @@ from rosbags.rosbag2 import Reader  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
-from tmaze_analysis import scene  # noqa: E402
-from tmaze_analysis import topics as tp  # noqa: E402
 from tmaze_analysis.bag import (  # noqa: E402
     BagError,
     BagWriter,
@@ -45,6 +43,8 @@ from tmaze_analysis.recorder_node import (  # noqa: E402
 )
 from tmaze_controller.node import ControllerNode  # noqa: E402
 from tmaze_evolver.ga import initial_population  # noqa: E402
+from tmaze_ros import scene  # noqa: E402
+from tmaze_ros import topics as tp  # noqa: E402
 from tmaze_sim.node import SimNode  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 
-from tmaze_analysis import scene
-from tmaze_analysis import topics as tp
 from tmaze_analysis.bag import BagWriter, read_bag, typestore, write_trial_bag
 from tmaze_analysis.demo import run_demo_trials
 from tmaze_controller.genome import load_genome
+from tmaze_ros import scene
+from tmaze_ros import topics as tp
 from tmaze_sim import robot
 from tmaze_sim.maze import DEFAULT_MAZE
 from tmaze_sim.offline import replay_task

@@ -34,13 +34,12 @@ from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from rosbags.rosbag2 import Reader, ReaderError
-from rosbags.typesys import Stores, get_typestore
-from rosbags.typesys.store import Typestore
 
-from tmaze_analysis import topics as tp
 from tmaze_analysis.records import TrialArrays, TrialRecord
-from tmaze_analysis.topics import TOPICS, TopicSpec
 from tmaze_controller.sensors import CAMERA_HEIGHT, CAMERA_WIDTH, image_to_grey
+from tmaze_ros import topics as tp
+from tmaze_ros.cdr import Layout, layout, typestore
+from tmaze_ros.topics import TOPICS, TopicSpec
 from tmaze_sim.events import EventError, count_field, parse_event
 
 _log = logging.getLogger(__name__)
@@ -59,12 +58,6 @@ BinIndex = Callable[[np.ndarray], np.ndarray]
 
 class BagError(Exception):
     """A bag that cannot be written or read; the message names the file and what was readable."""
-
-
-@cache
-def typestore() -> Typestore:
-    """The ROS 2 Jazzy message types (rosbags), used for every (de)serialisation here."""
-    return get_typestore(Stores.ROS2_JAZZY)
 
 
 @cache
@@ -424,59 +417,6 @@ class BagWriter:
         write_metadata(self.path, self._bag_information())
 
 
-@dataclass(frozen=True)
-class _Layout:
-    """A fixed-size message serialised once, and where the fields that change per step lie.
-
-    All messages of one topic in a trial have the same size (fixed frame ids, names and array
-    lengths), so a trial's messages are the template repeated, with the changing fields written
-    column-wise by numpy instead of serialising every message.
-    """
-
-    template: np.ndarray  # uint8, including the 4-byte CDR encapsulation header
-    fields: Mapping[str, tuple[int, np.dtype, int]]  # name -> byte offset, dtype, element count
-
-    def fill(self, n: int, **columns: np.ndarray) -> list[bytes]:
-        """The n serialised messages whose patched fields take the given per-step values."""
-        if set(columns) != set(self.fields):
-            raise ValueError(f"fill needs exactly the fields {sorted(self.fields)}")
-        buf = np.tile(self.template, (n, 1))
-        for name, values in columns.items():
-            offset, dtype, count = self.fields[name]
-            block = np.ascontiguousarray(values, dtype=dtype).reshape(n, count)
-            buf[:, offset : offset + count * dtype.itemsize] = block.view(np.uint8)
-        size = buf.shape[1]
-        flat = buf.tobytes()
-        return [flat[i : i + size] for i in range(0, n * size, size)]
-
-
-def _layout(
-    msgtype: str,
-    build: Callable[[dict[str, np.ndarray]], object],
-    fields: Mapping[str, tuple[str, int]],
-) -> _Layout:
-    """Locate each field by serialising the message with random sentinel values in them."""
-    rng = np.random.default_rng(20210604)
-    sentinels: dict[str, np.ndarray] = {}
-    for name, (dtype, count) in fields.items():
-        kind = np.dtype(dtype)
-        if kind.kind == "f":
-            values = rng.uniform(1000.0, 2000.0, count)
-        else:
-            high = min(int(np.iinfo(kind).max), 999_999_999)  # nanosec must stay below 1e9
-            values = rng.integers(high // 4, high, count)
-        sentinels[name] = values.astype(kind)
-    raw = bytes(typestore().serialize_cdr(build(sentinels), msgtype, little_endian=True))
-    located = {}
-    for name, values in sentinels.items():
-        pattern = values.tobytes()
-        offset = raw.find(pattern)
-        if offset < 0 or raw.find(pattern, offset + 1) >= 0:
-            raise RuntimeError(f"cannot place field {name!r} in the CDR layout of {msgtype}")
-        located[name] = (offset, values.dtype, values.size)
-    return _Layout(np.frombuffer(raw, dtype=np.uint8), located)
-
-
 _STAMP = {"sec": ("<i4", 1), "nanosec": ("<u4", 1)}
 
 
@@ -487,7 +427,7 @@ def _header(v: dict[str, np.ndarray], frame_id: str) -> object:
 
 
 @cache
-def _range_layout(frame_id: str) -> _Layout:
+def _range_layout(frame_id: str) -> Layout:
     def build(v: dict[str, np.ndarray]) -> object:
         return typestore().types["sensor_msgs/msg/Range"](
             header=_header(v, frame_id),
@@ -499,11 +439,11 @@ def _range_layout(frame_id: str) -> _Layout:
             variance=0.0,
         )
 
-    return _layout("sensor_msgs/msg/Range", build, {**_STAMP, "range": ("<f4", 1)})
+    return layout("sensor_msgs/msg/Range", build, {**_STAMP, "range": ("<f4", 1)})
 
 
 @cache
-def _imu_layout() -> _Layout:
+def _imu_layout() -> Layout:
     t = typestore().types
 
     def build(v: dict[str, np.ndarray]) -> object:
@@ -522,11 +462,11 @@ def _imu_layout() -> _Layout:
             linear_acceleration_covariance=np.zeros(9),
         )
 
-    return _layout("sensor_msgs/msg/Imu", build, {**_STAMP, "accel": ("<f8", 3)})
+    return layout("sensor_msgs/msg/Imu", build, {**_STAMP, "accel": ("<f8", 3)})
 
 
 @cache
-def _image_layout() -> _Layout:
+def _image_layout() -> Layout:
     def build(v: dict[str, np.ndarray]) -> object:
         return typestore().types["sensor_msgs/msg/Image"](
             header=_header(v, tp.CAMERA_FRAME),
@@ -539,11 +479,11 @@ def _image_layout() -> _Layout:
         )
 
     size = tp.IMAGE_WIDTH * tp.IMAGE_HEIGHT
-    return _layout("sensor_msgs/msg/Image", build, {**_STAMP, "data": ("u1", size)})
+    return layout("sensor_msgs/msg/Image", build, {**_STAMP, "data": ("u1", size)})
 
 
 @cache
-def _odom_layout() -> _Layout:
+def _odom_layout() -> Layout:
     t = typestore().types
 
     def build(v: dict[str, np.ndarray]) -> object:
@@ -567,21 +507,21 @@ def _odom_layout() -> _Layout:
         )
 
     fields = {**_STAMP, "xy": ("<f8", 2), "zw": ("<f8", 2), "v": ("<f8", 1), "w": ("<f8", 1)}
-    return _layout("nav_msgs/msg/Odometry", build, fields)
+    return layout("nav_msgs/msg/Odometry", build, fields)
 
 
 @cache
-def _clock_layout() -> _Layout:
+def _clock_layout() -> Layout:
     def build(v: dict[str, np.ndarray]) -> object:
         t = typestore().types
         stamp = t["builtin_interfaces/msg/Time"](sec=int(v["sec"][0]), nanosec=int(v["nanosec"][0]))
         return t["rosgraph_msgs/msg/Clock"](clock=stamp)
 
-    return _layout("rosgraph_msgs/msg/Clock", build, _STAMP)
+    return layout("rosgraph_msgs/msg/Clock", build, _STAMP)
 
 
 @cache
-def _joint_layout(names: tuple[str, ...], field: str) -> _Layout:
+def _joint_layout(names: tuple[str, ...], field: str) -> Layout:
     """JointState with the given joint names and one array field (position or velocity) filled."""
 
     def build(v: dict[str, np.ndarray]) -> object:
@@ -591,7 +531,7 @@ def _joint_layout(names: tuple[str, ...], field: str) -> _Layout:
             header=_header(v, ""), name=list(names), **arrays
         )
 
-    return _layout("sensor_msgs/msg/JointState", build, {**_STAMP, field: ("<f8", len(names))})
+    return layout("sensor_msgs/msg/JointState", build, {**_STAMP, field: ("<f8", len(names))})
 
 
 def _json_default(value: Any) -> Any:
@@ -612,7 +552,7 @@ def write_trial_bag(
     path: str | os.PathLike[str], trial: TrialRecord, overwrite: bool = False
 ) -> Path:
     """Write one trial to a bag with every topic of ``TOPICS`` and the scene (/tf, /tf_static,
-    /maze/markers: tmaze_analysis.scene), all on the simulation clock.
+    /maze/markers: tmaze_ros.scene), all on the simulation clock.
 
     Step k's messages carry header stamp and log time ``t0_ns + k * dt``, in the order the live
     graph publishes them: /clock, an ``episode_start`` event of that step, the sensors, /odom, the
@@ -659,7 +599,7 @@ def write_trial_bag(
     custom = {
         str(k): json.dumps(v, default=_json_default) for k, v in (trial.metadata or {}).items()
     }
-    from tmaze_analysis import scene  # it builds on this module
+    from tmaze_ros import scene  # it builds on this module
 
     stamps_ns = trial.t0_ns + dt_ns * np.arange(n, dtype=np.int64)
     frames = scene.trial_scene(stamps_ns, trial.pose, trial.seed)

@@ -58,13 +58,13 @@ from functools import partial
 from types import MappingProxyType, TracebackType
 from typing import TYPE_CHECKING, Self
 
-from tmaze_analysis import scene
-from tmaze_analysis import topics as tp
 from tmaze_analysis.bag import BagError, BagWriter, typestore
-from tmaze_analysis.topics import TOPICS, TopicSpec
-from tmaze_cli.guard import ThrottledLog
-from tmaze_cli.rosenv import node_main
-from tmaze_cli.rosparams import descriptor
+from tmaze_ros import scene
+from tmaze_ros import topics as tp
+from tmaze_ros.entry import node_main
+from tmaze_ros.guard import ThrottledLog
+from tmaze_ros.params import descriptor
+from tmaze_ros.topics import TOPICS, TopicSpec
 from tmaze_sim.events import count_field, parse_event
 from tmaze_sim.robot import CONTROL_PERIOD
 

@@ -18,9 +18,9 @@ from pathlib import Path
 
 from rosbags.rosbag2 import Reader
 
-from tmaze_analysis import topics as tp
 from tmaze_analysis.recorder_node import CMD_VEL_TOPIC, RECORDABLE, _message_class, _qos
-from tmaze_analysis.topics import TopicSpec
+from tmaze_ros import topics as tp
+from tmaze_ros.topics import TopicSpec
 
 # What a live controller publishes itself.
 CONTROLLER_TOPICS = frozenset({tp.WHEEL_TOPIC, tp.ACTIVITY_TOPIC, CMD_VEL_TOPIC})

@@ -75,7 +75,9 @@ def run(args: argparse.Namespace) -> int:
 
     import os
 
-    import rclpy
+    from tmaze_ros.interfaces import ros
+
+    rclpy = ros().rclpy
 
     sim_params = {
         "lockstep": lockstep,
@@ -143,14 +145,12 @@ class _InProcessGraph:
     callback groups.)"""
 
     def __init__(self, sim_params: dict, ctl_params: dict, record: str | None) -> None:
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.parameter import Parameter
-
         from tmaze_controller.node import ControllerNode
+        from tmaze_ros.interfaces import ros
         from tmaze_sim.node import SimNode
 
         def params(d: dict) -> list:
-            return [Parameter(k, value=v) for k, v in d.items()]
+            return [ros().Parameter(k, value=v) for k, v in d.items()]
 
         sim = SimNode(parameter_overrides=params(sim_params))
         controller = ControllerNode(parameter_overrides=params(ctl_params))
@@ -165,7 +165,7 @@ class _InProcessGraph:
         self.executors = []
         self.threads = []
         for part in parts:
-            executor = SingleThreadedExecutor()
+            executor = ros().SingleThreadedExecutor()
             executor.add_node(part.node)
             thread = threading.Thread(target=executor.spin, daemon=True)
             thread.start()

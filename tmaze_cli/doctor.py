@@ -9,7 +9,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from tmaze_cli import rosenv
+from tmaze_ros import env as ros_env
 
 MIN_FREE_DISK = 2 * 1024**3  # a paper-preset study writes about a GiB of bags
 DDS_TIMEOUT = 10.0  # s for discovery, one message and one service call
@@ -142,17 +142,17 @@ def check_discovery() -> Check:
             f"ROS_DOMAIN_ID={domain!r} is not a domain ID",
             f"set ROS_DOMAIN_ID to an integer 0..{MAX_DOMAIN_ID} (0..101 is safe on Linux)",
         )
-    if rosenv.loopback_only():
+    if ros_env.loopback_only():
         detail = (
             f"loopback only (tmaze's Fast DDS profile: every socket on 127.0.0.1), "
-            f"ROS_DOMAIN_ID {domain}; {rosenv.OPEN_SWITCH} opens it to the network"
+            f"ROS_DOMAIN_ID {domain}; {ros_env.OPEN_SWITCH} opens it to the network"
         )
         if peers:
             return Check(
                 "discovery",
                 False,
                 f"{detail}, so ROS_STATIC_PEERS={peers!r} cannot be reached",
-                f"export {rosenv.OPEN_SWITCH} to reach them (or unset ROS_STATIC_PEERS)",
+                f"export {ros_env.OPEN_SWITCH} to reach them (or unset ROS_STATIC_PEERS)",
             )
         return Check("discovery", True, detail)
     return Check(

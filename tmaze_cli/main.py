@@ -18,7 +18,7 @@ import errno
 import importlib
 import sys
 
-from .rosenv import apply_defaults
+from tmaze_ros.env import apply_defaults
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USER, EXIT_INTERRUPTED = 0, 1, 2, 130
 EXIT_STATUSES = {

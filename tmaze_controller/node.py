@@ -43,14 +43,10 @@ import argparse
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from functools import cache, partial
-from types import SimpleNamespace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tmaze_cli.guard import ThrottledLog, guarded
-from tmaze_cli.rosenv import node_main
-from tmaze_cli.rosparams import descriptor
 from tmaze_controller.ablation import Ablation, parse_ablation
 from tmaze_controller.controller import (
     WHEEL_DISTANCE,
@@ -58,7 +54,7 @@ from tmaze_controller.controller import (
     Controller,
     twist_from_wheel_speeds,
 )
-from tmaze_controller.genome import GENOME_LENGTH, N_NEURONS, load_genome, validate_genome
+from tmaze_controller.genome import GENOME_LENGTH, load_genome, validate_genome
 from tmaze_controller.sensors import (
     N_PROXIMITY,
     accelerometer_input,
@@ -66,6 +62,11 @@ from tmaze_controller.sensors import (
     image_to_grey,
     proximity_input,
 )
+from tmaze_ros import interfaces
+from tmaze_ros import topics as T  # noqa: N812
+from tmaze_ros.entry import node_main
+from tmaze_ros.guard import ThrottledLog, guarded
+from tmaze_ros.params import descriptor
 from tmaze_sim.events import EventError, count_field, parse_event
 from tmaze_sim.robot import CONTROL_PERIOD
 
@@ -77,10 +78,7 @@ if TYPE_CHECKING:
 
 NODE_NAME = "tmaze_controller"
 COMMAND_INTERFACES = ("wheel_velocities", "cmd_vel")
-WHEEL_JOINTS = ("left_wheel_joint", "right_wheel_joint")
-NEURON_NAMES = tuple(f"n{i:02d}" for i in range(N_NEURONS))
-RANGE_TOPICS = tuple(f"ps{i}" for i in range(N_PROXIMITY))
-QUEUE_DEPTH = 10
+QUEUE_DEPTH = T.DEFAULT_QOS.depth
 # Partial sensor sets kept while waiting for the rest of a stamp; older ones were lost messages.
 # When full, the set stamped farthest from the last readings answered goes (the simulator's
 # next readings are one control period later, or the same ones again): a flood of stray
@@ -91,34 +89,9 @@ ANSWERED_MEMORY = 16
 INPUT_TIMEOUT_S = 0.5  # diff_drive_controller's cmd_vel timeout
 WAITING_LOG_PERIOD_S = 5.0  # "waiting for ..." again at most this often
 STOP_ACK_TIMEOUT_S = 1.0  # how long shutting down waits for the zero command to be received
-SOURCES = (*RANGE_TOPICS, "imu", "camera")
-
-
-@cache
-def _ros() -> SimpleNamespace:
-    """rclpy and the message types, imported on first use: after main's apply_defaults()."""
-    from geometry_msgs.msg import Twist
-    from rcl_interfaces.msg import SetParametersResult
-    from rclpy.duration import Duration
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter
-    from sensor_msgs.msg import Image, Imu, JointState, Range
-    from std_msgs.msg import String
-    from std_srvs.srv import Trigger
-
-    return SimpleNamespace(
-        Duration=Duration,
-        Image=Image,
-        Imu=Imu,
-        JointState=JointState,
-        Node=Node,
-        Parameter=Parameter,
-        Range=Range,
-        SetParametersResult=SetParametersResult,
-        String=String,
-        Trigger=Trigger,
-        Twist=Twist,
-    )
+# The inputs a step needs, by the relative names it subscribes them by (the camera's short).
+RANGE_SOURCES = tuple(T.relative(t) for t in T.RANGE_TOPICS)
+SOURCES = (*RANGE_SOURCES, T.relative(T.IMU_TOPIC), "camera")
 
 
 @dataclass
@@ -180,7 +153,7 @@ class ControllerNode:
         node_name: str = NODE_NAME,
     ) -> None:
         """Create the node, declare and apply its parameters, and wire topics and services."""
-        ros = _ros()
+        ros = interfaces.ros()
         self.node = ros.Node(node_name, context=context, parameter_overrides=parameter_overrides)
         self._controller: Controller | None = None
         self._genome: np.ndarray | None = None
@@ -213,7 +186,7 @@ class ControllerNode:
 
     def _declare_parameters(self) -> None:
         """Declare every parameter; start-up values pass the same callback as later changes."""
-        ros = _ros()
+        ros = interfaces.ros()
         self.node.add_on_set_parameters_callback(self._on_set_parameters)
         declare = self.node.declare_parameter
         self.lockstep = bool(
@@ -268,21 +241,24 @@ class ControllerNode:
 
     def _create_interfaces(self) -> None:
         """Publishers, subscriptions, the reset service and (free-running) the control timer."""
-        ros = _ros()
+        ros = interfaces.ros()
         if self.command_interface == "cmd_vel":
             self._command_publisher = self.node.create_publisher(ros.Twist, "cmd_vel", QUEUE_DEPTH)
         else:
             self._command_publisher = self.node.create_publisher(
-                ros.JointState, "wheel_velocities", QUEUE_DEPTH
+                ros.JointState, T.relative(T.WHEEL_TOPIC), QUEUE_DEPTH
             )
         self._activity_publisher = self.node.create_publisher(
-            ros.JointState, "rnn/activity", QUEUE_DEPTH
+            ros.JointState, T.relative(T.ACTIVITY_TOPIC), QUEUE_DEPTH
         )
         # Events first: when an episode start and its first sensors are ready together, the
         # executor serves the earlier-created subscription first and resets before stepping.
         guard = partial(guarded, self.log)
         self.node.create_subscription(
-            ros.String, "task/events", guard("task/events", self._on_event), QUEUE_DEPTH
+            ros.String,
+            T.relative(T.EVENTS_TOPIC),
+            guard("task/events", self._on_event),
+            QUEUE_DEPTH,
         )
         # Free-running, only the latest reading of each sensor counts (a 640x480 frame queued
         # behind newer ones is stale); lockstep must not drop one.
@@ -291,15 +267,16 @@ class ControllerNode:
             self.node.create_subscription(
                 ros.Range, topic, guard(topic, partial(self._on_range, index)), depth
             )
-            for index, topic in enumerate(RANGE_TOPICS)
+            for index, topic in enumerate(RANGE_SOURCES)
         ]
         subscriptions.append(
-            self.node.create_subscription(ros.Imu, "imu", guard("imu", self._on_imu), depth)
-        )
-        subscriptions.append(
             self.node.create_subscription(
-                ros.Image, "camera/image_raw", guard("camera/image_raw", self._on_image), depth
+                ros.Imu, T.relative(T.IMU_TOPIC), guard("imu", self._on_imu), depth
             )
+        )
+        camera = T.relative(T.CAMERA_TOPIC)
+        subscriptions.append(
+            self.node.create_subscription(ros.Image, camera, guard(camera, self._on_image), depth)
         )
         # The names as resolved (namespace, remaps), for the log.
         self._topic_names = {
@@ -322,7 +299,9 @@ class ControllerNode:
         on answers to its readings, so there is nothing to stop."""
         if self.command_interface == "cmd_vel" or not self.lockstep:
             self._publish_stop()
-            self._command_publisher.wait_for_all_acked(_ros().Duration(seconds=STOP_ACK_TIMEOUT_S))
+            self._command_publisher.wait_for_all_acked(
+                interfaces.ros().Duration(seconds=STOP_ACK_TIMEOUT_S)
+            )
         self.node.destroy_node()
 
     def _publish_stop(self) -> None:
@@ -354,7 +333,7 @@ class ControllerNode:
                     raise ValueError(f"command_interface must be one of {COMMAND_INTERFACES}")
         except Exception as error:  # GenomeError, ValueError, an unreadable file: refused
             self.node.get_logger().error(f"parameter refused: {error}")
-            return _ros().SetParametersResult(successful=False, reason=str(error))
+            return interfaces.ros().SetParametersResult(successful=False, reason=str(error))
         rebuild = (
             genome is not self._genome or ablation != self._ablation or seed != self._ablation_seed
         )
@@ -368,7 +347,7 @@ class ControllerNode:
             self.node.get_logger().info(
                 f"controller ready (ablation {ablation.value}, ablation_seed {seed}); state zeroed"
             )
-        return _ros().SetParametersResult(successful=True)
+        return interfaces.ros().SetParametersResult(successful=True)
 
     # --- resets --------------------------------------------------------------------------------
 
@@ -467,7 +446,7 @@ class ControllerNode:
         def store(readings: SensorSet) -> None:
             readings.distances[index] = float(msg.range)
 
-        self._record(RANGE_TOPICS[index], msg.header.stamp, store)
+        self._record(RANGE_SOURCES[index], msg.header.stamp, store)
 
     def _on_imu(self, msg: object) -> None:
         """imu: the linear acceleration (m/s^2, gravity included)."""
@@ -516,7 +495,7 @@ class ControllerNode:
             return
         self._fresh = self._stopped = False
         sec, nanosec = max(self._latest.stamps.values())
-        stamp = _ros().JointState().header.stamp
+        stamp = interfaces.ros().JointState().header.stamp
         stamp.sec, stamp.nanosec = sec, nanosec
         self._step(self._latest, stamp)
 
@@ -540,9 +519,9 @@ class ControllerNode:
         self._last_stamp_ns = stamp.sec * 10**9 + stamp.nanosec
         wheel_speeds, activity = self._controller.step(*readings.inputs())
         self._publish_command(wheel_speeds[0], stamp)
-        state = _ros().JointState()
+        state = interfaces.ros().JointState()
         state.header.stamp = stamp
-        state.name = list(NEURON_NAMES)
+        state.name = list(T.NEURON_NAMES)
         state.position = activity[0].tolist()
         self._activity_publisher.publish(state)
         return wheel_speeds[0]
@@ -550,15 +529,15 @@ class ControllerNode:
     def _publish_command(self, wheel_speeds: np.ndarray, stamp: object) -> None:
         """The wheel speeds (2,) as wheel_velocities stamped like the readings, or as cmd_vel."""
         if self.command_interface == "cmd_vel":
-            command = _ros().Twist()
+            command = interfaces.ros().Twist()
             linear, angular = twist_from_wheel_speeds(
                 wheel_speeds, self._wheel_radius, self._wheel_distance
             )
             command.linear.x, command.angular.z = float(linear), float(angular)
         else:
-            command = _ros().JointState()
+            command = interfaces.ros().JointState()
             command.header.stamp = stamp
-            command.name = list(WHEEL_JOINTS)
+            command.name = list(T.WHEEL_JOINTS)
             command.velocity = [float(v) for v in wheel_speeds]
         self._command_publisher.publish(command)
 

@@ -32,12 +32,11 @@ import json
 import sys
 import threading
 from collections.abc import Mapping, Sequence
-from functools import cache
-from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
-from tmaze_cli.rosenv import node_main
-from tmaze_cli.rosparams import descriptor
+from tmaze_ros import interfaces
+from tmaze_ros.entry import node_main
+from tmaze_ros.params import descriptor
 
 from .evaluation import Evaluator
 from .fast import FastEvaluator
@@ -53,22 +52,6 @@ DEFAULT_PRESET = "quick"
 # Integer parameters that override the preset's value when set.
 OVERRIDES = ("runs", "generations", "population", "trials", "max_steps", "seed")
 PROGRESS_DEPTH = 100  # a subscriber that lags a few generations still sees every one
-
-
-@cache
-def _ros() -> SimpleNamespace:
-    """rclpy and the interfaces, imported on first use: after main's apply_defaults()."""
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter
-    from std_msgs.msg import String
-    from std_srvs.srv import Trigger
-
-    return SimpleNamespace(
-        Node=Node,
-        Parameter=Parameter,
-        String=String,
-        Trigger=Trigger,
-    )
 
 
 def evolution_config(preset: str, overrides: Mapping[str, int | None]) -> EvolutionConfig:
@@ -114,7 +97,7 @@ class EvolverNode:
         parameter_overrides: Sequence[Parameter] | None = None,
     ) -> None:
         """Create the node, declare its parameters and services; start if autostart."""
-        ros = _ros()
+        ros = interfaces.ros()
         self.node = ros.Node(NODE_NAME, context=context, parameter_overrides=parameter_overrides)
         n = self.node
         # Everything but autostart is read by each ~/start, so it may change between runs.
@@ -280,7 +263,7 @@ class EvolverNode:
     def _publish(self, document: dict[str, Any]) -> None:
         if not self.node.context.ok():  # shut down under a running worker: nobody to tell
             return
-        self._progress.publish(_ros().String(data=json.dumps(document)))
+        self._progress.publish(interfaces.ros().String(data=json.dumps(document)))
 
     def _on_start(self, request: object, response: object) -> object:
         response.success, response.message = self.start()

@@ -15,13 +15,13 @@ or in this one on another executor thread. `evaluate` must not be called from tw
 from __future__ import annotations
 
 import time
-from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from tmaze_cli.guard import ThrottledLog
 from tmaze_controller.genome import validate_genomes
+from tmaze_ros import interfaces, topics
+from tmaze_ros.guard import ThrottledLog
 from tmaze_sim.events import EventError, parse_event
 from tmaze_sim.robot import CONTROL_PERIOD
 
@@ -33,7 +33,7 @@ if TYPE_CHECKING:
 
 SIM_NODE = "/tmaze_sim"
 CONTROLLER_NODE = "/tmaze_controller"
-EVENTS_TOPIC = "/task/events"
+EVENTS_TOPIC = topics.EVENTS_TOPIC
 # How to bring up each node, for the error that finds it missing.
 START_COMMANDS = {
     SIM_NODE: "ros2 run tmaze sim_node",
@@ -46,27 +46,6 @@ LIVENESS_PERIOD_S = 1.0  # how often a waiting episode checks that both nodes ar
 
 class RosBackendError(RuntimeError):
     """The ROS graph cannot run an episode: a node missing, refusing, or not answering."""
-
-
-def _ros() -> SimpleNamespace:
-    """rclpy and the interfaces, imported on first use: after the caller's apply_defaults()."""
-    from rcl_interfaces.srv import GetParameters, SetParameters
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter, parameter_value_to_python
-    from std_msgs.msg import String
-    from std_srvs.srv import Trigger
-
-    return SimpleNamespace(
-        GetParameters=GetParameters,
-        Node=Node,
-        Parameter=Parameter,
-        SetParameters=SetParameters,
-        SingleThreadedExecutor=SingleThreadedExecutor,
-        String=String,
-        Trigger=Trigger,
-        to_python=parameter_value_to_python,
-    )
 
 
 class RosEvaluator:
@@ -90,7 +69,7 @@ class RosEvaluator:
         min_real_time_factor: float = 0.25,
         episode_slack_s: float = 30.0,
     ) -> None:
-        ros = _ros()
+        ros = interfaces.ros()
         self._ros = ros
         self.sim_node, self.controller_node = sim_node, controller_node
         self.service_timeout_s = service_timeout_s
@@ -278,7 +257,7 @@ class RosEvaluator:
 
     def _get_parameter(self, node: str, name: str) -> Any:
         response = self._call(node, "get_parameters", self._ros.GetParameters.Request(names=[name]))
-        return self._ros.to_python(response.values[0]) if response.values else None
+        return self._ros.parameter_value_to_python(response.values[0]) if response.values else None
 
     # --- lifetime ---------------------------------------------------------------------------
 

@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from tmaze_cli.rosenv import apply_defaults
 from tmaze_controller.genome import GENOME_LENGTH, save_genome
+from tmaze_ros.env import apply_defaults
 from tmaze_sim.robot import CONTROL_PERIOD
 
 from .ga import initial_population

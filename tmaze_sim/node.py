@@ -21,7 +21,7 @@ cannot say which readings it answers); readings nobody answers are sent again ev
 warning from the third time on.
 
 No callback ends the node on bad data: whatever one raises is logged and the message dropped,
-and repeated warnings of one kind are logged at most once a second with a count (tmaze_cli.guard).
+and repeated warnings of one kind are logged at most once a second with a count (tmaze_ros.guard).
 
 Announcements: `autostart` starts the first episode once something subscribes to `task/events`
 (a controller, a recorder, the evolver) and the subscriptions to every topic of the node have
@@ -46,11 +46,11 @@ from functools import partial
 
 import numpy as np
 
-from tmaze_analysis import scene
-from tmaze_analysis import topics as T  # noqa: N812
-from tmaze_cli.guard import ThrottledLog, guarded
-from tmaze_cli.rosenv import node_main
-from tmaze_cli.rosparams import descriptor as _descriptor
+from tmaze_ros import interfaces, scene
+from tmaze_ros import topics as T  # noqa: N812
+from tmaze_ros.entry import node_main
+from tmaze_ros.guard import ThrottledLog, guarded
+from tmaze_ros.params import descriptor as _descriptor
 
 from . import robot as epuck
 from .batch import BatchSimulator, Readings
@@ -94,23 +94,8 @@ class SimNode:
     """The simulator node; `.node` is the rclpy Node to spin."""
 
     def __init__(self, *, context: object = None, parameter_overrides: list | None = None) -> None:
-        from nav_msgs.msg import Odometry
-        from rclpy.node import Node
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from rosgraph_msgs.msg import Clock
-        from sensor_msgs.msg import Image, Imu, JointState, Range
-        from std_msgs.msg import String
-        from std_srvs.srv import Trigger
-
-        self.msg = {
-            "Range": Range,
-            "Imu": Imu,
-            "Image": Image,
-            "Odometry": Odometry,
-            "Clock": Clock,
-            "String": String,
-        }
-        self.node = Node(
+        ros = self.ros = interfaces.ros()
+        self.node = ros.Node(
             "tmaze_sim", context=context, parameter_overrides=parameter_overrides or []
         )
         n = self.node
@@ -122,28 +107,35 @@ class SimNode:
             raise
         autostart = bool(n.get_parameter("autostart").value)
 
-        depth = 10
-        self.pub_events = n.create_publisher(String, "task/events", depth)
-        self.pub_ranges = [n.create_publisher(Range, f"ps{i}", depth) for i in range(8)]
-        self.pub_imu = n.create_publisher(Imu, "imu", depth)
-        self.pub_image = n.create_publisher(Image, "camera/image_raw", depth)
-        self.pub_odom = n.create_publisher(Odometry, "odom", depth)
-        clock_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.pub_clock = n.create_publisher(Clock, "/clock", clock_qos)
+        depth = T.DEFAULT_QOS.depth
+        rel = T.relative
+        self.pub_events = n.create_publisher(ros.String, rel(T.EVENTS_TOPIC), depth)
+        self.pub_ranges = [n.create_publisher(ros.Range, rel(t), depth) for t in T.RANGE_TOPICS]
+        self.pub_imu = n.create_publisher(ros.Imu, rel(T.IMU_TOPIC), depth)
+        self.pub_image = n.create_publisher(ros.Image, rel(T.CAMERA_TOPIC), depth)
+        self.pub_odom = n.create_publisher(ros.Odometry, rel(T.ODOM_TOPIC), depth)
+        clock_qos = ros.QoSProfile(
+            depth=T.CLOCK_QOS.depth, reliability=ros.ReliabilityPolicy.BEST_EFFORT
+        )
+        self.pub_clock = n.create_publisher(ros.Clock, T.CLOCK_TOPIC, clock_qos)
         self._create_scene_publishers()
         guard = partial(guarded, self.log)
         n.create_subscription(
-            JointState, "wheel_velocities", guard("wheel_velocities", self._on_wheels), depth
+            ros.JointState, rel(T.WHEEL_TOPIC), guard("wheel_velocities", self._on_wheels), depth
         )
-        from geometry_msgs.msg import Twist
-
-        n.create_subscription(Twist, "cmd_vel", guard("cmd_vel", self._on_cmd_vel), depth)
-        services = QoSProfile(depth=SERVICE_QUEUE_DEPTH)
+        n.create_subscription(ros.Twist, "cmd_vel", guard("cmd_vel", self._on_cmd_vel), depth)
+        services = ros.QoSProfile(depth=SERVICE_QUEUE_DEPTH)
         n.create_service(
-            Trigger, "~/reset_episode", guard("reset_episode", self._on_reset), qos_profile=services
+            ros.Trigger,
+            "~/reset_episode",
+            guard("reset_episode", self._on_reset),
+            qos_profile=services,
         )
         n.create_service(
-            Trigger, "~/stop_episode", guard("stop_episode", self._on_stop), qos_profile=services
+            ros.Trigger,
+            "~/stop_episode",
+            guard("stop_episode", self._on_stop),
+            qos_profile=services,
         )
 
         self._message_templates()
@@ -165,10 +157,7 @@ class SimNode:
         # The simulator makes sim time (/clock) and never runs on it: on use_sim_time its timers
         # would wait for the clock they drive (lockstep: no resend, a deadlock; free-running:
         # each step's /clock fires the next at once, 38.7x instead of 1x).
-        from rclpy.clock import Clock as RosClock
-        from rclpy.clock import ClockType
-
-        steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        steady = ros.RclpyClock(clock_type=ros.ClockType.STEADY_TIME)
         if self.lockstep:
             # a controller that joined late (or lost a message) gets the readings again
             n.create_timer(LOCKSTEP_RESEND_S, guard("resend", self._on_resend_timer), clock=steady)
@@ -246,26 +235,26 @@ class SimNode:
     def _create_scene_publishers(self) -> None:
         """The maze as latched markers (relative `maze/markers`, odom frame), and with tf2_msgs
         (a ROS 2 install; it has no wheel on the package index) /tf and a latched /tf_static.
-        All are published as CDR built from the message definitions (tmaze_analysis.scene),
+        All are published as CDR built from the message definitions (tmaze_ros.scene),
         the same bytes the bags hold."""
-        from rclpy.qos import DurabilityPolicy, QoSProfile
-        from visualization_msgs.msg import MarkerArray
-
-        n = self.node
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.pub_markers = n.create_publisher(MarkerArray, "maze/markers", latched)
+        ros, n = self.ros, self.node
+        latched = ros.QoSProfile(
+            depth=scene.LATCHED.depth, durability=ros.DurabilityPolicy.TRANSIENT_LOCAL
+        )
+        self.pub_markers = n.create_publisher(
+            ros.MarkerArray, T.relative(scene.MARKERS_TOPIC), latched
+        )
         self._doors_shown: np.ndarray | None = None
-        try:
-            from tf2_msgs.msg import TFMessage
-        except ImportError:
+        if ros.TFMessage is None:
             self.pub_tf = None
             n.get_logger().info(
                 "no tf2_msgs Python package: no /tf or /tf_static (bags still get them); "
                 "the maze markers are in the odom frame"
             )
             return
-        self.pub_tf = n.create_publisher(TFMessage, "/tf", QoSProfile(depth=100))
-        self.pub_tf_static = n.create_publisher(TFMessage, "/tf_static", latched)
+        tf_qos = ros.QoSProfile(depth=scene.TF_QOS.depth)
+        self.pub_tf = n.create_publisher(ros.TFMessage, scene.TF_TOPIC, tf_qos)
+        self.pub_tf_static = n.create_publisher(ros.TFMessage, scene.TF_STATIC_TOPIC, latched)
         self.pub_tf_static.publish(scene.tf_static_cdr(0))
 
     def _publish_maze(self) -> None:
@@ -413,14 +402,14 @@ class SimNode:
             self._finish()
 
     def _event(self, event: dict) -> None:
-        self.pub_events.publish(self.msg["String"](data=json.dumps(event)))
+        self.pub_events.publish(self.ros.String(data=json.dumps(event)))
 
     def _message_templates(self) -> None:
         """Messages built once; each step only writes the stamp and the readings into them."""
-        m = self.msg
+        m = self.ros
         self._ranges = []
         for frame in T.RANGE_FRAMES:
-            r = m["Range"]()
+            r = m.Range()
             r.header.frame_id, r.radiation_type = frame, T.RANGE_RADIATION_TYPE
             r.field_of_view, r.min_range, r.max_range = (
                 T.RANGE_FIELD_OF_VIEW,
@@ -428,17 +417,17 @@ class SimNode:
                 T.RANGE_MAX,
             )
             self._ranges.append(r)
-        self._imu = m["Imu"]()
+        self._imu = m.Imu()
         self._imu.header.frame_id = T.IMU_FRAME
         self._imu.orientation_covariance[0] = -1.0
         self._imu.angular_velocity_covariance[0] = -1.0
-        self._image = m["Image"]()
+        self._image = m.Image()
         self._image.header.frame_id = T.CAMERA_FRAME
         self._image.height, self._image.width = T.IMAGE_HEIGHT, T.IMAGE_WIDTH
         self._image.encoding, self._image.step = T.IMAGE_ENCODING, T.IMAGE_WIDTH
-        self._odom = m["Odometry"]()
+        self._odom = m.Odometry()
         self._odom.header.frame_id, self._odom.child_frame_id = T.ODOM_FRAME, T.BASE_FRAME
-        self._clock = m["Clock"]()
+        self._clock = m.Clock()
 
     def _publish_readings(self) -> None:
         r = self.readings

@@ -85,6 +85,12 @@ class TopicSpec:
     qos: QosProfile = DEFAULT_QOS
 
 
+def relative(topic: str) -> str:
+    """The name a node publishes or subscribes ``topic`` by: relative, so that a node in a
+    namespace (``/robot1``) uses that robot's topic. (/clock and tf stay global.)"""
+    return topic.removeprefix("/")
+
+
 RANGE_TOPICS: tuple[str, ...] = tuple(f"/ps{i}" for i in range(N_IR))
 IMU_TOPIC = "/imu"
 CAMERA_TOPIC = "/camera/image_raw"

@@ -14,8 +14,8 @@ from functools import cache
 
 import numpy as np
 
-from tmaze_analysis.bag import _Layout, _layout, typestore
-from tmaze_analysis.topics import TOPICS, QosProfile, TopicSpec
+from tmaze_ros.cdr import Layout, layout, typestore
+from tmaze_ros.topics import TOPICS, QosProfile, TopicSpec
 from tmaze_sim.maze import DEFAULT_MAZE
 from tmaze_sim.offline import replay_task
 from tmaze_sim.scene import (
@@ -34,9 +34,10 @@ MARKERS_TOPIC = "/maze/markers"
 TF_TYPE = "tf2_msgs/msg/TFMessage"
 MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
 # tf2_ros's QoS: /tf reliable, depth 100; /tf_static and the maze latched (transient_local).
+TF_QOS = QosProfile(depth=100)
 LATCHED = QosProfile(durability="transient_local", depth=1)
 SCENE_TOPICS = (
-    TopicSpec(TF_TOPIC, TF_TYPE, QosProfile(depth=100)),
+    TopicSpec(TF_TOPIC, TF_TYPE, TF_QOS),
     TopicSpec(TF_STATIC_TOPIC, TF_TYPE, LATCHED),
     TopicSpec(MARKERS_TOPIC, MARKERS_TYPE, LATCHED),
 )
@@ -81,7 +82,7 @@ def tf_static_cdr(stamp_ns: int) -> bytes:
 
 
 @cache
-def _odom_tf_layout() -> _Layout:
+def _odom_tf_layout() -> Layout:
     def build(v: dict[str, np.ndarray]) -> object:
         (x, y), (z, w) = v["xy"].tolist(), v["zw"].tolist()
         stamp = int(v["sec"][0]) * 10**9 + int(v["nanosec"][0])
@@ -93,7 +94,7 @@ def _odom_tf_layout() -> _Layout:
         )
 
     fields = {"sec": ("<i4", 1), "nanosec": ("<u4", 1), "xy": ("<f8", 2), "zw": ("<f8", 2)}
-    return _layout(TF_TYPE, build, fields)
+    return layout(TF_TYPE, build, fields)
 
 
 def odom_tf_cdr(stamps_ns: np.ndarray, poses: np.ndarray) -> list[bytes]:

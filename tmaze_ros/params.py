@@ -3,6 +3,8 @@ the range where one exists, read-only where a change after start-up would be ign
 
 from __future__ import annotations
 
+from .interfaces import ros
+
 
 def descriptor(
     description: str,
@@ -14,13 +16,12 @@ def descriptor(
     """A new rcl_interfaces ParameterDescriptor (rclpy writes the parameter's name and type into
     the one it is given, so none may be shared); rclpy refuses a value outside the range, at
     start-up too."""
-    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-
-    d = ParameterDescriptor(description=description, read_only=read_only)
+    r = ros()
+    d = r.ParameterDescriptor(description=description, read_only=read_only)
     if integers is not None:
-        d.integer_range = [IntegerRange(from_value=integers[0], to_value=integers[1], step=1)]
+        d.integer_range = [r.IntegerRange(from_value=integers[0], to_value=integers[1], step=1)]
     if floats is not None:
         d.floating_point_range = [
-            FloatingPointRange(from_value=floats[0], to_value=floats[1], step=0.0)
+            r.FloatingPointRange(from_value=floats[0], to_value=floats[1], step=0.0)
         ]
     return d

@@ -1,0 +1,63 @@
+"""The console entry point every tmaze node shares: options, environment defaults, rclpy, spin."""
+
+import argparse
+import signal
+import sys
+import threading
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from .env import apply_defaults
+from .interfaces import ros
+
+
+def node_main(
+    prog: str,
+    parser: argparse.ArgumentParser,
+    argv: Sequence[str] | None,
+    parameters: Callable[[argparse.Namespace], dict[str, Any]],
+    make: Callable[[list], Any],
+) -> int:
+    """The console entry point every tmaze node shares.
+
+    Options before `--ros-args` go to `parser` (so `--help` needs no ROS); `parameters(args)`
+    maps them to parameter overrides (None: not given); `make(overrides)` builds the node
+    wrapper (with `.node` and `.destroy()`), which is spun until SIGINT or SIGTERM, then
+    destroyed. A bad parameter (ValueError, rclpy's ParameterException) is reported in one line
+    with exit status 2.
+
+    The signals are caught here, not by rclpy: its handler can fire while the executor builds
+    its wait set and then never wake it, so the spin polls a flag every 0.1 s instead.
+
+    The node spins on rclpy's EventsExecutor, which dispatches each message as it arrives from
+    C++; the SingleThreadedExecutor rebuilds its wait set in Python for every callback, and a
+    lockstep step (13 messages out of the simulator, 11 callbacks in the controller) took 3.3
+    ms on it against 1.9 ms here (`tmaze bench`, ros_lockstep_rtf 19 -> 33).
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    args = parser.parse_args(argv[:split])
+    apply_defaults()
+    r = ros()
+    rclpy = r.rclpy
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    overrides = [r.Parameter(k, value=v) for k, v in parameters(args).items() if v is not None]
+    rclpy.init(args=[prog, *argv[split:]], signal_handler_options=r.SignalHandlerOptions.NO)
+    wrapper = None
+    try:
+        wrapper = make(overrides)
+        executor = r.EventsExecutor()
+        executor.add_node(wrapper.node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        executor.shutdown()
+    except (ValueError, r.ParameterException) as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if wrapper is not None:
+            wrapper.destroy()
+        rclpy.try_shutdown()
+    return 0
