@@ -15,10 +15,11 @@ import numpy as np
 import pytest
 
 from tmaze_cli.main import main
+from tmaze_evolver import ray_backend
 from tmaze_evolver.evaluation import trial_seeds_for_generation
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.ga import GeneticAlgorithm
-from tmaze_evolver.ray_backend import FAULT_ENV, RayEvaluator, run_evolution_concurrently
+from tmaze_evolver.ray_backend import RayEvaluator, run_evolution_concurrently
 from tmaze_evolver.run import TIMING_COLUMNS, EvolutionConfig, run_evolution
 
 SMALL = EvolutionConfig(runs=2, generations=2, population=6, trials=2, max_steps=60, seed=5)
@@ -139,11 +140,35 @@ def test_concurrent_runs_stopped_and_resumed_equal_the_local_study(
     assert_same_study(tmp_path, local_study)
 
 
+def dies_once(marker: Path):
+    """A Ray task body that is the back-end's, except that the first chunk to create `marker`
+    exits its worker process after one control step. Defined in a function, so that Ray ships
+    it to the workers by value (they cannot import this test module)."""
+
+    def evaluate_chunk(genomes, trial_seeds, max_steps, threads):
+        try:
+            # O_EXCL: of all chunks, exactly one creates the marker and dies.
+            os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            return ray_backend._evaluate_chunk(genomes, trial_seeds, max_steps, threads)
+
+        def exit_after_first_step(*_):
+            os._exit(1)
+
+        evaluator = ray_backend._worker_evaluator(threads)
+        evaluator.run(genomes, trial_seeds, max_steps, on_step=exit_after_first_step)
+        raise AssertionError("the worker outlived its first step")
+
+    return evaluate_chunk
+
+
 def test_worker_killed_mid_generation_leaves_the_result_unchanged(
     ray_evaluator, local_study, tmp_path, monkeypatch
 ):
     marker = tmp_path / "fault-marker"
-    monkeypatch.setenv(FAULT_ENV, str(marker))
+    # The evaluator built next sends this body to its tasks (Ray retries a chunk whose worker
+    # died; the marker now existing, the retry runs normally).
+    monkeypatch.setattr(ray_backend, "_evaluate_chunk", dies_once(marker))
     with RayEvaluator(chunk_size=2) as faulty:  # borrows the module's Ray instance
         run_evolution_concurrently(SMALL, tmp_path / "ray", faulty, progress=False)
     assert marker.exists()  # a worker did exit mid-chunk, and its chunk was retried

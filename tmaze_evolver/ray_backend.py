@@ -17,10 +17,6 @@ temporary directory; `close()` (or leaving the `with` block) shuts it down and r
 
 `run_evolution_concurrently` runs a study's independent runs at once, one driver thread per run,
 all sharing one evaluator.
-
-Test hook: with TMAZE_RAY_FAULT_ONCE=<path> in the driver's environment when the evaluator is
-built, the first chunk to create that file exits its worker process (`os._exit(1)`) after one
-control step; Ray retries the chunk and, the file now existing, the retry runs normally.
 """
 
 from __future__ import annotations
@@ -43,15 +39,12 @@ from typing import Any
 import numpy as np
 
 from tmaze_controller.genome import validate_genomes
-from tmaze_sim.rollout import StepHook
 
 from .evaluation import EvaluationResult, Evaluator
 from .fast import FastEvaluator, result_from_outcomes
 
 # The per-run loop, estimate and signal handling that run_evolution drives one run at a time.
 from .run import EvolutionConfig, RunSummary, prepare_run_dirs, run_one, stop_on_signals
-
-FAULT_ENV = "TMAZE_RAY_FAULT_ONCE"
 
 # Environment of a private local instance, set before `import ray` (Ray reads some at import) and
 # inherited by the processes ray.init starts.
@@ -69,11 +62,9 @@ def _evaluate_chunk(
     trial_seeds: np.ndarray,
     max_steps: int,
     threads: int,
-    fault_marker: str | None,
 ) -> list[dict]:
     """Ray task body: per-row outcomes (genome-major) of genomes x trial_seeds."""
-    hook = _fault_hook(fault_marker) if fault_marker else None
-    outcomes, _ = _worker_evaluator(threads).run(genomes, trial_seeds, max_steps, on_step=hook)
+    outcomes, _ = _worker_evaluator(threads).run(genomes, trial_seeds, max_steps)
     return outcomes
 
 
@@ -81,20 +72,6 @@ def _evaluate_chunk(
 def _worker_evaluator(threads: int) -> FastEvaluator:
     """This worker process's evaluator, kept so its simulator is reused across generations."""
     return FastEvaluator(nthread=threads)
-
-
-def _fault_hook(marker: str) -> StepHook | None:
-    """Test hook (FAULT_ENV): exit this process mid-chunk if this chunk is the first to come."""
-    try:
-        # O_EXCL: of all chunks, exactly one creates the marker and dies.
-        os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
-    except FileExistsError:
-        return None
-
-    def exit_after_first_step(*_: Any) -> None:
-        os._exit(1)
-
-    return exit_after_first_step
 
 
 class RayEvaluator:
@@ -124,8 +101,6 @@ class RayEvaluator:
             raise ValueError(f"max_retries must be >= 0, got {max_retries}")
         self.chunk_size = chunk_size
         self.threads_per_worker = threads_per_worker
-        # Read on the driver and passed to the tasks, so a test arms it without restarting Ray.
-        self._fault_marker = os.environ.get(FAULT_ENV) or None
         self._temp_dir: str | None = None
         self._saved_env: dict[str, str | None] = {}
         self._owns_ray = False
@@ -198,7 +173,6 @@ class RayEvaluator:
                 seeds,
                 max_steps,
                 self.threads_per_worker,
-                self._fault_marker,
             )
             for i in range(0, p, size)
         ]
