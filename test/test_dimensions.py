@@ -14,41 +14,75 @@ from tmaze_controller import genome
 from tmaze_sim import robot, task
 
 REPO = Path(__file__).resolve().parents[1]
-PACKAGES = ("tmaze_sim", "tmaze_controller", "tmaze_evolver", "tmaze_analysis", "tmaze_cli")
+PACKAGES = (
+    "tmaze_sim",
+    "tmaze_controller",
+    "tmaze_ros",
+    "tmaze_evolver",
+    "tmaze_analysis",
+    "tmaze_cli",
+)
 
 TIMEOUT_OWNER = "tmaze_sim/task.py"
-# Modules that still write the timeout themselves (under edit by others while issue 16 was worked
-# on); each is to import tmaze_sim.task.TIMEOUT_STEPS and then leave this list.
-TIMEOUT_PENDING = {
-    "tmaze_sim/batch.py",
-    "tmaze_sim/node.py",
-    "tmaze_cli/cmd_ablate.py",
-    "tmaze_cli/cmd_demo.py",
-    "tmaze_cli/cmd_trial.py",
-    "tmaze_cli/cmd_up.py",
-}
+
+# The sizes: sensor counts, camera size, network size, control period, gravity, IR range.
+SIZES = {
+    robot.N_IR,
+    robot.N_ACCEL,
+    robot.CAMERA_WIDTH,
+    robot.CAMERA_HEIGHT,
+    robot.CAMERA_WIDTH * robot.CAMERA_HEIGHT,
+    genome.N_NEURONS,
+    genome.N_INPUTS,
+    genome.GENOME_LENGTH,
+    robot.CONTROL_PERIOD,
+    robot.GRAVITY,
+    robot.IR_MAX_RANGE,
+} - {3}  # 3 is also every pose's (x, y, yaw) and every vector's length: not checked
+QUEUE_LENGTH = 8  # tmaze_controller.node.MAX_PENDING_SETS, not a sensor count
+PAPER_POPULATION = 50  # the GA's and the bench's population, not the neuron count
+FIELD_COUNT = 8  # kernel argument tuples unpacked by position, and a flag bit
+CHILD_EXIT_S = 10  # how long `tmaze up` waits for a node process to end
 
 # Modules whose dimensions all come from their owners: none of these literals in their code.
 # (topics.py's 10 is also its QoS depth, so its camera size is checked by name below.)
 CONVERTED = {
     "tmaze_ros/topics.py": {robot.N_IR, genome.N_NEURONS, robot.IR_MAX_RANGE},
-    "tmaze_analysis/records.py": {
-        robot.N_IR,
-        robot.CAMERA_WIDTH,
-        robot.CAMERA_HEIGHT,
-        genome.N_NEURONS,
-        robot.CONTROL_PERIOD,
-    },
+    "tmaze_analysis/records.py": SIZES,
+    "tmaze_sim/batch.py": SIZES,
+    "tmaze_sim/sensing.py": SIZES,
+    "tmaze_sim/kernels.py": SIZES - {FIELD_COUNT},
+    "tmaze_sim/node.py": SIZES,
+    "tmaze_controller/sensors.py": SIZES,
+    "tmaze_controller/kernels.py": SIZES,
+    "tmaze_controller/ablation.py": SIZES,
+    "tmaze_controller/controller.py": SIZES,
+    "tmaze_controller/node.py": SIZES - {QUEUE_LENGTH},
+    "tmaze_evolver/fast.py": SIZES,
+    "tmaze_evolver/bench.py": SIZES - {PAPER_POPULATION},
+    "tmaze_evolver/ga.py": SIZES - {PAPER_POPULATION},
+    "tmaze_cli/cmd_ablate.py": SIZES,
+    "tmaze_cli/cmd_demo.py": SIZES,
+    "tmaze_cli/cmd_trial.py": SIZES,
+    "tmaze_cli/cmd_up.py": SIZES - {CHILD_EXIT_S},
 }
 
 
 def numeric_literals(path: Path) -> list[tuple[int, float]]:
-    """(line, value) of every int or float literal in a module's code (bools are not numbers)."""
+    """(line, value) of every int or float literal in a module's code (bools are not numbers;
+    the 10 of a unit such as 10**9 is not a size)."""
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    bases = {
+        id(node.left)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow)
+    }
     return [
         (node.lineno, node.value)
         for node in ast.walk(tree)
-        if isinstance(node, ast.Constant) and type(node.value) in (int, float)
+        if isinstance(node, ast.Constant)
+        and type(node.value) in (int, float)
+        and id(node) not in bases
     ]
 
 
@@ -66,11 +100,9 @@ def test_the_trial_timeout_is_written_once():
         for m in modules()
         if any(value == task.TIMEOUT_STEPS for _, value in numeric_literals(REPO / m))
     }
-    assert writers - TIMEOUT_PENDING == {TIMEOUT_OWNER}, (
+    assert writers == {TIMEOUT_OWNER}, (
         "import tmaze_sim.task.TIMEOUT_STEPS instead of writing the timeout"
     )
-    converted = TIMEOUT_PENDING - writers
-    assert not converted, f"no longer write the timeout: remove {sorted(converted)} from PENDING"
 
 
 @pytest.mark.parametrize("module", sorted(CONVERTED))

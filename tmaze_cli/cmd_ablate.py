@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from tmaze_sim.task import TIMEOUT_STEPS
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -17,7 +19,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--genome", nargs="+", required=True, help="genome files (.npy or .json)")
     p.add_argument("--trials", type=int, required=True, help="trials per agent and condition")
-    p.add_argument("--steps", type=int, default=5000, help="timeout in control steps (5000)")
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=TIMEOUT_STEPS,
+        help=f"timeout in control steps ({TIMEOUT_STEPS})",
+    )
     p.add_argument("--seed", type=int, default=0, help="trial and ablation seed (default 0)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier ablation run")

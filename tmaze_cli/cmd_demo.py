@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from tmaze_controller.ablation import Ablation
+from tmaze_sim.task import TIMEOUT_STEPS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -17,7 +18,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--genome", required=True, help="genome file (.npy or .json)")
     p.add_argument("--trials", type=int, required=True, help="number of trials (1..1000)")
-    p.add_argument("--steps", type=int, default=5000, help="timeout in control steps (5000)")
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=TIMEOUT_STEPS,
+        help=f"timeout in control steps ({TIMEOUT_STEPS})",
+    )
     p.add_argument("--seed", type=int, default=0, help="demo seed (default 0)")
     p.add_argument(
         "--ablation",

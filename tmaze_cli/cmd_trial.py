@@ -10,6 +10,7 @@ import numpy as np
 from tmaze_sim.batch import BatchSimulator
 from tmaze_sim.oracle import OraclePolicy
 from tmaze_sim.rollout import Policy, run_trials
+from tmaze_sim.task import TIMEOUT_STEPS
 
 
 def make_policy(route: list[int] | None, genome: str | None, n: int = 1) -> Policy:
@@ -25,7 +26,10 @@ def make_policy(route: list[int] | None, genome: str | None, n: int = 1) -> Poli
 
 
 def run_trial(
-    policy: list[int] | None = None, genome: str | None = None, seed: int = 0, steps: int = 5000
+    policy: list[int] | None = None,
+    genome: str | None = None,
+    seed: int = 0,
+    steps: int = TIMEOUT_STEPS,
 ) -> dict:
     """Outcome of one trial (see tmaze_sim.rollout.trial_outcomes) with the policy named."""
     if steps < 1:
@@ -52,7 +56,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--policy", type=_route, help="oracle route, e.g. route:1,4,3,2")
     src.add_argument("--genome", help="genome file (.npy or .json)")
     t.add_argument("--seed", type=int, default=0, help="trial seed (default 0)")
-    t.add_argument("--steps", type=int, default=5000, help="timeout in control steps (5000)")
+    t.add_argument(
+        "--steps",
+        type=int,
+        default=TIMEOUT_STEPS,
+        help=f"timeout in control steps ({TIMEOUT_STEPS})",
+    )
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(func=run)
 

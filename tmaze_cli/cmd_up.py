@@ -14,6 +14,8 @@ import sys
 import threading
 from pathlib import Path
 
+from tmaze_sim.task import TIMEOUT_STEPS
+
 DEFAULT_GENOME = "example_genome.json"  # an agent evolved with `tmaze evolve --preset quick`
 
 WATCH = """\
@@ -42,7 +44,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--record", metavar="DIR", help="record every topic to this bag directory")
     p.add_argument("--episodes", type=int, help="run N episodes, print their fitness, exit")
     p.add_argument("--seed", type=int, default=0, help="trial seed of the first episode (0)")
-    p.add_argument("--steps", type=int, default=5000, help="episode timeout in steps (5000)")
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=TIMEOUT_STEPS,
+        help=f"episode timeout in steps ({TIMEOUT_STEPS})",
+    )
     p.add_argument("--processes", action="store_true", help="one process per node")
     p.set_defaults(func=run)
 

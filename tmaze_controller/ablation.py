@@ -13,8 +13,9 @@ from enum import StrEnum
 
 import numpy as np
 
-from tmaze_controller.genome import N_NEURONS
+from tmaze_controller.genome import N_INPUTS, N_NEURONS
 from tmaze_controller.network import RNNWeights
+from tmaze_controller.sensors import N_ACCELEROMETER, N_PROXIMITY
 
 
 class Ablation(StrEnum):
@@ -32,11 +33,13 @@ class Ablation(StrEnum):
 
 
 # Columns of the 91-value input x (in the order of docs/design.md §6.1).
+_PROXIMITY = slice(0, N_PROXIMITY)
+_ACCELEROMETER = slice(N_PROXIMITY, N_PROXIMITY + N_ACCELEROMETER)
 SENSOR_GROUPS = {
-    Ablation.PROXIMITY: slice(0, 8),
-    Ablation.PROXIMITY_REFLEX: slice(0, 8),
-    Ablation.ACCELEROMETER: slice(8, 11),
-    Ablation.VISION: slice(11, 91),
+    Ablation.PROXIMITY: _PROXIMITY,
+    Ablation.PROXIMITY_REFLEX: _PROXIMITY,
+    Ablation.ACCELEROMETER: _ACCELEROMETER,
+    Ablation.VISION: slice(_ACCELEROMETER.stop, N_INPUTS),
 }
 WEIGHT_ABLATIONS = (Ablation.INPUT_WEIGHTS, Ablation.RECURRENT_WEIGHTS, Ablation.OUTPUT_WEIGHTS)
 _OFF_DIAGONAL = ~np.eye(N_NEURONS, dtype=bool)

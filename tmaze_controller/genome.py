@@ -12,7 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-N_INPUTS = 91
+from tmaze_sim.robot import CAMERA_HEIGHT, CAMERA_WIDTH, N_ACCEL, N_IR
+
+N_INPUTS = N_IR + N_ACCEL + CAMERA_WIDTH * CAMERA_HEIGHT  # 91: the sensors' values
 N_NEURONS = 50
 N_OUTPUTS = 2
 W_XR_SIZE = N_INPUTS * N_NEURONS

@@ -13,8 +13,11 @@ import numba as nb
 import numpy as np
 
 from tmaze_sim.kernels import interp_scalar
+from tmaze_sim.robot import CAMERA_HEIGHT, CAMERA_WIDTH, N_ACCEL, N_IR
 
 FLOAT_MAX = float(np.finfo(np.float64).max)
+# Where each sensor's values start in the network input x (docs/design.md §6.1).
+ACCEL_INPUT, CAMERA_INPUT = N_IR, N_IR + N_ACCEL
 
 
 @nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
@@ -23,16 +26,17 @@ def network_inputs(ranges, accel, image, tables, x):
     distances (N, 8), accelerations (N, 3) m/s^2, grey images (N, 8, 10)."""
     table_d, table_raw, raw_max, gravity, rest, limit, grey_max = tables
     for r in range(x.shape[0]):
-        for k in range(8):
+        for k in range(N_IR):
             d = np.float64(ranges[r, k])
             x[r, k] = interp_scalar(math.inf if math.isnan(d) else d, table_d, table_raw) / raw_max
-        for k in range(3):
+        for k in range(N_ACCEL):
             a = np.float64(accel[r, k])
             g = rest[k] if math.isnan(a) else a / gravity
-            x[r, 8 + k] = min(max(g, -limit), limit)
-        for row in range(8):
-            for col in range(10):
-                x[r, 11 + 10 * row + col] = np.float64(image[r, row, col]) / grey_max
+            x[r, ACCEL_INPUT + k] = min(max(g, -limit), limit)
+        for row in range(CAMERA_HEIGHT):
+            for col in range(CAMERA_WIDTH):
+                pixel = CAMERA_INPUT + CAMERA_WIDTH * row + col
+                x[r, pixel] = np.float64(image[r, row, col]) / grey_max
 
 
 @nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
@@ -41,7 +45,7 @@ def avoidance(p, reflex, out):
     raw_rev, d_rev, raw_max, contact, cos_yaw, sign_yaw, onset, k_drive, k_turn = reflex
     for r in range(p.shape[0]):
         closest, least = 0, math.inf
-        for k in range(8):
+        for k in range(N_IR):
             v = p[r, k]
             # nan_to_num(p, nan=0.0): NaN reads as far, +-inf as the largest floats
             v = 0.0 if math.isnan(v) else min(max(v, -FLOAT_MAX), FLOAT_MAX)

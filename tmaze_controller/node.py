@@ -54,8 +54,11 @@ from tmaze_controller.controller import (
     Controller,
     twist_from_wheel_speeds,
 )
-from tmaze_controller.genome import GENOME_LENGTH, load_genome, validate_genome
+from tmaze_controller.genome import GENOME_LENGTH, LAYOUT_TEXT, load_genome, validate_genome
 from tmaze_controller.sensors import (
+    CAMERA_HEIGHT,
+    CAMERA_WIDTH,
+    N_ACCELEROMETER,
     N_PROXIMITY,
     accelerometer_input,
     camera_input,
@@ -126,7 +129,9 @@ def _warm_up() -> None:
     kernels load on their first call (0.5 s here), which would otherwise stall the first
     callback, and free-running the readings queued behind it would look older than
     input_timeout."""
-    readings = SensorSet([0.0] * N_PROXIMITY, np.zeros(3), np.zeros((8, 10)))
+    readings = SensorSet(
+        [0.0] * N_PROXIMITY, np.zeros(N_ACCELEROMETER), np.zeros((CAMERA_HEIGHT, CAMERA_WIDTH))
+    )
     Controller(np.zeros(GENOME_LENGTH)).step(*readings.inputs())
 
 
@@ -236,7 +241,7 @@ class ControllerNode:
         declare(
             "genome",
             ros.Parameter.Type.DOUBLE_ARRAY,
-            descriptor("7150 genes: W_xr 91x50, W_rr 50x50, W_ry 50x2"),
+            descriptor(f"{GENOME_LENGTH} genes: {LAYOUT_TEXT}"),
         )
 
     def _create_interfaces(self) -> None:

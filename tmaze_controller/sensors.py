@@ -12,12 +12,19 @@ from functools import lru_cache
 import numpy as np
 
 from tmaze_controller import kernels
-from tmaze_sim.robot import GRAVITY, IR_RAW_MAX, IR_TABLE_DISTANCE, IR_TABLE_RAW
+from tmaze_sim.robot import (
+    CAMERA_HEIGHT,
+    CAMERA_WIDTH,
+    GRAVITY,
+    IR_RAW_MAX,
+    IR_TABLE_DISTANCE,
+    IR_TABLE_RAW,
+    N_ACCEL,
+    N_IR,
+)
 
-N_PROXIMITY = 8
-N_ACCELEROMETER = 3
-CAMERA_WIDTH = 10
-CAMERA_HEIGHT = 8
+N_PROXIMITY = N_IR
+N_ACCELEROMETER = N_ACCEL
 N_CAMERA = CAMERA_WIDTH * CAMERA_HEIGHT
 
 ACCEL_LIMIT_G = 4.0  # the e-puck's accelerometer range is +-2 g..+-16 g; +-4 g covers driving

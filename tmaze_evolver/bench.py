@@ -31,6 +31,7 @@ from dataclasses import replace
 import numpy as np
 from mujoco.batch import Batch
 
+from tmaze_controller.genome import GENOME_LENGTH, N_INPUTS, N_NEURONS
 from tmaze_controller.network import rnn_step, unpack_genomes
 from tmaze_controller.sensors import image_to_grey
 from tmaze_sim.accuracy import route_errors
@@ -113,7 +114,7 @@ def _final_batch(ev: FastEvaluator) -> BatchSimulator:
 def bench_evaluator() -> dict:
     """Fast evaluator on random genomes (their trials time out), then bare physics and each
     part of a step on a batch holding its final states."""
-    genomes = initial_population(POPULATION, 7150, np.random.default_rng(0), scale=0.3)
+    genomes = initial_population(POPULATION, GENOME_LENGTH, np.random.default_rng(0), scale=0.3)
     ev = FastEvaluator()
     ev.evaluate(genomes, np.arange(TRIALS), 5)  # warm up: models, threads, compiled kernels
     cpu0, t0 = _cpu_s(), time.perf_counter()
@@ -140,8 +141,8 @@ def bench_evaluator() -> dict:
     dist, geom = sim.ray_grid.cast(*rays)
     noise = sensor_noise(sim.seeds, sim.task.steps)
     weights = unpack_genomes(genomes, TRIALS)
-    x = np.random.default_rng(1).uniform(0, 1, (n, 91))
-    r = np.random.default_rng(2).uniform(-1, 1, (n, 50))
+    x = np.random.default_rng(1).uniform(0, 1, (n, N_INPUTS))
+    r = np.random.default_rng(2).uniform(-1, 1, (n, N_NEURONS))
     task = sim.task
     task.max_steps = 10**9
     xy = pose[:, :2].copy()

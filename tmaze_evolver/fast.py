@@ -15,7 +15,7 @@ import numpy as np
 from tmaze_controller.ablation import Ablation
 from tmaze_controller.avoidance import avoidance_wheel_speeds, wheel_command
 from tmaze_controller.controller import Controller
-from tmaze_controller.genome import validate_genomes
+from tmaze_controller.genome import N_NEURONS, validate_genomes
 from tmaze_controller.sensors import network_inputs, proximity_input
 from tmaze_sim.batch import BatchSimulator, Readings
 from tmaze_sim.rollout import Policy, StepHook, run_trials
@@ -39,7 +39,7 @@ class RNNPolicy:
         self.controller = Controller(
             genomes, rows_per_genome=rows_per_genome, ablation=ablation, ablation_seed=ablation_seed
         )
-        self.activities = np.zeros((self.controller.n_rows, 50))
+        self.activities = np.zeros((self.controller.n_rows, N_NEURONS))
         self.reflex_steps = np.zeros(self.controller.n_rows, np.int64)
         self.trial_seeds: np.ndarray | None = None
 

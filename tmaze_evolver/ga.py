@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from tmaze_controller.genome import GENOME_LENGTH
+
 # Paper eq. 2: mutation_std = 0.3 * 50 / (50 + m); the 50 is the generation at which it has halved.
 MUTATION_STD_HALVING_GENERATION = 50.0
 
@@ -119,7 +121,7 @@ class GAConfig:
     """
 
     population: int = 50
-    genome_length: int = 7150
+    genome_length: int = GENOME_LENGTH
     elite_fraction: float = 0.1
     mutation_rate: float = 0.06
     mutation_std0: float = 0.3

@@ -36,7 +36,7 @@ from .sensing import (
     counter_uniform,
     sensor_noise,
 )
-from .task import DoorLogic, TaskState
+from .task import TIMEOUT_STEPS, DoorLogic, TaskState
 
 START_JITTER_XY = 0.005  # m, uniform in +-
 START_JITTER_YAW = 0.05  # rad, uniform in +-
@@ -61,7 +61,7 @@ class BatchSimulator:
     def __init__(
         self,
         n: int,
-        max_steps: int = 5000,
+        max_steps: int = TIMEOUT_STEPS,
         maze: Maze = DEFAULT_MAZE,
         nthread: int = 0,
         physics: PhysicsSettings = PHYSICS,
@@ -239,9 +239,9 @@ class BatchSimulator:
     def _empty_readings(self) -> Readings:
         n = self.n
         return Readings(
-            ranges=np.full((n, 8), np.inf, np.float32),
-            accel=np.zeros((n, 3)),
-            image=np.zeros((n, 8, 10), np.uint8),
+            ranges=np.full((n, epuck.N_IR), np.inf, np.float32),
+            accel=np.zeros((n, epuck.N_ACCEL)),
+            image=np.zeros((n, epuck.CAMERA_HEIGHT, epuck.CAMERA_WIDTH), np.uint8),
             pose=np.zeros((n, 3)),
             twist=np.zeros((n, 2)),
         )

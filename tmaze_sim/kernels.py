@@ -24,10 +24,15 @@ import math
 import numba as nb
 import numpy as np
 
+from .robot import CAMERA_HEIGHT, CAMERA_WIDTH, N_ACCEL, N_IR
+
 MJ_MINVAL = 1e-15  # MuJoCo's mjMINVAL
 GRID_CELL = 0.1  # m (0.05 and 0.2 measured slower)
 GRID_MARGIN = 1e-6  # m: boxes are filed under every cell they come this close to
 PREFILTER_MARGIN = 1e-9  # m, far above the rounding error of either test
+# A step's rays: the IR sensors', then one per camera column; its noise: IR, accelerometer, pixels.
+CAMERA_RAYS = N_IR
+ACCEL_NOISE_COL, PIXEL_NOISE_COL = N_IR, N_IR + N_ACCEL
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -372,17 +377,17 @@ def readings(rows, dist, geom, noise, qpos, qvel, prev_velocity, cos_yaw, sin_ya
     cam_z, background, shading_length, pixel_noise, accel_noise, period, gravity = cam[8:]
     for r in range(len(rows)):
         i = rows[r]
-        for k in range(8):  # IR: noise on the raw value, published as the distance
+        for k in range(N_IR):  # IR: noise on the raw value, published as the distance
             d = dist[r, k] if dist[r, k] >= 0 else math.inf
             raw = interp_scalar(d, table_d, table_raw)
             noisy_raw = raw * (1.0 + interp_scalar(d, table_d, table_sd) * noise[r, k])
             noisy = interp_scalar(noisy_raw, raw_rev, d_rev)
             ranges[i, k] = np.float32(math.inf if d > max_range else noisy)
-        for col in range(10):  # camera: one column ray shades its 8 pixels
-            hit = dist[r, 8 + col] >= 0
-            s = dist[r, 8 + col] if hit else math.inf
-            g = max(geom[r, 8 + col], 0)
-            for row in range(8):
+        for col in range(CAMERA_WIDTH):  # camera: one column ray shades its 8 pixels
+            hit = dist[r, CAMERA_RAYS + col] >= 0
+            s = dist[r, CAMERA_RAYS + col] if hit else math.inf
+            g = max(geom[r, CAMERA_RAYS + col], 0)
+            for row in range(CAMERA_HEIGHT):
                 z = cam_z + s * tan_e[row, col]
                 on_surface = z >= geom_zrange[g, 0] and z <= geom_zrange[g, 1]
                 surface = geom_grey[g] if on_surface else backing
@@ -392,14 +397,16 @@ def readings(rows, dist, geom, noise, qpos, qvel, prev_velocity, cos_yaw, sin_ya
                 grey = floor_grey if sees_floor else (surface if visible else background)
                 reach = reach_floor if sees_floor else (s if visible else 0.0)
                 shaded = grey / (1.0 + reach / cos_e[row, col] / shading_length)
-                value = np.rint(shaded + pixel_noise * noise[r, 11 + 10 * row + col])
+                value = np.rint(
+                    shaded + pixel_noise * noise[r, PIXEL_NOISE_COL + CAMERA_WIDTH * row + col]
+                )
                 image[i, row, col] = np.uint8(min(max(value, 0.0), 255.0))
         c, s = cos_yaw[r], sin_yaw[r]
         a0 = (qvel[i, 0] - prev_velocity[i, 0]) / period
         a1 = (qvel[i, 1] - prev_velocity[i, 1]) / period
-        accel[i, 0] = c * a0 + s * a1 + accel_noise * noise[r, 8]
-        accel[i, 1] = -s * a0 + c * a1 + accel_noise * noise[r, 9]
-        accel[i, 2] = gravity + accel_noise * noise[r, 10]
+        accel[i, 0] = c * a0 + s * a1 + accel_noise * noise[r, ACCEL_NOISE_COL]
+        accel[i, 1] = -s * a0 + c * a1 + accel_noise * noise[r, ACCEL_NOISE_COL + 1]
+        accel[i, 2] = gravity + accel_noise * noise[r, ACCEL_NOISE_COL + 2]
         for k in range(3):
             pose[i, k] = qpos[i, k]
         twist[i, 0] = c * qvel[i, 0] + s * qvel[i, 1]

@@ -56,6 +56,7 @@ from . import robot as epuck
 from .batch import BatchSimulator, Readings
 from .rollout import trial_outcomes
 from .scene import maze_markers
+from .task import TIMEOUT_STEPS
 
 CONTROL_PERIOD_NS = round(epuck.CONTROL_PERIOD * 1e9)
 LOCKSTEP_RESEND_S = 0.5  # wall time without an answer before the readings are sent again
@@ -210,7 +211,7 @@ class SimNode:
         self.max_steps = int(
             n.declare_parameter(
                 "max_steps",
-                5000,
+                TIMEOUT_STEPS,
                 _descriptor("steps of the next episode at most", integers=(1, MAX_STEPS_LIMIT)),
             ).value
         )

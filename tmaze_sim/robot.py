@@ -26,6 +26,7 @@ DRIVER_MAX_MOTOR_STEPS = 1108
 
 CONTROL_PERIOD = 0.064  # s (the physics substeps: mjcf.PHYSICS)
 GRAVITY = 9.81
+N_ACCEL = 3  # accelerometer axes x, y, z
 
 IR_HEIGHT = 0.033
 IR_YAW_DEG = np.array([-17.2, -45.9, -90.0, -151.5, 151.2, 90.0, 45.8, 17.1])

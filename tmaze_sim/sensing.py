@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import robot as R  # noqa: N812
-from .kernels import box_muller, counter_bits
+from .kernels import ACCEL_NOISE_COL, PIXEL_NOISE_COL, box_muller, counter_bits
 
 BACKGROUND_GREY = 0.0  # above the walls: a dark room
 SHADING_LENGTH = 1.0  # m; grey falls to half at this distance (simple distance shading)
@@ -29,12 +29,16 @@ PIXEL_NOISE = 2.0  # grey levels
 # noise channels: separate streams of the counter-based generator
 CH_SENSORS, CH_START = 1, 2
 # one step's sensor noise is one (N, 91) block of standard normals, in input order
-IR_NOISE, ACCEL_NOISE_COLS, PIXEL_NOISE_COLS = slice(0, 8), slice(8, 11), slice(11, 91)
+# (the compiled sensor models read the same columns: kernels.ACCEL_NOISE_COL, PIXEL_NOISE_COL)
+N_NOISE = PIXEL_NOISE_COL + R.CAMERA_WIDTH * R.CAMERA_HEIGHT
+IR_NOISE = slice(0, ACCEL_NOISE_COL)
+ACCEL_NOISE_COLS = slice(ACCEL_NOISE_COL, PIXEL_NOISE_COL)
+PIXEL_NOISE_COLS = slice(PIXEL_NOISE_COL, N_NOISE)
 
 
 def sensor_noise(seed: np.ndarray, step: np.ndarray) -> np.ndarray:
     """(N, 91) standard normals for one control step's readings of N trials."""
-    return counter_normal(seed, step, CH_SENSORS, 91)
+    return counter_normal(seed, step, CH_SENSORS, N_NOISE)
 
 
 def counter_uniform(seed: np.ndarray, step: np.ndarray, channel: int, n: int) -> np.ndarray:
@@ -69,7 +73,7 @@ class RayLayout:
 
     def __init__(self) -> None:
         col_dir, _ = _camera_columns()
-        self.n_ir = 8
+        self.n_ir = R.N_IR
         self.origins = np.vstack(
             [R.ir_ray_origins(), np.tile(R.CAMERA_POSITION, (R.CAMERA_WIDTH, 1))]
         )
@@ -142,7 +146,7 @@ class CameraModel:
         grey = np.where(sees_floor, self.floor_grey, np.where(visible, surface, BACKGROUND_GREY))
         reach = np.where(sees_floor, self.floor_reach, np.where(visible, s, 0.0))
         shaded = grey / (1.0 + reach / self.cos_elevation / SHADING_LENGTH)
-        noisy = shaded + PIXEL_NOISE * noise.reshape(-1, 8, 10)
+        noisy = shaded + PIXEL_NOISE * noise.reshape(-1, R.CAMERA_HEIGHT, R.CAMERA_WIDTH)
         return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
 
 
