@@ -5,15 +5,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 DESIGN = REPO / "docs" / "design.md"
-SOURCES = (
-    "tmaze_sim",
-    "tmaze_controller",
-    "tmaze_ros",
-    "tmaze_evolver",
-    "tmaze_analysis",
-    "tmaze_cli",
-    "test",
-)
+PACKAGES = sorted(p.name for p in REPO.glob("tmaze_*") if (p / "__init__.py").is_file())
+SOURCES = (*PACKAGES, "test")
 CITATION = re.compile(r"docs/design\.md\s+§(\d+(?:\.\d+)?)")
 HEADING = re.compile(r"^#{2,3} (\d+(?:\.\d+)?)\.? ", re.MULTILINE)
 OLD_CONTRACT = re.compile(r"\bSPEC (?:section )?\d")

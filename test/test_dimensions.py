@@ -14,14 +14,7 @@ from tmaze_controller import genome
 from tmaze_sim import robot, task
 
 REPO = Path(__file__).resolve().parents[1]
-PACKAGES = (
-    "tmaze_sim",
-    "tmaze_controller",
-    "tmaze_ros",
-    "tmaze_evolver",
-    "tmaze_analysis",
-    "tmaze_cli",
-)
+PACKAGES = sorted(p.name for p in REPO.glob("tmaze_*") if (p / "__init__.py").is_file())
 
 TIMEOUT_OWNER = "tmaze_sim/task.py"
 
