@@ -18,19 +18,20 @@ from tmaze_evolver.checkpoint import (
     ConfigMismatchError,
     load_checkpoint,
 )
+from tmaze_evolver.config import PRESETS, EvolutionConfig, controller_ga, evolution_config
 from tmaze_evolver.evaluation import EvaluationResult, trial_seeds_for_generation
 from tmaze_evolver.run import (
     CSV_COLUMNS,
-    PRESETS,
     TIMING_COLUMNS,
-    EvolutionConfig,
     derive_run_seed,
     estimate_duration,
     run_config,
     run_evolution,
 )
 
-TOY = EvolutionConfig(runs=1, generations=5, population=12, trials=3, max_steps=100, seed=3)
+TOY = EvolutionConfig(
+    runs=1, generations=5, trials=3, max_steps=100, seed=3, ga=controller_ga(population=12)
+)
 
 
 class ToyEvaluator:
@@ -198,8 +199,8 @@ def test_checkpoint_from_a_different_configuration_is_refused(tmp_path):
         stop=stop,
         on_generation=lambda record: stop.set(),
     )
-    changed = replace(TOY, mutation_rate=0.1, trials=4)
-    with pytest.raises(ConfigMismatchError, match=r"mutation_rate: 0\.06 -> 0\.1") as info:
+    changed = replace(TOY, trials=4, ga=replace(TOY.ga, mutation_rate=0.1))
+    with pytest.raises(ConfigMismatchError, match=r"ga\.mutation_rate: 0\.06 -> 0\.1") as info:
         run_evolution(changed, tmp_path, ToyEvaluator(), resume=True, progress=False)
     assert "trials" in str(info.value) and "population" not in str(info.value)
 
@@ -289,7 +290,7 @@ def test_several_runs_have_their_own_seeds_and_finished_runs_are_skipped(tmp_pat
 
 
 def test_toy_problem_improves(tmp_path):
-    config = replace(TOY, generations=40, population=20)
+    config = evolution_config(TOY, {"generations": 40, "population": 20})
     run_evolution(config, tmp_path, ToyEvaluator(), progress=False)
     best_so_far = [float(r["best_so_far"]) for r in read_rows(tmp_path / "run_0")]
     assert np.all(np.diff(best_so_far) >= 0)
@@ -317,7 +318,7 @@ def test_wrong_result_shape_is_reported(tmp_path):
 
 def test_presets_and_estimate_arithmetic():
     paper = PRESETS["paper"]
-    assert (paper.runs, paper.generations, paper.population, paper.trials, paper.max_steps) == (
+    assert (paper.runs, paper.generations, paper.ga.population, paper.trials, paper.max_steps) == (
         5,
         200,
         50,
@@ -329,7 +330,7 @@ def test_presets_and_estimate_arithmetic():
     # "about ten minutes" on the 2-core machine: at most 15 at the measured evolving throughput
     assert 5 * 60 <= estimate_duration(PRESETS["quick"]) <= 15 * 60
     assert estimate_duration(PRESETS["smoke"]) < 1
-    assert paper.ga_config().n_elites == 5 and paper.ga_config().genome_length == 7150
+    assert paper.ga.n_elites == 5 and paper.ga.genome_length == 7150
 
 
 def test_trial_seeds_are_shared_deterministic_and_fresh_per_generation():

@@ -16,9 +16,10 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from tmaze_controller.node import ControllerNode  # noqa: E402
 from tmaze_evolver.checkpoint import has_checkpoint, load_checkpoint  # noqa: E402
+from tmaze_evolver.config import evolution_config  # noqa: E402
 from tmaze_evolver.fast import FastEvaluator  # noqa: E402
 from tmaze_evolver.ga import initial_population  # noqa: E402
-from tmaze_evolver.node import EvolverNode, evolution_config  # noqa: E402
+from tmaze_evolver.node import EvolverNode  # noqa: E402
 from tmaze_evolver.ros_backend import RosBackendError, RosEvaluator  # noqa: E402
 from tmaze_evolver.ros_bench import measure_ros_lockstep_rtf  # noqa: E402
 from tmaze_evolver.run import CSV_NAME, TIMING_COLUMNS, run_config  # noqa: E402

@@ -318,7 +318,7 @@ def test_ros_evaluator_killed_at_random_moments_resumes_bit_identical(ros_contex
     from rclpy.parameter import Parameter
 
     from tmaze_controller.node import ControllerNode
-    from tmaze_evolver.node import evolution_config
+    from tmaze_evolver.config import evolution_config
     from tmaze_sim.node import SimNode
 
     rng = fault_rng("ros evaluator")

@@ -17,13 +17,14 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 
 from tmaze_analysis.recorder_node import RecorderNode  # noqa: E402
 from tmaze_controller.node import ControllerNode  # noqa: E402
-from tmaze_evolver.node import OVERRIDES, EvolverNode  # noqa: E402
+from tmaze_evolver.config import OVERRIDES  # noqa: E402
+from tmaze_evolver.node import EvolverNode  # noqa: E402
 from tmaze_sim.node import SimNode  # noqa: E402
 
 RCLPY_OWN = {"use_sim_time", "start_type_description_service"}  # declared by rclpy, undescribed
 # Declared by type, without a value until one is set.
 UNSET = {"genome": ParameterType.PARAMETER_DOUBLE_ARRAY} | dict.fromkeys(
-    OVERRIDES, ParameterType.PARAMETER_INTEGER
+    [o.name for o in OVERRIDES], ParameterType.PARAMETER_INTEGER
 )
 READ_ONLY = {
     "tmaze_sim": {"lockstep", "real_time_factor", "autostart", "marker_bins"},

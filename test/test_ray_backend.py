@@ -16,13 +16,16 @@ import pytest
 
 from tmaze_cli.main import main
 from tmaze_evolver import ray_backend
+from tmaze_evolver.config import EvolutionConfig, controller_ga
 from tmaze_evolver.evaluation import trial_seeds_for_generation
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.ga import GeneticAlgorithm
-from tmaze_evolver.ray_backend import RayEvaluator, run_evolution_concurrently
-from tmaze_evolver.run import TIMING_COLUMNS, EvolutionConfig, run_evolution
+from tmaze_evolver.ray_backend import RayEvaluator
+from tmaze_evolver.run import TIMING_COLUMNS, run_evolution
 
-SMALL = EvolutionConfig(runs=2, generations=2, population=6, trials=2, max_steps=60, seed=5)
+SMALL = EvolutionConfig(
+    runs=2, generations=2, trials=2, max_steps=60, seed=5, ga=controller_ga(population=6)
+)
 CLI_SIZE = [
     "--runs",
     "2",
@@ -75,7 +78,7 @@ def assert_same_study(out: Path, reference: Path) -> None:
 
 
 def test_evaluate_equals_the_fast_evaluator(ray_evaluator):
-    genomes = GeneticAlgorithm(SMALL.ga_config(), 11).ask()
+    genomes = GeneticAlgorithm(SMALL.ga, 11).ask()
     seeds = trial_seeds_for_generation(11, 0, SMALL.trials)
     expected = FastEvaluator(nthread=1).evaluate(genomes, seeds, SMALL.max_steps)
     got = ray_evaluator.evaluate(genomes, seeds, SMALL.max_steps)
@@ -130,11 +133,18 @@ def test_concurrent_runs_stopped_and_resumed_equal_the_local_study(
     ray_evaluator, local_study, tmp_path
 ):
     stop = threading.Event()
-    first = run_evolution_concurrently(
-        SMALL, tmp_path, StopAfter(ray_evaluator, 1, stop), progress=False, stop=stop
+    first = run_evolution(
+        SMALL,
+        tmp_path,
+        StopAfter(ray_evaluator, 1, stop),
+        progress=False,
+        parallel_runs=SMALL.runs,
+        stop=stop,
     )
     assert first and not all(s.completed for s in first)
-    second = run_evolution_concurrently(SMALL, tmp_path, ray_evaluator, resume=True, progress=False)
+    second = run_evolution(
+        SMALL, tmp_path, ray_evaluator, resume=True, progress=False, parallel_runs=SMALL.runs
+    )
     assert [s.run_index for s in second] == list(range(SMALL.runs))
     assert all(s.completed for s in second)
     assert_same_study(tmp_path, local_study)
@@ -170,7 +180,7 @@ def test_worker_killed_mid_generation_leaves_the_result_unchanged(
     # died; the marker now existing, the retry runs normally).
     monkeypatch.setattr(ray_backend, "_evaluate_chunk", dies_once(marker))
     with RayEvaluator(chunk_size=2) as faulty:  # borrows the module's Ray instance
-        run_evolution_concurrently(SMALL, tmp_path / "ray", faulty, progress=False)
+        run_evolution(SMALL, tmp_path / "ray", faulty, progress=False, parallel_runs=SMALL.runs)
     assert marker.exists()  # a worker did exit mid-chunk, and its chunk was retried
     assert_same_study(tmp_path / "ray", local_study)
 
@@ -234,7 +244,7 @@ def _bound_sockets() -> dict[str, tuple[str, object]]:
 
 
 def test_local_instance_listens_on_loopback_only(ray_evaluator):
-    ray_evaluator.evaluate(GeneticAlgorithm(SMALL.ga_config(), 1).ask()[:2], [1], 5)
+    ray_evaluator.evaluate(GeneticAlgorithm(SMALL.ga, 1).ask()[:2], [1], 5)
     ray_pids = _ray_descendants(os.getpid())
     assert ray_pids, "no Ray processes found"
     bound = _bound_sockets()

@@ -26,13 +26,14 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from tmaze_evolver.run import CONFIG_NAME, PRESETS
+from tmaze_evolver.config import PRESETS, migrate_config, override_value
+from tmaze_evolver.run import CONFIG_NAME
 from tmaze_evolver.run import CSV_COLUMNS as COLUMNS
 from tmaze_evolver.validation import read_validation
 
 BAND_LEVEL = 0.70
 BUDGET_KEYS = ("generations", "population", "trials", "max_steps")
-PAPER_BUDGET = {k: getattr(PRESETS["paper"], k) for k in BUDGET_KEYS}
+PAPER_BUDGET = {k: override_value(PRESETS["paper"], k) for k in BUDGET_KEYS}
 
 
 def read_generations(run_dir: Path) -> dict[str, np.ndarray]:
@@ -81,8 +82,9 @@ def run_budget(run_dir: Path) -> dict[str, int] | None:
     path = Path(run_dir) / CONFIG_NAME
     if not path.is_file():
         return None
-    config = json.loads(path.read_text())
-    return {k: int(config[k]) for k in BUDGET_KEYS if k in config}
+    config = migrate_config(json.loads(path.read_text()))  # any version's config.json
+    budget = {k: override_value(config, k) for k in BUDGET_KEYS}
+    return {k: int(v) for k, v in budget.items() if v is not None}
 
 
 def chosen_agent(run_dir: Path) -> dict[str, Any] | None:

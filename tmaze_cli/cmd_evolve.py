@@ -5,19 +5,20 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import sys
-from dataclasses import replace
 
-from tmaze_evolver.run import PRESETS, EvolutionConfig, RunSummary
+from tmaze_evolver.config import (
+    BACKENDS,
+    PRESETS,
+    RENAMED_BACKENDS,
+    EvolutionConfig,
+    add_override_arguments,
+    backend_name,
+    evolution_config,
+    overrides_given,
+)
+from tmaze_evolver.run import RunSummary
 
-# Command-line flag -> EvolutionConfig field, for the overrides applied on top of the preset.
-_OVERRIDES = {
-    "runs": "runs",
-    "generations": "generations",
-    "population": "population",
-    "trials": "trials",
-    "steps": "max_steps",
-    "seed": "seed",
-}
+_BACKENDS = ("fast", "ray")  # of tmaze_evolver.config.BACKENDS, the ones this command offers
 _RAY_ONLY = ("ray_address", "chunk_size", "parallel_runs")
 
 
@@ -30,20 +31,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         "genome; SIGINT/SIGTERM stop at a checkpoint, --resume continues from it.",
     )
     e.add_argument("--preset", choices=list(PRESETS), default="quick", help="(default quick)")
-    e.add_argument("--runs", type=int, help="independent runs")
-    e.add_argument("--generations", type=int, help="generations per run")
-    e.add_argument("--population", type=int, help="genomes per generation")
-    e.add_argument("--trials", type=int, help="trials per genome")
-    e.add_argument("--steps", type=int, help="control steps per trial at most")
-    e.add_argument("--seed", type=int, help="base seed (each run's seed derives from it)")
+    add_override_arguments(e)
     e.add_argument("--out", required=True, help="output directory")
     e.add_argument("--resume", action="store_true", help="continue from the last checkpoints")
+    old = [n for n, new in RENAMED_BACKENDS.items() if new in _BACKENDS]
     e.add_argument(
         "--backend",
-        choices=("local", "ray"),
-        default="local",
-        help="local: the fast evaluator in this process; ray: chunks of each generation on Ray "
-        "workers (default local)",
+        choices=(*_BACKENDS, *old),
+        metavar="{" + ",".join(_BACKENDS) + "}",
+        default=_BACKENDS[0],
+        help="; ".join(f"{n}: {BACKENDS[n]}" for n in _BACKENDS)
+        + f" (default {_BACKENDS[0]}; "
+        + ", ".join(f"{n}, the old name of {RENAMED_BACKENDS[n]}, is deprecated" for n in old)
+        + ")",
     )
     e.add_argument(
         "--ray-address",
@@ -52,7 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument(
         "--threads",
         type=int,
-        help="cores per evaluator: local, all (0) by default; ray, per worker task (default 1)",
+        help="cores per evaluator: fast, all (0) by default; ray, per worker task (default 1)",
     )
     e.add_argument("--chunk-size", type=int, help="ray: genomes per task (default: even split)")
     e.add_argument(
@@ -65,43 +65,56 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def configuration(args: argparse.Namespace) -> EvolutionConfig:
     """The preset with the flags given on the command line applied on top."""
-    overrides = {
-        field: getattr(args, flag)
-        for flag, field in _OVERRIDES.items()
-        if getattr(args, flag) is not None
-    }
-    return replace(PRESETS[args.preset], **overrides)
+    return evolution_config(args.preset, overrides_given(args))
+
+
+def _settings(config: EvolutionConfig) -> str:
+    """'runs=1 ... ga.population=30 ...': every field, the GA's under its section."""
+    return " ".join(
+        f"{k}={v}"
+        for k, v in [
+            *((k, v) for k, v in config.to_dict().items() if k != "ga"),
+            *((f"ga.{k}", v) for k, v in config.ga.to_dict().items()),
+        ]
+    )
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.backend != "ray":
+    backend, deprecated = backend_name(args.backend, _BACKENDS)
+    if deprecated:
+        print(f"tmaze evolve: warning: {deprecated}", file=sys.stderr)
+    if backend != "ray":
         given = [f"--{n.replace('_', '-')}" for n in _RAY_ONLY if getattr(args, n) is not None]
         if given:
             raise ValueError(f"{', '.join(given)} only apply to --backend ray")
     config = configuration(args)
-    settings = " ".join(f"{k}={v}" for k, v in config.to_dict().items())
     print(
-        f"Configuration (preset {args.preset}, backend {args.backend}): {settings}", file=sys.stderr
+        f"Configuration (preset {args.preset}, backend {backend}): {_settings(config)}",
+        file=sys.stderr,
     )
-    # run_evolution / run_evolution_concurrently print the estimated duration before starting.
-    if args.backend == "local":
+    from tmaze_evolver.run import run_evolution  # prints the estimated duration before starting
+
+    if backend == "fast":
         from tmaze_evolver.fast import FastEvaluator
-        from tmaze_evolver.run import run_evolution
 
         evaluator = FastEvaluator(nthread=0 if args.threads is None else args.threads)
         summaries = run_evolution(config, args.out, evaluator, resume=args.resume)
     else:
         if importlib.util.find_spec("ray") is None:
             raise ValueError("--backend ray needs Ray, an optional extra: pip install '.[ray]'")
-        from tmaze_evolver.ray_backend import RayEvaluator, run_evolution_concurrently
+        from tmaze_evolver.ray_backend import RayEvaluator
 
         with RayEvaluator(
             address=args.ray_address,
             chunk_size=args.chunk_size,
             threads_per_worker=1 if args.threads is None else args.threads,
         ) as evaluator:
-            summaries = run_evolution_concurrently(
-                config, args.out, evaluator, resume=args.resume, parallel_runs=args.parallel_runs
+            summaries = run_evolution(
+                config,
+                args.out,
+                evaluator,
+                resume=args.resume,
+                parallel_runs=args.parallel_runs or config.runs,
             )
     _print_summaries(summaries)
     finished = len(summaries) == config.runs and all(s.completed for s in summaries)

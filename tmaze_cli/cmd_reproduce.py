@@ -5,7 +5,9 @@ from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from .reproduce import STUDY_PRESETS
+    from tmaze_evolver.config import add_override_arguments
+
+    from .reproduce import STUDY_OVERRIDES, STUDY_PRESETS
 
     p = sub.add_parser(
         "reproduce",
@@ -21,8 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="smoke (< 1 min), quick (about 12 min on 2 cores), paper (the full protocol: hours)",
     )
     p.add_argument("--out", required=True, help="study directory")
-    p.add_argument("--runs", type=int, help="override the preset's number of evolution runs")
-    p.add_argument("--generations", type=int, help="override the preset's generations")
+    add_override_arguments(p, STUDY_OVERRIDES)  # the evolution preset's, as tmaze evolve's
     p.add_argument(
         "--agents",
         help="a directory of bundled runs (run_<k>/ with agent_genome.json or best_genome.json "
@@ -33,7 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from tmaze_evolver.config import overrides_given
+
     from .reproduce import Study, study_for
 
-    study = study_for(args.preset, agents=args.agents, runs=args.runs, generations=args.generations)
+    study = study_for(args.preset, agents=args.agents, **overrides_given(args))
     return Study(study, Path(args.out), progress=not args.quiet).run()

@@ -20,7 +20,9 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from tmaze_controller.ablation import Ablation
-from tmaze_evolver.run import PRESETS, EvolutionConfig, estimate_duration, format_duration
+from tmaze_evolver.checkpoint import config_differences
+from tmaze_evolver.config import PRESETS, EvolutionConfig, evolution_config, migrate_config
+from tmaze_evolver.run import estimate_duration, format_duration
 from tmaze_sim.task import TIMEOUT_STEPS
 
 STAGES = ("evolution", "agents", "demo", "ablation", "report")
@@ -45,6 +47,11 @@ class StudyConfig:
         """The study as study.json holds it; the evolution's trial timeout is repeated at the
         top level beside the demo's and the ablation's, so the three read side by side."""
         return {**asdict(self), "max_steps": self.evolution.max_steps}
+
+
+# The overrides of the evolution preset that `tmaze reproduce` offers (of
+# tmaze_evolver.config.OVERRIDES); with its preset, they make the study's evolution.
+STUDY_OVERRIDES = ("runs", "generations")
 
 
 STUDY_PRESETS: dict[str, StudyConfig] = {
@@ -119,8 +126,10 @@ class Study:
         mine = json.loads(json.dumps(self.study.to_dict()))
         if path.exists():
             theirs = json.loads(path.read_text())
-            if theirs != mine:
-                diff = sorted(_differences(theirs, mine))
+            if isinstance(theirs.get("evolution"), dict):  # written by an earlier version?
+                theirs["evolution"] = migrate_config(theirs["evolution"])
+            diff = config_differences(theirs, mine)
+            if diff:
                 raise ValueError(
                     f"{self.out} holds a different study ({', '.join(diff)} differ); "
                     "choose another --out or the same preset and options"
@@ -260,17 +269,6 @@ class Study:
         print_summary(results, self.out / "report")
 
 
-def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
-    keys = set(a) | set(b)
-    out = []
-    for k in keys:
-        if isinstance(a.get(k), dict) and isinstance(b.get(k), dict):
-            out += _differences(a[k], b[k], f"{prefix}{k}.")
-        elif a.get(k) != b.get(k):
-            out.append(f"{prefix}{k}")
-    return out
-
-
 def study_for(preset: str, agents: str | None = None, **overrides: int | None) -> StudyConfig:
     """A study preset with evolution overrides (runs, generations, ...) applied; with `agents`,
     a directory of bundled runs, the study starts from their agents (one per run)."""
@@ -280,4 +278,4 @@ def study_for(preset: str, agents: str | None = None, **overrides: int | None) -
         root = str(Path(agents).resolve())
         evo["runs"] = len(bundled_runs(root))
         study = replace(study, agents=root)
-    return replace(study, evolution=replace(study.evolution, **evo)) if evo else study
+    return replace(study, evolution=evolution_config(study.evolution, evo)) if evo else study

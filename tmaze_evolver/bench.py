@@ -40,9 +40,10 @@ from tmaze_sim.kernels import readings
 from tmaze_sim.mjcf import PHYSICS
 from tmaze_sim.sensing import sensor_noise
 
+from .config import PRESETS
 from .fast import FastEvaluator
 from .ga import initial_population
-from .run import PRESETS, estimate_duration
+from .run import estimate_duration
 
 POPULATION, TRIALS, STEPS = 50, 5, 400
 ROS_STEPS = 2000  # one lockstep episode this long, timed whole

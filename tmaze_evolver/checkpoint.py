@@ -21,7 +21,7 @@ import os
 import sys
 import tempfile
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -85,23 +85,32 @@ def json_bytes(obj: Any) -> bytes:
 
 
 def config_differences(stored: Mapping[str, Any], expected: Mapping[str, Any]) -> list[str]:
-    """Keys whose values differ between two configurations (missing keys count), sorted."""
+    """Keys whose values differ between two configurations (missing keys count), sorted; the
+    keys of nested sections are dotted ("ga.population")."""
     # A JSON round trip makes tuples lists and keys strings, as they are once stored.
-    expected = json.loads(json.dumps(dict(expected)))
+    a, b = _flat(stored), _flat(json.loads(json.dumps(dict(expected))))
     missing = object()
-    return sorted(
-        key
-        for key in set(stored) | set(expected)
-        if stored.get(key, missing) != expected.get(key, missing)
-    )
+    return sorted(key for key in set(a) | set(b) if a.get(key, missing) != b.get(key, missing))
 
 
 def describe_differences(stored: Mapping[str, Any], expected: Mapping[str, Any]) -> str:
     """'key: stored -> expected' for each differing key, for error messages."""
+    a, b = _flat(stored), _flat(json.loads(json.dumps(dict(expected))))
     return ", ".join(
-        f"{key}: {stored.get(key, '<absent>')!r} -> {expected.get(key, '<absent>')!r}"
+        f"{key}: {a.get(key, '<absent>')!r} -> {b.get(key, '<absent>')!r}"
         for key in config_differences(stored, expected)
     )
+
+
+def _flat(config: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """The leaves of nested mappings under dotted keys."""
+    out: dict[str, Any] = {}
+    for key, value in config.items():
+        if isinstance(value, Mapping):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
 
 
 def has_checkpoint(run_dir: Path) -> bool:
@@ -156,14 +165,20 @@ def _arrays_name(meta_path: Path) -> str | None:
         return None
 
 
-def load_checkpoint(run_dir: Path, expected_config: Mapping[str, Any]) -> Checkpoint:
+def load_checkpoint(
+    run_dir: Path,
+    expected_config: Mapping[str, Any],
+    migrate: Callable[[Mapping[str, Any]], dict[str, Any]] = dict,
+) -> Checkpoint:
     """Load the checkpoint in run_dir, refusing one written for a different configuration.
 
+    migrate turns the stored configuration into the form of expected_config (a checkpoint
+    written by an earlier version may store another); the loaded Checkpoint holds its result.
     A latest checkpoint that is missing or corrupt falls back to the previous one, with a
     warning on stderr; CheckpointError if neither can be used."""
     run_dir = Path(run_dir)
     try:
-        return _load(run_dir / META_FILE, expected_config)
+        return _load(run_dir / META_FILE, expected_config, migrate)
     except ConfigMismatchError:
         raise
     except CheckpointError as latest:
@@ -172,7 +187,7 @@ def load_checkpoint(run_dir: Path, expected_config: Mapping[str, Any]) -> Checkp
         if not previous.is_file():
             raise CheckpointError(f"{latest}; no previous checkpoint either. {afresh}") from latest
         try:
-            checkpoint = _load(previous, expected_config)
+            checkpoint = _load(previous, expected_config, migrate)
         except CheckpointError as exc:
             raise CheckpointError(
                 f"{latest}; and the previous checkpoint cannot be used either: {exc}. {afresh}"
@@ -185,14 +200,18 @@ def load_checkpoint(run_dir: Path, expected_config: Mapping[str, Any]) -> Checkp
         return checkpoint
 
 
-def _load(meta_path: Path, expected_config: Mapping[str, Any]) -> Checkpoint:
+def _load(
+    meta_path: Path,
+    expected_config: Mapping[str, Any],
+    migrate: Callable[[Mapping[str, Any]], dict[str, Any]],
+) -> Checkpoint:
     meta = _read_meta(meta_path)
     npz_path = meta_path.parent / Path(str(meta.get("arrays_file", ARRAYS_FILE))).name
-    differing = config_differences(meta["config"], expected_config)
-    if differing:
+    config = migrate(meta["config"])
+    if config_differences(config, expected_config):
         raise ConfigMismatchError(
             f"checkpoint {meta_path} was written for a different configuration; differing keys: "
-            f"{describe_differences(meta['config'], expected_config)}. Resume with the original "
+            f"{describe_differences(config, expected_config)}. Resume with the original "
             "configuration, or start the new one in another output directory."
         )
     try:
@@ -209,7 +228,7 @@ def _load(meta_path: Path, expected_config: Mapping[str, Any]) -> Checkpoint:
             arrays = {name: archive[name] for name in archive.files}
     except (OSError, ValueError, zipfile.BadZipFile) as exc:
         raise CheckpointError(f"corrupt checkpoint arrays {npz_path}: {exc}") from exc
-    return Checkpoint(config=meta["config"], state=meta["state"], arrays=arrays)
+    return Checkpoint(config=config, state=meta["state"], arrays=arrays)
 
 
 def _read_meta(meta_path: Path) -> dict[str, Any]:

@@ -11,13 +11,15 @@ generation, generations, best, mean, best_so_far, mean_steps, elapsed}; when the
 one {"event": "finished" | "stopped", "runs": [per-run summary]} or {"event": "failed", "error"}.
 
 Parameters
-  preset            smoke | quick | paper (tmaze_evolver.run.PRESETS), default quick
+  preset            smoke | quick | paper (tmaze_evolver.config.PRESETS), default quick
   runs, generations, population, trials, max_steps, seed
-                    integers overriding the preset's values; unset = the preset's
+                    integers overriding the preset's values; unset = the preset's (the
+                    override table tmaze_evolver.config.OVERRIDES, as `tmaze evolve`'s flags)
   out_dir           output directory (required); one run_<k> folder per run
   resume            continue from the checkpoints in out_dir
   backend           fast (in-process FastEvaluator, all cores) | ros (RosEvaluator: each trial
-                    an episode of the running `tmaze_sim` and `tmaze_controller` nodes)
+                    an episode of the running `tmaze_sim` and `tmaze_controller` nodes); names
+                    as in tmaze_evolver.config.BACKENDS
   autostart         start at once, as if ~/start were called
 
 The worker thread never touches the node's executor; with the ros back-end its evaluator spins
@@ -27,39 +29,29 @@ its own node. rclpy is imported only once `main` has applied the tmaze ROS envir
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import threading
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from tmaze_ros import interfaces
 from tmaze_ros.entry import node_main
 from tmaze_ros.params import descriptor
 
+from .config import OVERRIDES, PRESETS, EvolutionConfig, backend_name, evolution_config
 from .evaluation import Evaluator
 from .fast import FastEvaluator
-from .run import PRESETS, EvolutionConfig, GenerationRecord, RunSummary, run_evolution
+from .run import GenerationRecord, RunSummary, run_evolution
 
 if TYPE_CHECKING:
     from rclpy.context import Context
     from rclpy.parameter import Parameter
 
 NODE_NAME = "tmaze_evolver"
-BACKENDS = ("fast", "ros")
+BACKENDS = ("fast", "ros")  # of tmaze_evolver.config.BACKENDS, the ones this node offers
 DEFAULT_PRESET = "quick"
-# Integer parameters that override the preset's value when set.
-OVERRIDES = ("runs", "generations", "population", "trials", "max_steps", "seed")
 PROGRESS_DEPTH = 100  # a subscriber that lags a few generations still sees every one
-
-
-def evolution_config(preset: str, overrides: Mapping[str, int | None]) -> EvolutionConfig:
-    """The preset with every override that is not None; ValueError for a bad preset or value."""
-    if preset not in PRESETS:
-        raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
-    changes = {name: int(value) for name, value in overrides.items() if value is not None}
-    return dataclasses.replace(PRESETS[preset], **changes)
 
 
 def progress_message(record: GenerationRecord, generations: int) -> dict[str, Any]:
@@ -104,13 +96,13 @@ class EvolverNode:
         n.declare_parameter(
             "preset", DEFAULT_PRESET, descriptor(f"one of {', '.join(sorted(PRESETS))}")
         )
-        for name in OVERRIDES:
+        for o in OVERRIDES:
             n.declare_parameter(
-                name,
+                o.name,
                 ros.Parameter.Type.INTEGER,
                 descriptor(
-                    f"overrides the preset's {name} (unset: the preset's)",
-                    integers=((0, 2**63 - 1) if name == "seed" else (1, 2**31 - 1)),
+                    f"overrides the preset's {o.name}: {o.help} (unset: the preset's)",
+                    integers=(o.minimum, o.maximum),
                 ),
             )
         n.declare_parameter("out_dir", "", descriptor("output directory (required)"))
@@ -160,7 +152,7 @@ class EvolverNode:
             self._worker.start()
         message = (
             f"{'resuming' if resume else 'started'}: {config.runs} run(s) x "
-            f"{config.generations} generations x {config.population} genomes x {config.trials} "
+            f"{config.generations} generations x {config.ga.population} genomes x {config.trials} "
             f"trials x <= {config.max_steps} steps, seed {config.seed}, {backend} back-end, "
             f"into {out_dir}"
         )
@@ -197,14 +189,14 @@ class EvolverNode:
     def _request(self) -> tuple[EvolutionConfig, str, bool, str]:
         """The run the parameters describe, or a ValueError saying what is wrong."""
         get = self.node.get_parameter
-        overrides = {name: self.node.get_parameter_or(name).value for name in OVERRIDES}
+        overrides = {o.name: self.node.get_parameter_or(o.name).value for o in OVERRIDES}
         config = evolution_config(str(get("preset").value), overrides)
         out_dir = str(get("out_dir").value)
         if not out_dir:
             raise ValueError("parameter out_dir is empty: set it to the output directory")
-        backend = str(get("backend").value)
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        backend, deprecated = backend_name(str(get("backend").value), BACKENDS)
+        if deprecated:
+            self.node.get_logger().warning(deprecated)
         return config, out_dir, bool(get("resume").value), backend
 
     # --- worker --------------------------------------------------------------------------------

@@ -15,8 +15,8 @@ Without an address a private Ray instance is started on this machine: every serv
 127.0.0.1, no dashboard, no usage statistics, a fresh authentication token, session files in a
 temporary directory; `close()` (or leaving the `with` block) shuts it down and removes them.
 
-`run_evolution_concurrently` runs a study's independent runs at once, one driver thread per run,
-all sharing one evaluator.
+`RayEvaluator` is thread-safe, so `run.run_evolution(..., parallel_runs=N)` can evolve N of a
+study's independent runs at once, each in its own driver thread, all sharing one evaluator.
 """
 
 from __future__ import annotations
@@ -26,13 +26,10 @@ import ipaddress
 import logging
 import math
 import os
-import queue
 import secrets
 import shutil
 import sys
 import tempfile
-import threading
-from pathlib import Path
 from types import TracebackType
 from typing import Any
 
@@ -40,11 +37,8 @@ import numpy as np
 
 from tmaze_controller.genome import validate_genomes
 
-from .evaluation import EvaluationResult, Evaluator
+from .evaluation import EvaluationResult
 from .fast import FastEvaluator, result_from_outcomes
-
-# The per-run loop, estimate and signal handling that run_evolution drives one run at a time.
-from .run import EvolutionConfig, RunSummary, prepare_run_dirs, run_one, stop_on_signals
 
 # Environment of a private local instance, set before `import ray` (Ray reads some at import) and
 # inherited by the processes ray.init starts.
@@ -204,74 +198,3 @@ class RayEvaluator:
         tb: TracebackType | None,
     ) -> None:
         self.close()
-
-
-def run_evolution_concurrently(
-    config: EvolutionConfig,
-    out_dir: Path | str,
-    evaluator: Evaluator,
-    resume: bool = False,
-    progress: bool = True,
-    *,
-    parallel_runs: int | None = None,
-    stop: threading.Event | None = None,
-) -> list[RunSummary]:
-    """`run.run_evolution`, with up to parallel_runs runs (default: all) going at once.
-
-    Each run's driver loop is a thread sharing the evaluator, which must be thread-safe
-    (RayEvaluator is; FastEvaluator is not), so one run's chunks fill the workers
-    another leaves idle. Files, seeds, resume and stop behave as in run_evolution (each run
-    resumes from its own checkpoint); a stop or an error in one run stops all at their next
-    checkpoint. Returns one summary per run started, in run order.
-    """
-    if parallel_runs is not None and parallel_runs < 1:
-        raise ValueError(f"parallel_runs must be >= 1, got {parallel_runs}")
-    run_dirs = prepare_run_dirs(config, out_dir, resume, progress)
-    pending: queue.SimpleQueue[int] = queue.SimpleQueue()
-    for k in range(config.runs):
-        pending.put(k)
-    summaries: list[RunSummary | None] = [None] * config.runs
-    errors: list[BaseException] = []
-    failed = threading.Event()
-
-    with stop_on_signals() as signalled:
-
-        def should_stop() -> bool:
-            return signalled.is_set() or failed.is_set() or (stop is not None and stop.is_set())
-
-        def drive() -> None:
-            try:
-                while not should_stop():
-                    try:
-                        k = pending.get_nowait()
-                    except queue.Empty:
-                        return
-                    summaries[k] = run_one(
-                        config, k, run_dirs[k], evaluator, resume, progress, should_stop, None
-                    )
-            except BaseException as exc:
-                errors.append(exc)
-                failed.set()
-
-        # Daemon threads: after a second signal the main thread leaves without waiting for the
-        # generations in flight (each run's previous checkpoint stands).
-        threads = [
-            threading.Thread(target=drive, name=f"tmaze-run-driver-{i}", daemon=True)
-            for i in range(min(parallel_runs or config.runs, config.runs))
-        ]
-        for thread in threads:
-            thread.start()
-        for thread in threads:
-            thread.join()
-    if errors:
-        raise errors[0]
-    started = [s for s in summaries if s is not None]
-    for summary in started:
-        if not summary.completed:
-            print(
-                f"Stopped run {summary.run_index} after generation {summary.generations_done} of "
-                f"{config.generations}; its checkpoint is in {summary.run_dir}. To resume, rerun "
-                f"the same configuration into {out_dir} with resume=True (tmaze evolve --resume).",
-                file=sys.stderr,
-            )
-    return started

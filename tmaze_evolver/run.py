@@ -25,13 +25,14 @@ from __future__ import annotations
 import csv
 import io
 import json
+import queue
 import signal
 import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -57,8 +58,9 @@ from tmaze_evolver.checkpoint import (
     remove_temporaries,
     save_checkpoint,
 )
+from tmaze_evolver.config import EvolutionConfig, migrate_config
 from tmaze_evolver.evaluation import EvaluationResult, Evaluator, trial_seeds_for_generation
-from tmaze_evolver.ga import GAConfig, GeneticAlgorithm
+from tmaze_evolver.ga import GeneticAlgorithm
 from tmaze_evolver.validation import (
     Candidates,
     choose_agent,
@@ -66,7 +68,6 @@ from tmaze_evolver.validation import (
     validation_seeds,
     write_agent,
 )
-from tmaze_sim.task import TIMEOUT_STEPS
 
 # The fast evaluator's throughput while evolving on the 2-core machine, as an upper bound of
 # steps over wall time: the fresh-clone quick study's 13.5 M steps took 499 s (27,000 steps/s;
@@ -83,85 +84,6 @@ TIMING_COLUMNS = ("elapsed_s", "time_s")
 _RUN_SPAWN_KEY = 0x72756E  # "run"
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-
-@dataclass(frozen=True)
-class EvolutionConfig:
-    """Everything that determines an evolution; the defaults are the paper's (docs/design.md §7)."""
-
-    runs: int = 5
-    generations: int = 200
-    population: int = 50
-    trials: int = 5
-    max_steps: int = TIMEOUT_STEPS
-    seed: int = 0
-    elite_fraction: float = 0.1
-    mutation_rate: float = 0.06
-    mutation_std0: float = 0.3
-    selection_pressure: float = 1.5
-    crossover_rate: float = 1.0
-    init_scale: float = 0.3
-    # the agent: the best of validation_trials fresh seeds among each of the last
-    # validation_candidates generations' best genomes (tmaze_evolver.validation)
-    validation_candidates: int = 10
-    validation_trials: int = 20
-
-    def __post_init__(self) -> None:
-        for name in (
-            "runs",
-            "generations",
-            "trials",
-            "max_steps",
-            "validation_candidates",
-            "validation_trials",
-        ):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.seed < 0:
-            raise ValueError(f"seed must be >= 0, got {self.seed}")
-        self.ga_config()  # validates the GA parameters now rather than at the first generation
-
-    def ga_config(self) -> GAConfig:
-        """The genetic-algorithm part of this configuration, for controller genomes
-        (docs/design.md §6.3)."""
-        ga_names = {f.name for f in fields(GAConfig)}
-        params = {k: v for k, v in asdict(self).items() if k in ga_names}
-        return GAConfig(genome_length=GENOME_LENGTH, **params)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable form."""
-        return asdict(self)
-
-    @property
-    def max_control_steps(self) -> int:
-        """Upper bound on robot control steps: runs x generations x population x trials x steps."""
-        return self.runs * self.generations * self.population * self.trials * self.max_steps
-
-
-# A generation costs population x trials x max_steps control steps at most (trials that finish
-# all four rewards end early, which early in evolution is rare, so the bound is close).
-PRESETS: dict[str, EvolutionConfig] = {
-    # 1 x 2 x 6 x 2 x 100 = 2,400 steps: plumbing check, well under a second of simulation.
-    "smoke": EvolutionConfig(
-        runs=1,
-        generations=2,
-        population=6,
-        trials=2,
-        max_steps=100,
-        validation_candidates=2,
-        validation_trials=2,
-    ),
-    # 1 x 30 x 30 x 3 x 5000 = 13.5 M steps at most. The paper's 5000-step trials (a perfect
-    # four-lap trial takes about 2350 steps, so memory can pay), at 30 % of its generations and
-    # 60 % of its population: a first look at learning in about 10 minutes on 2 cores, not the
-    # paper's result (see the README).
-    "quick": EvolutionConfig(
-        runs=1, generations=30, population=30, trials=3, max_steps=TIMEOUT_STEPS
-    ),
-    # 5 x 200 x 50 x 5 x 5000 = 1.25 G steps at most: under 13 h at 27,000 steps/s (one run of
-    # config/agents/paper took 87 min).
-    "paper": EvolutionConfig(),
-}
 
 
 @dataclass(frozen=True)
@@ -275,40 +197,92 @@ def run_evolution(
     resume: bool = False,
     progress: bool = True,
     *,
+    parallel_runs: int = 1,
     stop: threading.Event | None = None,
     on_generation: Callable[[GenerationRecord], None] | None = None,
 ) -> list[RunSummary]:
-    """Run config.runs independent evolutions into out_dir/run_<k>/, one after another.
+    """Run config.runs independent evolutions into out_dir/run_<k>/, up to parallel_runs at once.
 
+    With parallel_runs 1 (the default) the runs go one after another in the calling thread; with
+    more, each of that many driver threads takes the next run not yet started, all sharing the
+    evaluator, which must then be thread-safe (RayEvaluator is; FastEvaluator is not), so one
+    run's chunks fill the workers another leaves idle. A run's results do not depend on which
+    runs share the evaluator with it.
     resume=True continues every run from its last checkpoint (finished runs are skipped, runs
     not yet started begin afresh); without it, existing run directories are refused.
-    SIGINT/SIGTERM (main thread only) or setting stop ends the evolution after the current
-    generation is checkpointed; a second signal abandons the generation (the previous checkpoint
-    stands). Either way the summaries say how far each run got, and how to resume is printed.
-    on_generation is called after each checkpointed generation (e.g. to publish progress).
-    Returns one summary per run reached, in order.
+    SIGINT/SIGTERM (main thread only), setting stop, or an error in any run ends the evolution
+    after each run's current generation is checkpointed; a second signal abandons the
+    generations in flight (the previous checkpoints stand). Either way the summaries say how far
+    each run got, and how to resume is printed; an error is raised once every run has stopped.
+    on_generation is called after each checkpointed generation (e.g. to publish progress), from
+    the thread that drives the run.
+    Returns one summary per run started, in run order.
     """
+    if parallel_runs < 1:
+        raise ValueError(f"parallel_runs must be >= 1, got {parallel_runs}")
     run_dirs = prepare_run_dirs(config, out_dir, resume, progress)
-    summaries = []
+    pending: queue.SimpleQueue[int] = queue.SimpleQueue()
+    for k in range(config.runs):
+        pending.put(k)
+    summaries: list[RunSummary | None] = [None] * config.runs
+    errors: list[BaseException] = []
+    failed = threading.Event()
+
     with stop_on_signals() as signalled:
 
         def should_stop() -> bool:
-            return signalled.is_set() or (stop is not None and stop.is_set())
+            return signalled.is_set() or failed.is_set() or (stop is not None and stop.is_set())
 
-        for k, run_dir in enumerate(run_dirs):
-            summary = run_one(
-                config, k, run_dir, evaluator, resume, progress, should_stop, on_generation
+        def drive() -> None:
+            """Evolve the next run not yet started until none is left or a stop is asked."""
+            try:
+                while not should_stop():
+                    try:
+                        k = pending.get_nowait()
+                    except queue.Empty:
+                        return
+                    summaries[k] = run_one(
+                        config,
+                        k,
+                        run_dirs[k],
+                        evaluator,
+                        resume,
+                        progress,
+                        should_stop,
+                        on_generation,
+                    )
+            except BaseException as exc:
+                errors.append(exc)
+                failed.set()
+
+        n_drivers = min(parallel_runs, config.runs)
+        if n_drivers == 1:
+            # In this thread: a second signal's KeyboardInterrupt then reaches run_one, which
+            # abandons the generation in flight.
+            drive()
+        else:
+            # Daemon threads: after a second signal the main thread leaves without waiting for
+            # the generations in flight (each run's previous checkpoint stands).
+            threads = [
+                threading.Thread(target=drive, name=f"tmaze-run-driver-{i}", daemon=True)
+                for i in range(n_drivers)
+            ]
+            for thread in threads:
+                thread.start()
+            for thread in threads:
+                thread.join()
+    if errors:
+        raise errors[0]
+    started = [s for s in summaries if s is not None]
+    for summary in started:
+        if not summary.completed:
+            print(
+                f"Stopped run {summary.run_index} after generation {summary.generations_done} of "
+                f"{config.generations}; its checkpoint is in {summary.run_dir}. To resume, rerun "
+                f"the same configuration into {out_dir} with resume=True (tmaze evolve --resume).",
+                file=sys.stderr,
             )
-            summaries.append(summary)
-            if not summary.completed:
-                print(
-                    f"Stopped run {k} after generation {summary.generations_done} of "
-                    f"{config.generations}; its checkpoint is in {run_dir}. To resume, rerun the "
-                    f"same configuration into {out_dir} with resume=True (tmaze evolve --resume).",
-                    file=sys.stderr,
-                )
-                break
-    return summaries
+    return started
 
 
 def run_one(
@@ -327,10 +301,8 @@ def run_one(
     run_dir.mkdir(parents=True, exist_ok=True)
     remove_temporaries(run_dir)  # what a kill mid-write left
     if resume and has_checkpoint(run_dir):
-        checkpoint = load_checkpoint(run_dir, this_run)
-        ga = GeneticAlgorithm.from_state(
-            config.ga_config(), checkpoint.arrays, checkpoint.state["ga"]
-        )
+        checkpoint = load_checkpoint(run_dir, this_run, migrate=migrate_config)
+        ga = GeneticAlgorithm.from_state(config.ga, checkpoint.arrays, checkpoint.state["ga"])
         elapsed = float(checkpoint.state["elapsed_s"])
         _truncate_csv(run_dir / CSV_NAME, ga.generation)
         candidates = Candidates.load(run_dir, config.validation_candidates, GENOME_LENGTH).before(
@@ -342,7 +314,7 @@ def run_one(
         _check_config_file(run_dir / CONFIG_NAME, this_run)
         atomic_write_bytes(run_dir / CONFIG_NAME, json_bytes(this_run))
         atomic_write_bytes(run_dir / CSV_NAME, _csv_line(list(CSV_COLUMNS)).encode())
-        ga = GeneticAlgorithm(config.ga_config(), run_seed)
+        ga = GeneticAlgorithm(config.ga, run_seed)
         elapsed = 0.0
         # A checkpoint before the first generation: a kill between a generation's CSV row and
         # its checkpoint then always leaves one to resume from (rows without one mean deletion).
@@ -414,7 +386,7 @@ def _evaluate(
     """Evaluate one generation on its trial seeds and check the result's shape."""
     seeds = trial_seeds_for_generation(run_seed, generation, config.trials)
     result = evaluator.evaluate(population, seeds, config.max_steps)
-    expected = (config.population, config.trials)
+    expected = (config.ga.population, config.trials)
     if (result.n_genomes, result.n_trials) != expected:
         raise ValueError(
             f"{type(evaluator).__name__}.evaluate returned {result.n_genomes} x "
@@ -519,7 +491,7 @@ def _check_config_file(path: Path, this_run: dict[str, Any]) -> None:
     if not path.is_file():
         return
     try:
-        stored = json.loads(path.read_text())
+        stored = migrate_config(json.loads(path.read_text()))
     except (OSError, ValueError) as exc:
         raise ValueError(f"cannot read {path}: {exc}") from exc
     if config_differences(stored, this_run):
@@ -549,7 +521,7 @@ def _save_best_genome(run_dir: Path, ga: GeneticAlgorithm) -> None:
 def _print_estimate(config: EvolutionConfig) -> None:
     print(
         f"Evolution: {config.runs} run(s) x {config.generations} generations x "
-        f"{config.population} genomes x {config.trials} trials x <= {config.max_steps} steps = "
+        f"{config.ga.population} genomes x {config.trials} trials x <= {config.max_steps} steps = "
         f"{config.max_control_steps:,} control steps at most; about "
         f"{format_duration(estimate_duration(config))} at {DEFAULT_STEPS_PER_S:,.0f} steps/s.",
         file=sys.stderr,

@@ -1,0 +1,247 @@
+"""What determines an evolution, composed: the run's budget around one `GAConfig`
+(docs/design.md §7).
+
+- `EvolutionConfig` holds the run's own numbers (runs, generations, trials, steps, seed, the
+  agent's validation) and a `GAConfig`, the genetic algorithm's: each field is written once.
+- `PRESETS`: smoke, quick and paper.
+- `OVERRIDES`: the one table of numbers a user may set on top of a preset. `tmaze evolve` makes
+  its flags from it, `evolver_node` its integer parameters, `tmaze reproduce` its flags for the
+  study; `evolution_config` applies them, so each name means the same everywhere.
+- `BACKENDS`: one name per evaluation back-end, whichever entry point is given it.
+- `migrate_config`: the stored form of a configuration (config.json, a checkpoint's "config",
+  study.json's "evolution") read from the form of any earlier version.
+
+Stored form (`EvolutionConfig.to_dict`): the run's fields at the top level and the GA's under
+"ga". Files written before composed configuration (up to commit 2489cb3) hold the GA's fields,
+less genome_length, at the top level beside the run's; `migrate_config` moves them under "ga".
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Collection, Mapping
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+from tmaze_controller.genome import GENOME_LENGTH
+from tmaze_evolver.ga import GAConfig
+from tmaze_sim.task import TIMEOUT_STEPS
+
+
+def controller_ga(**params: Any) -> GAConfig:
+    """A GAConfig for controller genomes (docs/design.md §6.3): params, at the genome's length."""
+    return GAConfig(genome_length=GENOME_LENGTH, **params)
+
+
+@dataclass(frozen=True)
+class EvolutionConfig:
+    """Everything that determines an evolution; the defaults are the paper's (docs/design.md §7).
+
+    The agent of a run is the best of validation_trials fresh seeds among each of the last
+    validation_candidates generations' best genomes (tmaze_evolver.validation).
+    """
+
+    runs: int = 5
+    generations: int = 200
+    trials: int = 5
+    max_steps: int = TIMEOUT_STEPS
+    seed: int = 0
+    validation_candidates: int = 10
+    validation_trials: int = 20
+    ga: GAConfig = field(default_factory=controller_ga)
+
+    def __post_init__(self) -> None:
+        for name in (
+            "runs",
+            "generations",
+            "trials",
+            "max_steps",
+            "validation_candidates",
+            "validation_trials",
+        ):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        if not isinstance(self.ga, GAConfig):
+            raise TypeError(f"ga must be a GAConfig, got {type(self.ga).__name__}")
+        if self.ga.genome_length != GENOME_LENGTH:
+            raise ValueError(
+                f"ga.genome_length must be the controller genome's {GENOME_LENGTH}, "
+                f"got {self.ga.genome_length}"
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable form: the run's fields, then the GA's under "ga"."""
+        return asdict(self)
+
+    @property
+    def max_control_steps(self) -> int:
+        """Upper bound on robot control steps: runs x generations x population x trials x steps."""
+        return self.runs * self.generations * self.ga.population * self.trials * self.max_steps
+
+
+# A generation costs population x trials x max_steps control steps at most (trials that finish
+# all four rewards end early, which early in evolution is rare, so the bound is close).
+PRESETS: dict[str, EvolutionConfig] = {
+    # 1 x 2 x 6 x 2 x 100 = 2,400 steps: plumbing check, well under a second of simulation.
+    "smoke": EvolutionConfig(
+        runs=1,
+        generations=2,
+        trials=2,
+        max_steps=100,
+        validation_candidates=2,
+        validation_trials=2,
+        ga=controller_ga(population=6),
+    ),
+    # 1 x 30 x 30 x 3 x 5000 = 13.5 M steps at most. The paper's 5000-step trials (a perfect
+    # four-lap trial takes about 2350 steps, so memory can pay), at 30 % of its generations and
+    # 60 % of its population: a first look at learning in about 10 minutes on 2 cores, not the
+    # paper's result (see the README).
+    "quick": EvolutionConfig(
+        runs=1, generations=30, trials=3, max_steps=TIMEOUT_STEPS, ga=controller_ga(population=30)
+    ),
+    # 5 x 200 x 50 x 5 x 5000 = 1.25 G steps at most: under 13 h at 27,000 steps/s (one run of
+    # config/agents/paper took 87 min).
+    "paper": EvolutionConfig(),
+}
+
+
+# --- overrides ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Override:
+    """A number a user may set on top of a preset, under one name in every entry point.
+
+    name: the ROS parameter of evolver_node and the key evolution_config takes; flag: the option
+    of the command line; path: where the value lives in EvolutionConfig (and its stored form);
+    minimum, maximum: the values a ROS parameter accepts (EvolutionConfig checks the rest)."""
+
+    name: str
+    flag: str
+    path: tuple[str, ...]
+    help: str
+    minimum: int = 1
+    maximum: int = 2**31 - 1
+
+
+OVERRIDES: tuple[Override, ...] = (
+    Override("runs", "--runs", ("runs",), "independent runs"),
+    Override("generations", "--generations", ("generations",), "generations per run"),
+    Override("population", "--population", ("ga", "population"), "genomes per generation"),
+    Override("trials", "--trials", ("trials",), "trials per genome"),
+    Override("max_steps", "--steps", ("max_steps",), "control steps per trial at most"),
+    Override(
+        "seed",
+        "--seed",
+        ("seed",),
+        "base seed (each run's seed derives from it)",
+        minimum=0,
+        maximum=2**63 - 1,
+    ),
+)
+_BY_NAME = {o.name: o for o in OVERRIDES}
+
+
+def override(name: str) -> Override:
+    """The table's entry called name; ValueError naming the valid ones."""
+    try:
+        return _BY_NAME[name]
+    except KeyError:
+        raise ValueError(f"no override {name!r}; the overrides are {', '.join(_BY_NAME)}") from None
+
+
+def evolution_config(
+    preset: str | EvolutionConfig, overrides: Mapping[str, int | None] | None = None
+) -> EvolutionConfig:
+    """A preset (by name, or a configuration) with every override that is not None applied;
+    ValueError for an unknown preset, an unknown override or a bad value."""
+    if isinstance(preset, str):
+        if preset not in PRESETS:
+            raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
+        preset = PRESETS[preset]
+    run: dict[str, int] = {}
+    ga: dict[str, int] = {}
+    for name, value in (overrides or {}).items():
+        if value is None:
+            continue
+        path = override(name).path
+        (ga if path[0] == "ga" else run)[path[-1]] = int(value)
+    return replace(preset, **run, **({"ga": replace(preset.ga, **ga)} if ga else {}))
+
+
+def override_value(config: EvolutionConfig | Mapping[str, Any], name: str) -> Any:
+    """The value the override called name sets, read from a configuration or its stored form
+    (current form: see migrate_config); None where a stored form lacks it."""
+    value: Any = config
+    for key in override(name).path:
+        value = value.get(key) if isinstance(value, Mapping) else getattr(value, key)
+        if value is None:
+            return None
+    return value
+
+
+def add_override_arguments(
+    parser: argparse.ArgumentParser, names: Collection[str] | None = None
+) -> None:
+    """The table's command-line options (all, or those named), each stored under its name."""
+    for o in OVERRIDES:
+        if names is None or o.name in names:
+            metavar = o.flag.lstrip("-").upper().replace("-", "_")
+            parser.add_argument(o.flag, dest=o.name, metavar=metavar, type=int, help=o.help)
+
+
+def overrides_given(args: argparse.Namespace) -> dict[str, int | None]:
+    """The values of the table's options that args holds (None where not given)."""
+    return {o.name: getattr(args, o.name) for o in OVERRIDES if hasattr(args, o.name)}
+
+
+# --- back-ends ---------------------------------------------------------------------------------
+
+# One name per evaluation back-end (docs/design.md §2.3); each entry point accepts some of them.
+BACKENDS: dict[str, str] = {
+    "fast": "the fast evaluator in this process (tmaze_evolver.fast), all cores",
+    "ray": "chunks of each generation on Ray workers (tmaze_evolver.ray_backend)",
+    "ros": "each trial an episode of the running tmaze_sim and tmaze_controller nodes "
+    "(tmaze_evolver.ros_backend)",
+}
+# Old names still accepted, with a deprecation message: `tmaze evolve --backend local` was the
+# fast evaluator.
+RENAMED_BACKENDS: dict[str, str] = {"local": "fast"}
+
+
+def backend_name(name: str, accepted: Collection[str]) -> tuple[str, str | None]:
+    """(the back-end's name, a deprecation message if it was given by an old name);
+    ValueError if it is none of accepted."""
+    new = RENAMED_BACKENDS.get(name)
+    if new is not None and new in accepted:
+        return new, (
+            f"back-end {name!r} is deprecated: it is called {new!r} now, in tmaze evolve and "
+            f"evolver_node alike; use {new!r}"
+        )
+    if name not in accepted:
+        raise ValueError(f"backend must be one of {', '.join(accepted)}, got {name!r}")
+    return name, None
+
+
+# --- stored forms ------------------------------------------------------------------------------
+
+# The GA fields the flat form (before composed configuration) held at its top level.
+_FLAT_GA_KEYS = tuple(f.name for f in fields(GAConfig) if f.name != "genome_length")
+
+
+def migrate_config(document: Mapping[str, Any]) -> dict[str, Any]:
+    """A stored configuration in the current form (a copy; other keys, such as a run's run_index
+    and run_seed, kept). A flat one, from before composed configuration, has its GA fields moved
+    under "ga" with the controller's genome length, which it did not record."""
+    migrated = dict(document)
+    if "ga" in migrated or not any(k in migrated for k in _FLAT_GA_KEYS):
+        return migrated
+    moved = {k: migrated.pop(k) for k in _FLAT_GA_KEYS if k in migrated}
+    migrated["ga"] = {
+        f.name: GENOME_LENGTH if f.name == "genome_length" else moved[f.name]
+        for f in fields(GAConfig)
+        if f.name == "genome_length" or f.name in moved
+    }
+    return migrated
