@@ -24,7 +24,6 @@ from tmaze_evolver.config import (
     EvolutionConfig,
     add_override_arguments,
     backend_name,
-    controller_ga,
     evolution_config,
     migrate_config,
     override_value,
@@ -36,16 +35,12 @@ from tmaze_evolver.run import TIMING_COLUMNS, run_config, run_evolution
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures" / "flat_config"
 BUNDLED = Path(__file__).resolve().parents[1] / "config" / "agents" / "paper"
-# The configuration of the fixture run (its flat config.json, rebuilt).
-FIXTURE_RUN = EvolutionConfig(
-    runs=1,
-    generations=3,
-    trials=2,
-    max_steps=30,
-    seed=7,
+# The configuration of the fixture run (its flat config.json, rebuilt): the smoke preset's runs
+# and trials, with its own numbers.
+FIXTURE_RUN = replace(
+    evolution_config("smoke", {"generations": 3, "population": 2, "max_steps": 30, "seed": 7}),
     validation_candidates=1,
     validation_trials=1,
-    ga=controller_ga(population=2),
 )
 
 
