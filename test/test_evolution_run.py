@@ -289,6 +289,19 @@ def test_several_runs_have_their_own_seeds_and_finished_runs_are_skipped(tmp_pat
     assert [s.best_fitness for s in again] == [s.best_fitness for s in summaries]
 
 
+def test_runs_in_parallel_equal_runs_one_after_another(tmp_path):
+    """One driver for one or many runs at once: parallel_runs changes when, not what."""
+    config = replace(TOY, runs=3, generations=3)
+    one = run_evolution(config, tmp_path / "one", ToyEvaluator(), progress=False)
+    many = run_evolution(config, tmp_path / "many", ToyEvaluator(), progress=False, parallel_runs=2)
+    assert [s.run_index for s in many] == [0, 1, 2] and all(s.completed for s in many)
+    assert [s.best_fitness for s in many] == [s.best_fitness for s in one]
+    for k in range(3):
+        assert read_rows(tmp_path / "many" / f"run_{k}") == read_rows(tmp_path / "one" / f"run_{k}")
+    with pytest.raises(ValueError, match="parallel_runs"):
+        run_evolution(config, tmp_path / "none", ToyEvaluator(), progress=False, parallel_runs=0)
+
+
 def test_toy_problem_improves(tmp_path):
     config = evolution_config(TOY, {"generations": 40, "population": 20})
     run_evolution(config, tmp_path, ToyEvaluator(), progress=False)

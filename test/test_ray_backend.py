@@ -109,7 +109,7 @@ def test_cli_ray_backend_writes_the_local_generations_csv(ray_evaluator, local_s
     assert_same_study(out, local_study)
 
 
-def test_cli_refuses_ray_flags_with_the_local_backend(tmp_path):
+def test_cli_refuses_ray_flags_with_the_fast_backend(tmp_path):
     assert main(["evolve", "--preset", "smoke", "--chunk-size", "2", "--out", str(tmp_path)]) == 2
 
 
