@@ -18,8 +18,9 @@ from tmaze_evolver.checkpoint import (
     ConfigMismatchError,
     load_checkpoint,
 )
-from tmaze_evolver.config import PRESETS, EvolutionConfig, controller_ga, evolution_config
+from tmaze_evolver.config import PRESETS, EvolutionConfig, evolution_config
 from tmaze_evolver.evaluation import EvaluationResult, trial_seeds_for_generation
+from tmaze_evolver.ga import GAConfig
 from tmaze_evolver.run import (
     CSV_COLUMNS,
     TIMING_COLUMNS,
@@ -30,7 +31,7 @@ from tmaze_evolver.run import (
 )
 
 TOY = EvolutionConfig(
-    runs=1, generations=5, trials=3, max_steps=100, seed=3, ga=controller_ga(population=12)
+    runs=1, generations=5, trials=3, max_steps=100, seed=3, ga=GAConfig(population=12)
 )
 
 

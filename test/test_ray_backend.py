@@ -16,15 +16,15 @@ import pytest
 
 from tmaze_cli.main import main
 from tmaze_evolver import ray_backend
-from tmaze_evolver.config import EvolutionConfig, controller_ga
+from tmaze_evolver.config import EvolutionConfig
 from tmaze_evolver.evaluation import trial_seeds_for_generation
 from tmaze_evolver.fast import FastEvaluator
-from tmaze_evolver.ga import GeneticAlgorithm
+from tmaze_evolver.ga import GAConfig, GeneticAlgorithm
 from tmaze_evolver.ray_backend import RayEvaluator
 from tmaze_evolver.run import TIMING_COLUMNS, run_evolution
 
 SMALL = EvolutionConfig(
-    runs=2, generations=2, trials=2, max_steps=60, seed=5, ga=controller_ga(population=6)
+    runs=2, generations=2, trials=2, max_steps=60, seed=5, ga=GAConfig(population=6)
 )
 CLI_SIZE = [
     "--runs",

@@ -28,11 +28,6 @@ from tmaze_evolver.ga import GAConfig
 from tmaze_sim.task import TIMEOUT_STEPS
 
 
-def controller_ga(**params: Any) -> GAConfig:
-    """A GAConfig for controller genomes (docs/design.md §6.3): params, at the genome's length."""
-    return GAConfig(genome_length=GENOME_LENGTH, **params)
-
-
 @dataclass(frozen=True)
 class EvolutionConfig:
     """Everything that determines an evolution; the defaults are the paper's (docs/design.md §7).
@@ -48,7 +43,7 @@ class EvolutionConfig:
     seed: int = 0
     validation_candidates: int = 10
     validation_trials: int = 20
-    ga: GAConfig = field(default_factory=controller_ga)
+    ga: GAConfig = field(default_factory=GAConfig)  # for controller genomes (§6.3)
 
     def __post_init__(self) -> None:
         for name in (
@@ -92,14 +87,14 @@ PRESETS: dict[str, EvolutionConfig] = {
         max_steps=100,
         validation_candidates=2,
         validation_trials=2,
-        ga=controller_ga(population=6),
+        ga=GAConfig(population=6),
     ),
     # 1 x 30 x 30 x 3 x 5000 = 13.5 M steps at most. The paper's 5000-step trials (a perfect
     # four-lap trial takes about 2350 steps, so memory can pay), at 30 % of its generations and
     # 60 % of its population: a first look at learning in about 10 minutes on 2 cores, not the
     # paper's result (see the README).
     "quick": EvolutionConfig(
-        runs=1, generations=30, trials=3, max_steps=TIMEOUT_STEPS, ga=controller_ga(population=30)
+        runs=1, generations=30, trials=3, max_steps=TIMEOUT_STEPS, ga=GAConfig(population=30)
     ),
     # 5 x 200 x 50 x 5 x 5000 = 1.25 G steps at most: under 13 h at 27,000 steps/s (one run of
     # config/agents/paper took 87 min).
