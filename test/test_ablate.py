@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from tmaze_analysis.ablation_run import (
-    CONDITIONS,
-    read_ablation_trials,
-    values_by_condition,
-)
 from tmaze_analysis.ablation_stats import ablation_table
 from tmaze_cli.main import main
 from tmaze_controller.genome import save_genome
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.ga import initial_population
+from tmaze_study.ablation_run import (
+    CONDITIONS,
+    read_ablation_trials,
+    values_by_condition,
+)
 
 TRIALS, STEPS, SEED = 3, 100, 2
 AGENTS = ("a-walker", "b-walker")

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tmaze_cli.reproduce import agent_genome_file, bundled_runs
 from tmaze_controller.genome import load_genome
 from tmaze_evolver.evaluation import trial_seeds_for_generation
 from tmaze_evolver.fast import FastEvaluator
+from tmaze_study.study import agent_genome_file, bundled_runs
 
 BUNDLED = Path(__file__).resolve().parents[1] / "config" / "agents" / "paper"
 RUNS = sorted(p.name for p in BUNDLED.glob("run_*"))

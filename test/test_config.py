@@ -15,7 +15,6 @@ import pytest
 
 from tmaze_analysis.curves import PAPER_BUDGET, run_budget
 from tmaze_cli.main import main
-from tmaze_cli.reproduce import STUDY_PRESETS, Study, study_for
 from tmaze_controller.genome import GENOME_LENGTH
 from tmaze_evolver.checkpoint import META_FILE, ConfigMismatchError, load_checkpoint
 from tmaze_evolver.config import (
@@ -32,6 +31,7 @@ from tmaze_evolver.config import (
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.ga import GAConfig
 from tmaze_evolver.run import TIMING_COLUMNS, run_config, run_evolution
+from tmaze_study.study import STUDY_PRESETS, Study, study_for
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures" / "flat_config"
 BUNDLED = Path(__file__).resolve().parents[1] / "config" / "agents" / "paper"

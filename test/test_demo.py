@@ -15,7 +15,6 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
 from tmaze_analysis.bag import read_bags, typestore
-from tmaze_analysis.demo import agent_names, demo_trial_seeds
 from tmaze_cli.main import main
 from tmaze_controller.controller import Controller
 from tmaze_controller.genome import save_genome
@@ -24,6 +23,7 @@ from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.ga import initial_population
 from tmaze_ros import scene
 from tmaze_ros import topics as tp
+from tmaze_study.demo import agent_names, demo_trial_seeds
 
 TRIALS, STEPS, SEED = 2, 150, 4
 DT_NS = 64_000_000

@@ -24,13 +24,13 @@ import numpy as np
 import pytest
 
 from tmaze_analysis.bag import BagWriter, read_bag, recover_bag, typestore, write_trial_bag
-from tmaze_analysis.demo import run_demo_trials
 from tmaze_cli.main import main as tmaze
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.ga import initial_population
 from tmaze_evolver.run import CSV_NAME, TIMING_COLUMNS, run_evolution
 from tmaze_ros import scene
 from tmaze_ros import topics as tp
+from tmaze_study.demo import run_demo_trials
 
 REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(REPO)}

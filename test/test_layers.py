@@ -1,11 +1,11 @@
 """Layers import downward only (docs/design.md §2.1).
 
-tmaze_sim (0) < tmaze_controller (1) < tmaze_ros (2) < the core's nodes (3) < tmaze_evolver (4)
-< tmaze_analysis (5) < tmaze_cli (6): a module may import its own layer and the layers below it.
-The ROS floor, tmaze_ros, holds what every node shares (entry point and environment defaults,
-the callback guard, parameter descriptors, the ROS types, the topic contract and the scene
-messages' CDR); it sits on the ROS-free core, whose robot and network own the sizes in the
-contract, and below every node, so the two nodes of the core packages (tmaze_sim.node,
+tmaze_sim (0) < tmaze_controller (1) < tmaze_ros (2) < the core's nodes (3) < tmaze_evolver (4) <
+tmaze_analysis (5) < tmaze_study (6) < tmaze_cli (7): a module may import its own layer and the
+layers below it. The ROS floor, tmaze_ros, holds what every node shares (entry point and
+environment defaults, the callback guard, parameter descriptors, the ROS types, the topic contract
+and the scene messages' CDR); it sits on the ROS-free core, whose robot and network own the sizes
+in the contract, and below every node, so the two nodes of the core packages (tmaze_sim.node,
 tmaze_controller.node) count in a layer above it. The test reads every import statement of the
 project with `ast`, those inside functions included, and fails on one that runs upward.
 """
@@ -23,7 +23,8 @@ LAYERS = {
     "tmaze_controller.node": 3,
     "tmaze_evolver": 4,
     "tmaze_analysis": 5,
-    "tmaze_cli": 6,
+    "tmaze_study": 6,
+    "tmaze_cli": 7,
 }
 PACKAGES = sorted({name.split(".")[0] for name in LAYERS})
 

@@ -32,7 +32,6 @@ from tmaze_analysis.bag import (  # noqa: E402
     typestore,
     write_trial_bag,
 )
-from tmaze_analysis.demo import run_demo_trials  # noqa: E402
 from tmaze_analysis.recorder_node import (  # noqa: E402
     DEFAULT_TOPICS,
     LogTime,
@@ -46,6 +45,7 @@ from tmaze_evolver.ga import initial_population  # noqa: E402
 from tmaze_ros import scene  # noqa: E402
 from tmaze_ros import topics as tp  # noqa: E402
 from tmaze_sim.node import SimNode  # noqa: E402
+from tmaze_study.demo import run_demo_trials  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 DT_NS = 64_000_000

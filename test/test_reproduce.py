@@ -42,7 +42,7 @@ def test_a_different_study_in_the_same_directory_is_refused(tmp_path: Path, caps
 
 @pytest.mark.parametrize("preset", ["smoke", "quick", "paper"])
 def test_every_preset_has_an_estimate(preset):
-    from tmaze_cli.reproduce import STUDY_PRESETS, estimate
+    from tmaze_study.study import STUDY_PRESETS, estimate
 
     est = estimate(STUDY_PRESETS[preset])
     assert set(est) >= {"evolution", "demo", "ablation", "report"}

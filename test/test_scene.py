@@ -15,7 +15,6 @@ import pytest
 from rosbags.rosbag2 import Reader
 
 from tmaze_analysis.bag import BagWriter, read_bag, typestore, write_trial_bag
-from tmaze_analysis.demo import run_demo_trials
 from tmaze_controller.genome import load_genome
 from tmaze_ros import scene
 from tmaze_ros import topics as tp
@@ -23,6 +22,7 @@ from tmaze_sim import robot
 from tmaze_sim.maze import DEFAULT_MAZE
 from tmaze_sim.offline import replay_task
 from tmaze_sim.scene import maze_markers, sensor_transforms
+from tmaze_study.demo import run_demo_trials
 
 REPO = Path(__file__).resolve().parents[1]
 SEED, STEPS = 3, 1400  # the bundled genome's first lap: a reward at step 539, home at 1215

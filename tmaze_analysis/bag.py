@@ -875,7 +875,7 @@ class _EpisodeSplitter:
     """Cuts a bag's message stream into episodes at ``episode_start`` events.
 
     /odom defines an episode's steps: from its episode_start up to its episode_end, at most as
-    many as the episode_end's ``steps`` (its commands; see ``tmaze_analysis.demo``). The live
+    many as the episode_end's ``steps`` (its commands; see ``tmaze_study.demo``). The live
     simulator also publishes the readings after the last command, which no command answers: at
     the end's log time, so they may be recorded just before or just after episode_end; either
     way they are read and then dropped. An episode_start shares its log time with its first

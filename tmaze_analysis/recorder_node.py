@@ -25,7 +25,7 @@ reliable). The bag's writer flushes every 0.5 s of wall time, so a SIGKILL loses
 the last second; SIGINT and SIGTERM finish the file (summary, footer, metadata.yaml).
 
 Log times are simulation time, chosen so that a lockstep recording has exactly the log times of
-a ``tmaze demo`` bag (see ``tmaze_analysis.demo``), whatever order the recorder happens to
+a ``tmaze demo`` bag (see ``tmaze_study.demo``), whatever order the recorder happens to
 receive the topics in:
 
 - a message whose first field is a header or a time (sensors, /odom, /clock, the controller's

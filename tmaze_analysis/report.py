@@ -1080,3 +1080,30 @@ def analyze(
     (out_dir / "results.json").write_text(json.dumps(clean, indent=2, allow_nan=False))
     build_report(clean, figures, out_dir)
     return clean
+
+
+def print_summary(results: dict[str, Any], out: Path) -> None:
+    """The headline numbers and where everything went."""
+    meta = results["meta"]
+    counts = ", ".join(f"{a} ({n})" for a, n in meta["trials_per_agent"].items())
+    pooled = results["spatial_decoding"]["pooled"]
+    print(f"agents (trials): {counts}")
+    print(
+        f"spatial decoding: {fmt(pooled['percent_exact'], 1)} % exact, mean error "
+        f"{fmt(pooled['mean_error_bins'], 2)} bins (paper 58 %, 3.1 bins)"
+    )
+    for seg, r in results["trajectory_coding"].items():
+        print(
+            f"{seg:7s} {r['kind']:13s} {fmt(r['correct_percent'], 1):>5s} % correct, "
+            f"{fmt(r['bins_off'], 2)} bins off, {r['n_laps']} test laps"
+        )
+    for agent, m in results["memory"].items():
+        b = results["behaviour"][agent]
+        print(f"{agent}: fitness {fmt(b['fitness_mean'], 2)}; {memory_verdict(m)}")
+    for name in ("perfect_memory", "memoryless_uniform", "memoryless_agent"):
+        if base := results.get("baselines", {}).get(name):
+            print(
+                f"baseline {name}: fitness {fmt(base['fitness_mean'], 2)}, "
+                f"steps {fmt(base['steps_mean'], 0)} ({base['n_trials']} oracle trials)"
+            )
+    print(f"results.json, report.html, report.md and {len(results['figures'])} figures in {out}")

@@ -35,14 +35,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from tmaze_analysis.ablation_run import (
+    from tmaze_analysis.ablation_stats import ablation_markdown
+    from tmaze_controller.genome import load_genome
+    from tmaze_study.ablation_run import (
         TRIALS_FILE,
         run_ablations,
         write_ablation_results,
     )
-    from tmaze_analysis.ablation_stats import ablation_markdown
-    from tmaze_analysis.demo import agent_names
-    from tmaze_controller.genome import load_genome
+    from tmaze_study.demo import agent_names
 
     out = Path(args.out)
     if (out / TRIALS_FILE).exists() and not args.overwrite:

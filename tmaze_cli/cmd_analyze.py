@@ -14,12 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
-
-if TYPE_CHECKING:
-    from tmaze_analysis.records import TrialArrays
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -48,85 +43,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def bag_paths(path: Path) -> list[Path]:
-    """The bags an argument names: itself if it is a bag (a .mcap file, or a directory with
-    metadata.yaml or .mcap files), else its subdirectories that are bags, in name order."""
-    from tmaze_analysis.bag import METADATA_FILE, BagError
-
-    def is_bag(p: Path) -> bool:
-        if p.is_file():
-            return p.suffix == ".mcap"
-        return p.is_dir() and ((p / METADATA_FILE).exists() or any(p.glob("*.mcap")))
-
-    if is_bag(path):
-        return [path]
-    if not path.is_dir():
-        raise BagError(f"{path}: no such bag or directory")
-    bags = [d for d in sorted(path.iterdir()) if d.is_dir() and is_bag(d)]
-    if not bags:
-        raise BagError(f"{path}: neither a bag nor a directory of bags")
-    return bags
-
-
-def agent_name(path: Path, trials: Sequence[TrialArrays]) -> str | None:
-    """The agent recorded in the bags' metadata when they all name the same one."""
-    names = {str(t.metadata.get("agent")) for t in trials if t.metadata.get("agent") is not None}
-    if len(names) > 1:
-        print(
-            f"tmaze analyze: {path} holds bags of agents {sorted(names)}; analysed as one agent",
-            file=sys.stderr,
-        )
-    return names.pop() if len(names) == 1 and all("agent" in t.metadata for t in trials) else None
-
-
-def load_agents(
-    paths: Sequence[Path], n_train: int, progress: bool = True, namespace: str = ""
-) -> dict[str, list[TrialArrays]]:
-    """{agent: trials} of each argument's bags (see the module docstring; their topics under
-    `namespace`), checked."""
-    from tqdm import tqdm
-
-    from tmaze_analysis.bag import read_bag
-
-    listed = [(p, bag_paths(p)) for p in paths]
-    bar = tqdm(
-        total=sum(len(b) for _, b in listed), desc="reading bags", unit="bag", disable=not progress
-    )
-    loaded: list[tuple[Path, list[TrialArrays]]] = []
-    with bar:
-        for path, bags in listed:
-            trials = []
-            for bag in bags:
-                trials.extend(read_bag(bag, namespace=namespace))
-                bar.update(1)
-            loaded.append((path, trials))
-    named = [agent_name(p, trials) for p, trials in loaded]
-    if None in named or len(set(named)) < len(named):
-        named = [p.resolve().name for p, _ in loaded]
-    if len(set(named)) < len(named):
-        raise ValueError(f"agents need distinct directory names, got {named}")
-    agents = {}
-    for name, (path, trials) in zip(named, loaded, strict=True):
-        if len(trials) <= n_train:
-            raise ValueError(
-                f"{path}: {len(trials)} trials; agent {name!r} needs more than --train "
-                f"{n_train} (those build the references, the rest are tested)"
-            )
-        if incomplete := sum(not t.complete for t in trials):
-            print(
-                f"tmaze analyze: {path}: {incomplete} of {len(trials)} trials have no "
-                "episode_end (cut short); their fitness is unknown",
-                file=sys.stderr,
-            )
-        agents[name] = trials
-    return agents
-
-
 def run(args: argparse.Namespace) -> int:
-    from tmaze_analysis.ablation_run import read_ablation_trials, values_by_condition
+    from tmaze_analysis.agents import load_agents
     from tmaze_analysis.bag import BagError
     from tmaze_analysis.baselines import demo_settings
-    from tmaze_analysis.report import analyze
+    from tmaze_analysis.report import analyze, print_summary
+    from tmaze_study.ablation_run import read_ablation_trials, values_by_condition
 
     if args.train < 1:
         raise ValueError(f"--train must be at least 1, got {args.train}")
@@ -163,34 +85,3 @@ def run(args: argparse.Namespace) -> int:
     )
     print_summary(results, out)
     return 0
-
-
-def print_summary(results: dict[str, Any], out: Path) -> None:
-    """The headline numbers and where everything went."""
-    from tmaze_analysis.report import fmt
-
-    meta = results["meta"]
-    counts = ", ".join(f"{a} ({n})" for a, n in meta["trials_per_agent"].items())
-    pooled = results["spatial_decoding"]["pooled"]
-    print(f"agents (trials): {counts}")
-    print(
-        f"spatial decoding: {fmt(pooled['percent_exact'], 1)} % exact, mean error "
-        f"{fmt(pooled['mean_error_bins'], 2)} bins (paper 58 %, 3.1 bins)"
-    )
-    for seg, r in results["trajectory_coding"].items():
-        print(
-            f"{seg:7s} {r['kind']:13s} {fmt(r['correct_percent'], 1):>5s} % correct, "
-            f"{fmt(r['bins_off'], 2)} bins off, {r['n_laps']} test laps"
-        )
-    from tmaze_analysis.memory import memory_verdict
-
-    for agent, m in results["memory"].items():
-        b = results["behaviour"][agent]
-        print(f"{agent}: fitness {fmt(b['fitness_mean'], 2)}; {memory_verdict(m)}")
-    for name in ("perfect_memory", "memoryless_uniform", "memoryless_agent"):
-        if base := results.get("baselines", {}).get(name):
-            print(
-                f"baseline {name}: fitness {fmt(base['fitness_mean'], 2)}, "
-                f"steps {fmt(base['steps_mean'], 0)} ({base['n_trials']} oracle trials)"
-            )
-    print(f"results.json, report.html, report.md and {len(results['figures'])} figures in {out}")

@@ -40,7 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from tmaze_analysis.bag import BagError
-    from tmaze_analysis.demo import record_demo
+    from tmaze_study.demo import record_demo
 
     try:
         summary = record_demo(

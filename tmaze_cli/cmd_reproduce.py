@@ -6,8 +6,7 @@ from pathlib import Path
 
 def register(sub: argparse._SubParsersAction) -> None:
     from tmaze_evolver.config import add_override_arguments
-
-    from .reproduce import STUDY_OVERRIDES, STUDY_PRESETS
+    from tmaze_study.study import STUDY_OVERRIDES, STUDY_PRESETS
 
     p = sub.add_parser(
         "reproduce",
@@ -35,8 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from tmaze_evolver.config import overrides_given
-
-    from .reproduce import Study, study_for
+    from tmaze_study.study import Study, study_for
 
     study = study_for(args.preset, agents=args.agents, **overrides_given(args))
     return Study(study, Path(args.out), progress=not args.quiet).run()

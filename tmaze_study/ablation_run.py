@@ -38,10 +38,10 @@ from tmaze_analysis.ablation_stats import (
     write_ablation_json,
     write_ablation_markdown,
 )
-from tmaze_analysis.demo import demo_trial_seeds, file_sha256
 from tmaze_controller.ablation import Ablation
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_study.demo import demo_trial_seeds, file_sha256
 
 CONDITIONS: tuple[Ablation, ...] = tuple(Ablation)  # "none" first: the control
 TRIALS_FILE = "ablation_trials.csv"

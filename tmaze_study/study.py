@@ -1,4 +1,4 @@
-"""`tmaze reproduce`: the whole study end to end, in resumable stages.
+"""The whole study end to end, in resumable stages (`tmaze reproduce` runs it).
 
     OUT/study.json                the study's configuration (a rerun must match it)
     OUT/evolution/run_<k>/        evolution runs (checkpointed every generation)
@@ -210,7 +210,7 @@ class Study:
             save_genome(dest, load_genome(agent_genome_file(run)))
 
     def _stage_demo(self) -> None:
-        from tmaze_analysis.demo import record_demo
+        from tmaze_study.demo import record_demo
 
         for path in self.agent_files:
             out = self.out / "demo" / path.stem
@@ -231,8 +231,8 @@ class Study:
     def _stage_ablation(self) -> None:
         import numpy as np
 
-        from tmaze_analysis.ablation_run import run_ablations, write_ablation_results
         from tmaze_controller.genome import load_genome
+        from tmaze_study.ablation_run import run_ablations, write_ablation_results
 
         genomes = np.stack([load_genome(p) for p in self.agent_files])
         result = run_ablations(
@@ -246,10 +246,10 @@ class Study:
         write_ablation_results(result, self.out / "ablation", self.agent_files)
 
     def _stage_report(self) -> None:
-        from tmaze_analysis.ablation_run import read_ablation_trials, values_by_condition
-        from tmaze_analysis.demo import demo_trial_seeds
-        from tmaze_analysis.report import analyze
-        from tmaze_cli.cmd_analyze import load_agents, print_summary
+        from tmaze_analysis.agents import load_agents
+        from tmaze_analysis.report import analyze, print_summary
+        from tmaze_study.ablation_run import read_ablation_trials, values_by_condition
+        from tmaze_study.demo import demo_trial_seeds
 
         agents = load_agents(
             [self.out / "demo" / p.stem for p in self.agent_files],

@@ -1,0 +1,90 @@
+"""Agents' trials from bags, as `tmaze analyze` and the study's report read them (docs/design.md
+§10): each path is one agent, a bag (rosbag2 directory or .mcap file) or a directory of bags,
+whose episodes are that agent's trials in name order. The agent is named after the `agent`
+recorded in the bags' metadata by `tmaze demo` when all its bags agree and the names of all
+paths differ, else after the path's directory name.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from tmaze_analysis.records import TrialArrays
+
+
+def bag_paths(path: Path) -> list[Path]:
+    """The bags an argument names: itself if it is a bag (a .mcap file, or a directory with
+    metadata.yaml or .mcap files), else its subdirectories that are bags, in name order."""
+    from tmaze_analysis.bag import METADATA_FILE, BagError
+
+    def is_bag(p: Path) -> bool:
+        if p.is_file():
+            return p.suffix == ".mcap"
+        return p.is_dir() and ((p / METADATA_FILE).exists() or any(p.glob("*.mcap")))
+
+    if is_bag(path):
+        return [path]
+    if not path.is_dir():
+        raise BagError(f"{path}: no such bag or directory")
+    bags = [d for d in sorted(path.iterdir()) if d.is_dir() and is_bag(d)]
+    if not bags:
+        raise BagError(f"{path}: neither a bag nor a directory of bags")
+    return bags
+
+
+def agent_name(path: Path, trials: Sequence[TrialArrays]) -> str | None:
+    """The agent recorded in the bags' metadata when they all name the same one."""
+    names = {str(t.metadata.get("agent")) for t in trials if t.metadata.get("agent") is not None}
+    if len(names) > 1:
+        print(
+            f"tmaze analyze: {path} holds bags of agents {sorted(names)}; analysed as one agent",
+            file=sys.stderr,
+        )
+    return names.pop() if len(names) == 1 and all("agent" in t.metadata for t in trials) else None
+
+
+def load_agents(
+    paths: Sequence[Path], n_train: int, progress: bool = True, namespace: str = ""
+) -> dict[str, list[TrialArrays]]:
+    """{agent: trials} of each argument's bags (see the module docstring; their topics under
+    `namespace`), checked."""
+    from tqdm import tqdm
+
+    from tmaze_analysis.bag import read_bag
+
+    listed = [(p, bag_paths(p)) for p in paths]
+    bar = tqdm(
+        total=sum(len(b) for _, b in listed), desc="reading bags", unit="bag", disable=not progress
+    )
+    loaded: list[tuple[Path, list[TrialArrays]]] = []
+    with bar:
+        for path, bags in listed:
+            trials = []
+            for bag in bags:
+                trials.extend(read_bag(bag, namespace=namespace))
+                bar.update(1)
+            loaded.append((path, trials))
+    named = [agent_name(p, trials) for p, trials in loaded]
+    if None in named or len(set(named)) < len(named):
+        named = [p.resolve().name for p, _ in loaded]
+    if len(set(named)) < len(named):
+        raise ValueError(f"agents need distinct directory names, got {named}")
+    agents = {}
+    for name, (path, trials) in zip(named, loaded, strict=True):
+        if len(trials) <= n_train:
+            raise ValueError(
+                f"{path}: {len(trials)} trials; agent {name!r} needs more than --train "
+                f"{n_train} (those build the references, the rest are tested)"
+            )
+        if incomplete := sum(not t.complete for t in trials):
+            print(
+                f"tmaze analyze: {path}: {incomplete} of {len(trials)} trials have no "
+                "episode_end (cut short); their fitness is unknown",
+                file=sys.stderr,
+            )
+        agents[name] = trials
+    return agents
