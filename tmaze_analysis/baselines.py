@@ -26,7 +26,7 @@ from scipy import stats
 
 from tmaze_analysis.decoding import Trial
 from tmaze_analysis.memory import N_PERMUTATIONS, arm_frequencies, memory_statistic
-from tmaze_evolver.fast import WithReflex
+from tmaze_controller.policy import WithReflex
 from tmaze_sim.batch import BatchSimulator
 from tmaze_sim.oracle import OraclePolicy, max_laps
 from tmaze_sim.rollout import run_trials

@@ -16,7 +16,7 @@ from tmaze_sim.task import TIMEOUT_STEPS
 def make_policy(route: list[int] | None, genome: str | None, n: int = 1) -> Policy:
     """The oracle on `route` (with the robot's reflex), or the RNN controller with the genome in
     file `genome`."""
-    from tmaze_evolver.fast import RNNPolicy, WithReflex
+    from tmaze_controller.policy import RNNPolicy, WithReflex
 
     if route is not None:
         return WithReflex(OraclePolicy([route] * n), n)

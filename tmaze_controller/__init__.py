@@ -1,1 +1,2 @@
-"""The paper's recurrent network, sensor preprocessing, obstacle avoidance, controller node."""
+"""The paper's recurrent network, sensor preprocessing, obstacle avoidance, the controller as a
+rollout policy, controller node."""

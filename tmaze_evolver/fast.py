@@ -13,67 +13,12 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from tmaze_controller.ablation import Ablation
-from tmaze_controller.avoidance import avoidance_wheel_speeds, wheel_command
-from tmaze_controller.controller import Controller
-from tmaze_controller.genome import N_NEURONS, validate_genomes
-from tmaze_controller.sensors import network_inputs, proximity_input
-from tmaze_sim.batch import BatchSimulator, Readings
-from tmaze_sim.rollout import Policy, StepHook, run_trials
+from tmaze_controller.genome import validate_genomes
+from tmaze_controller.policy import RNNPolicy
+from tmaze_sim.batch import BatchSimulator
+from tmaze_sim.rollout import StepHook, run_trials
 
 from .evaluation import EvaluationResult
-
-
-class RNNPolicy:
-    """The evolved controller as a rollout policy: sensor readings -> wheel speeds.
-
-    `activities` holds the last step's (N, 50) neuron activities, for recording;
-    `reflex_steps` (N,) counts each row's steps on which the reflex changed the command."""
-
-    def __init__(
-        self,
-        genomes: np.ndarray,
-        rows_per_genome: int = 1,
-        ablation: str | Ablation = Ablation.NONE,
-        ablation_seed: int = 0,
-    ) -> None:
-        self.controller = Controller(
-            genomes, rows_per_genome=rows_per_genome, ablation=ablation, ablation_seed=ablation_seed
-        )
-        self.activities = np.zeros((self.controller.n_rows, N_NEURONS))
-        self.reflex_steps = np.zeros(self.controller.n_rows, np.int64)
-        self.trial_seeds: np.ndarray | None = None
-
-    def reset(self, ids: np.ndarray) -> None:
-        seeds = None if self.trial_seeds is None else [int(s) for s in self.trial_seeds]
-        self.controller.reset(seeds)
-        self.reflex_steps[ids] = 0
-
-    def __call__(self, readings: Readings, ids: np.ndarray) -> np.ndarray:
-        x = network_inputs(readings.ranges, readings.accel, readings.image)
-        wheels, self.activities = self.controller.step_inputs(x)
-        self.reflex_steps[ids] += self.controller.reflex_active[ids]
-        return wheels[ids]
-
-
-class WithReflex:
-    """Any policy's wheel speeds with the robot's avoidance reflex added, as the controller adds
-    it to the network's (tmaze_controller.avoidance); for the oracle and the baselines, so that
-    every robot in the study has the same reflex. Counts `reflex_steps` like RNNPolicy."""
-
-    def __init__(self, policy: Policy, n: int) -> None:
-        self.policy = policy
-        self.reflex_steps = np.zeros(n, np.int64)
-
-    def reset(self, ids: np.ndarray) -> None:
-        self.policy.reset(ids)
-        self.reflex_steps[ids] = 0
-
-    def __call__(self, readings: Readings, ids: np.ndarray) -> np.ndarray:
-        wheels = self.policy(readings, ids)
-        avoidance = avoidance_wheel_speeds(proximity_input(readings.ranges[ids]))
-        command, changed = wheel_command(wheels, avoidance)
-        self.reflex_steps[ids] += changed
-        return command
 
 
 class FastEvaluator:
