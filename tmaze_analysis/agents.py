@@ -19,12 +19,7 @@ if TYPE_CHECKING:
 def bag_paths(path: Path) -> list[Path]:
     """The bags an argument names: itself if it is a bag (a .mcap file, or a directory with
     metadata.yaml or .mcap files), else its subdirectories that are bags, in name order."""
-    from tmaze_analysis.bag import METADATA_FILE, BagError
-
-    def is_bag(p: Path) -> bool:
-        if p.is_file():
-            return p.suffix == ".mcap"
-        return p.is_dir() and ((p / METADATA_FILE).exists() or any(p.glob("*.mcap")))
+    from tmaze_analysis.bag import BagError, is_bag
 
     if is_bag(path):
         return [path]

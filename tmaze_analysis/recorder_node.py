@@ -25,7 +25,7 @@ reliable). The bag's writer flushes every 0.5 s of wall time, so a SIGKILL loses
 the last second; SIGINT and SIGTERM finish the file (summary, footer, metadata.yaml).
 
 Log times are simulation time, chosen so that a lockstep recording has exactly the log times of
-a ``tmaze demo`` bag (see ``tmaze_study.demo``), whatever order the recorder happens to
+a ``tmaze demo`` bag (see ``tmaze_analysis.bag.trial``), whatever order the recorder happens to
 receive the topics in:
 
 - a message whose first field is a header or a time (sensors, /odom, /clock, the controller's
@@ -39,7 +39,7 @@ tmaze event: see tmaze_sim.events) is dropped with a warning, at most one a seco
 a count; a failure of the bag itself (a full disk) still ends the recorder.
 
 Nothing is filtered: the readings the live simulator publishes after an episode's last command
-are recorded too, and the reader drops them (see ``tmaze_analysis.bag``). The publishers keep
+are recorded too, and the reader drops them (see ``tmaze_analysis.bag.reader``). The publishers keep
 their last 10 messages (``TOPICS``), so a recorder starved of CPU for more than 10 messages of
 a topic loses the older ones, as any subscriber would.
 """

@@ -11,25 +11,8 @@ Trial seeds: trial i of ``--seed s`` has trial seed ``s * 1000 + i`` (i < 1000),
 same ``--seed`` runs the same trials (its ``none`` condition is this demo). Ablation shuffles are
 seeded from (``--seed``, trial seed).
 
-Recording convention, which a bag recorded from the live graph must follow to load into the same
-arrays. A trial of S control steps (S commands; S is ``steps`` of ``episode_end``) is recorded as
-the S steps k = 0 .. S-1. Step k, at simulation time k * 0.064 s (header stamps and log times;
-in a demo bag the episode starts at 0, in the live graph at its running sim time), holds the
-readings published after k commands (after the reset for
-k = 0: /clock, ps0..ps7, imu, camera/image_raw, odom), then the wheel command the controller
-answered them with and the 50 activities it computed on the way, both stamped with the readings'
-stamp. The readings after the S-th command are not recorded: the episode has ended, so no command
-answers them. A live bag may hold them (the simulator publishes readings after every step, the
-last included); the reader keeps an episode's first S /odom steps only, so both bags load into
-the same arrays, and the live one has one more set of sensor messages per episode.
-
-Events: ``episode_start`` {"step": 0, "seed", "stamp_ns"} comes before step 0's sensors
-(``stamp_ns``: step 0's simulation time, 0 here; the live clock runs on across episodes). A
-task event (``lap_start``, ``reward``, ``route_completed``) has the step of the readings at which
-its rule fired: the k-th command produced it and it goes with step k's pose. Events of step S lie
-past the last recorded step and are written at S * 0.064 s, before ``episode_end``
-{"step": S, "seed", "fitness", "rewards", "repeats", "reward_visits", "routes_completed", "steps",
-"reward_sequence"} (the outcome, as ``tmaze_sim.rollout.trial_outcomes`` gives it).
+Each trial's bag follows the recording convention of ``tmaze_analysis.bag.trial`` (its docstring),
+which a bag recorded from the live graph follows too.
 
 The agent is recorded in each bag's metadata (``custom_data``): ``agent`` (``--agent``, default
 the genome file's name, see ``agent_names``), the genome file and its SHA-256, trial index and
