@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -167,13 +168,27 @@ class Study:
             + ")",
             flush=True,
         )
-        for stage in STAGES:
+        # in STAGES' order; a stage returns False when it was interrupted
+        stages: dict[str, Callable[[], bool | None]] = dict(
+            zip(
+                STAGES,
+                (
+                    self._stage_evolution,
+                    self._stage_agents,
+                    self._stage_demo,
+                    self._stage_ablation,
+                    self._stage_report,
+                ),
+                strict=True,
+            )
+        )
+        for stage, run_stage in stages.items():
             if self.done(stage):
                 print(f"[{stage}] done already, skipped", flush=True)
                 continue
             print(f"[{stage}] starting (about {format_duration(est.get(stage, 0.0))})", flush=True)
             t0 = time.perf_counter()
-            if getattr(self, f"_stage_{stage}")() is False:
+            if run_stage() is False:
                 print(f"[{stage}] interrupted; rerun the same command to continue", file=sys.stderr)
                 return 130
             self._mark(stage, time.perf_counter() - t0)
