@@ -219,6 +219,21 @@ def recording(stream: Stream, bag: Path, timeout: float = 20.0) -> bool:
     return False
 
 
+def recorded_counts(bag: Path) -> dict[str, int]:
+    """Messages per topic the recorder has written so far (its metadata.yaml, rewritten every
+    flush); empty before the first flush."""
+    import yaml
+
+    try:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        return {
+            t["topic_metadata"]["name"]: t["message_count"]
+            for t in info["topics_with_message_count"]
+        }
+    except (OSError, TypeError, KeyError):
+        return {}
+
+
 def open_everywhere(bag: Path) -> int:
     """Open the bag with rosbags and every .mcap file with mcap's indexed reader; the number of
     messages each sees (they must agree)."""
@@ -412,10 +427,12 @@ def test_a_recording_begun_mid_episode_is_not_a_trial_and_the_reader_says_why(tm
 
 def test_a_recorder_started_before_the_simulator_keeps_the_first_episode(ros_context, tmp_path):
     """Failure 5: sim_node announced episode_start from its constructor, before discovery had
-    matched the recorder, and the bag read as 0 trials."""
+    matched the recorder, and the bag read as 0 trials. The recorder is stopped once its bag
+    holds everything the sim published, not after a fixed second."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
+    from std_msgs.msg import String
 
     from tmaze_controller.node import ControllerNode
     from tmaze_sim.node import SimNode
@@ -426,16 +443,21 @@ def test_a_recorder_started_before_the_simulator_keeps_the_first_episode(ros_con
         assert "recording" in line, line
         # This process has discovered the recorder's participant before the sim exists, as a
         # recorder started first would have been on an unloaded machine: under load, discovery
-        # between two processes can take longer than the sim's settle time.
+        # between two processes can take longer than the sim's settle time. The probe lives on
+        # until the sim has been made: rmw_fastrtps destroys a context's DDS participant with
+        # its last node, and a new one has to discover the recorder again (seconds, under load,
+        # after the sim has started its episode with only the controller listening).
         probe = rclpy.create_node("probe", context=ros_context)
-        try:
-            assert spin_until(
-                SingleThreadedExecutor(context=ros_context),
-                lambda: probe.count_subscribers("task/events") > 0,
-                timeout=30,
-            )
-        finally:
-            probe.destroy_node()
+        assert spin_until(
+            SingleThreadedExecutor(context=ros_context),
+            lambda: (
+                probe.count_subscribers("task/events") > 0 and probe.count_subscribers("odom") > 0
+            ),
+            timeout=30,
+        )
+        events: list[str] = []  # what the sim announces, as a subscriber sees it
+        watch = rclpy.create_node("watch", context=ros_context)
+        watch.create_subscription(String, "task/events", lambda m: events.append(m.data), 100)
         sim = SimNode(
             context=ros_context,
             parameter_overrides=[
@@ -446,16 +468,28 @@ def test_a_recorder_started_before_the_simulator_keeps_the_first_episode(ros_con
         ctl = ControllerNode(
             context=ros_context, parameter_overrides=[Parameter("genome", value=GENOME.tolist())]
         )
+        probe.destroy_node()  # the participant is kept by the sim's and controller's nodes
         executor = SingleThreadedExecutor(context=ros_context)
-        executor.add_node(sim.node)
-        executor.add_node(ctl.node)
+        for node in (sim.node, ctl.node, watch):
+            executor.add_node(node)
+        bag = tmp_path / "bag"
+
+        def all_recorded() -> bool:
+            counts = recorded_counts(bag)
+            return (
+                any('"episode_end"' in e for e in events)
+                and counts.get(tp.EVENTS_TOPIC, 0) >= len(events)
+                and counts.get(tp.ODOM_TOPIC, 0) >= 61  # 60 steps and the readings after them
+            )
+
         try:
             assert spin_until(executor, lambda: sim.last_outcome is not None, timeout=30)
-            spin_until(executor, lambda: False, timeout=1.0)  # the recorder takes the end
+            assert spin_until(executor, all_recorded, timeout=30), recorded_counts(bag)
         finally:
             executor.shutdown()
             sim.node.destroy_node()
             ctl.destroy()
+            watch.destroy_node()
         recorder.send_signal(signal.SIGINT)
         assert recorder.wait(10) == 0
     finally:

@@ -72,6 +72,21 @@ def start_recorder(output: Path, *params: str) -> subprocess.Popen:
     )
 
 
+def recorded_counts(bag: Path) -> dict[str, int]:
+    """Messages per topic the recorder has written so far (its metadata.yaml, rewritten every
+    flush); empty before the first flush."""
+    import yaml
+
+    try:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        return {
+            t["topic_metadata"]["name"]: t["message_count"]
+            for t in info["topics_with_message_count"]
+        }
+    except (OSError, TypeError, KeyError):
+        return {}
+
+
 def log_times(bag: Path) -> dict[str, list[int]]:
     """Every message's log time per topic, in file order."""
     times: dict[str, list[int]] = {}
@@ -217,6 +232,15 @@ class Publisher:
         """The event, with no wait: the recorder may get step 0's readings first."""
         self.event(event="episode_start", step=0, seed=3, stamp_ns=0)
 
+    def start_acknowledged(self) -> None:
+        """The event and step 0, acknowledged by every subscriber: ``matched`` is this side's
+        view of discovery, and the recorder's side may lag it (a volatile subscription gets only
+        what is sent once it has matched the publisher, and the publisher's history again)."""
+        self.start_episode()
+        self.step(0)
+        assert self.events.wait_for_all_acked(Duration(seconds=10))
+        assert self.odom.wait_for_all_acked(Duration(seconds=10))
+
     def step(self, k: int) -> None:
         t = k * DT_NS
         clock = Clock()
@@ -247,8 +271,8 @@ def test_sigkill_loses_at_most_the_last_second(publisher, tmp_path):
     recorder = start_recorder(tmp_path / "killed", SIM_TOPICS)
     try:
         assert spin_until(publisher.ex, publisher.matched, timeout=15), recorder.stderr
-        publisher.start_episode()
-        sent = []  # wall time of each step's publication
+        publisher.start_acknowledged()
+        sent = [time.monotonic()]  # wall time of each step's publication (step 0 acknowledged)
         start = time.monotonic()
         while time.monotonic() - start < 3.0:
             publisher.step(len(sent))
@@ -281,9 +305,16 @@ def test_sigint_and_sigterm_finish_the_bag(publisher, tmp_path, sig):
         for k in range(50):
             publisher.step(k)
         publisher.event(event="episode_end", step=50, steps=50, seed=3)
-        assert publisher.odom.wait_for_all_acked(Duration(seconds=5))
-        assert publisher.events.wait_for_all_acked(Duration(seconds=5))
-        spin_until(publisher.ex, lambda: False, timeout=0.5)  # taken by the recorder's executor
+        assert publisher.odom.wait_for_all_acked(Duration(seconds=10))
+        assert publisher.events.wait_for_all_acked(Duration(seconds=10))
+        # Acknowledged is in the recorder's DDS queue; stop it once its executor has written all
+        written = {"/odom": 50, "/task/events": 2}
+        bag = tmp_path / "bag"
+        assert spin_until(
+            publisher.ex,
+            lambda: all(recorded_counts(bag).get(t, 0) >= n for t, n in written.items()),
+            timeout=30,
+        ), recorded_counts(bag)
         recorder.send_signal(sig)
         assert recorder.wait(10) == 0, recorder.stderr.read()
     finally:
