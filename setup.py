@@ -39,7 +39,13 @@ setup(
     extras_require={
         # Ray back-end (tmaze evolve --backend ray); in the test extra so CI exercises it.
         "ray": ["ray>=2.61,<3"],
-        "test": ["pytest>=8", "ruff>=0.6", "colcon-common-extensions>=0.3", "ray>=2.61,<3"],
+        "test": [
+            "pytest>=8",
+            "ruff>=0.6",
+            "mypy>=1.10",
+            "colcon-common-extensions>=0.3",
+            "ray>=2.61,<3",
+        ],
     },
     zip_safe=True,
     maintainer="tmaze maintainers",

@@ -92,9 +92,7 @@ def test_every_condition_runs_the_same_trials(ablate_dir: Path) -> None:
 def test_none_is_the_plain_fast_evaluator(ablate_dir: Path, genomes: np.ndarray) -> None:
     outcomes, _ = FastEvaluator().run(genomes, SEED * 1000 + np.arange(TRIALS), STEPS)
     rows = [t for t in read_ablation_trials(ablate_dir) if t["condition"] == "none"]
-    assert [(t["fitness"], t["steps"]) for t in rows] == [
-        (o["fitness"], o["steps"]) for o in outcomes
-    ]
+    assert [(t["fitness"], t["steps"]) for t in rows] == [(o.fitness, o.steps) for o in outcomes]
 
 
 def test_json_tables_match_scipy(ablate_dir: Path) -> None:

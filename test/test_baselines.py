@@ -41,8 +41,8 @@ def test_perfect_memory_collects_four_rewards_without_repeats():
     seeds = np.array([11, 12])
     out = run_oracle({"perfect": [perfect_memory_arms(s) for s in seeds]}, seeds, 2600)
     for o in out["perfect"]:
-        assert o["repeats"] == 0 and o["rewards"] == 4 and o["fitness"] == 5.0
-        assert o["steps"] < 2600  # ended at home, not by the timeout
+        assert o.repeats == 0 and o.rewards == 4 and o.fitness == 5.0
+        assert o.steps < 2600  # ended at home, not by the timeout
 
 
 def test_oracle_baselines_are_deterministic():
@@ -53,8 +53,8 @@ def test_oracle_baselines_are_deterministic():
     }
     first = run_oracle(orders, seeds, 700)
     assert first == run_oracle(orders, seeds, 700)
-    assert [o["seed"] for o in first["a"]] == [0, 1]
-    assert all(o["reward_visits"] == 1 for o in first["a"] + first["b"])  # one lap in 700 steps
+    assert [o.seed for o in first["a"]] == [0, 1]
+    assert all(o.reward_visits == 1 for o in first["a"] + first["b"])  # one lap in 700 steps
 
 
 def test_baselines_section_per_agent():

@@ -155,9 +155,9 @@ def test_read_back_equals_the_fast_evaluator(demo_dir: Path, fast: InMemory) -> 
     assert len(trials) == TRIALS
     for i, t in enumerate(trials):
         outcome = fast.outcomes[i]
-        assert t.seed == outcome["seed"] == SEED * 1000 + i
+        assert t.seed == outcome.seed == SEED * 1000 + i
         assert t.complete and not t.truncated
-        assert t.n_steps == outcome["steps"] == STEPS
+        assert t.n_steps == outcome.steps == STEPS
         np.testing.assert_array_equal(t.stamp_ns, DT_NS * np.arange(STEPS))
         pose = fast.array("pose", i)
         np.testing.assert_array_equal(t.pose[:, :2], pose[:, :2])
@@ -165,8 +165,8 @@ def test_read_back_equals_the_fast_evaluator(demo_dir: Path, fast: InMemory) -> 
         dyaw = np.angle(np.exp(1j * (t.pose[:, 2] - pose[:, 2])))
         assert np.abs(dyaw).max() < 1e-12
         np.testing.assert_array_equal(t.wheel, fast.array("wheel", i))
-        assert t.fitness == outcome["fitness"]
-        assert t.reward_sequence == outcome["reward_sequence"]
+        assert t.fitness == outcome.fitness
+        assert t.reward_sequence == outcome.reward_sequence
         assert t.metadata["agent"] == "walker"
         assert [e["event"] for e in t.events] == [
             "episode_start",
@@ -174,7 +174,7 @@ def test_read_back_equals_the_fast_evaluator(demo_dir: Path, fast: InMemory) -> 
             "episode_end",
         ]
         assert t.events[1:-1] == fast.events[i]
-        assert t.events[-1] == {"event": "episode_end", "step": STEPS, **outcome}
+        assert t.events[-1] == {"event": "episode_end", "step": STEPS, **outcome.to_dict()}
         assert t.events[0] == {"event": "episode_start", "step": 0, "seed": t.seed, "stamp_ns": 0}
         # the robot drives: the pose is not a constant
         assert np.ptp(t.pose[:, 1]) > 0.05

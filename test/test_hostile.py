@@ -343,7 +343,7 @@ def test_fuzz_every_subscribed_topic(graph):
     print(f"hostile inputs tried: {tried}")
 
     outcome = run_episode(g)
-    assert outcome["steps"] == 120
+    assert outcome.steps == 120
     assert_outputs_finite(g)
     warnings = g.sim.log.counts | g.ctl.log.counts | g.recorder.log.counts
     assert warnings["wheel_velocities"] and warnings["cmd_vel lockstep"]
@@ -402,7 +402,7 @@ def test_a_deeply_nested_event_does_not_end_controller_or_recorder(graph):
         g.hostile.pubs["task/events"].publish(String(data="[" * 2000))
     spin_for(g.ex, 0.3)
     assert g.ctl.log.counts["task/events"] == 3 and g.recorder.log.counts["/task/events"] == 3
-    assert run_episode(g, max_steps=30)["steps"] == 30
+    assert run_episode(g, max_steps=30).steps == 30
 
 
 def test_lockstep_recovers_when_the_answer_is_lost(graph, monkeypatch):
@@ -430,7 +430,7 @@ def test_lockstep_recovers_when_the_answer_is_lost(graph, monkeypatch):
         while g.sim.running and time.monotonic() < deadline:
             sim_ex.spin_once(timeout_sec=0.005)
             g.ex.spin_once(timeout_sec=0.005)
-        assert not g.sim.running and g.sim.last_outcome["steps"] == 50
+        assert not g.sim.running and g.sim.last_outcome.steps == 50
         assert g.ctl.log.counts["resent"] >= 1
     finally:
         sim_ex.remove_node(g.sim.node)

@@ -183,9 +183,9 @@ def test_fitness_arithmetic():
 def test_unfinished_return_scores_no_route():
     sim = BatchSimulator(1, max_steps=400, nthread=1)
     out = run_trials(sim, OraclePolicy([[2]]), np.array([3]))[0]
-    assert out["rewards"] == 1 and out["reward_visits"] == 1 and out["routes_completed"] == 0
-    assert out["fitness"] == pytest.approx(1.0)
-    assert out["steps"] == 400
+    assert out.rewards == 1 and out.reward_visits == 1 and out.routes_completed == 0
+    assert out.fitness == pytest.approx(1.0)
+    assert out.steps == 400
 
 
 # --- whole trials --------------------------------------------------------------------------

@@ -3,6 +3,7 @@ ROS closed loop agreeing with the fast evaluator bit for bit."""
 
 import json
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -151,8 +152,8 @@ def test_ros_lockstep_equals_the_fast_evaluator(ros_context):
         sim.start_episode(seed)
         assert spin_until(ex, lambda s=sim: not s.running, timeout=60)
         # the reflex runs in the controller node: the sim cannot report how often it acted
-        fast_outcome = {n: v for n, v in outcomes[k].items() if n != "reflex_active_fraction"}
-        assert sim.last_outcome == fast_outcome
+        assert outcomes[k].reflex_active_fraction is not None
+        assert sim.last_outcome == replace(outcomes[k], reflex_active_fraction=None)
         assert np.array_equal(sim.readings.pose[0], final_poses[k])
         ends = lambda k=k: [e["event"] for e in events].count("episode_end") == k + 1  # noqa: E731
         assert spin_until(ex, ends, timeout=5)

@@ -29,6 +29,7 @@ from tmaze_analysis.memory import N_PERMUTATIONS, arm_frequencies, memory_statis
 from tmaze_controller.policy import WithReflex
 from tmaze_sim.batch import BatchSimulator
 from tmaze_sim.oracle import OraclePolicy, max_laps
+from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.rollout import run_trials
 from tmaze_sim.task import N_ARMS
 
@@ -51,9 +52,9 @@ def memoryless_arms(seed: int, p: np.ndarray, n_laps: int) -> list[int]:
 
 def run_oracle(
     orders: Mapping[str, Sequence[list[int]]], seeds: np.ndarray, max_steps: int, nthread: int = 0
-) -> dict[str, list[dict[str, Any]]]:
+) -> dict[str, list[TrialOutcome]]:
     """Every named baseline's arm lists (one per seed) on the oracle, all in one batch;
-    {name: outcomes in seed order} (`tmaze_sim.rollout.trial_outcomes`)."""
+    {name: outcomes in seed order}."""
     seeds = np.asarray(seeds, np.int64)
     names = list(orders)
     rows = [list(o) for name in names for o in orders[name]]
@@ -103,12 +104,12 @@ def behaviour_summary(
 def agent_behaviour(trials: Sequence[Trial]) -> dict[str, Any]:
     """An agent's own demo trials summarised as the baselines are (trials without an outcome
     left out); steps are each trial's recorded control steps."""
-    done = [t for t in trials if t.fitness is not None]
+    done = [(t, t.fitness) for t in trials if t.fitness is not None]
     return behaviour_summary(
-        [t.fitness for t in done],
-        [len(t.pose) for t in done],
-        [t.reward_sequence for t in done],
-        [episode_end(t).get("reflex_active_fraction") for t in done],
+        [fitness for _, fitness in done],
+        [len(t.pose) for t, _ in done],
+        [t.reward_sequence for t, _ in done],
+        [episode_end(t).get("reflex_active_fraction") for t, _ in done],
     )
 
 
@@ -117,13 +118,13 @@ def episode_end(trial: Trial) -> dict[str, Any]:
     return next((e for e in reversed(trial.events) if e.get("event") == "episode_end"), {})
 
 
-def outcomes_behaviour(outcomes: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+def outcomes_behaviour(outcomes: Sequence[TrialOutcome]) -> dict[str, Any]:
     """`behaviour_summary` of simulated trial outcomes."""
     return behaviour_summary(
-        [o["fitness"] for o in outcomes],
-        [o["steps"] for o in outcomes],
-        [o["reward_sequence"] for o in outcomes],
-        [o.get("reflex_active_fraction") for o in outcomes],
+        [o.fitness for o in outcomes],
+        [o.steps for o in outcomes],
+        [o.reward_sequence for o in outcomes],
+        [o.reflex_active_fraction for o in outcomes],
     )
 
 
@@ -158,7 +159,7 @@ def baselines(
     outcomes = run_oracle(orders, seeds, max_steps, nthread)
 
     def summary(name: str) -> dict[str, Any]:
-        sequences = [o["reward_sequence"] for o in outcomes[name]]
+        sequences = [o.reward_sequence for o in outcomes[name]]
         return {
             **outcomes_behaviour(outcomes[name]),
             "memory": memory_statistic(sequences, n_permutations, seed),

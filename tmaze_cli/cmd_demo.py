@@ -58,10 +58,10 @@ def run(args: argparse.Namespace) -> int:
         # main reports ValueErrors as one-line errors; a BagError already names the file
         raise ValueError(str(exc)) from exc
     for i, (bag, o) in enumerate(zip(summary.bags, summary.outcomes, strict=True)):
-        seq = ",".join(map(str, o["reward_sequence"])) or "-"
+        seq = ",".join(map(str, o.reward_sequence)) or "-"
         print(
-            f"trial {i:3d} seed {o['seed']:6d}  fitness {o['fitness']:5.2f}  "
-            f"steps {o['steps']:5d}  rewards {seq:12s} {bag}"
+            f"trial {i:3d} seed {o.seed:6d}  fitness {o.fitness:5.2f}  "
+            f"steps {o.steps:5d}  rewards {seq:12s} {bag}"
         )
     print(
         f"recorded {summary.steps_recorded} control steps in {len(summary.bags)} bags in "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any
 
 import numpy as np
 
@@ -30,14 +31,14 @@ def run_trial(
     genome: str | None = None,
     seed: int = 0,
     steps: int = TIMEOUT_STEPS,
-) -> dict:
-    """Outcome of one trial (see tmaze_sim.rollout.trial_outcomes) with the policy named."""
+) -> dict[str, Any]:
+    """Outcome of one trial (`TrialOutcome.to_dict`) with the policy named first."""
     if steps < 1:
         raise ValueError(f"--steps must be at least 1, got {steps}")
     sim = BatchSimulator(1, max_steps=steps, nthread=1)
     outcome = run_trials(sim, make_policy(policy, genome), np.array([seed]))[0]
     name = f"route:{','.join(map(str, policy))}" if policy is not None else f"genome:{genome}"
-    return {"policy": name, **outcome}
+    return {"policy": name, **outcome.to_dict()}
 
 
 def _route(text: str) -> list[int]:

@@ -8,6 +8,7 @@ same physics, task and network code the ROS nodes use.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -16,6 +17,7 @@ from tmaze_controller.ablation import Ablation
 from tmaze_controller.genome import validate_genomes
 from tmaze_controller.policy import RNNPolicy
 from tmaze_sim.batch import BatchSimulator
+from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.rollout import StepHook, run_trials
 
 from .evaluation import EvaluationResult
@@ -60,7 +62,7 @@ class FastEvaluator:
         max_steps: int,
         on_step: StepHook | None = None,
         ablation_seed: int = 0,
-    ) -> tuple[list[dict], RNNPolicy]:
+    ) -> tuple[list[TrialOutcome], RNNPolicy]:
         """Run every genome on every trial seed; per-row outcomes (genome-major) and the policy."""
         genomes = validate_genomes(genomes)
         seeds = np.asarray(trial_seeds, np.int64).reshape(-1)
@@ -89,7 +91,7 @@ class FastEvaluator:
 
     def _run_lanes(
         self, genomes: np.ndarray, seeds: np.ndarray, max_steps: int, lanes: int
-    ) -> list[dict]:
+    ) -> list[TrialOutcome]:
         """Outcomes (genome-major) of every genome on every seed, run in `lanes` lanes."""
         if max_steps < 1:
             raise ValueError(f"max_steps must be at least 1, got {max_steps}")
@@ -101,7 +103,7 @@ class FastEvaluator:
             self._pool = ThreadPoolExecutor(lanes, thread_name_prefix="tmaze-lane")
             self._pool_size = lanes
 
-        def lane(k: int) -> list[dict]:
+        def lane(k: int) -> list[TrialOutcome]:
             sim = self._lane_sims[sizes][k]
             sim.task.max_steps = max_steps
             policy = RNNPolicy(
@@ -113,19 +115,22 @@ class FastEvaluator:
         return [o for part in self._pool.map(lane, range(lanes)) for o in part]
 
 
-def result_from_outcomes(outcomes: list[dict], n_genomes: int, n_trials: int) -> EvaluationResult:
-    """Genome-major per-trial outcome dicts -> (P, T) arrays."""
+def result_from_outcomes(
+    outcomes: Sequence[TrialOutcome], n_genomes: int, n_trials: int
+) -> EvaluationResult:
+    """Genome-major per-trial outcomes -> (P, T) arrays."""
 
-    def grid(key: str, dtype: type) -> np.ndarray:
-        return np.array([o[key] for o in outcomes], dtype).reshape(n_genomes, n_trials)
+    def grid(values: list[float] | list[int], dtype: type) -> np.ndarray:
+        return np.array(values, dtype).reshape(n_genomes, n_trials)
 
-    seqs = [o["reward_sequence"] for o in outcomes]
+    o = outcomes
+    seqs = [x.reward_sequence for x in o]
     return EvaluationResult(
-        fitness=grid("fitness", float),
-        steps=grid("steps", np.int64),
-        rewards=grid("rewards", np.int64),
-        repeats=grid("repeats", np.int64),
-        reward_visits=grid("reward_visits", np.int64),
-        routes_completed=grid("routes_completed", np.int64),
+        fitness=grid([x.fitness for x in o], float),
+        steps=grid([x.steps for x in o], np.int64),
+        rewards=grid([x.rewards for x in o], np.int64),
+        repeats=grid([x.repeats for x in o], np.int64),
+        reward_visits=grid([x.reward_visits for x in o], np.int64),
+        routes_completed=grid([x.routes_completed for x in o], np.int64),
         reward_sequences=[seqs[g * n_trials : (g + 1) * n_trials] for g in range(n_genomes)],
     )

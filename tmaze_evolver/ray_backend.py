@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from tmaze_controller.genome import validate_genomes
+from tmaze_sim.outcome import TrialOutcome
 
 from .evaluation import EvaluationResult
 from .fast import FastEvaluator, result_from_outcomes
@@ -56,7 +57,7 @@ def _evaluate_chunk(
     trial_seeds: np.ndarray,
     max_steps: int,
     threads: int,
-) -> list[dict]:
+) -> list[TrialOutcome]:
     """Ray task body: per-row outcomes (genome-major) of genomes x trial_seeds."""
     outcomes, _ = _worker_evaluator(threads).run(genomes, trial_seeds, max_steps)
     return outcomes

@@ -22,7 +22,8 @@ import numpy as np
 from tmaze_controller.genome import validate_genomes
 from tmaze_ros import interfaces, topics
 from tmaze_ros.guard import ThrottledLog
-from tmaze_sim.events import EventError, parse_event
+from tmaze_sim.events import EventError, TaskEvent, parse_event
+from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.robot import CONTROL_PERIOD
 
 from .evaluation import EvaluationResult
@@ -97,7 +98,7 @@ class RosEvaluator:
             for node, types in services.items()
             for name, typ in types.items()
         }
-        self._events: list[dict[str, Any]] = []
+        self._events: list[TaskEvent] = []
         self._events_sub = self.node.create_subscription(
             ros.String, events_topic, self._on_event, EVENTS_DEPTH
         )
@@ -115,7 +116,7 @@ class RosEvaluator:
         seeds = [int(s) for s in np.asarray(trial_seeds, np.int64).reshape(-1)]
         if max_steps < 1:
             raise ValueError(f"max_steps must be at least 1, got {max_steps}")
-        outcomes = []
+        outcomes: list[TrialOutcome] = []
         for genome in genomes:
             self.set_genome(genome)
             outcomes.extend(self.run_episode(seed, max_steps) for seed in seeds)
@@ -132,7 +133,7 @@ class RosEvaluator:
             [self._ros.Parameter("genome", self._ros.Parameter.Type.DOUBLE_ARRAY, values)],
         )
 
-    def run_episode(self, seed: int, max_steps: int) -> dict[str, Any]:
+    def run_episode(self, seed: int, max_steps: int) -> TrialOutcome:
         """One episode with the controller's current genome; its `episode_end` outcome."""
         self.connect()
         P = self._ros.Parameter
@@ -149,7 +150,7 @@ class RosEvaluator:
         self.last_episode_s = time.perf_counter() - stepping
         return outcome
 
-    def _await_end(self, seed: int, max_steps: int) -> dict[str, Any]:
+    def _await_end(self, seed: int, max_steps: int) -> TrialOutcome:
         """The first episode_end after this episode's episode_start (an older end is skipped)."""
         now = time.monotonic()
         timeout = max_steps * CONTROL_PERIOD / self.min_real_time_factor + self.episode_slack_s
@@ -162,7 +163,8 @@ class RosEvaluator:
                 if event.get("event") == "episode_start" and event.get("seed") == seed:
                     started = True
                 elif started and event.get("event") == "episode_end":
-                    return {k: v for k, v in event.items() if k not in ("event", "step")}
+                    # the sim node sends no reflex_active_fraction: it is None here
+                    return TrialOutcome.from_dict(event)
             read = len(self._events)
             now = time.monotonic()
             if not started and now > start_deadline:

@@ -110,7 +110,7 @@ def _time_episode(
             wall_s = evaluator.last_episode_s
     finally:
         context.try_shutdown()
-    ran = int(outcome["steps"])
+    ran = outcome.steps
     return {
         "rtf": ran * CONTROL_PERIOD / wall_s,
         "steps": ran,

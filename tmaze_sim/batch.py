@@ -22,6 +22,7 @@ import numpy as np
 from mujoco.batch import Batch
 
 from . import robot as epuck
+from .events import RowEvents
 from .kernels import RayGrid, readings
 from .maze import DEFAULT_MAZE, Maze
 from .mjcf import PHYSICS, SENSED_GROUP, PhysicsSettings, build_model, door_state
@@ -198,7 +199,7 @@ class BatchSimulator:
         self._sense(ids)
         return self.readings
 
-    def step(self, wheel_speeds: np.ndarray) -> tuple[Readings, list[tuple[int, dict]]]:
+    def step(self, wheel_speeds: np.ndarray) -> tuple[Readings, RowEvents]:
         """Advance every running trial by one control step under wheel speeds (N, 2) rad/s
         (rows of finished trials are ignored); returns the new readings and task events."""
         ids = self.active

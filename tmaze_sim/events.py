@@ -11,6 +11,13 @@ from __future__ import annotations
 import json
 from typing import Any
 
+# One task event: {"event": name, "step": control step, ...the event's own fields}, as it is
+# written to task/events (one JSON object) and to bags. The events stay dicts: every reader
+# parses them from JSON, and each kind of event has its own fields.
+TaskEvent = dict[str, Any]
+# The events of one control step of a batch: (row, event) pairs, in order.
+RowEvents = list[tuple[int, TaskEvent]]
+
 # The simulator's longest event (episode_end with its reward sequence) is well under 1 KiB.
 MAX_EVENT_CHARS = 64 * 1024
 
@@ -19,7 +26,7 @@ class EventError(ValueError):
     """A task/events message that is not a tmaze event; the message says why."""
 
 
-def parse_event(text: object) -> dict[str, Any]:
+def parse_event(text: object) -> TaskEvent:
     """The JSON object of one event message, or EventError (never anything else)."""
     if not isinstance(text, str):
         raise EventError(f"not text but {type(text).__name__}")
@@ -38,7 +45,7 @@ def parse_event(text: object) -> dict[str, Any]:
     return event
 
 
-def count_field(event: dict[str, Any], key: str) -> int | None:
+def count_field(event: TaskEvent, key: str) -> int | None:
     """A non-negative integer field of an event (a step, a stamp, a seed), else None."""
     value = event.get(key)
     ok = isinstance(value, int) and not isinstance(value, bool) and value >= 0

@@ -54,6 +54,7 @@ from tmaze_ros.params import descriptor as _descriptor
 
 from . import robot as epuck
 from .batch import BatchSimulator, Readings
+from .outcome import TrialOutcome
 from .rollout import trial_outcomes
 from .scene import maze_markers
 from .task import TIMEOUT_STEPS
@@ -147,7 +148,7 @@ class SimNode:
         self.command = np.zeros(2)
         self.command_time_ns = -(10**18)
         self.episodes = 0
-        self.last_outcome: dict | None = None
+        self.last_outcome: TrialOutcome | None = None
         self._last_publish = 0.0
         self._resends = 0  # readings sent again without an answer, this step
         self._start_event: dict | None = None
@@ -301,11 +302,11 @@ class SimNode:
         out = trial_outcomes(self.sim)[0]
         self.last_outcome = out
         self.running = False
-        self._event({"event": "episode_end", "step": out["steps"], **out})
+        self._event(out.end_event())
         self.node.get_logger().info(
-            f"episode {self.episodes} ended after {out['steps']} steps: fitness "
-            f"{out['fitness']:.2f}, rewards {out['rewards']}, repeats {out['repeats']}, "
-            f"routes {out['routes_completed']}, arms {out['reward_sequence']}"
+            f"episode {self.episodes} ended after {out.steps} steps: fitness "
+            f"{out.fitness:.2f}, rewards {out.rewards}, repeats {out.repeats}, "
+            f"routes {out.routes_completed}, arms {out.reward_sequence}"
         )
 
     def _on_reset(self, request: object, response: object) -> object:

@@ -9,23 +9,23 @@ simulator's own path (ground-truth odometry) the replay is the simulator's task 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from types import SimpleNamespace
 
 import numpy as np
 
+from .events import TaskEvent
 from .maze import DEFAULT_MAZE, Maze
-from .rollout import trial_outcomes
+from .outcome import TrialOutcome, task_outcomes
 from .task import TIMEOUT_STEPS, DoorLogic, TaskState
 
 
 @dataclass
 class TaskReplay:
     """The task events (episode_start and episode_end included), the doors' closed state after
-    each step (steps + 1, doors), and the outcome, as `trial_outcomes` gives it."""
+    each step (steps + 1, doors), and the outcome (its seed None where the seed is unknown)."""
 
-    events: list[dict]
+    events: list[TaskEvent]
     door_closed: np.ndarray
-    outcome: dict
+    outcome: TrialOutcome
 
 
 def replay_task(
@@ -40,7 +40,7 @@ def replay_task(
     task = TaskState(1, DoorLogic(maze), max_steps)
     row = np.array([0])
     task.reset(row)
-    events = [{"event": "episode_start", "step": 0}]
+    events: list[TaskEvent] = [{"event": "episode_start", "step": 0}]
     closed = [task.door_closed[0].copy()]
     xy = np.asarray(poses, np.float64)[:, :2]
     for k in range(1, len(xy)):
@@ -48,11 +48,8 @@ def replay_task(
             break
         events += [event for _, event in task.update(row, xy[k : k + 1])]
         closed.append(task.door_closed[0].copy())
-    # trial_outcomes reads a simulator's task, seeds and size; this replay is a simulator of one
-    outcome = trial_outcomes(SimpleNamespace(task=task, seeds=np.array([seed or 0]), n=1))[0]
-    if seed is None:
-        del outcome["seed"]
-    else:
+    (outcome,) = task_outcomes(task, [seed])
+    if seed is not None:
         events[0]["seed"] = int(seed)
-    events.append({"event": "episode_end", "step": outcome["steps"], **outcome})
+    events.append(outcome.end_event())
     return TaskReplay(events, np.array(closed), outcome)

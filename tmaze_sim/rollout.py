@@ -7,7 +7,8 @@ A policy maps the readings of the running trials to their wheel speeds:
         def __call__(self, readings, ids): ...     # -> (len(ids), 2) rad/s
 
 A policy may count, in `reflex_steps` (N,), the steps on which the robot's avoidance reflex
-changed its command; its outcomes then carry `reflex_active_fraction` (those steps / steps).
+changed its command; its outcomes (`tmaze_sim.outcome.TrialOutcome`) then carry
+`reflex_active_fraction` (those steps / steps).
 
 Step k's readings carry stamp k; the command answering them is applied for one control
 period; a trial's step count is the number of commands it ran.
@@ -21,6 +22,8 @@ from typing import Protocol
 import numpy as np
 
 from .batch import BatchSimulator, Readings
+from .events import RowEvents
+from .outcome import TrialOutcome, task_outcomes
 
 
 class Policy(Protocol):
@@ -31,7 +34,7 @@ class Policy(Protocol):
 
 # on_step(step, ids, readings, wheel_speeds, events): readings of step `step` for trials `ids`,
 # the command answering them, and the task events that command's step produced
-StepHook = Callable[[int, np.ndarray, Readings, np.ndarray, list[tuple[int, dict]]], None]
+StepHook = Callable[[int, np.ndarray, Readings, np.ndarray, RowEvents], None]
 
 
 def reflex_active_fraction(reflex_steps: np.ndarray, steps: np.ndarray) -> np.ndarray:
@@ -40,36 +43,18 @@ def reflex_active_fraction(reflex_steps: np.ndarray, steps: np.ndarray) -> np.nd
     return np.divide(reflex_steps, steps, out=np.zeros_like(steps), where=steps > 0)
 
 
-def trial_outcomes(sim: BatchSimulator, reflex_steps: np.ndarray | None = None) -> list[dict]:
-    """Per trial: fitness, rewards, repeats, reward_visits, routes_completed, steps,
-    reward_sequence (arms 1..4 in visiting order, repeats included), and with `reflex_steps`
-    (N,) the reflex_active_fraction."""
+def trial_outcomes(
+    sim: BatchSimulator, reflex_steps: np.ndarray | None = None
+) -> list[TrialOutcome]:
+    """Every trial's outcome; with `reflex_steps` (N,) its reflex_active_fraction."""
     t = sim.task
-    fit = t.fitness
-    outcomes = [
-        {
-            "seed": int(sim.seeds[i]),
-            "fitness": float(fit[i]),
-            "rewards": int(t.rewards[i]),
-            "repeats": int(t.repeats[i]),
-            "reward_visits": int(t.reward_visits[i]),
-            "routes_completed": int(t.routes_completed[i]),
-            "steps": int(t.steps[i]),
-            "reward_sequence": list(t.reward_sequence[i]),
-        }
-        for i in range(sim.n)
-    ]
-    if reflex_steps is not None:
-        for outcome, fraction in zip(
-            outcomes, reflex_active_fraction(reflex_steps, t.steps), strict=True
-        ):
-            outcome["reflex_active_fraction"] = float(fraction)
-    return outcomes
+    fraction = None if reflex_steps is None else reflex_active_fraction(reflex_steps, t.steps)
+    return task_outcomes(t, sim.seeds.tolist(), fraction)
 
 
 def run_trials(
     sim: BatchSimulator, policy: Policy, seeds: np.ndarray, on_step: StepHook | None = None
-) -> list[dict]:
+) -> list[TrialOutcome]:
     """Reset every row of `sim` with `seeds`, run until each trial ends, return outcomes."""
     readings = sim.reset(seeds)
     policy.reset(np.arange(sim.n))

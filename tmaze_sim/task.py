@@ -17,6 +17,7 @@ from enum import IntEnum
 import numpy as np
 
 from . import robot as epuck
+from .events import RowEvents
 from .kernels import task_flags
 from .maze import DIRECTIONS, Maze
 
@@ -146,11 +147,11 @@ class TaskState:
     def fitness(self) -> np.ndarray:
         return trial_fitness(self.rewards, self.routes_completed, self.reward_visits, self.repeats)
 
-    def update(self, ids: np.ndarray, xy: np.ndarray) -> list[tuple[int, dict]]:
+    def update(self, ids: np.ndarray, xy: np.ndarray) -> RowEvents:
         """Apply one control step's rules to trials `ids` at positions xy (len(ids), 2);
         returns (trial, event) pairs in order."""
         L = self.logic
-        events: list[tuple[int, dict]] = []
+        events: RowEvents = []
         self.steps[ids] += 1
         x, y = xy[:, 0], xy[:, 1]
         # every test below, computed for all rows in one compiled pass (kernels.task_flags)

@@ -127,12 +127,13 @@ def run_ablations(
             bar.update((index + 1) * max_steps - bar.n)
             for row, o in enumerate(outcomes):
                 agent, trial = divmod(row, n_trials)  # rows are genome-major
+                outcome = o.to_dict()
                 trials.append(
                     {
                         "agent": agents[agent],
                         "condition": condition.value,
                         "trial": trial,
-                        **{k: o[k] for k in TRIAL_FIELDS[3:]},
+                        **{k: outcome[k] for k in TRIAL_FIELDS[3:]},
                     }
                 )
     steps = sum(t["steps"] for t in trials)

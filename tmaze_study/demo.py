@@ -41,6 +41,8 @@ from tmaze_controller.policy import RNNPolicy
 from tmaze_ros.topics import IMAGE_HEIGHT, IMAGE_WIDTH
 from tmaze_sim import robot as epuck
 from tmaze_sim.batch import BatchSimulator, Readings
+from tmaze_sim.events import RowEvents, TaskEvent
+from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.rollout import run_trials
 from tmaze_sim.task import TIMEOUT_STEPS
 
@@ -86,7 +88,7 @@ def file_sha256(path: Path) -> str:
 
 @dataclass
 class DemoRecording:
-    """Per-step arrays of N trials as (N, max_steps, ...); trial i's first ``outcomes[i]['steps']``
+    """Per-step arrays of N trials as (N, max_steps, ...); trial i's first ``outcomes[i].steps``
     rows are its recorded steps. ``events[i]`` are trial i's task events in order."""
 
     pose: np.ndarray
@@ -96,8 +98,8 @@ class DemoRecording:
     image: np.ndarray
     wheel: np.ndarray
     activity: np.ndarray
-    events: list[list[dict[str, Any]]]
-    outcomes: list[dict[str, Any]] = field(default_factory=list)
+    events: list[list[TaskEvent]]
+    outcomes: list[TrialOutcome] = field(default_factory=list)
 
     @classmethod
     def empty(cls, n: int, max_steps: int) -> DemoRecording:
@@ -118,19 +120,20 @@ class DemoRecording:
     @property
     def steps(self) -> np.ndarray:
         """(N,) recorded steps per trial."""
-        return np.array([o["steps"] for o in self.outcomes], np.int64)
+        return np.array([o.steps for o in self.outcomes], np.int64)
 
     def trial(self, i: int, metadata: dict[str, Any] | None = None) -> TrialRecord:
         """Trial i as a TrialRecord (views of the arrays), events framed by episode_start/end."""
         o = self.outcomes[i]
-        s = o["steps"]
+        s, seed = o.steps, o.seed
+        assert seed is not None, "run_trials' outcomes carry their trial seeds"
         events = [
-            {"event": "episode_start", "step": 0, "seed": o["seed"], "stamp_ns": 0},
+            {"event": "episode_start", "step": 0, "seed": seed, "stamp_ns": 0},
             *self.events[i],
-            {"event": "episode_end", "step": s, **o},
+            o.end_event(),
         ]
         return TrialRecord(
-            seed=o["seed"],
+            seed=seed,
             pose=self.pose[i, :s],
             twist=self.twist[i, :s],
             ranges=self.ranges[i, :s],
@@ -158,7 +161,7 @@ class _StepRecorder:
         ids: np.ndarray,
         readings: Readings,
         wheels: np.ndarray,
-        events: list[tuple[int, dict]],
+        events: RowEvents,
     ) -> None:
         r = self.recording
         r.pose[ids, step] = readings.pose
@@ -213,7 +216,7 @@ class DemoSummary:
 
     out_dir: Path
     bags: list[Path]
-    outcomes: list[dict[str, Any]]
+    outcomes: list[TrialOutcome]
     steps_recorded: int
     simulate_s: float
     write_s: float
