@@ -63,8 +63,9 @@ def load_agents(
                 trials.extend(read_bag(bag, namespace=namespace))
                 bar.update(1)
             loaded.append((path, trials))
-    named = [agent_name(p, trials) for p, trials in loaded]
-    if None in named or len(set(named)) < len(named):
+    found = [agent_name(p, trials) for p, trials in loaded]
+    named = [n for n in found if n is not None]
+    if len(named) < len(found) or len(set(named)) < len(named):
         named = [p.resolve().name for p, _ in loaded]
     if len(set(named)) < len(named):
         raise ValueError(f"agents need distinct directory names, got {named}")

@@ -130,7 +130,7 @@ def outcomes_behaviour(outcomes: Sequence[TrialOutcome]) -> dict[str, Any]:
 
 def baselines(
     trials_by_agent: Mapping[str, Sequence[Trial]],
-    seeds: Sequence[int],
+    seeds: Sequence[int] | np.ndarray,
     max_steps: int,
     *,
     n_permutations: int = N_PERMUTATIONS,
@@ -140,7 +140,7 @@ def baselines(
     """The three baselines on these trial seeds and timeout. ``memoryless_agent`` pools the
     agents' own-frequency baselines and keeps each under ``agents``; an agent without a reward
     entry has no frequencies, and its baseline draws uniformly (``frequencies_from``)."""
-    seeds = np.asarray(seeds, np.int64)
+    trial_seeds = np.asarray(seeds, np.int64)
     n_laps = max_laps(max_steps)
     freqs: dict[str, np.ndarray] = {}
     source: dict[str, str] = {}
@@ -151,12 +151,12 @@ def baselines(
         except ValueError:
             freqs[agent], source[agent] = UNIFORM, "uniform: the agent entered no reward arm"
     orders: dict[str, list[list[int]]] = {
-        "perfect_memory": [perfect_memory_arms(s) for s in seeds],
-        "memoryless_uniform": [memoryless_arms(s, UNIFORM, n_laps) for s in seeds],
+        "perfect_memory": [perfect_memory_arms(s) for s in trial_seeds],
+        "memoryless_uniform": [memoryless_arms(s, UNIFORM, n_laps) for s in trial_seeds],
     }
     for agent, p in freqs.items():
-        orders[f"agent:{agent}"] = [memoryless_arms(s, p, n_laps) for s in seeds]
-    outcomes = run_oracle(orders, seeds, max_steps, nthread)
+        orders[f"agent:{agent}"] = [memoryless_arms(s, p, n_laps) for s in trial_seeds]
+    outcomes = run_oracle(orders, trial_seeds, max_steps, nthread)
 
     def summary(name: str) -> dict[str, Any]:
         sequences = [o.reward_sequence for o in outcomes[name]]
@@ -175,7 +175,7 @@ def baselines(
     }
     pooled = [o for agent in freqs for o in outcomes[f"agent:{agent}"]]
     return {
-        "seeds": [int(s) for s in seeds],
+        "seeds": [int(s) for s in trial_seeds],
         "max_steps": int(max_steps),
         "arms_drawn_per_trial": n_laps,
         "perfect_memory": summary("perfect_memory"),

@@ -409,10 +409,12 @@ def draw_transitions(ax: Axes, matrix: np.ndarray, threshold: float, title: str)
                 color="#1f4fb4",
             )
         )
+        # a third of the way along: the labels of i->j and j->i, and of crossing diagonals,
+        # then never meet
+        x, y = arc3_point(start, end, rad, 0.3)
         ax.text(
-            # a third of the way along: the labels of i->j and j->i, and of crossing
-            # diagonals, then never meet
-            *arc3_point(start, end, rad, 0.3),
+            x,
+            y,
             f"{p:.2f}",
             ha="center",
             va="center",
@@ -494,7 +496,7 @@ def plot_trajectory(trial: Trial, path: Path, maze: Maze = DEFAULT_MAZE, title: 
     ax = fig.add_subplot()
     draw_maze(ax, maze, bins=False)
     segments = np.stack([xy[:-1], xy[1:]], axis=1)
-    lines = LineCollection(segments, cmap="viridis", lw=1.6, zorder=7)
+    lines = LineCollection(list(segments), cmap="viridis", lw=1.6, zorder=7)
     lines.set_array(np.arange(len(segments)))
     ax.add_collection(lines)
     fig.colorbar(lines, ax=ax, shrink=0.8, label="control step")

@@ -56,11 +56,14 @@ from collections.abc import Iterable, Mapping, Sequence
 from enum import Enum
 from functools import partial
 from types import MappingProxyType, TracebackType
-from typing import TYPE_CHECKING, Self
+from typing import TYPE_CHECKING, Self, TypeVar
+
+from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__String as CdrString
 
 from tmaze_analysis.bag import BagError, BagWriter, typestore
 from tmaze_ros import scene
 from tmaze_ros import topics as tp
+from tmaze_ros.cdr import deserialize
 from tmaze_ros.entry import node_main
 from tmaze_ros.guard import ThrottledLog
 from tmaze_ros.params import descriptor
@@ -71,7 +74,11 @@ from tmaze_sim.robot import CONTROL_PERIOD
 if TYPE_CHECKING:
     from rclpy.context import Context
     from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.qos import QoSProfile
     from rclpy.subscription import Subscription
+
+V = TypeVar("V")
 
 NODE_NAME = "tmaze_recorder"
 CMD_VEL_TOPIC = "/cmd_vel"
@@ -149,7 +156,7 @@ class SimClock:
     def _event_time(self, data: bytes | memoryview) -> int:
         """EventError (a ValueError) for a message that is not a tmaze event."""
         try:
-            text = typestore().deserialize_cdr(bytes(data), "std_msgs/msg/String").data
+            text = deserialize(data, CdrString).data
         except Exception as exc:  # rosbags' SerdeError and the struct errors beneath it
             raise ValueError(f"not a std_msgs/String ({exc})") from None
         event = parse_event(text)
@@ -193,7 +200,7 @@ def _has_type(msgtype: str) -> bool:
     return True
 
 
-def _qos(spec: TopicSpec) -> object:
+def _qos(spec: TopicSpec) -> QoSProfile:
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(
@@ -232,10 +239,11 @@ class Recorder:
 
         given = list(topics)
         specs = topic_specs(given)
-        self._own_node = not isinstance(node_or_context, Node)
-        self.node: Node = (
-            Node(NODE_NAME, context=node_or_context) if self._own_node else node_or_context
-        )
+        self.node: Node
+        if isinstance(node_or_context, Node):
+            self._own_node, self.node = False, node_or_context
+        else:
+            self._own_node, self.node = True, Node(NODE_NAME, context=node_or_context)
         # Relative names are the node's namespace's, as `ros2 bag record` resolves them; the bag
         # holds the resolved names (/robot1/odom for a recorder in /robot1).
         resolved = {
@@ -369,16 +377,24 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _declare_read_only(
-    node: Node, name: str, default: object, text: str, **ranges: object
-) -> object:
-    """Declare a start-up parameter, read-only, and return its value."""
-    return node.declare_parameter(name, default, descriptor(text, read_only=True, **ranges)).value
+    node: Node, name: str, default: V, text: str, floats: tuple[float, float] | None = None
+) -> V:
+    """Declare a start-up parameter, read-only, and return its value (of the default's type:
+    rclpy refuses an override of another type)."""
+    value = node.declare_parameter(
+        name, default, descriptor(text, read_only=True, floats=floats)
+    ).value
+    if not isinstance(value, type(default)):
+        raise ValueError(f"parameter {name} must be a {type(default).__name__}, got {value!r}")
+    return value
 
 
 class RecorderNode:
     """The `tmaze_recorder` node of `recorder_node`: parameters in, a Recorder on its node."""
 
-    def __init__(self, parameter_overrides: list, context: Context | None = None) -> None:
+    def __init__(
+        self, parameter_overrides: list[Parameter], context: Context | None = None
+    ) -> None:
         from rclpy.node import Node
 
         self.node = Node(NODE_NAME, context=context, parameter_overrides=parameter_overrides)

@@ -15,12 +15,17 @@ import threading
 import time
 from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rosbags.rosbag2 import Reader
 
 from tmaze_analysis.recorder_node import CMD_VEL_TOPIC, RECORDABLE, _message_class, _qos
 from tmaze_ros import topics as tp
 from tmaze_ros.topics import TopicSpec
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
+    from rclpy.publisher import Publisher
 
 # What a live controller publishes itself.
 CONTROLLER_TOPICS = frozenset({tp.WHEEL_TOPIC, tp.ACTIVITY_TOPIC, CMD_VEL_TOPIC})
@@ -40,12 +45,12 @@ class Player:
     match them before `play`. Topics ending in one of ``skip`` are left out, and so are the
     controller's and /clock (`play` makes it from the log times)."""
 
-    def __init__(self, node: object, bag: str | os.PathLike[str], skip: Iterable[str] = ()) -> None:
+    def __init__(self, node: Node, bag: str | os.PathLike[str], skip: Iterable[str] = ()) -> None:
         from rosgraph_msgs.msg import Clock
 
         self.node, self.bag = node, Path(bag)
         left_out = (*CONTROLLER_TOPICS, tp.CLOCK_TOPIC, *skip)
-        self.publishers: dict[str, object] = {}
+        self.publishers: dict[str, Publisher] = {}
         with Reader(self.bag) as reader:
             for c in reader.connections:
                 if c.topic.endswith(left_out) or c.topic in self.publishers:

@@ -30,7 +30,7 @@ import math
 import os
 import re
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,7 +47,7 @@ from tmaze_analysis.ablation_stats import (
     write_ablation_markdown,
 )
 from tmaze_analysis.baselines import agent_behaviour, baselines, fitness_comparison
-from tmaze_analysis.controls import control_description, control_sources
+from tmaze_analysis.controls import SensedTrial, control_description, control_sources
 from tmaze_analysis.curves import evolution_curves
 from tmaze_analysis.decoding import (
     Trial,
@@ -244,18 +244,20 @@ def decoding_setting(
         for trials in trials_by_agent.values()
         for t in trials
     }
-    ours = {
-        "trials_per_agent": min(len(t) for t in trials_by_agent.values()),
-        "n_train": n_train,
-        "max_steps": limits.pop() if len(limits) == 1 else None,
-    }
+    trials_per_agent = min(len(t) for t in trials_by_agent.values())
+    max_steps = limits.pop() if len(limits) == 1 else None
     paper = PAPER_DECODING_SETTING
     comparable = (
-        ours["trials_per_agent"] >= paper["trials_per_agent"]
-        and ours["n_train"] == paper["n_train"]
-        and ours["max_steps"] == paper["max_steps"]
+        trials_per_agent >= paper["trials_per_agent"]
+        and n_train == paper["n_train"]
+        and max_steps == paper["max_steps"]
     )
-    return {**ours, "comparable": comparable}
+    return {
+        "trials_per_agent": trials_per_agent,
+        "n_train": n_train,
+        "max_steps": max_steps,
+        "comparable": comparable,
+    }
 
 
 def not_comparable(setting: Mapping[str, Any]) -> str | None:
@@ -627,7 +629,7 @@ def trajectory_blocks(traj: Mapping[str, Any]) -> list[Block]:
     """A Table-2-like table: a column per segment."""
     segs = list(SEGMENT_ROUTES)
     paper = PAPER["trajectory_coding"]
-    lines = [
+    lines: list[tuple[str, Callable[[str], str]]] = [
         ("coding", lambda s: traj[s]["kind"]),
         ("test laps per route", lambda s: laps_text(traj[s]["n_laps_per_route"])),
         ("correctness (%)", lambda s: fmt(traj[s]["correct_percent"], 1)),
@@ -641,21 +643,16 @@ def trajectory_blocks(traj: Mapping[str, Any]) -> list[Block]:
         ("paper's t-test vs chance: t", lambda s: fmt(traj[s]["t"], 2)),
         ("paper's t-test: p (one-sided)", lambda s: fmt(traj[s]["p"], 4)),
     ]
+
+    def control(key: str, field: str, decimals: int) -> Callable[[str], str]:
+        return lambda s: fmt(traj[s]["controls"][key][field], decimals)
+
     for key, name in (("inputs", "inputs"), ("unevolved", "unevolved network")):
         if all(key in traj[s].get("controls", {}) for s in segs):
             lines += [
-                (
-                    f"{name}: balanced accuracy (%)",
-                    lambda s, k=key: fmt(traj[s]["controls"][k]["balanced_accuracy"], 1),
-                ),
-                (
-                    f"{name}: p (label permutation)",
-                    lambda s, k=key: fmt(traj[s]["controls"][k]["p_permutation"], 4),
-                ),
-                (
-                    f"RNN beyond {name}: p (paired)",
-                    lambda s, k=key: fmt(traj[s]["controls"][k]["p_rnn_beyond"], 4),
-                ),
+                (f"{name}: balanced accuracy (%)", control(key, "balanced_accuracy", 1)),
+                (f"{name}: p (label permutation)", control(key, "p_permutation", 4)),
+                (f"RNN beyond {name}: p (paired)", control(key, "p_rnn_beyond", 4)),
             ]
     lines.append(("verdict", lambda s: route_verdict(traj[s])))
     return [
@@ -999,12 +996,12 @@ def paper_ablation_means() -> dict[str, dict[str, float]]:
 
 
 def analyze(
-    trials_by_agent: Mapping[str, Sequence[Trial]],
+    trials_by_agent: Mapping[str, Sequence[SensedTrial]],
     out_dir: Path,
     run_dirs: Sequence[Path] | None = None,
     ablation: Mapping[str, Mapping[str, Any]] | None = None,
     n_train: int = N_TRAIN,
-    baseline_seeds: Sequence[int] | None = None,
+    baseline_seeds: Sequence[int] | np.ndarray | None = None,
     baseline_steps: int | None = None,
 ) -> dict[str, Any]:
     """Run every analysis, write figures, results.json and the report; return the results.

@@ -108,11 +108,11 @@ def run(args: argparse.Namespace) -> int:
             address=args.ray_address,
             chunk_size=args.chunk_size,
             threads_per_worker=1 if args.threads is None else args.threads,
-        ) as evaluator:
+        ) as ray_evaluator:
             summaries = run_evolution(
                 config,
                 args.out,
-                evaluator,
+                ray_evaluator,
                 resume=args.resume,
                 parallel_runs=args.parallel_runs or config.runs,
             )

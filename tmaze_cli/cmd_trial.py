@@ -23,6 +23,8 @@ def make_policy(route: list[int] | None, genome: str | None, n: int = 1) -> Poli
         return WithReflex(OraclePolicy([route] * n), n)
     from tmaze_controller.genome import load_genome
 
+    if genome is None:
+        raise ValueError("a trial needs an oracle route or a genome file")
     return RNNPolicy(np.repeat(load_genome(genome)[None], n, axis=0))
 
 

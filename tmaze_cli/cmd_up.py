@@ -13,8 +13,14 @@ import subprocess
 import sys
 import threading
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from tmaze_sim.task import TIMEOUT_STEPS
+
+if TYPE_CHECKING:
+    from rclpy.parameter import Parameter
+
+    from tmaze_analysis.recorder_node import Recorder
 
 DEFAULT_GENOME = "example_genome.json"  # an agent evolved with `tmaze evolve --preset quick`
 
@@ -137,9 +143,9 @@ def _run_episodes(n: int, seed: int, steps: int) -> None:
         for k in range(n):
             out = client.run_episode(seed + k, steps)
             print(
-                f"episode {k + 1}/{n}: seed {seed + k}  fitness {out['fitness']:.3f}  "
-                f"steps {out['steps']}  rewards {out['rewards']}  repeats {out['repeats']}  "
-                f"sequence {out['reward_sequence']}",
+                f"episode {k + 1}/{n}: seed {seed + k}  fitness {out.fitness:.3f}  "
+                f"steps {out.steps}  rewards {out.rewards}  repeats {out.repeats}  "
+                f"sequence {out.reward_sequence}",
                 flush=True,
             )
 
@@ -151,17 +157,19 @@ class _InProcessGraph:
     lockstep step took about 250 ms, as its callbacks waited on the nodes' mutually exclusive
     callback groups.)"""
 
-    def __init__(self, sim_params: dict, ctl_params: dict, record: str | None) -> None:
+    def __init__(
+        self, sim_params: dict[str, Any], ctl_params: dict[str, Any], record: str | None
+    ) -> None:
         from tmaze_controller.node import ControllerNode
         from tmaze_ros.interfaces import ros
         from tmaze_sim.node import SimNode
 
-        def params(d: dict) -> list:
+        def params(d: dict[str, Any]) -> list[Parameter]:
             return [ros().Parameter(k, value=v) for k, v in d.items()]
 
         sim = SimNode(parameter_overrides=params(sim_params))
         controller = ControllerNode(parameter_overrides=params(ctl_params))
-        parts = [sim, controller]
+        parts: list[SimNode | ControllerNode | Recorder] = [sim, controller]
         self.closers = [sim.destroy, controller.destroy]
         if record:
             from tmaze_analysis.recorder_node import Recorder

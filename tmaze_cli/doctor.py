@@ -70,7 +70,11 @@ def exchange(timeout: float = DDS_TIMEOUT) -> tuple[bool, bool, str]:
         a = rclpy.create_node("tmaze_doctor_a", context=contexts[0])
         b = rclpy.create_node("tmaze_doctor_b", context=contexts[1])
         got: list[str] = []
-        b.create_subscription(String, "tmaze_doctor/ping", lambda m: got.append(m.data), 10)
+
+        def ping(m: String) -> None:
+            got.append(m.data)
+
+        b.create_subscription(String, "tmaze_doctor/ping", ping, 10)
         b.create_service(Trigger, "tmaze_doctor/check", answer)
         pub = a.create_publisher(String, "tmaze_doctor/ping", 10)
         client = a.create_client(Trigger, "tmaze_doctor/check")

@@ -44,7 +44,9 @@ class GenomeError(ValueError):
 
 def _as_float_array(values: object) -> np.ndarray:
     """Convert to a float64 array, refusing what cannot be read as real numbers."""
-    if np.iscomplexobj(values):  # numpy would drop the imaginary parts with a mere warning
+    # numpy would drop the imaginary parts with a mere warning; iscomplexobj reads any object
+    # (as np.asarray does), its stub only array-likes: a non-number is refused just below
+    if np.iscomplexobj(values):  # type: ignore[arg-type]
         raise GenomeError("not a real-valued genome: it holds complex numbers")
     try:
         return np.array(values, dtype=np.float64)

@@ -20,7 +20,8 @@ FLOAT_MAX = float(np.finfo(np.float64).max)
 ACCEL_INPUT, CAMERA_INPUT = N_IR, N_IR + N_ACCEL
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+# _nrt is a private numba option, absent from numba's type stubs
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
 def network_inputs(ranges, accel, image, tables, x):
     """x (N, 91) = [proximity_input, accelerometer_input, camera_input] of raw readings: IR
     distances (N, 8), accelerations (N, 3) m/s^2, grey images (N, 8, 10)."""
@@ -39,7 +40,8 @@ def network_inputs(ranges, accel, image, tables, x):
                 x[r, pixel] = np.float64(image[r, row, col]) / grey_max
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+# _nrt is a private numba option, absent from numba's type stubs
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
 def avoidance(p, reflex, out):
     """avoidance_wheel_speeds of proximity inputs p (N, 8), into out (N, 2)."""
     raw_rev, d_rev, raw_max, contact, cos_yaw, sign_yaw, onset, k_drive, k_turn = reflex
@@ -59,7 +61,8 @@ def avoidance(p, reflex, out):
         out[r, 1] = drive + turn
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+# _nrt is a private numba option, absent from numba's type stubs
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
 def wheel_command(network_y, avoid, low, high, wheels, changed):
     """motor_command and reflex_changed_command in one pass: wheels (N, 2) and whether the
     reflex changed each row's command (N,)."""

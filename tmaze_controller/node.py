@@ -76,8 +76,13 @@ from tmaze_sim.robot import CONTROL_PERIOD
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
+    from builtin_interfaces.msg import Time
+    from rcl_interfaces.msg import SetParametersResult
     from rclpy.context import Context
     from rclpy.parameter import Parameter
+    from sensor_msgs.msg import Image, Imu, Range
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
 
 NODE_NAME = "tmaze_controller"
 COMMAND_INTERFACES = ("wheel_velocities", "cmd_vel")
@@ -135,7 +140,7 @@ def _warm_up() -> None:
     Controller(np.zeros(GENOME_LENGTH)).step(*readings.inputs())
 
 
-def _stamp_key(stamp: object) -> tuple[int, int]:
+def _stamp_key(stamp: Time) -> tuple[int, int]:
     """(sec, nanosec) of a builtin_interfaces/Time, orderable and hashable."""
     return (int(stamp.sec), int(stamp.nanosec))
 
@@ -159,7 +164,11 @@ class ControllerNode:
     ) -> None:
         """Create the node, declare and apply its parameters, and wire topics and services."""
         ros = interfaces.ros()
-        self.node = ros.Node(node_name, context=context, parameter_overrides=parameter_overrides)
+        self.node = ros.Node(
+            node_name,
+            context=context,
+            parameter_overrides=None if parameter_overrides is None else list(parameter_overrides),
+        )
         self._controller: Controller | None = None
         self._genome: np.ndarray | None = None
         self._ablation = Ablation.NONE
@@ -315,7 +324,7 @@ class ControllerNode:
 
     # --- parameters ----------------------------------------------------------------------------
 
-    def _on_set_parameters(self, parameters: list[Parameter]) -> object:
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate every parameter of one request; apply all of them or none."""
         genome, ablation, seed = self._genome, self._ablation, self._ablation_seed
         radius, distance = self._wheel_radius, self._wheel_distance
@@ -368,14 +377,14 @@ class ControllerNode:
         self._received_ns.clear()
         self._fresh = False
 
-    def _on_reset(self, request: object, response: object) -> object:
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """~/reset service: zero the state."""
         self.reset()
         response.success = True
         response.message = "controller state zeroed"
         return response
 
-    def _on_event(self, msg: object) -> None:
+    def _on_event(self, msg: String) -> None:
         """task/events: reset on episode_start, taking its trial seed for the ablation shuffles.
 
         Events and readings travel on different topics; an episode_start that arrives after the
@@ -406,7 +415,7 @@ class ControllerNode:
 
     # --- sensors -------------------------------------------------------------------------------
 
-    def _record(self, source: str, stamp: object, store: Callable[[SensorSet], None]) -> None:
+    def _record(self, source: str, stamp: Time, store: Callable[[SensorSet], None]) -> None:
         """File one reading under its stamp (lockstep) or as the latest (free-running)."""
         key = _stamp_key(stamp)
         if not self.lockstep:
@@ -445,7 +454,7 @@ class ControllerNode:
             return next(iter(self._pending))
         return max(self._pending, key=lambda k: abs(k[0] * 10**9 + k[1] - last))
 
-    def _on_range(self, index: int, msg: object) -> None:
+    def _on_range(self, index: int, msg: Range) -> None:
         """ps<index>: the distance reading, converted through the IR table at step time."""
 
         def store(readings: SensorSet) -> None:
@@ -453,7 +462,7 @@ class ControllerNode:
 
         self._record(RANGE_SOURCES[index], msg.header.stamp, store)
 
-    def _on_imu(self, msg: object) -> None:
+    def _on_imu(self, msg: Imu) -> None:
         """imu: the linear acceleration (m/s^2, gravity included)."""
         a = msg.linear_acceleration
 
@@ -462,7 +471,7 @@ class ControllerNode:
 
         self._record("imu", msg.header.stamp, store)
 
-    def _on_image(self, msg: object) -> None:
+    def _on_image(self, msg: Image) -> None:
         """camera/image_raw: reduced to 10 x 8 grey at once (a 640 x 480 frame is large)."""
         try:
             grey = image_to_grey(msg.data, msg.width, msg.height, msg.encoding, msg.step)
@@ -515,7 +524,7 @@ class ControllerNode:
                 "publishing nothing until then"
             )
 
-    def _step(self, readings: SensorSet, stamp: object) -> np.ndarray | None:
+    def _step(self, readings: SensorSet, stamp: Time) -> np.ndarray | None:
         """Run the core controller on one sensor set, publish command and activity; return the
         wheel speeds (2,) commanded (None without a genome)."""
         if self._controller is None:
@@ -531,20 +540,21 @@ class ControllerNode:
         self._activity_publisher.publish(state)
         return wheel_speeds[0]
 
-    def _publish_command(self, wheel_speeds: np.ndarray, stamp: object) -> None:
+    def _publish_command(self, wheel_speeds: np.ndarray, stamp: Time) -> None:
         """The wheel speeds (2,) as wheel_velocities stamped like the readings, or as cmd_vel."""
         if self.command_interface == "cmd_vel":
-            command = interfaces.ros().Twist()
+            twist = interfaces.ros().Twist()
             linear, angular = twist_from_wheel_speeds(
                 wheel_speeds, self._wheel_radius, self._wheel_distance
             )
-            command.linear.x, command.angular.z = float(linear), float(angular)
+            twist.linear.x, twist.angular.z = float(linear), float(angular)
+            self._command_publisher.publish(twist)
         else:
-            command = interfaces.ros().JointState()
-            command.header.stamp = stamp
-            command.name = list(T.WHEEL_JOINTS)
-            command.velocity = [float(v) for v in wheel_speeds]
-        self._command_publisher.publish(command)
+            wheels = interfaces.ros().JointState()
+            wheels.header.stamp = stamp
+            wheels.name = list(T.WHEEL_JOINTS)
+            wheels.velocity = [float(v) for v in wheel_speeds]
+            self._command_publisher.publish(wheels)
 
 
 def _parser() -> argparse.ArgumentParser:

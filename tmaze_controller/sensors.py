@@ -7,7 +7,10 @@ them: it publishes distances, as the e-puck driver does (tmaze_sim.sensing, with
 tmaze_sim.robot).
 """
 
+from __future__ import annotations
+
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +25,12 @@ from tmaze_sim.robot import (
     N_ACCEL,
     N_IR,
 )
+
+if TYPE_CHECKING:
+    from array import array
+
+    # an image's bytes: a sensor_msgs/Image's data (array('B') or bytes), or an ndarray
+    ImageData = bytes | bytearray | memoryview | array[int] | np.ndarray
 
 N_PROXIMITY = N_IR
 N_ACCELEROMETER = N_ACCEL
@@ -105,7 +114,9 @@ def _area_weights(source: int, target: int) -> np.ndarray:
     return weights
 
 
-def _pixels(data: object, width: int, height: int, channels: int, step: int | None) -> np.ndarray:
+def _pixels(
+    data: ImageData, width: int, height: int, channels: int, step: int | None
+) -> np.ndarray:
     """(height, width, channels) uint8 view of an image buffer whose rows are `step` bytes apart."""
     if isinstance(data, np.ndarray) and data.ndim > 1:
         if data.dtype != np.uint8:
@@ -114,7 +125,8 @@ def _pixels(data: object, width: int, height: int, channels: int, step: int | No
         if data.shape != expected:
             raise ValueError(f"image array must have shape {expected}, got {data.shape}")
         return data.reshape(height, width, channels)
-    buffer = np.frombuffer(memoryview(data).cast("B"), dtype=np.uint8)
+    view = memoryview(data.data if isinstance(data, np.ndarray) else data)  # .data: its buffer
+    buffer = np.frombuffer(view.cast("B"), dtype=np.uint8)
     row_bytes = width * channels
     step = row_bytes if step is None else int(step)
     if step < row_bytes:
@@ -159,7 +171,7 @@ def cell_means(pixels: np.ndarray) -> np.ndarray:
 
 
 def image_to_grey(
-    data: object, width: int, height: int, encoding: str, step: int | None = None
+    data: ImageData, width: int, height: int, encoding: str, step: int | None = None
 ) -> np.ndarray:
     """Any mono8/rgb8/bgr8/rgba8/bgra8 image -> (8, 10) float grey 0..255 by area averaging.
 

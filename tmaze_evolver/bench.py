@@ -164,8 +164,8 @@ def bench_evaluator() -> dict:
         "network": lambda: rnn_step(weights, x, r),
         "task": task_step,
     }
-    parts = {k: _best_time(f, clock=time.thread_time) for k, f in parts.items()}
-    cost = {k: round(v / n * 1e6, 2) for k, v in parts.items()}
+    times = {k: _best_time(f, clock=time.thread_time) for k, f in parts.items()}
+    cost = {k: round(v / n * 1e6, 2) for k, v in times.items()}
     total = cpu / steps * 1e6
     cost["rest"] = round(total - sum(cost.values()), 2)
     cost["total"] = round(total, 2)

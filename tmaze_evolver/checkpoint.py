@@ -133,17 +133,18 @@ def save_checkpoint(
     np.savez(buffer, allow_pickle=False, **{k: np.asarray(v) for k, v in arrays.items()})
     npz = buffer.getvalue()
     sha = hashlib.sha256(npz).hexdigest()
+    arrays_file = f"checkpoint-{sha[:16]}.npz"
     meta = {
         "format": FORMAT,
         "version": VERSION,
-        "arrays_file": f"checkpoint-{sha[:16]}.npz",
+        "arrays_file": arrays_file,
         "arrays_sha256": sha,
         "config": dict(config),
         "state": dict(state),
     }
     # Encode before writing anything, so that a non-serialisable state leaves the old pair intact.
     meta_bytes = json_bytes(meta)
-    atomic_write_bytes(run_dir / meta["arrays_file"], npz)
+    atomic_write_bytes(run_dir / arrays_file, npz)
     latest = run_dir / META_FILE
     try:
         _read_meta(latest)

@@ -163,7 +163,7 @@ def evolution_config(
             continue
         path = override(name).path
         (ga if path[0] == "ga" else run)[path[-1]] = int(value)
-    return replace(preset, **run, **({"ga": replace(preset.ga, **ga)} if ga else {}))
+    return replace(preset, ga=replace(preset.ga, **ga) if ga else preset.ga, **run)
 
 
 def override_value(config: EvolutionConfig | Mapping[str, Any], name: str) -> Any:

@@ -61,12 +61,12 @@ class EvaluationResult:
     @property
     def genome_fitness(self) -> np.ndarray:
         """(P,) fitness of each genome: the mean over its trials (paper: average of 5 trials)."""
-        return np.mean(self.fitness, axis=1, dtype=np.float64)
+        return np.asarray(np.mean(self.fitness, axis=1, dtype=np.float64))
 
     @property
     def genome_steps(self) -> np.ndarray:
         """(P,) mean control steps over each genome's trials."""
-        return np.mean(self.steps, axis=1, dtype=np.float64)
+        return np.asarray(np.mean(self.steps, axis=1, dtype=np.float64))
 
 
 class Evaluator(Protocol):

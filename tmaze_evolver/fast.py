@@ -99,9 +99,10 @@ class FastEvaluator:
         sizes = tuple(len(p) * len(seeds) for p in parts)
         if sizes not in self._lane_sims:
             self._lane_sims = {sizes: [BatchSimulator(n, max_steps, nthread=1) for n in sizes]}
-        if self._pool_size != lanes:
+        if self._pool is None or self._pool_size != lanes:
             self._pool = ThreadPoolExecutor(lanes, thread_name_prefix="tmaze-lane")
             self._pool_size = lanes
+        pool = self._pool
 
         def lane(k: int) -> list[TrialOutcome]:
             sim = self._lane_sims[sizes][k]
@@ -112,7 +113,7 @@ class FastEvaluator:
             policy.trial_seeds = np.tile(seeds, len(parts[k]))
             return run_trials(sim, policy, policy.trial_seeds)
 
-        return [o for part in self._pool.map(lane, range(lanes)) for o in part]
+        return [o for part in pool.map(lane, range(lanes)) for o in part]
 
 
 def result_from_outcomes(

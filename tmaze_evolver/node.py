@@ -47,6 +47,7 @@ from .run import GenerationRecord, RunSummary, run_evolution
 if TYPE_CHECKING:
     from rclpy.context import Context
     from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
 
 NODE_NAME = "tmaze_evolver"
 BACKENDS = ("fast", "ros")  # of tmaze_evolver.config.BACKENDS, the ones this node offers
@@ -90,7 +91,11 @@ class EvolverNode:
     ) -> None:
         """Create the node, declare its parameters and services; start if autostart."""
         ros = interfaces.ros()
-        self.node = ros.Node(NODE_NAME, context=context, parameter_overrides=parameter_overrides)
+        self.node = ros.Node(
+            NODE_NAME,
+            context=context,
+            parameter_overrides=None if parameter_overrides is None else list(parameter_overrides),
+        )
         n = self.node
         # Everything but autostart is read by each ~/start, so it may change between runs.
         n.declare_parameter(
@@ -257,11 +262,11 @@ class EvolverNode:
             return
         self._progress.publish(interfaces.ros().String(data=json.dumps(document)))
 
-    def _on_start(self, request: object, response: object) -> object:
+    def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         response.success, response.message = self.start()
         return response
 
-    def _on_stop(self, request: object, response: object) -> object:
+    def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         response.success, response.message = self.stop()
         return response
 

@@ -31,6 +31,8 @@ from .fast import result_from_outcomes
 
 if TYPE_CHECKING:
     from rclpy.context import Context
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import String
 
 SIM_NODE = "/tmaze_sim"
 CONTROLLER_NODE = "/tmaze_controller"
@@ -189,7 +191,7 @@ class RosEvaluator:
                         )
             self._executor.spin_once(timeout_sec=0.1)
 
-    def _on_event(self, msg: object) -> None:
+    def _on_event(self, msg: String) -> None:
         try:
             self._events.append(parse_event(msg.data))
         except EventError as error:
@@ -248,7 +250,7 @@ class RosEvaluator:
     def _trigger(self, node: str, service: str) -> None:
         self._call(node, service, self._ros.Trigger.Request())
 
-    def _set_parameters(self, node: str, parameters: list) -> None:
+    def _set_parameters(self, node: str, parameters: list[Parameter]) -> None:
         request = self._ros.SetParameters.Request(
             parameters=[p.to_parameter_msg() for p in parameters]
         )

@@ -108,6 +108,7 @@ def _time_episode(
             outcome = evaluator.run_episode(seed, steps)
             total_s = time.perf_counter() - started
             wall_s = evaluator.last_episode_s
+            assert wall_s is not None, "run_episode times every episode"
     finally:
         context.try_shutdown()
     ran = outcome.steps

@@ -6,16 +6,31 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import cache
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Msg
+
+M = TypeVar("M", bound="Msg")
 
 
 @cache
 def typestore() -> Typestore:
     """The ROS 2 Jazzy message types (rosbags), used for every (de)serialisation of tmaze."""
     return get_typestore(Stores.ROS2_JAZZY)
+
+
+def deserialize(data: bytes | memoryview, kind: type[M]) -> M:
+    """One CDR message as an instance of ``kind``, a rosbags message class of the Jazzy store
+    (``rosbags.typesys.stores.ros2_jazzy``); TypeError if the store gives another class."""
+    msg = typestore().deserialize_cdr(bytes(data), kind.__msgtype__)
+    if not isinstance(msg, kind):
+        raise TypeError(f"{kind.__msgtype__} read as {type(msg).__name__}, not {kind.__name__}")
+    return msg
 
 
 @dataclass(frozen=True)
@@ -46,7 +61,7 @@ class Layout:
 
 def layout(
     msgtype: str,
-    build: Callable[[dict[str, np.ndarray]], object],
+    build: Callable[[dict[str, np.ndarray]], Msg],
     fields: Mapping[str, tuple[str, int]],
 ) -> Layout:
     """Locate each field by serialising the message with random sentinel values in them."""
@@ -54,6 +69,7 @@ def layout(
     sentinels: dict[str, np.ndarray] = {}
     for name, (dtype, count) in fields.items():
         kind = np.dtype(dtype)
+        values: np.ndarray
         if kind.kind == "f":
             values = rng.uniform(1000.0, 2000.0, count)
         else:

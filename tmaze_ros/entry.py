@@ -1,14 +1,29 @@
 """The console entry point every tmaze node shares: options, environment defaults, rclpy, spin."""
 
+from __future__ import annotations
+
 import argparse
 import signal
 import sys
 import threading
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from .env import apply_defaults
 from .interfaces import ros
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+
+class NodeWrapper(Protocol):
+    """What every tmaze node class is: the rclpy Node it spins, and how to take it down."""
+
+    @property
+    def node(self) -> Node: ...
+
+    def destroy(self) -> None: ...
 
 
 def node_main(
@@ -16,7 +31,7 @@ def node_main(
     parser: argparse.ArgumentParser,
     argv: Sequence[str] | None,
     parameters: Callable[[argparse.Namespace], dict[str, Any]],
-    make: Callable[[list], Any],
+    make: Callable[[list[Parameter]], NodeWrapper],
 ) -> int:
     """The console entry point every tmaze node shares.
 
@@ -45,7 +60,7 @@ def node_main(
         signal.signal(sig, lambda *_: stop.set())
     overrides = [r.Parameter(k, value=v) for k, v in parameters(args).items() if v is not None]
     rclpy.init(args=[prog, *argv[split:]], signal_handler_options=r.SignalHandlerOptions.NO)
-    wrapper = None
+    wrapper: NodeWrapper | None = None
     try:
         wrapper = make(overrides)
         executor = r.EventsExecutor()

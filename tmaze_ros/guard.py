@@ -52,7 +52,7 @@ class ThrottledLog:
             self._suppressed[kind] = self._suppressed.get(kind, 0) + 1
             return False
         repeats = self._suppressed.pop(kind, 0)
-        if repeats:
+        if repeats and last is not None:  # suppressed only after a message was logged
             message += f" ({repeats} more like it in the last {now - last:.1f} s)"
         self._last[kind] = now
         self._logger.warning(message)

@@ -3,7 +3,12 @@ the range where one exists, read-only where a change after start-up would be ign
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from .interfaces import ros
+
+if TYPE_CHECKING:
+    from rcl_interfaces.msg import ParameterDescriptor
 
 
 def descriptor(
@@ -12,7 +17,7 @@ def descriptor(
     read_only: bool = False,
     integers: tuple[int, int] | None = None,
     floats: tuple[float, float] | None = None,
-) -> object:
+) -> ParameterDescriptor:
     """A new rcl_interfaces ParameterDescriptor (rclpy writes the parameter's name and type into
     the one it is given, so none may be shared); rclpy refuses a value outside the range, at
     start-up too."""

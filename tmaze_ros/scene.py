@@ -11,10 +11,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from functools import cache
+from typing import TYPE_CHECKING
 
 import numpy as np
+from rosbags.typesys.stores.ros2_jazzy import nav_msgs__msg__Odometry as Odometry
 
-from tmaze_ros.cdr import Layout, layout, typestore
+from tmaze_ros.cdr import Layout, deserialize, layout, typestore
 from tmaze_ros.topics import TOPICS, QosProfile, TopicSpec
 from tmaze_sim.maze import DEFAULT_MAZE
 from tmaze_sim.offline import replay_task
@@ -27,6 +29,9 @@ from tmaze_sim.scene import (
     odom_transform,
     sensor_transforms,
 )
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Msg
 
 TF_TOPIC = "/tf"
 TF_STATIC_TOPIC = "/tf_static"
@@ -45,20 +50,20 @@ DEMO_BAG_TOPICS: tuple[TopicSpec, ...] = (*TOPICS.values(), *SCENE_TOPICS)
 """Every topic of a tmaze demo bag."""
 
 
-def _time(stamp_ns: int) -> object:
+def _time(stamp_ns: int) -> Msg:
     sec, nanosec = divmod(int(stamp_ns), 10**9)
     return typestore().types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
 
 
-def _header(stamp_ns: int, frame_id: str) -> object:
+def _header(stamp_ns: int, frame_id: str) -> Msg:
     return typestore().types["std_msgs/msg/Header"](stamp=_time(stamp_ns), frame_id=frame_id)
 
 
-def _cdr(msg: object, msgtype: str) -> bytes:
+def _cdr(msg: Msg, msgtype: str) -> bytes:
     return bytes(typestore().serialize_cdr(msg, msgtype, little_endian=True))
 
 
-def _transform(tf: Transform, stamp_ns: int) -> object:
+def _transform(tf: Transform, stamp_ns: int) -> Msg:
     t = typestore().types
     return t["geometry_msgs/msg/TransformStamped"](
         header=_header(stamp_ns, tf.parent),
@@ -83,7 +88,7 @@ def tf_static_cdr(stamp_ns: int) -> bytes:
 
 @cache
 def _odom_tf_layout() -> Layout:
-    def build(v: dict[str, np.ndarray]) -> object:
+    def build(v: dict[str, np.ndarray]) -> Msg:
         (x, y), (z, w) = v["xy"].tolist(), v["zw"].tolist()
         stamp = int(v["sec"][0]) * 10**9 + int(v["nanosec"][0])
         tf = odom_transform(x, y, 0.0)
@@ -110,7 +115,7 @@ def odom_tf_cdr(stamps_ns: np.ndarray, poses: np.ndarray) -> list[bytes]:
 
 def odom_tf_cdr_from_odom(odom: bytes) -> bytes:
     """/tf for one serialised nav_msgs/Odometry: odom -> base_link at its pose and stamp."""
-    msg = typestore().deserialize_cdr(bytes(odom), "nav_msgs/msg/Odometry")
+    msg = deserialize(odom, Odometry)
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
     stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
     tf = Transform(ODOM_FRAME, BASE_FRAME, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))

@@ -27,7 +27,7 @@ def oracle_lap(physics: PhysicsSettings, arm: int, seed: int = 0) -> np.ndarray:
     """(steps + 1, 3) poses of the oracle's lap from home to reward arm `arm` and home again."""
     sim = BatchSimulator(1, max_steps=3000, nthread=1, physics=physics)
     oracle, row = OraclePolicy([[arm]]), np.array([0])
-    readings = sim.reset([seed])
+    readings = sim.reset(np.array([seed]))
     oracle.reset(row)
     poses = [readings.pose[0].copy()]
     while oracle.index[0] < len(oracle.paths[0]) and not sim.done[0]:
@@ -62,7 +62,7 @@ def wall_contact(physics: PhysicsSettings, yaw: float = np.pi) -> dict[str, floa
     door = DEFAULT_MAZE.door("H_W")
     face = door.center[0] + door.half[0]
     sim = BatchSimulator(1, nthread=1, physics=physics)
-    sim.reset([0])
+    sim.reset(np.array([0]))
     sim._qpos[0] = (face + epuck.BODY_RADIUS + 0.05, DEFAULT_MAZE.spec.home[1], yaw)
     x, speed = [], []
     for k in range(150):

@@ -119,7 +119,8 @@ class BatchSimulator:
         self.task = TaskState(n, self.logic, max_steps)
         self.seeds = np.zeros(n, np.int64)
         self._prev_velocity = np.zeros((n, 2))
-        self.readings: Readings | None = None
+        # allocated once, refilled in place by every reset and step
+        self.readings: Readings = self._empty_readings()
         self._warm_kernels()
 
     def _camera_model(self) -> CameraModel:
@@ -135,10 +136,8 @@ class BatchSimulator:
         compiles, about 5 s) them here rather than inside its first timed step."""
         none = np.empty(0, np.int64)
         self.start_pose(none)
-        self.readings = self._empty_readings()
         self._sense(none)
         self.task.update(none, np.empty((0, 2)))
-        self.readings = None
 
     def _ray_grid(self) -> RayGrid:
         """The geoms the sensors see (group SENSED_GROUP, static, doors while closed), filed for
@@ -195,7 +194,6 @@ class BatchSimulator:
         self._prev_velocity[ids] = 0.0
         self.task.reset(ids)
         self._place_doors(ids)
-        self.readings = self._empty_readings() if self.readings is None else self.readings
         self._sense(ids)
         return self.readings
 

@@ -101,7 +101,8 @@ def _may_hit(lo, hi, b, p0, p1, p2, inv0, inv1):
     return t_in <= t_out and t_out >= 0
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+# _nrt is a private numba option, absent from numba's type stubs
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
 def _cast_all(p0, p1, p2, v0, v1, v2, row, closed, box_pos, box_mat, box_size, box_door):
     """mj_ray's loop over every box (for a ray from outside the grid)."""
     best, best_box = -1.0, -1
@@ -185,7 +186,8 @@ def _cast(
     return best, best_box
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+# _nrt is a private numba option, absent from numba's type stubs
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
 def cast_rays(
     pose,
     cos_yaw,
@@ -304,7 +306,8 @@ def _splitmix64(x):
     return x ^ (x >> np.uint64(31))
 
 
-@nb.njit(cache=True, _nrt=False, nogil=True)
+# _nrt is a private numba option, absent from numba's type stubs
+@nb.njit(cache=True, _nrt=False, nogil=True)  # type: ignore[call-overload]
 def _counter_bits(seed, step, channel_key, out):
     for r in range(out.shape[0]):
         key = _splitmix64(np.uint64(seed[r]) * np.uint64(0x632BE59BD9B4E019))
@@ -323,7 +326,8 @@ def counter_bits(seed: np.ndarray, step: np.ndarray, channel: int, n: int) -> np
     return out
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+# _nrt is a private numba option, absent from numba's type stubs
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
 def box_muller(bits, log_u1, normals):
     """Box-Muller on the two 32-bit halves of each hash: normals (N, n) from the hashes (N, m)
     and log_u1 = log of their upper halves as uniforms (computed by numpy, whose log is not
@@ -365,7 +369,8 @@ def interp_scalar(x, xp, fp):
     return y
 
 
-@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+# _nrt is a private numba option, absent from numba's type stubs
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
 def readings(rows, dist, geom, noise, qpos, qvel, prev_velocity, cos_yaw, sin_yaw, ir, cam, out):
     """One step's readings of robots `rows`, as sensing.ir_distances, CameraModel.image and
     sensing.accelerometer compute them, written into out = (ranges, accel, image, pose, twist)
@@ -414,7 +419,8 @@ def readings(rows, dist, geom, noise, qpos, qvel, prev_velocity, cos_yaw, sin_ya
 
 
 # --- task rules ------------------------------------------------------------------------------
-@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)
+# _nrt is a private numba option, absent from numba's type stubs
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
 def task_flags(ids, xy, phase, visited_lap, rules, flags, passed, entering, arm):
     """The tests of one step's task rules for trials `ids` at xy (len(ids), 2), in the order
     TaskState.update applies them (a lap start makes the trial outbound for the later tests, a

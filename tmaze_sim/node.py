@@ -43,6 +43,7 @@ import json
 import time
 from collections.abc import Sequence
 from functools import partial
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -54,8 +55,16 @@ from tmaze_ros.params import descriptor as _descriptor
 
 from . import robot as epuck
 from .batch import BatchSimulator, Readings
+from .events import TaskEvent
 from .outcome import TrialOutcome
 from .rollout import trial_outcomes
+
+if TYPE_CHECKING:
+    from geometry_msgs.msg import Twist
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
 from .scene import maze_markers
 from .task import TIMEOUT_STEPS
 
@@ -95,7 +104,12 @@ def twist_command(linear: float, angular: float) -> tuple[np.ndarray, str | None
 class SimNode:
     """The simulator node; `.node` is the rclpy Node to spin."""
 
-    def __init__(self, *, context: object = None, parameter_overrides: list | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        context: Context | None = None,
+        parameter_overrides: list[Parameter] | None = None,
+    ) -> None:
         ros = self.ros = interfaces.ros()
         self.node = ros.Node(
             "tmaze_sim", context=context, parameter_overrides=parameter_overrides or []
@@ -144,14 +158,14 @@ class SimNode:
         self.sim = BatchSimulator(1, max_steps=self.max_steps, nthread=1)
         self.time_ns = 0  # sim time, monotonic across episodes
         self.running = False
-        self.readings: Readings | None = None
+        self.readings: Readings = self.sim.readings  # refilled in place by reset and step
         self.command = np.zeros(2)
         self.command_time_ns = -(10**18)
         self.episodes = 0
         self.last_outcome: TrialOutcome | None = None
         self._last_publish = 0.0
         self._resends = 0  # readings sent again without an answer, this step
-        self._start_event: dict | None = None
+        self._start_event: TaskEvent | None = None
         self._listeners = 0  # task/events subscribers when the episode was last announced
         self._autostart_by = time.monotonic() + AUTOSTART_WAIT_S if autostart else None
         self._matched: tuple[int, ...] = ()
@@ -309,13 +323,13 @@ class SimNode:
             f"routes {out.routes_completed}, arms {out.reward_sequence}"
         )
 
-    def _on_reset(self, request: object, response: object) -> object:
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         seed = int(self.node.get_parameter("trial_seed").value)
         self.start_episode(seed)
         response.success, response.message = True, f"episode {self.episodes} started, seed {seed}"
         return response
 
-    def _on_stop(self, request: object, response: object) -> object:
+    def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         was = self.running
         if was:
             self._finish()
@@ -323,7 +337,7 @@ class SimNode:
         return response
 
     # --- commands ------------------------------------------------------------------------
-    def _on_wheels(self, msg: object) -> None:
+    def _on_wheels(self, msg: JointState) -> None:
         problem = command_problem(msg.name, msg.velocity)
         stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         if problem:
@@ -334,7 +348,7 @@ class SimNode:
             return
         self._command(np.asarray(msg.velocity, float), stamp)
 
-    def _on_cmd_vel(self, msg: object) -> None:
+    def _on_cmd_vel(self, msg: Twist) -> None:
         wheels, problem = twist_command(msg.linear.x, msg.angular.z)
         if problem:
             self.log.warning("cmd_vel", f"cmd_vel refused ({problem}): wheels stopped")
@@ -403,7 +417,7 @@ class SimNode:
         if self.sim.done[0]:
             self._finish()
 
-    def _event(self, event: dict) -> None:
+    def _event(self, event: TaskEvent) -> None:
         self.pub_events.publish(self.ros.String(data=json.dumps(event)))
 
     def _message_templates(self) -> None:

@@ -1,4 +1,4 @@
-"""The outcome of one trial (docs/design.md §5): the typed contract from the simulator on.
+"""The outcome of one trial (docs/design.md §5.1): the typed contract from the simulator on.
 
 `TrialOutcome` is what `tmaze_sim.rollout.trial_outcomes` gives per trial and what flows on to
 the evaluators (`tmaze_evolver.fast.result_from_outcomes`), the ROS back-end, the studies and

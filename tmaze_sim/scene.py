@@ -14,6 +14,7 @@ analysis bins, all in the odom frame. `tmaze_ros.scene` serialises both.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,18 +60,24 @@ def odom_transform(x: float, y: float, yaw: float) -> Transform:
     return Transform(ODOM_FRAME, BASE_FRAME, (float(x), float(y), 0.0), yaw_quaternion(yaw))
 
 
+def _vector(v: Sequence[float] | np.ndarray) -> Vector:
+    """Three numbers as a Vector of floats."""
+    x, y, z = (float(c) for c in v)
+    return (x, y, z)
+
+
 def sensor_transforms() -> tuple[Transform, ...]:
     """base_link -> ps0..ps7, camera, imu: the sensors' poses on the robot."""
     origins = epuck.ir_ray_origins()
     yaws = np.deg2rad(epuck.IR_YAW_DEG)
     ir = tuple(
-        Transform(BASE_FRAME, frame, tuple(float(v) for v in origin), yaw_quaternion(yaw))
+        Transform(BASE_FRAME, frame, _vector(origin), yaw_quaternion(yaw))
         for frame, origin, yaw in zip(RANGE_FRAMES, origins, yaws, strict=True)
     )
     camera = Transform(
         BASE_FRAME,
         CAMERA_FRAME,
-        tuple(float(v) for v in epuck.CAMERA_POSITION),
+        _vector(epuck.CAMERA_POSITION),
         yaw_quaternion(0.0),
     )
     imu = Transform(BASE_FRAME, IMU_FRAME, (0.0, 0.0, 0.0), yaw_quaternion(0.0))
@@ -96,7 +103,7 @@ def _grey(value: int, alpha: float = 1.0) -> tuple[float, float, float, float]:
 
 
 def _box(ns: str, index: int, box: Box, color: tuple[float, float, float, float]) -> MarkerSpec:
-    return MarkerSpec(ns, index, CUBE, box.center, tuple(2.0 * h for h in box.half), color)
+    return MarkerSpec(ns, index, CUBE, box.center, _vector([2.0 * h for h in box.half]), color)
 
 
 def maze_markers(

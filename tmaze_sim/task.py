@@ -62,14 +62,16 @@ class DoorLogic:
         s = m.spec
         # turns whose branch doors close behind a robot that passed into the branch
         self.behind: list[tuple[int, tuple[float, float], tuple[float, float]]] = []
-        self.top_doors, self.far_door, self.t3_x = [], [], []
+        top_doors: list[int] = []
+        far_door: list[int] = []
+        t3_x: list[float] = []
         for j in (*s.junctions, *s.corners):
             if j.name.startswith("T3_"):
-                self.top_doors.append(idx[f"{j.name}_S"])
+                top_doors.append(idx[f"{j.name}_S"])
                 far = next(b for b in j.door_branches if b != "S")
-                self.far_door.append(idx[f"{j.name}_{far}"])
+                far_door.append(idx[f"{j.name}_{far}"])
                 # the robot must go away from the far side; home's door on that side opens
-                self.t3_x.append(j.center[0])
+                t3_x.append(j.center[0])
                 self.top_y = j.center[1]
                 continue
             for b in j.door_branches:
@@ -83,9 +85,9 @@ class DoorLogic:
         opposite = {"E": "W", "W": "E"}
         self.home_door_for_arm = np.array([idx[f"H_{opposite[b]}"] for b in far_branches])
         self.home_doors = np.array([idx[f"H_{b}"] for b in s.home_doors])
-        self.top_doors = np.array(self.top_doors)
-        self.far_door = np.array(self.far_door)
-        self.t3_x = np.array(self.t3_x)
+        self.top_doors = np.array(top_doors)
+        self.far_door = np.array(far_door)
+        self.t3_x = np.array(t3_x)
         self.stem_x, self.home = s.home[0], np.array(s.home)
         self.half_width = m.half_width
         self.boxes = m.doors

@@ -81,7 +81,7 @@ def bag_names(n_trials: int) -> list[str]:
     return [f"{BAG_PREFIX}{i:0{width}d}" for i in range(n_trials)]
 
 
-def file_sha256(path: Path) -> str:
+def file_sha256(path: str | os.PathLike[str]) -> str:
     """Hex SHA-256 of a file, to tie a bag to the exact genome that produced it."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 

@@ -322,9 +322,10 @@ class _EpisodeSplitter:
 
         rows = self._prologue
         stamps, first = np.unique(rows.odom.stamps[: rows.odom.n], return_index=True)
-        if not len(stamps):
+        values = rows.odom.values
+        if not len(stamps) or values is None:  # values is None exactly while no row is kept
             return False
-        poses = rows.odom.values[: rows.odom.n][first][:, :3]
+        poses = values[: rows.odom.n][first][:, :3]
         replay = replay_task(poses, seed=None, max_steps=max(len(poses) - 1, 1))
         start = {**replay.events[0], "stamp_ns": int(stamps[0])}
         episode = _Episode(start, source)

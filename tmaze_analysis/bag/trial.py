@@ -19,7 +19,8 @@ A task event (``lap_start``, ``reward``, ``route_completed``) has the step of th
 its rule fired: the k-th command produced it and it goes with step k's pose. Events of step S lie
 past the last recorded step and are written at S * 0.064 s, before ``episode_end`` {"step": S,
 "seed", "fitness", "rewards", "repeats", "reward_visits", "routes_completed", "steps",
-"reward_sequence"} (the outcome, as ``tmaze_sim.rollout.trial_outcomes`` gives it).
+"reward_sequence", "reflex_active_fraction"} (the outcome's ``TrialOutcome.to_dict``,
+docs/design.md §5.1).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import os
 from collections.abc import Mapping
 from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,10 +40,13 @@ from tmaze_ros import topics as tp
 from tmaze_ros.cdr import Layout, layout, typestore
 from tmaze_ros.topics import TOPICS
 
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Msg
+
 _STAMP = {"sec": ("<i4", 1), "nanosec": ("<u4", 1)}
 
 
-def _header(v: dict[str, np.ndarray], frame_id: str) -> object:
+def _header(v: dict[str, np.ndarray], frame_id: str) -> Msg:
     t = typestore().types
     stamp = t["builtin_interfaces/msg/Time"](sec=int(v["sec"][0]), nanosec=int(v["nanosec"][0]))
     return t["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
@@ -50,7 +54,7 @@ def _header(v: dict[str, np.ndarray], frame_id: str) -> object:
 
 @cache
 def _range_layout(frame_id: str) -> Layout:
-    def build(v: dict[str, np.ndarray]) -> object:
+    def build(v: dict[str, np.ndarray]) -> Msg:
         return typestore().types["sensor_msgs/msg/Range"](
             header=_header(v, frame_id),
             radiation_type=tp.RANGE_RADIATION_TYPE,
@@ -68,7 +72,7 @@ def _range_layout(frame_id: str) -> Layout:
 def _imu_layout() -> Layout:
     t = typestore().types
 
-    def build(v: dict[str, np.ndarray]) -> object:
+    def build(v: dict[str, np.ndarray]) -> Msg:
         unknown = np.zeros(9)
         unknown[0] = -1.0  # covariance[0] = -1: this estimate is not provided
         accel = v["accel"]
@@ -89,7 +93,7 @@ def _imu_layout() -> Layout:
 
 @cache
 def _image_layout() -> Layout:
-    def build(v: dict[str, np.ndarray]) -> object:
+    def build(v: dict[str, np.ndarray]) -> Msg:
         return typestore().types["sensor_msgs/msg/Image"](
             header=_header(v, tp.CAMERA_FRAME),
             height=tp.IMAGE_HEIGHT,
@@ -108,7 +112,7 @@ def _image_layout() -> Layout:
 def _odom_layout() -> Layout:
     t = typestore().types
 
-    def build(v: dict[str, np.ndarray]) -> object:
+    def build(v: dict[str, np.ndarray]) -> Msg:
         xy, zw = v["xy"], v["zw"]
         vec = t["geometry_msgs/msg/Vector3"]
         pose = t["geometry_msgs/msg/Pose"](
@@ -134,7 +138,7 @@ def _odom_layout() -> Layout:
 
 @cache
 def _clock_layout() -> Layout:
-    def build(v: dict[str, np.ndarray]) -> object:
+    def build(v: dict[str, np.ndarray]) -> Msg:
         t = typestore().types
         stamp = t["builtin_interfaces/msg/Time"](sec=int(v["sec"][0]), nanosec=int(v["nanosec"][0]))
         return t["rosgraph_msgs/msg/Clock"](clock=stamp)
@@ -146,7 +150,7 @@ def _clock_layout() -> Layout:
 def _joint_layout(names: tuple[str, ...], field: str) -> Layout:
     """JointState with the given joint names and one array field (position or velocity) filled."""
 
-    def build(v: dict[str, np.ndarray]) -> object:
+    def build(v: dict[str, np.ndarray]) -> Msg:
         arrays = {"position": np.zeros(0), "velocity": np.zeros(0), "effort": np.zeros(0)}
         arrays[field] = v[field]
         return typestore().types["sensor_msgs/msg/JointState"](

@@ -21,13 +21,16 @@ from functools import cache
 from importlib.metadata import version
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Self
+from typing import TYPE_CHECKING, Any, Self
 
 import yaml
 from mcap.writer import CompressionType, Writer
 
 from tmaze_ros.cdr import typestore
 from tmaze_ros.topics import TOPICS, TopicSpec
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Msg
 
 METADATA_FILE = "metadata.yaml"
 _METADATA_TMP = "metadata.yaml.tmp"
@@ -296,7 +299,7 @@ class BagWriter:
             self._append(topic, serialized_cdr, log_time_ns, publish_time_ns)
 
     def write_message(
-        self, topic: str, msg: object, log_time_ns: int, publish_time_ns: int | None = None
+        self, topic: str, msg: Msg, log_time_ns: int, publish_time_ns: int | None = None
     ) -> None:
         """Serialise a rosbags message object (of the topic's type) to CDR and append it."""
         spec = self._specs.get(topic)
@@ -327,7 +330,8 @@ class BagWriter:
     ) -> None:
         publish = log_time_ns if publish_time_ns is None else publish_time_ns
         self._roll_if_due(log_time_ns)
-        self._writer.add_message(self._channels[topic], log_time_ns, data, publish)
+        # bytes(x) is x for bytes: only a memoryview (rosbags' serialize_cdr) is copied
+        self._writer.add_message(self._channels[topic], log_time_ns, bytes(data), publish)
         self._counts[topic] += 1
         self._note_time(log_time_ns)
 
