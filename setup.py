@@ -42,7 +42,7 @@ setup(
         "test": [
             "pytest>=8",
             "ruff>=0.6",
-            "mypy>=1.10",
+            "mypy>=1.14",  # follow_untyped_imports ([tool.mypy])
             "colcon-common-extensions>=0.3",
             "ray>=2.61,<3",
         ],
