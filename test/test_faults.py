@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bag_progress import recorded_counts
 
 from tmaze_analysis.bag import BagWriter, read_bag, recover_bag, typestore, write_trial_bag
 from tmaze_cli.main import main as tmaze
@@ -204,34 +205,13 @@ def recording(stream: Stream, bag: Path, timeout: float = 20.0) -> bool:
     """Publish a warm-up event until the recorder has written one (its metadata.yaml, rewritten
     every flush, counts it): it is spinning, so the episode's first steps are not lost to a
     recorder still starting up (a publisher keeps only its last 10 messages)."""
-    import yaml
-
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         stream.event('{"event": "warm-up"}')
         spin_until(stream.ex, lambda: False, timeout=0.1)
-        try:
-            info = yaml.safe_load((bag / "metadata.yaml").read_text())
-            if info["rosbag2_bagfile_information"]["message_count"]:
-                return True
-        except (OSError, TypeError, KeyError):
-            pass
+        if sum(recorded_counts(bag).values()):
+            return True
     return False
-
-
-def recorded_counts(bag: Path) -> dict[str, int]:
-    """Messages per topic the recorder has written so far (its metadata.yaml, rewritten every
-    flush); empty before the first flush."""
-    import yaml
-
-    try:
-        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        return {
-            t["topic_metadata"]["name"]: t["message_count"]
-            for t in info["topics_with_message_count"]
-        }
-    except (OSError, TypeError, KeyError):
-        return {}
 
 
 def open_everywhere(bag: Path) -> int:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bag_progress import recorded_counts
 
 rclpy = pytest.importorskip("rclpy")
 from nav_msgs.msg import Odometry  # noqa: E402
@@ -70,21 +71,6 @@ def start_recorder(output: Path, *params: str) -> subprocess.Popen:
         stderr=subprocess.PIPE,
         text=True,
     )
-
-
-def recorded_counts(bag: Path) -> dict[str, int]:
-    """Messages per topic the recorder has written so far (its metadata.yaml, rewritten every
-    flush); empty before the first flush."""
-    import yaml
-
-    try:
-        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        return {
-            t["topic_metadata"]["name"]: t["message_count"]
-            for t in info["topics_with_message_count"]
-        }
-    except (OSError, TypeError, KeyError):
-        return {}
 
 
 def log_times(bag: Path) -> dict[str, list[int]]:

@@ -149,17 +149,7 @@ def plot_maze_map(path: Path, maze: Maze = DEFAULT_MAZE) -> Path:
     _draw_landmarks(ax, maze)
     for k, (x, y) in enumerate(maze.reward_sites, start=1):
         ax.plot(x, y, "*", ms=12, color=REWARD_COLOUR, mec="black", mew=0.5, zorder=7)
-        ax.text(
-            x,
-            y - 0.022,
-            f"R{k}",
-            color=REWARD_COLOUR,
-            ha="center",
-            va="top",
-            fontsize=10,
-            weight="bold",
-            zorder=7,
-        )
+        _map_label(ax, x, y - 0.022, f"R{k}", REWARD_COLOUR, "top", 10)
     hx, hy = s.home
     ax.plot(hx, hy, "s", ms=9, color="black", zorder=7)
     ax.text(
@@ -248,17 +238,16 @@ def _draw_junctions(ax: Axes, maze: Maze) -> None:
             )
         )
         ax.plot(x, y, "o", ms=4, color=JUNCTION_COLOUR, zorder=7)
-        ax.text(
-            x,
-            y + 0.012,
-            j.name,
-            color=JUNCTION_COLOUR,
-            ha="center",
-            va="bottom",
-            fontsize=9,
-            weight="bold",
-            zorder=7,
-        )
+        _map_label(ax, x, y + 0.012, j.name, JUNCTION_COLOUR, "bottom", 9)
+
+
+def _map_label(
+    ax: Axes, x: float, y: float, text: str, colour: str, va: str, fontsize: int
+) -> None:
+    """A bold label of the maze map, centred on x, above or below y (va)."""
+    ax.text(
+        x, y, text, color=colour, ha="center", va=va, fontsize=fontsize, weight="bold", zorder=7
+    )
 
 
 def _label_doors(ax: Axes, maze: Maze) -> None:
