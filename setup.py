@@ -25,7 +25,9 @@ setup(
     install_requires=[
         "ros-jazzy-rclpy[fastrtps]>=7.1,<8",
         "ros-jazzy-common-interfaces>=5.3,<6",
-        "mujoco>=4.0,<5",
+        # exactly the MuJoCo the bundled agents were evolved with: 4.1.0 integrates the same
+        # model differently (paper run 0's best genome 4.36 -> 3.51; docs/design.md §2.2)
+        "mujoco==4.0.1",
         "numpy>=2.0,<3",
         "numba>=0.61,<1",
         "mcap>=1.6,<2",
