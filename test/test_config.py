@@ -141,10 +141,11 @@ def test_a_flat_config_json_migrates_to_the_current_form():
 
 
 def test_the_bundled_paper_agents_config_reads_as_the_paper_preset():
+    # run_<K> is `tmaze evolve --preset paper --runs 1 --seed K`: its only run, index 0
     for run_dir in sorted(BUNDLED.glob("run_*")):
         stored = json.loads((run_dir / "config.json").read_text())
-        k = stored["run_index"]
-        expected = run_config(evolution_config("paper", {"runs": 1}), k)
+        seed = int(run_dir.name.removeprefix("run_"))
+        expected = run_config(evolution_config("paper", {"runs": 1, "seed": seed}), 0)
         assert migrate_config(stored) == as_json(expected), run_dir
         assert run_budget(run_dir) == PAPER_BUDGET
 
