@@ -282,3 +282,98 @@ def test_collisions_without_the_midphase_are_the_same():
         assert closest < 0.008  # in contact: a sensor then reads 3.5 to 6 mm
         states.append(sim.batch.state.copy())
     assert np.array_equal(states[0], states[1])
+
+
+def test_glue_kernels_equal_the_numpy_steps_they_replace():
+    """kernels.apply_command, move_doors, changed_rows, counter_uniforms_of_rows and the
+    controller's leaky_update give exactly what the numpy statements give."""
+    from tmaze_controller.network import rnn_step, rnn_step_joined, unpack_genomes
+    from tmaze_sim.kernels import apply_command, changed_rows, move_doors
+    from tmaze_sim.sensing import sensor_noise_of_rows
+    from tmaze_sim.task import TaskState
+
+    rng = np.random.default_rng(19)
+    n = 3000
+    rows = np.sort(rng.choice(n, n // 2, replace=False)).astype(np.int64)
+    # command: clip, twist, the three controls, the velocity before the step
+    wheels = rng.uniform(-8.0, 8.0, (n, 2))
+    ctrl, qvel, prev = rng.random((n, 3)), rng.random((n, 3)), rng.random((n, 2))
+    want_ctrl, want_prev = ctrl.copy(), prev.copy()
+    w = np.clip(wheels[rows], epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX)
+    linear, angular = epuck.twist_from_wheel_speeds(w)
+    want_ctrl[rows, 0], want_ctrl[rows, 1], want_ctrl[rows, 2] = linear, 0.0, angular
+    want_prev[rows] = qvel[rows, :2]
+    low, high = epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX
+    args = (low, high, epuck.WHEEL_RADIUS, epuck.AXLE_LENGTH, ctrl, qvel, prev)
+    assert apply_command(rows, wheels, *args)
+    assert np.array_equal(ctrl, want_ctrl) and np.array_equal(prev, want_prev)
+    wheels[rows[3], 1] = np.nan
+    assert not apply_command(rows, wheels, *args)
+    # doors and the step limit
+    logic = DoorLogic(MAZE)
+    task = TaskState(n, logic, max_steps=50)
+    d = len(logic.names)
+    task.door_wanted[:] = rng.random((n, d)) < 0.5
+    task.door_closed[:] = rng.random((n, d)) < 0.5
+    task.steps[:] = rng.integers(40, 60, n)
+    task.done[:] = rng.random(n) < 0.1
+    # positions near the doors, so that some are clear of them and some not
+    centers = np.array([b.center[:2] for b in logic.boxes])
+    xy = centers[rng.integers(0, d, len(rows))] + rng.normal(0, 0.03, (len(rows), 2))
+    want = TaskState(n, logic, max_steps=50)
+    for a in ("door_wanted", "door_closed", "steps", "done"):
+        getattr(want, a)[:] = getattr(task, a)
+    want.done[rows] |= want.steps[rows] >= want.max_steps
+    want._move_doors(rows, xy[:, 0], xy[:, 1])
+    radius = epuck.BODY_RADIUS + 0.002
+    move_doors(
+        rows, xy, logic.door_boxes, radius * radius, task.door_wanted, task.door_closed,
+        task.steps, task.max_steps, task.done,
+    )  # fmt: skip
+    assert np.array_equal(task.door_closed, want.door_closed)
+    assert np.array_equal(task.done, want.done)
+    assert (want.door_closed != task.door_wanted).any()  # some doors wait for a clear robot
+    # which rows' placed doors changed
+    placed = rng.random((n, d)) < 0.5
+    placed[rows[::2]] = task.door_closed[rows[::2]]
+    out = np.empty(len(rows), np.int64)
+    count = changed_rows(rows, task.door_closed, placed, out)
+    expect = rows[(task.door_closed[rows] != placed[rows]).any(axis=1)]
+    assert np.array_equal(out[:count], expect)
+    # noise of rows
+    seeds, steps = rng.integers(-(2**40), 2**40, n), rng.integers(-1, 6000, n)
+    got = sensor_noise_of_rows(rows, seeds, steps)
+    assert np.array_equal(got, sensor_noise(seeds[rows], steps[rows]))
+    # the network with its input joined in place, over several steps
+    genomes = initial_population(4, GENOME_LENGTH, np.random.default_rng(5))
+    weights = unpack_genomes(genomes, 25)
+    x = rng.normal(0, 1, (6, 100, 91))
+    r_prev = np.zeros((100, 50))
+    u = np.zeros((100, 141))
+    for k in range(6):
+        r_want, y_want = rnn_step(weights, x[k], r_prev)
+        u[:, :91] = x[k]
+        r = np.empty((100, 50))
+        y = rnn_step_joined(weights, u, r)
+        assert np.array_equal(r, r_want) and np.array_equal(y, y_want)
+        assert np.array_equal(u[:, 91:], r_want)
+        r_prev = r_want
+
+
+def test_output_kernel_sums_as_numpy_does():
+    """kernels.network_output: network.network_output's products and add reduction, bit for bit
+    (signed zeros included), over genome counts, trial counts and weight scales."""
+    from tmaze_controller import kernels
+    from tmaze_controller.network import PAIRWISE_LANES, network_output, unpack_genomes
+
+    rng = np.random.default_rng(23)
+    for trial in range(60):
+        g, t = int(rng.integers(1, 12)), int(rng.integers(1, 6))
+        genomes = rng.normal(0, rng.choice([0.01, 0.3, 3.0, 1e3]), (g, GENOME_LENGTH))
+        weights = unpack_genomes(genomes, t)
+        r = np.tanh(rng.normal(0, rng.choice([0.1, 1.0, 10.0]), (g * t, 50)))
+        if trial % 3 == 0:
+            r[rng.random(r.shape) < 0.5] = 0.0 if trial % 2 else -0.0
+        y = np.empty((g * t, 2))
+        kernels.network_output(r, weights.w_out, t, np.empty(50), np.empty(PAIRWISE_LANES), y)
+        assert np.array_equal(y.view(np.uint64), network_output(weights, r).view(np.uint64))

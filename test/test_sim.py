@@ -97,7 +97,9 @@ def test_ir_reads_a_wall_at_its_distance(monkeypatch):
     y = 0.625 - 0.03 - 0.05  # ps0/ps7 sit 0.03 m ahead of the centre
     _, r = _sim_at((0.80, y, np.pi / 2))
     noisy = r.ranges[0, [0, 7]].copy()
-    monkeypatch.setattr("tmaze_sim.batch.sensor_noise", lambda seed, step: np.zeros((1, 91)))
+    monkeypatch.setattr(
+        "tmaze_sim.batch.sensor_noise_of_rows", lambda rows, seed, step: np.zeros((1, 91))
+    )
     _, r = _sim_at((0.80, y, np.pi / 2))
     front = r.ranges[0, [0, 7]]
     assert np.allclose(front, 0.05 / np.cos(np.deg2rad(17.15)), rtol=0.12), front

@@ -66,7 +66,7 @@ def avoidance_wheel_speeds(proximity_input: np.ndarray) -> np.ndarray:
     # kernels.avoidance computes, in one pass, what reflex_reference computes (on a contiguous
     # copy: one compiled version whatever the caller's layout)
     out = np.empty((len(p), 2))
-    kernels.avoidance(np.ascontiguousarray(p), _REFLEX, out)
+    kernels.avoidance(np.ascontiguousarray(p), REFLEX_TABLES, out)
     return out
 
 
@@ -81,7 +81,7 @@ def reflex_reference(p: np.ndarray) -> np.ndarray:
     return differential_wheel_speeds(drive, turn)
 
 
-_REFLEX = (
+REFLEX_TABLES = (
     np.ascontiguousarray(IR_TABLE_RAW[::-1]),
     np.ascontiguousarray(IR_TABLE_DISTANCE[::-1]),
     IR_RAW_MAX,

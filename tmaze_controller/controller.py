@@ -8,17 +8,17 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from tmaze_controller import kernels
 from tmaze_controller.ablation import (
-    SENSOR_GROUPS,
     Ablation,
     ablation_rngs,
     apply_input_ablation,
     apply_weight_ablation,
     parse_ablation,
 )
-from tmaze_controller.avoidance import avoidance_wheel_speeds, wheel_command
-from tmaze_controller.genome import N_NEURONS
-from tmaze_controller.network import rnn_step, unpack_genomes
+from tmaze_controller.avoidance import REFLEX_TABLES, avoidance_wheel_speeds, wheel_command
+from tmaze_controller.genome import N_INPUTS, N_NEURONS
+from tmaze_controller.network import rnn_step_joined, unpack_genomes
 from tmaze_controller.sensors import N_PROXIMITY, controller_inputs
 from tmaze_sim.robot import DRIVER_WHEEL_DISTANCE as WHEEL_DISTANCE
 from tmaze_sim.robot import DRIVER_WHEEL_RADIUS as WHEEL_RADIUS
@@ -79,6 +79,8 @@ class Controller:
                 raise ValueError(f"need one trial seed per row ({self.n_rows}), got {len(seeds)}")
             self._trial_seeds = seeds
         self._r = np.zeros((self.n_rows, N_NEURONS))
+        # the network's joined input [x, R(t-1)], refilled in place every step
+        self._u = np.zeros((self.n_rows, N_INPUTS + N_NEURONS))
         self.reflex_active = np.zeros(self.n_rows, bool)
         self._rngs = (
             []
@@ -101,13 +103,28 @@ class Controller:
     def step_inputs(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The same step from the joined network input x (N, 91) (sensors.controller_inputs, or
         sensors.network_inputs of raw readings)."""
-        x_net = apply_input_ablation(x, self.ablation, self._rngs)
-        # A weight ablation reshuffles its matrix at every step, like the sensor groups.
-        weights = apply_weight_ablation(self.weights, self.ablation, self._rngs)
-        self._r, y = rnn_step(weights, x_net, self._r)
+        if self.ablation is Ablation.NONE:  # what the two ablation calls return for it
+            x_net, weights = x, self.weights
+        else:
+            x_net = apply_input_ablation(x, self.ablation, self._rngs)
+            # A weight ablation reshuffles its matrix at every step, like the sensor groups.
+            weights = apply_weight_ablation(self.weights, self.ablation, self._rngs)
+        if np.shape(x_net) != (self.n_rows, N_INPUTS):
+            raise ValueError(
+                f"x must have shape ({self.n_rows}, {N_INPUTS}), got {np.shape(x_net)}"
+            )
+        self._u[:, :N_INPUTS] = x_net
+        self._r = np.empty((self.n_rows, N_NEURONS))
+        y = rnn_step_joined(weights, self._u, self._r)
         reflex_input = x_net if self.ablation is Ablation.PROXIMITY_REFLEX else x
-        avoidance = avoidance_wheel_speeds(reflex_input[:, SENSOR_GROUPS[Ablation.PROXIMITY]])
         if self.ablation is Ablation.REFLEX_OFF:
-            avoidance = np.zeros_like(avoidance)
+            avoidance = np.zeros((self.n_rows, 2))
+        else:
+            # avoidance_wheel_speeds(reflex_input[:, SENSOR_GROUPS[Ablation.PROXIMITY]]): the
+            # kernel reads the proximity columns, the first 8, of the whole input in place
+            avoidance = np.empty((self.n_rows, 2))
+            kernels.avoidance(
+                np.ascontiguousarray(reflex_input, np.float64), REFLEX_TABLES, avoidance
+            )
         wheels, self.reflex_active = wheel_command(y, avoidance)
         return wheels, self._r.copy()

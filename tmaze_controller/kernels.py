@@ -74,3 +74,55 @@ def wheel_command(network_y, avoid, low, high, wheels, changed):
             wheels[r, k] = min(max(y + avoid[r, k], low), high)
             if wheels[r, k] != min(max(y, low), high):
                 changed[r] = True
+
+
+# _nrt is a private numba option, absent from numba's type stubs
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
+def leaky_update(tanh_syn_in, leak, u, r):
+    """network.leaky_activation of tanh(synIn) (N, 50) and R(t-1) = u[:, 91:] (N, 141): R(t)
+    = (1 - p) tanh(synIn) + p R(t-1), the same operations, into r (N, 50) and u[:, 91:]."""
+    keep = 1.0 - leak
+    start = u.shape[1] - r.shape[1]
+    for n in range(r.shape[0]):
+        for j in range(r.shape[1]):
+            value = keep * tanh_syn_in[n, j] + leak * u[n, start + j]
+            r[n, j] = value
+            u[n, start + j] = value
+
+
+# _nrt is a private numba option, absent from numba's type stubs
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
+def network_output(r, w_out, rows_per_genome, products, partials, y):
+    """network.network_output: y (N, 2) = W_ry^T R of R (N, 50) and W_ry transposed (G, 2, 50),
+    row n with genome n // rows_per_genome, each output the products' sum as numpy's add
+    reduction forms it along a contiguous axis of up to 128 terms: its identity 0 plus the
+    pairwise sum, len(partials) interleaved partial sums (numpy's 8) joined as a binary tree,
+    then the rest in order. products, partials: scratch (50,) and (8,)."""
+    m, lanes = r.shape[1], len(partials)
+    for n in range(r.shape[0]):
+        g = n // rows_per_genome
+        for k in range(w_out.shape[1]):
+            for j in range(m):
+                products[j] = r[n, j] * w_out[g, k, j]
+            if m < lanes:
+                total = -0.0
+                for j in range(m):
+                    total += products[j]
+            else:
+                for j in range(lanes):
+                    partials[j] = products[j]
+                i = lanes
+                while i < m - (m % lanes):
+                    for j in range(lanes):
+                        partials[j] += products[i + j]
+                    i += lanes
+                width = lanes
+                while width > 1:
+                    width //= 2
+                    for j in range(width):
+                        partials[j] = partials[2 * j] + partials[2 * j + 1]
+                total = partials[0]
+                while i < m:
+                    total += products[i]
+                    i += 1
+            y[n, k] = 0.0 + total

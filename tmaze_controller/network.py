@@ -16,6 +16,7 @@ from numbers import Integral
 
 import numpy as np
 
+from tmaze_controller import kernels
 from tmaze_controller.genome import (
     GENOME_LENGTH,
     N_INPUTS,
@@ -27,6 +28,8 @@ from tmaze_controller.genome import (
 )
 
 LEAK = 0.01
+# numpy's pairwise sum (of up to 128 terms, as each output's 50 are) keeps this many partial sums
+PAIRWISE_LANES = 8
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -135,3 +138,17 @@ def rnn_step(
     _check_batch(weights, r_prev, N_NEURONS, "r_prev")
     r = leaky_activation(synaptic_input(weights, x, r_prev), r_prev)
     return r, network_output(weights, r)
+
+
+def rnn_step_joined(weights: RNNWeights, u: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """rnn_step with its input joined in place: u (N, 141) C-contiguous float64 holds
+    [x, R(t-1)] (what synaptic_input concatenates), r (N, 50) float64 receives R(t), which
+    also replaces R(t-1) in u; returns y (N, 2). The same operations as rnn_step, bit for bit,
+    without its per-step checks, concatenation and temporaries."""
+    g, t = weights.n_genomes, weights.rows_per_genome
+    syn_in = np.matmul(u.reshape(g, t, 1, N_INPUTS + N_NEURONS), weights.w_in[:, None])
+    kernels.leaky_update(np.tanh(syn_in.reshape(g * t, N_NEURONS)), LEAK, u, r)
+    # network_output's products and sums, in one compiled pass (the same numbers, tested)
+    y = np.empty((g * t, N_OUTPUTS))
+    kernels.network_output(r, weights.w_out, t, np.empty(N_NEURONS), np.empty(PAIRWISE_LANES), y)
+    return y

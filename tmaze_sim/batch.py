@@ -23,7 +23,7 @@ from mujoco.batch import Batch
 
 from . import robot as epuck
 from .events import RowEvents
-from .kernels import RayGrid, readings
+from .kernels import RayGrid, apply_command, changed_rows, readings
 from .maze import DEFAULT_MAZE, Maze
 from .mjcf import PHYSICS, SENSED_GROUP, PhysicsSettings, build_model, door_state
 from .sensing import (
@@ -35,7 +35,7 @@ from .sensing import (
     CameraModel,
     RayLayout,
     counter_uniform,
-    sensor_noise,
+    sensor_noise_of_rows,
 )
 from .task import TIMEOUT_STEPS, DoorLogic, TaskState
 
@@ -197,35 +197,42 @@ class BatchSimulator:
         self._sense(ids)
         return self.readings
 
-    def step(self, wheel_speeds: np.ndarray) -> tuple[Readings, RowEvents]:
+    def step(
+        self, wheel_speeds: np.ndarray, ids: np.ndarray | None = None
+    ) -> tuple[Readings, RowEvents]:
         """Advance every running trial by one control step under wheel speeds (N, 2) rad/s
-        (rows of finished trials are ignored); returns the new readings and task events."""
-        ids = self.active
+        (rows of finished trials are ignored); returns the new readings and task events.
+        `ids`, if given, must be `active` (the caller's copy of it, saving its recomputation)."""
+        ids = self.active if ids is None else ids
         if ids.size == 0:
             return self.readings, []
-        w = np.asarray(wheel_speeds, float)[ids]
-        if not np.isfinite(w).all():
+        w = np.ascontiguousarray(wheel_speeds, np.float64)
+        if w.shape != (self.n, 2):
+            raise ValueError(f"wheel speeds must have shape ({self.n}, 2), got {w.shape}")
+        rows = np.asarray(ids, np.int64)
+        # clip, twist and the three controls, and the velocity before the step, in one pass
+        low, high = epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX
+        qvel, prev = self._qvel, self._prev_velocity
+        radius, axle = epuck.WHEEL_RADIUS, epuck.AXLE_LENGTH
+        if not apply_command(rows, w, low, high, radius, axle, self._ctrl, qvel, prev):
             raise ValueError("wheel speeds must be finite")
-        w = np.clip(w, epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX)
-        linear, angular = epuck.twist_from_wheel_speeds(w)
-        self._ctrl[ids, 0] = linear
-        self._ctrl[ids, 1] = 0.0
-        self._ctrl[ids, 2] = angular
-        self._prev_velocity[ids] = self._qvel[ids, :2]
-        self.batch.step(ids, nstep=self.physics.substeps)
-        events = self.task.update(ids, self._qpos[ids, :2])
-        self._place_doors(ids)
-        self._sense(ids)
+        # every simulation running (sorted unique ids): None spares the batch's id checks
+        self.batch.step(None if len(rows) == self.n else rows, nstep=self.physics.substeps)
+        events = self.task.update(rows, self._qpos[rows, :2])
+        self._place_doors(rows)
+        self._sense(rows)
         return self.readings, events
 
     # --- internals -------------------------------------------------------------------------
     def _place_doors(self, ids: np.ndarray) -> None:
         """Give the doors of rows `ids` their task state, in the rows whose doors changed."""
-        closed = self.task.door_closed[ids]
-        changed = (closed != self._doors_placed[ids]).any(axis=1)
-        if not changed.any():
+        ids = np.asarray(ids, np.int64)
+        changed = np.empty(len(ids), np.int64)
+        count = changed_rows(ids, self.task.door_closed, self._doors_placed, changed)
+        if count == 0:
             return
-        ids, closed = ids[changed], closed[changed]
+        ids = changed[:count]
+        closed = self.task.door_closed[ids]
         self._doors_placed[ids] = closed
         conaffinity, group = door_state(closed)
         rows = self._door_conaffinity[ids]
@@ -258,7 +265,7 @@ class BatchSimulator:
             self._ray_cutoffs,
             self.task.door_closed,
         )
-        noise = sensor_noise(self.seeds[ids], self.task.steps[ids])
+        noise = sensor_noise_of_rows(np.asarray(ids, np.int64), self.seeds, self.task.steps)
         r = self.readings
         out = (r.ranges, r.accel, r.image, r.pose, r.twist)
         qpos, qvel, prev = self._qpos, self._qvel, self._prev_velocity

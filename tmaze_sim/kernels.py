@@ -468,3 +468,82 @@ def task_flags(ids, xy, phase, visited_lap, rules, flags, passed, entering, arm)
             any_flags |= 16
         flags[r, 0], flags[r, 1], flags[r, 2] = lap, top, at_home
     return any_flags
+
+
+# --- per-step glue ---------------------------------------------------------------------------
+# _nrt is a private numba option, absent from numba's type stubs
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
+def apply_command(rows, wheels, low, high, wheel_radius, axle, ctrl, qvel, prev_velocity):
+    """BatchSimulator.step's command for rows `rows` of wheel speeds (N, 2): clipped to
+    [low, high], the unicycle controls (linear, 0, angular) of robot.twist_from_wheel_speeds
+    into ctrl, and the velocity before the step kept in prev_velocity. Returns False, writing
+    nothing, if any of these rows' wheel speeds is not finite."""
+    for r in range(len(rows)):
+        i = rows[r]
+        if not (math.isfinite(wheels[i, 0]) and math.isfinite(wheels[i, 1])):
+            return False
+    for r in range(len(rows)):
+        i = rows[r]
+        left = min(max(wheels[i, 0], low), high)
+        right = min(max(wheels[i, 1], low), high)
+        ctrl[i, 0] = wheel_radius * (left + right) / 2.0
+        ctrl[i, 1] = 0.0
+        ctrl[i, 2] = wheel_radius * (right - left) / axle
+        prev_velocity[i, 0] = qvel[i, 0]
+        prev_velocity[i, 1] = qvel[i, 1]
+    return True
+
+
+# _nrt is a private numba option, absent from numba's type stubs
+@nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
+def move_doors(ids, xy, boxes, radius_sq, wanted, closed, steps, max_steps, done):
+    """The end of TaskState.update for trials `ids` at xy (len(ids), 2): a trial at max_steps
+    is done; a door opens at once and closes once the robot's disk (radius_sq = its radius
+    squared) is clear of its box, boxes (doors, 4) = centre x, y and half sizes x, y, as
+    maze.DoorBox.contains_disk tests it."""
+    for r in range(len(ids)):
+        i = ids[r]
+        done[i] = done[i] or steps[i] >= max_steps
+        x, y = xy[r, 0], xy[r, 1]
+        for d in range(wanted.shape[1]):
+            w, c = wanted[i, d], closed[i, d]
+            if w and not c:
+                a = abs(x - boxes[d, 0]) - boxes[d, 2]
+                b = abs(y - boxes[d, 1]) - boxes[d, 3]
+                # np.maximum(a, 0.0): NaN stays NaN
+                dx = 0.0 if a < 0.0 else a
+                dy = 0.0 if b < 0.0 else b
+                c = not (dx * dx + dy * dy < radius_sq)
+            closed[i, d] = c and w
+
+
+# _nrt is a private numba option, absent from numba's type stubs
+@nb.njit(cache=True, _nrt=False, nogil=True)  # type: ignore[call-overload]
+def changed_rows(ids, closed, placed, out):
+    """Rows of `ids` whose door state `closed` differs from the `placed` one, into out;
+    returns how many."""
+    count = 0
+    for r in range(len(ids)):
+        i = ids[r]
+        for d in range(closed.shape[1]):
+            if closed[i, d] != placed[i, d]:
+                out[count] = i
+                count += 1
+                break
+    return count
+
+
+# _nrt is a private numba option, absent from numba's type stubs
+@nb.njit(cache=True, _nrt=False, nogil=True)  # type: ignore[call-overload]
+def counter_uniforms_of_rows(rows, seed, step, channel_key, bits, u1):
+    """counter_bits(seed[rows], step[rows], channel, m) into bits (len(rows), m) and the
+    uniforms of their upper halves, as sensing.counter_normal computes them, into u1."""
+    for r in range(len(rows)):
+        i = rows[r]
+        key = _splitmix64(np.uint64(seed[i]) * np.uint64(0x632BE59BD9B4E019))
+        key = _splitmix64(key ^ (np.uint64(step[i]) + np.uint64(1)))
+        key = _splitmix64(key ^ channel_key)
+        for k in range(bits.shape[1]):
+            h = _splitmix64(key + np.uint64(k) * np.uint64(0xD1B54A32D192ED03))
+            bits[r, k] = h
+            u1[r, k] = (np.float64(h >> np.uint64(32)) + 0.5) * (1.0 / 4294967296.0)

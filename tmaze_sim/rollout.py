@@ -60,14 +60,14 @@ def run_trials(
     policy.reset(np.arange(sim.n))
     wheels = np.zeros((sim.n, 2))
     while (ids := sim.active).size:
-        step = sim.task.steps.copy()
         wheels[ids] = policy(readings, ids)
         if on_step is None:
-            readings, _ = sim.step(wheels)
+            readings, _ = sim.step(wheels, ids)
         else:
+            step = int(sim.task.steps[ids[0]])
             snapshot = _copy_rows(readings, ids)
-            readings, events = sim.step(wheels)
-            on_step(int(step[ids[0]]), ids, snapshot, wheels[ids].copy(), events)
+            readings, events = sim.step(wheels, ids)
+            on_step(step, ids, snapshot, wheels[ids].copy(), events)
     return trial_outcomes(sim, getattr(policy, "reflex_steps", None))
 
 

@@ -19,7 +19,13 @@ from __future__ import annotations
 import numpy as np
 
 from . import robot as R  # noqa: N812
-from .kernels import ACCEL_NOISE_COL, PIXEL_NOISE_COL, box_muller, counter_bits
+from .kernels import (
+    ACCEL_NOISE_COL,
+    PIXEL_NOISE_COL,
+    box_muller,
+    counter_bits,
+    counter_uniforms_of_rows,
+)
 
 BACKGROUND_GREY = 0.0  # above the walls: a dark room
 SHADING_LENGTH = 1.0  # m; grey falls to half at this distance (simple distance shading)
@@ -39,6 +45,17 @@ PIXEL_NOISE_COLS = slice(PIXEL_NOISE_COL, N_NOISE)
 def sensor_noise(seed: np.ndarray, step: np.ndarray) -> np.ndarray:
     """(N, 91) standard normals for one control step's readings of N trials."""
     return counter_normal(seed, step, CH_SENSORS, N_NOISE)
+
+
+def sensor_noise_of_rows(rows: np.ndarray, seed: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """sensor_noise(seed[rows], step[rows]) of int64 rows, seeds and steps (N,), in fewer calls:
+    the hashes and their uniforms in one compiled pass, numpy's log, then kernels.box_muller."""
+    m = (N_NOISE + 1) // 2
+    bits, u1 = np.empty((len(rows), m), np.uint64), np.empty((len(rows), m))
+    counter_uniforms_of_rows(rows, seed, step, np.uint64(CH_SENSORS << 32), bits, u1)
+    normals = np.empty((len(rows), N_NOISE))
+    box_muller(bits, np.log(u1, out=u1), normals)
+    return normals
 
 
 def counter_uniform(seed: np.ndarray, step: np.ndarray, channel: int, n: int) -> np.ndarray:

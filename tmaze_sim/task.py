@@ -18,7 +18,7 @@ import numpy as np
 
 from . import robot as epuck
 from .events import RowEvents
-from .kernels import task_flags
+from .kernels import move_doors, task_flags
 from .maze import DIRECTIONS, Maze
 
 TIMEOUT_STEPS = 5000  # control steps (320 s): the paper's trial timeout
@@ -91,6 +91,10 @@ class DoorLogic:
         self.stem_x, self.home = s.home[0], np.array(s.home)
         self.half_width = m.half_width
         self.boxes = m.doors
+        # the doors' footprints as kernels.move_doors reads them: centre x, y, half sizes x, y
+        self.door_boxes = np.array(
+            [(b.center[0], b.center[1], b.half[0], b.half[1]) for b in self.boxes], np.float64
+        ).reshape(-1, 4)
         # the numbers kernels.task_flags tests against, in its order
         self.rules = (
             float(self.stem_x),
@@ -155,7 +159,6 @@ class TaskState:
         L = self.logic
         events: RowEvents = []
         self.steps[ids] += 1
-        x, y = xy[:, 0], xy[:, 1]
         # every test below, computed for all rows in one compiled pass (kernels.task_flags)
         n = len(ids)
         flags, arm = np.empty((n, 3), bool), np.empty(n, np.int64)
@@ -214,12 +217,17 @@ class TaskState:
             if self.rewards[i] == N_ARMS:
                 self.done[i] = True
 
-        self.done[ids] |= self.steps[ids] >= self.max_steps
-        self._move_doors(ids, x, y)
+        # done at max_steps; doors open at once and close once the robot is clear of them
+        radius = epuck.BODY_RADIUS + 0.002
+        move_doors(
+            ids, xy, L.door_boxes, radius * radius, self.door_wanted, self.door_closed,
+            self.steps, self.max_steps, self.done,
+        )  # fmt: skip
         return events
 
     def _move_doors(self, ids: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
-        """Open at once; close once the robot is clear of the door."""
+        """Open at once; close once the robot is clear of the door (what kernels.move_doors
+        computes in update, stated with numpy)."""
         wanted = self.door_wanted[ids]
         closed = self.door_closed[ids]
         pending = wanted & ~closed
