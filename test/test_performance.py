@@ -46,7 +46,7 @@ from tmaze_sim.sensing import (
     ir_distances,
     sensor_noise,
 )
-from tmaze_sim.task import HOME_RADIUS, REWARD_RADIUS, DoorLogic
+from tmaze_sim.task import DOOR_CLEARANCE, HOME_RADIUS, REWARD_RADIUS, DoorLogic, TaskState
 
 
 def test_camera_frame_block_means_equal_the_plain_mean():
@@ -284,13 +284,24 @@ def test_collisions_without_the_midphase_are_the_same():
     assert np.array_equal(states[0], states[1])
 
 
+def numpy_move_doors(task: TaskState, ids: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+    """The doors' rule stated with numpy, as TaskState applied it before kernels.move_doors: open
+    at once; close once the robot is DOOR_CLEARANCE clear of the door."""
+    wanted = task.door_wanted[ids]
+    closed = task.door_closed[ids]
+    pending = wanted & ~closed
+    for d in np.flatnonzero(pending.any(axis=0)):
+        clear = ~task.logic.boxes[d].contains_disk(x, y, DOOR_CLEARANCE)
+        closed[:, d] |= pending[:, d] & clear
+    task.door_closed[ids] = closed & wanted
+
+
 def test_glue_kernels_equal_the_numpy_steps_they_replace():
     """kernels.apply_command, move_doors, changed_rows, counter_uniforms_of_rows and the
     controller's leaky_update give exactly what the numpy statements give."""
     from tmaze_controller.network import rnn_step, rnn_step_joined, unpack_genomes
     from tmaze_sim.kernels import apply_command, changed_rows, move_doors
     from tmaze_sim.sensing import sensor_noise_of_rows
-    from tmaze_sim.task import TaskState
 
     rng = np.random.default_rng(19)
     n = 3000
@@ -324,11 +335,10 @@ def test_glue_kernels_equal_the_numpy_steps_they_replace():
     for a in ("door_wanted", "door_closed", "steps", "done"):
         getattr(want, a)[:] = getattr(task, a)
     want.done[rows] |= want.steps[rows] >= want.max_steps
-    want._move_doors(rows, xy[:, 0], xy[:, 1])
-    radius = epuck.BODY_RADIUS + 0.002
+    numpy_move_doors(want, rows, xy[:, 0], xy[:, 1])
     move_doors(
-        rows, xy, logic.door_boxes, radius * radius, task.door_wanted, task.door_closed,
-        task.steps, task.max_steps, task.done,
+        rows, xy, logic.door_boxes, DOOR_CLEARANCE * DOOR_CLEARANCE,
+        task.door_wanted, task.door_closed, task.steps, task.max_steps, task.done,
     )  # fmt: skip
     assert np.array_equal(task.door_closed, want.door_closed)
     assert np.array_equal(task.done, want.done)

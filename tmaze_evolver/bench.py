@@ -32,7 +32,7 @@ import numpy as np
 from mujoco.batch import Batch
 
 from tmaze_controller.genome import GENOME_LENGTH, N_INPUTS, N_NEURONS
-from tmaze_controller.network import rnn_step, unpack_genomes
+from tmaze_controller.network import rnn_step_joined, unpack_genomes
 from tmaze_controller.sensors import image_to_grey
 from tmaze_sim.accuracy import route_errors
 from tmaze_sim.batch import BatchSimulator
@@ -144,6 +144,8 @@ def bench_evaluator() -> dict:
     weights = unpack_genomes(genomes, TRIALS)
     x = np.random.default_rng(1).uniform(0, 1, (n, N_INPUTS))
     r = np.random.default_rng(2).uniform(-1, 1, (n, N_NEURONS))
+    # the network as the evaluator runs it: input and activities joined in one buffer
+    u, r_out = np.concatenate((x, r), axis=1), np.empty_like(r)
     task = sim.task
     task.max_steps = 10**9
     xy = pose[:, :2].copy()
@@ -161,7 +163,7 @@ def bench_evaluator() -> dict:
         "rays": lambda: sim.ray_grid.cast(*rays),
         "camera": lambda: readings(ids, dist, geom, noise, *state, *models, out),
         "noise": lambda: sensor_noise(sim.seeds, sim.task.steps),
-        "network": lambda: rnn_step(weights, x, r),
+        "network": lambda: rnn_step_joined(weights, u, r_out),
         "task": task_step,
     }
     times = {k: _best_time(f, clock=time.thread_time) for k, f in parts.items()}

@@ -27,6 +27,10 @@ HOME_RADIUS = 0.06  # m: reaching home, likewise
 N_ARMS = 4
 
 
+# a door closes behind the robot only once its body is this far clear of the door's box
+DOOR_CLEARANCE = epuck.BODY_RADIUS + 0.002  # m
+
+
 class Phase(IntEnum):
     HOME = 0
     OUTBOUND = 1
@@ -218,21 +222,8 @@ class TaskState:
                 self.done[i] = True
 
         # done at max_steps; doors open at once and close once the robot is clear of them
-        radius = epuck.BODY_RADIUS + 0.002
         move_doors(
-            ids, xy, L.door_boxes, radius * radius, self.door_wanted, self.door_closed,
-            self.steps, self.max_steps, self.done,
+            ids, xy, L.door_boxes, DOOR_CLEARANCE * DOOR_CLEARANCE,
+            self.door_wanted, self.door_closed, self.steps, self.max_steps, self.done,
         )  # fmt: skip
         return events
-
-    def _move_doors(self, ids: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
-        """Open at once; close once the robot is clear of the door (what kernels.move_doors
-        computes in update, stated with numpy)."""
-        wanted = self.door_wanted[ids]
-        closed = self.door_closed[ids]
-        pending = wanted & ~closed
-        if pending.any():
-            for d in np.flatnonzero(pending.any(axis=0)):
-                clear = ~self.logic.boxes[d].contains_disk(x, y, epuck.BODY_RADIUS + 0.002)
-                closed[:, d] |= pending[:, d] & clear
-        self.door_closed[ids] = closed & wanted
