@@ -1,5 +1,5 @@
 """ROS-free pieces of the nodes' defences: throttled warnings, guarded callbacks, the bounded
-event parser and the cmd_vel conversion check."""
+event parser, the cmd_vel conversion check, and the settling of a stopping node."""
 
 import json
 from types import SimpleNamespace
@@ -7,6 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from tmaze_ros.entry import settle
 from tmaze_ros.guard import ThrottledLog, guarded
 from tmaze_sim.events import MAX_EVENT_CHARS, EventError, count_field, parse_event
 from tmaze_sim.node import twist_command
@@ -106,3 +107,22 @@ def test_cmd_vel_is_read_as_the_epuck_ros2_driver_reads_it():
     linear, angular = twist_from_wheel_speeds(np.array([1.0, 5.0]))
     wheels, _ = twist_command(float(linear), float(angular))
     assert np.all(np.abs(wheels - [1.0, 5.0]) < 0.0068)
+
+
+def test_a_stopping_node_settles_once_its_work_stops_coming():
+    backlog = [5]  # five messages had reached it; one is taken in per wait
+    done = []
+
+    def wait():
+        if backlog[0]:
+            backlog[0] -= 1
+            done.append(1)
+
+    assert settle(lambda: len(done), wait, idle_s=0.05, max_s=5.0)
+    assert len(done) == 5
+
+
+def test_settling_gives_up_on_a_source_that_keeps_sending():
+    done = []
+    assert not settle(lambda: len(done), lambda: done.append(1), idle_s=0.05, max_s=0.2)
+    assert done

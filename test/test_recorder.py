@@ -293,15 +293,7 @@ def test_sigint_and_sigterm_finish_the_bag(publisher, tmp_path, sig):
         publisher.event(event="episode_end", step=50, steps=50, seed=3)
         assert publisher.odom.wait_for_all_acked(Duration(seconds=10))
         assert publisher.events.wait_for_all_acked(Duration(seconds=10))
-        # Acknowledged is in the recorder's DDS queue; stop it once its executor has written all
-        written = {"/odom": 50, "/task/events": 2}
-        bag = tmp_path / "bag"
-        assert spin_until(
-            publisher.ex,
-            lambda: all(recorded_counts(bag).get(t, 0) >= n for t, n in written.items()),
-            timeout=30,
-        ), recorded_counts(bag)
-        recorder.send_signal(sig)
+        recorder.send_signal(sig)  # acknowledged is in the recorder's queue: it writes them
         assert recorder.wait(10) == 0, recorder.stderr.read()
     finally:
         recorder.kill()
@@ -312,6 +304,43 @@ def test_sigint_and_sigterm_finish_the_bag(publisher, tmp_path, sig):
     assert counts["/odom"] == 50 and counts["/task/events"] == 2
     (episode,) = read_bag(tmp_path / "bag")
     assert episode.complete and not episode.truncated and episode.n_steps == 50
+
+
+def test_sigint_first_writes_what_had_reached_the_recorder(ros_context, tmp_path):
+    """Messages in the recorder's queue when SIGINT comes are written before the bag is closed:
+    a burst of 900 steps, acknowledged (so in the recorder's DDS queue, within its subscription
+    depth), then SIGINT at once, while the recorder is still writing them."""
+    n = 900
+    node = rclpy.create_node("burst", context=ros_context)
+    odom = node.create_publisher(Odometry, "/odom", n + 10)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    # every default topic: each /odom costs the recorder a derived /tf too
+    recorder = start_recorder(tmp_path / "bag")
+    try:
+        assert spin_until(ex, lambda: odom.get_subscription_count() >= 1, timeout=15)
+        burst = []
+        message = Odometry()
+        message.pose.pose.orientation.w = 1.0
+        for k in range(1, n + 1):
+            message.header.stamp.nanosec = k
+            burst.append(serialize_message(message))
+        odom.publish(burst[0])  # the recorder's side of discovery may lag this side's
+        assert odom.wait_for_all_acked(Duration(seconds=10))
+        for data in burst[1:]:  # serialised beforehand: sent faster than the recorder writes
+            odom.publish(data)
+        assert odom.wait_for_all_acked(Duration(seconds=10))
+        recorder.send_signal(signal.SIGINT)
+        assert recorder.wait(10) == 0, recorder.stderr.read()
+    finally:
+        recorder.kill()
+        recorder.wait()
+        ex.shutdown()
+        node.destroy_node()
+
+    with Reader(tmp_path / "bag") as reader:
+        odom_stamps = [t for c, t, _ in reader.messages() if c.topic == "/odom"]
+    assert odom_stamps == list(range(1, n + 1)), f"{len(odom_stamps)} of {n} written"
 
 
 def test_an_existing_bag_is_kept_unless_overwrite(ros_context, tmp_path):

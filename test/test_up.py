@@ -6,7 +6,9 @@ import sys
 
 import numpy as np
 
-from tmaze_controller.genome import save_genome
+from tmaze_analysis.bag import read_bag
+from tmaze_cli.cmd_up import DEFAULT_GENOME, default_genome_path
+from tmaze_controller.genome import load_genome, save_genome
 from tmaze_evolver.ga import initial_population
 
 
@@ -31,6 +33,22 @@ def test_up_with_the_bundled_genome(tmp_path):
     done = _up("--lockstep", "--episodes", "1", "--steps", "60")
     assert done.returncode == 0, done.stderr
     assert re.search(r"episode 1/1: seed 0\s+fitness \S+\s+steps 60", done.stdout)
+
+
+def test_up_records_every_episode_to_its_end(tmp_path):
+    """The in-process recorder writes what is still on its way when the last episode ends."""
+    done = _up("--lockstep", "--episodes", "2", "--steps", "80", "--record", str(tmp_path / "bag"))
+    assert done.returncode == 0, done.stderr
+    trials = read_bag(tmp_path / "bag")
+    assert [(t.seed, t.n_steps, t.complete) for t in trials] == [(0, 80, True), (1, 80, True)]
+
+
+def test_the_default_genome_is_found_without_an_ament_index(monkeypatch):
+    """An editable install or a checkout on PYTHONPATH has no AMENT_PREFIX_PATH: the checkout's."""
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+    path = default_genome_path()
+    assert path.name == DEFAULT_GENOME
+    load_genome(path)
 
 
 def test_up_refuses_a_bad_genome(tmp_path):

@@ -22,7 +22,9 @@ subscribes on a given node, or on a `tmaze_recorder` node of its own in a given 
 Messages are subscribed raw and written as the serialised CDR bytes that arrive, never decoded
 and re-encoded, with each topic's QoS as ``TOPICS`` states it (/clock best-effort, the rest
 reliable). The bag's writer flushes every 0.5 s of wall time, so a SIGKILL loses at most about
-the last second; SIGINT and SIGTERM finish the file (summary, footer, metadata.yaml).
+the last second. SIGINT and SIGTERM finish the file (summary, footer, metadata.yaml) once the
+recorder has written what had reached it: it spins on until no message has come for 0.25 s, at
+most 2 s (``tmaze_ros.entry.settle``).
 
 Log times are simulation time, chosen so that a lockstep recording has exactly the log times of
 a ``tmaze demo`` bag (see ``tmaze_analysis.bag.trial``), whatever order the recorder happens to
@@ -254,6 +256,8 @@ class Recorder:
         self.clock = SimClock()
         self.log = ThrottledLog(self.node.get_logger())
         self._closed = False
+        self.messages_received = 0
+        """Messages taken in so far, written or not (a stopping recorder waits for it to settle)."""
         self._subscriptions: list[Subscription] = []
         try:
             self.bag = BagWriter(
@@ -311,6 +315,7 @@ class Recorder:
         return self.bag.message_counts
 
     def _on_message(self, topic: str, kind: LogTime, data: bytes) -> None:
+        self.messages_received += 1
         try:
             log_time = self.clock.log_time(kind, data)
         except Exception as exc:  # bad data: this message is not recorded, the recorder goes on
@@ -447,6 +452,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "max_bag_duration": a.max_bag_duration,
         },
         RecorderNode,
+        settle_progress=lambda wrapper: wrapper.recorder.messages_received,
     )
 
 

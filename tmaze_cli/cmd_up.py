@@ -12,9 +12,11 @@ import argparse
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from tmaze_ros.entry import settle
 from tmaze_sim.task import TIMEOUT_STEPS
 
 if TYPE_CHECKING:
@@ -68,7 +70,7 @@ def default_genome_path() -> Path:
         installed = Path(get_package_share_directory("tmaze")) / "config" / DEFAULT_GENOME
         if installed.exists():
             return installed
-    except (ImportError, LookupError, ValueError):
+    except (ImportError, LookupError, ValueError, OSError):  # OSError: no AMENT_PREFIX_PATH
         pass
     return Path(__file__).resolve().parents[1] / "config" / DEFAULT_GENOME
 
@@ -171,12 +173,13 @@ class _InProcessGraph:
         controller = ControllerNode(parameter_overrides=params(ctl_params))
         parts: list[SimNode | ControllerNode | Recorder] = [sim, controller]
         self.closers = [sim.destroy, controller.destroy]
+        self.recorder: Recorder | None = None
         if record:
             from tmaze_analysis.recorder_node import Recorder
 
-            recorder = Recorder(None, record)
-            parts.append(recorder)
-            self.closers.insert(0, recorder.close)
+            self.recorder = Recorder(None, record)
+            parts.append(self.recorder)
+            self.closers.insert(0, self.recorder.close)
         self.executors = []
         self.threads = []
         for part in parts:
@@ -188,6 +191,9 @@ class _InProcessGraph:
             self.threads.append(thread)
 
     def close(self) -> None:
+        if self.recorder is not None:  # let it write what is still on its way (its thread spins)
+            recorder = self.recorder
+            settle(lambda: recorder.messages_received, lambda: time.sleep(0.05))
         for executor in self.executors:
             executor.shutdown()
         for thread in self.threads:

@@ -6,6 +6,7 @@ import argparse
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -26,12 +27,42 @@ class NodeWrapper(Protocol):
     def destroy(self) -> None: ...
 
 
+# How long a stopping node goes on taking in what had already reached it (see `settle`).
+SETTLE_IDLE_S = 0.25
+SETTLE_MAX_S = 2.0
+
+
+def settle(
+    progress: Callable[[], int],
+    wait: Callable[[], None],
+    idle_s: float = SETTLE_IDLE_S,
+    max_s: float = SETTLE_MAX_S,
+) -> bool:
+    """Call `wait` until `progress()` has not changed for `idle_s`, at most `max_s` in all.
+
+    For a node that is stopping but should first take in what has already reached it (the
+    recorder: messages in its DDS queue at a SIGINT). `wait` spins the node once, or sleeps while
+    another thread spins it. True if it went idle, False if `max_s` ran out (a source that keeps
+    publishing).
+    """
+    start = last_change = time.monotonic()
+    seen = progress()
+    while (now := time.monotonic()) - last_change < idle_s:
+        if now - start >= max_s:
+            return False
+        wait()
+        if (count := progress()) != seen:
+            seen, last_change = count, time.monotonic()
+    return True
+
+
 def node_main(
     prog: str,
     parser: argparse.ArgumentParser,
     argv: Sequence[str] | None,
     parameters: Callable[[argparse.Namespace], dict[str, Any]],
     make: Callable[[list[Parameter]], NodeWrapper],
+    settle_progress: Callable[[Any], int] | None = None,
 ) -> int:
     """The console entry point every tmaze node shares.
 
@@ -40,6 +71,10 @@ def node_main(
     wrapper (with `.node` and `.destroy()`), which is spun until SIGINT or SIGTERM, then
     destroyed. A bad parameter (ValueError, rclpy's ParameterException) is reported in one line
     with exit status 2.
+
+    With `settle_progress` (a count of the wrapper's work done, e.g. messages taken in), the
+    node is spun on after the signal until that count stops moving (`settle`), so that what
+    had reached it is not lost.
 
     The signals are caught here, not by rclpy: its handler can fire while the executor builds
     its wait set and then never wake it, so the spin polls a flag every 0.1 s instead.
@@ -67,6 +102,9 @@ def node_main(
         executor.add_node(wrapper.node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
+        if settle_progress is not None:
+            done = wrapper
+            settle(lambda: settle_progress(done), lambda: executor.spin_once(timeout_sec=0.05))
         executor.shutdown()
     except (ValueError, r.ParameterException) as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
