@@ -25,7 +25,7 @@ from tmaze_sim.scene import maze_markers, sensor_transforms
 from tmaze_study.demo import run_demo_trials
 
 REPO = Path(__file__).resolve().parents[1]
-SEED, STEPS = 3, 1400  # the bundled genome's first lap: a reward at step 539, home at 1215
+SEED, STEPS = 3, 1850  # the bundled genome's first lap: a reward at step 539, home at 1801
 
 
 @pytest.fixture(scope="module")

@@ -22,6 +22,7 @@ import numpy as np
 
 from tmaze_controller import kernels
 from tmaze_controller.sensors import N_PROXIMITY, raw_to_distance
+from tmaze_sim import libm
 from tmaze_sim.robot import (
     IR_RAW_MAX,
     IR_TABLE_DISTANCE,
@@ -76,7 +77,7 @@ def reflex_reference(p: np.ndarray) -> np.ndarray:
     closest = clearance.argmin(axis=1)
     strength = contact_strength(clearance[np.arange(len(p)), closest])
     theta = SENSOR_YAW[closest]
-    drive = -AVOID_DRIVE_GAIN * strength * np.cos(theta)
+    drive = -AVOID_DRIVE_GAIN * strength * libm.cos(theta)
     turn = -AVOID_TURN_GAIN * strength * np.sign(theta)
     return differential_wheel_speeds(drive, turn)
 
@@ -86,7 +87,7 @@ REFLEX_TABLES = (
     np.ascontiguousarray(IR_TABLE_DISTANCE[::-1]),
     IR_RAW_MAX,
     CONTACT_DISTANCE,
-    np.cos(SENSOR_YAW),
+    libm.cos(SENSOR_YAW),
     np.sign(SENSOR_YAW),
     AVOID_ONSET_CLEARANCE,
     AVOID_DRIVE_GAIN,

@@ -78,14 +78,21 @@ def wheel_command(network_y, avoid, low, high, wheels, changed):
 
 # _nrt is a private numba option, absent from numba's type stubs
 @nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
-def leaky_update(tanh_syn_in, leak, u, r):
-    """network.leaky_activation of tanh(synIn) (N, 50) and R(t-1) = u[:, 91:] (N, 141): R(t)
-    = (1 - p) tanh(synIn) + p R(t-1), the same operations, into r (N, 50) and u[:, 91:]."""
+def recurrent_update(u, w_in, rows_per_genome, leak, syn_in, r):
+    """network.synaptic_input and leaky_activation of u (N, 141) = [x, R(t-1)] and the stacked
+    weights (G, 141, 50), row n with genome n // rows_per_genome: R(t) = (1 - p) tanh(synIn) +
+    p R(t-1), the same operations in the same order, into r (N, 50) and u[:, 91:]. syn_in:
+    scratch (50,)."""
     keep = 1.0 - leak
     start = u.shape[1] - r.shape[1]
     for n in range(r.shape[0]):
+        g = n // rows_per_genome
+        syn_in[:] = 0.0
+        for k in range(u.shape[1]):
+            for j in range(r.shape[1]):
+                syn_in[j] += u[n, k] * w_in[g, k, j]
         for j in range(r.shape[1]):
-            value = keep * tanh_syn_in[n, j] + leak * u[n, start + j]
+            value = keep * math.tanh(syn_in[j]) + leak * u[n, start + j]
             r[n, j] = value
             u[n, start + j] = value
 

@@ -6,9 +6,12 @@ y(t)       = W_ry^T R(t)
 
 Row n of every result depends on row n's inputs and weights only, bit for bit, whatever the batch
 size and whatever the other rows hold: the fast evaluator (hundreds of rows) and the ROS node (one
-row) must agree exactly. Each row's dot products therefore go through their own BLAS vector-matrix
-call (a stacked matmul with a length-1 middle axis), never through a matrix-matrix kernel whose
-summation order could depend on how many rows share it.
+row) must agree exactly. And no result may depend on the CPU: a bundled agent must score its
+recorded fitness on any x86-64 machine. So no BLAS (whose kernels, chosen for the CPU, sum in
+their own orders: the bundled paper runs of 2956b1d, evolved on an AVX-512 machine, scored 2.85
+instead of 4.36 on an AVX2 one) and no numpy tanh (its SIMD code differs from the C library's in
+the last bit for about a third of inputs): each synaptic input is summed input by input, in the
+order of [x, R(t-1)], and tanh is the C library's (tmaze_sim/libm.py).
 """
 
 from dataclasses import dataclass, field
@@ -26,6 +29,7 @@ from tmaze_controller.genome import (
     W_XR_SIZE,
     validate_genomes,
 )
+from tmaze_sim import libm
 
 LEAK = 0.01
 # numpy's pairwise sum (of up to 128 terms, as each output's 50 are) keeps this many partial sums
@@ -109,16 +113,19 @@ def _check_batch(weights: RNNWeights, array: np.ndarray, width: int, name: str) 
 
 
 def synaptic_input(weights: RNNWeights, x: np.ndarray, r_prev: np.ndarray) -> np.ndarray:
-    """synIn (N, 50) = W_xr^T x + W_rr^T R(t-1) with W_rr's diagonal zero, row by row."""
+    """synIn (N, 50) = W_xr^T x + W_rr^T R(t-1) with W_rr's diagonal zero, row by row, each sum
+    0 + u_0 w_0 + u_1 w_1 + ... in the order of u = [x, R(t-1)] (see the module docstring)."""
     g, t = weights.n_genomes, weights.rows_per_genome
-    u = np.concatenate((x, r_prev), axis=1).reshape(g, t, 1, N_INPUTS + N_NEURONS)
-    # Batch axes (g, t) against (g, 1): numpy calls one BLAS gemv per row, sharing W per genome.
-    return np.matmul(u, weights.w_in[:, None]).reshape(g * t, N_NEURONS)
+    u = np.concatenate((x, r_prev), axis=1).reshape(g, t, N_INPUTS + N_NEURONS)
+    syn_in = np.zeros((g, t, N_NEURONS))
+    for k in range(N_INPUTS + N_NEURONS):
+        syn_in += u[:, :, k, None] * weights.w_in[:, None, k]
+    return syn_in.reshape(g * t, N_NEURONS)
 
 
 def leaky_activation(syn_in: np.ndarray, r_prev: np.ndarray, leak: float = LEAK) -> np.ndarray:
     """R(t) = (1 - p) tanh(synIn) + p R(t-1)."""
-    return (1.0 - leak) * np.tanh(syn_in) + leak * r_prev
+    return (1.0 - leak) * libm.tanh(syn_in) + leak * r_prev
 
 
 def network_output(weights: RNNWeights, r: np.ndarray) -> np.ndarray:
@@ -146,8 +153,8 @@ def rnn_step_joined(weights: RNNWeights, u: np.ndarray, r: np.ndarray) -> np.nda
     also replaces R(t-1) in u; returns y (N, 2). The same operations as rnn_step, bit for bit,
     without its per-step checks, concatenation and temporaries."""
     g, t = weights.n_genomes, weights.rows_per_genome
-    syn_in = np.matmul(u.reshape(g, t, 1, N_INPUTS + N_NEURONS), weights.w_in[:, None])
-    kernels.leaky_update(np.tanh(syn_in.reshape(g * t, N_NEURONS)), LEAK, u, r)
+    # synaptic_input and leaky_activation in one compiled pass (the same numbers, tested)
+    kernels.recurrent_update(u, weights.w_in, t, LEAK, np.empty(N_NEURONS), r)
     # network_output's products and sums, in one compiled pass (the same numbers, tested)
     y = np.empty((g * t, N_OUTPUTS))
     kernels.network_output(r, weights.w_out, t, np.empty(N_NEURONS), np.empty(PAIRWISE_LANES), y)

@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 from mujoco.batch import Batch
 
+from . import libm
 from . import robot as epuck
 from .events import RowEvents
 from .kernels import RayGrid, apply_command, changed_rows, readings
@@ -254,7 +255,7 @@ class BatchSimulator:
 
     def _sense(self, ids: np.ndarray) -> None:
         pose = self._qpos[ids]
-        c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+        c, s = libm.cos(pose[:, 2]), libm.sin(pose[:, 2])
         dist, geom = self.ray_grid.cast(
             pose,
             c,

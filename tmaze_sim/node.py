@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from collections.abc import Sequence
 from functools import partial
@@ -470,7 +471,7 @@ class SimNode:
         x, y, yaw = r.pose[0].tolist()
         pose = odom.pose.pose
         pose.position.x, pose.position.y = x, y
-        pose.orientation.z, pose.orientation.w = float(np.sin(yaw / 2)), float(np.cos(yaw / 2))
+        pose.orientation.z, pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
         odom.twist.twist.linear.x, odom.twist.twist.angular.z = r.twist[0].tolist()
         self.pub_odom.publish(odom)
         if self.pub_tf is not None:

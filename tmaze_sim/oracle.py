@@ -6,6 +6,8 @@ derived from the maze description) with a simple pursuit law.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import robot as epuck
@@ -64,7 +66,8 @@ class OraclePolicy:
             if self.index[i] >= len(path):
                 continue
             tx, ty = path[self.index[i]]
-            err = np.angle(np.exp(1j * (np.arctan2(ty - y, tx - x) - yaw)))
-            v = MAX_FORWARD * max(0.0, np.cos(err)) ** 4
+            turn = math.atan2(ty - y, tx - x) - yaw
+            err = math.atan2(math.sin(turn), math.cos(turn))  # wrapped to (-pi, pi]
+            v = MAX_FORWARD * max(0.0, math.cos(err)) ** 4
             out[row] = epuck.wheel_speeds_from_twist(v, TURN_GAIN * err)
         return np.clip(out, epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX)

@@ -14,6 +14,7 @@ analysis bins, all in the odom frame. `tmaze_ros.scene` serialises both.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -52,7 +53,7 @@ class Transform:
 
 def yaw_quaternion(yaw: float) -> Quaternion:
     """The rotation about z by `yaw` radians."""
-    return (0.0, 0.0, float(np.sin(yaw / 2.0)), float(np.cos(yaw / 2.0)))
+    return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
 
 
 def odom_transform(x: float, y: float, yaw: float) -> Transform:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import libm
 from . import robot as R  # noqa: N812
 from .kernels import (
     ACCEL_NOISE_COL,
@@ -49,12 +50,13 @@ def sensor_noise(seed: np.ndarray, step: np.ndarray) -> np.ndarray:
 
 def sensor_noise_of_rows(rows: np.ndarray, seed: np.ndarray, step: np.ndarray) -> np.ndarray:
     """sensor_noise(seed[rows], step[rows]) of int64 rows, seeds and steps (N,), in fewer calls:
-    the hashes and their uniforms in one compiled pass, numpy's log, then kernels.box_muller."""
+    the hashes and their uniforms in one compiled pass, the C library's log (libm), then
+    kernels.box_muller."""
     m = (N_NOISE + 1) // 2
     bits, u1 = np.empty((len(rows), m), np.uint64), np.empty((len(rows), m))
     counter_uniforms_of_rows(rows, seed, step, np.uint64(CH_SENSORS << 32), bits, u1)
     normals = np.empty((len(rows), N_NOISE))
-    box_muller(bits, np.log(u1, out=u1), normals)
+    box_muller(bits, libm.log(u1, out=u1), normals)
     return normals
 
 
@@ -70,13 +72,13 @@ def counter_normal(seed: np.ndarray, step: np.ndarray, channel: int, n: int) -> 
     bits = counter_bits(seed, step, channel, (n + 1) // 2)
     u1 = ((bits >> np.uint64(32)).astype(np.float64) + 0.5) * (1.0 / 4294967296.0)
     normals = np.empty((len(bits), n))
-    box_muller(bits, np.log(u1), normals)
+    box_muller(bits, libm.log(u1), normals)
     return normals
 
 
 def _camera_columns() -> tuple[np.ndarray, np.ndarray]:
     """Per column its horizontal unit direction (10, 2); per pixel tan(elevation) (8, 10)."""
-    f = (R.CAMERA_WIDTH / 2) / np.tan(R.CAMERA_HFOV / 2)
+    f = (R.CAMERA_WIDTH / 2) / libm.tan(R.CAMERA_HFOV / 2)
     u = np.arange(R.CAMERA_WIDTH) + 0.5 - R.CAMERA_WIDTH / 2
     v = np.arange(R.CAMERA_HEIGHT) + 0.5 - R.CAMERA_HEIGHT / 2
     h = np.hypot(f, u)  # horizontal extent of each column's pixel rays
@@ -176,7 +178,7 @@ def accelerometer(
     """(N, 3) body-frame specific force in m/s^2: the control step's mean acceleration rotated
     into the body frame, plus the reaction to gravity (+9.81 on z at rest), plus noise."""
     a_world = (velocity - previous_velocity) / R.CONTROL_PERIOD
-    c, s = np.cos(yaw), np.sin(yaw)
+    c, s = libm.cos(yaw), libm.sin(yaw)
     ax = c * a_world[:, 0] + s * a_world[:, 1]
     ay = -s * a_world[:, 0] + c * a_world[:, 1]
     acc = np.column_stack([ax, ay, np.full_like(ax, R.GRAVITY)])

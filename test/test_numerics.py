@@ -1,0 +1,112 @@
+"""A trial's numbers do not depend on the CPU: no BLAS and no numpy transcendental function on
+the trial path (their kernels are chosen for the instruction set), the C library's functions
+instead (tmaze_sim/libm.py), checked by running a trial with other kernels forced."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tmaze_sim import libm
+
+REPO = Path(__file__).resolve().parents[1]
+# The modules a fast-evaluator trial runs, and the ROS nodes' sensor conversion of the sim's
+# 10 x 8 image (sensors.py's matmuls only weigh integer pixel means exactly, or images of sizes
+# that are not a multiple of 10 x 8, from real cameras, whose means are fractions).
+TRIAL_PATH = [
+    "tmaze_sim/batch.py",
+    "tmaze_sim/sensing.py",
+    "tmaze_sim/robot.py",
+    "tmaze_sim/kernels.py",
+    "tmaze_sim/task.py",
+    "tmaze_sim/mjcf.py",
+    "tmaze_sim/rollout.py",
+    "tmaze_controller/network.py",
+    "tmaze_controller/kernels.py",
+    "tmaze_controller/avoidance.py",
+    "tmaze_controller/controller.py",
+    "tmaze_controller/policy.py",
+    "tmaze_evolver/fast.py",
+]
+CPU_DEPENDENT = re.compile(
+    r"np\.(tanh|log|log1p|log2|exp|expm1|sin|cos|tan|arcsin|arccos|arctan|arctan2|sinh|cosh"
+    r"|power|matmul|dot|inner|einsum|linalg)\b|[\w\])] @ [\w(\[]"
+)
+
+
+def test_the_trial_path_calls_no_cpu_dependent_numpy_kernel():
+    found = [
+        f"{path}:{n}: {line.strip()}"
+        for path in TRIAL_PATH
+        for n, line in enumerate((REPO / path).read_text().splitlines(), 1)
+        if CPU_DEPENDENT.search(line.split("#")[0]) and not line.lstrip().startswith(('"', "#"))
+    ]
+    assert not found, "\n".join(found)
+
+
+@pytest.mark.parametrize("name", ["tanh", "log", "cos", "sin", "tan"])
+def test_libm_is_the_c_librarys(name):
+    rng = np.random.default_rng(3)
+    values = np.concatenate(
+        [rng.normal(0, s, 20000) for s in (1e-3, 1.0, 30.0)] + [[0.0, -0.0, 1e-310, 1e300]]
+    )
+    if name == "log":
+        values = np.abs(values)
+    got = getattr(libm, name)(values)
+    want = np.array([getattr(math, name)(v) if v or name != "log" else -math.inf for v in values])
+    assert np.array_equal(got.view(np.uint64), want.view(np.uint64))
+
+
+TRIAL = """
+import hashlib, json, sys
+import numpy as np
+from tmaze_controller.genome import load_genome
+from tmaze_study.demo import run_demo_trials
+genome = load_genome(sys.argv[1])
+rec = run_demo_trials(genome, np.array([3, 4]), 300, nthread=1, progress=False)
+digest = hashlib.sha256()
+for array in (rec.pose, rec.activity):
+    digest.update(np.ascontiguousarray(array).tobytes())
+print(json.dumps(digest.hexdigest()))
+"""
+
+
+def _trial_digest(tmp_path: Path, **env: str) -> str:
+    genome = REPO / "config" / "example_genome.json"
+    done = subprocess.run(
+        [sys.executable, "-c", TRIAL, str(genome)],
+        cwd=REPO,
+        env={**os.environ, "PYTHONPATH": str(REPO), **env},
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.slow
+def test_a_trial_is_the_same_with_other_cpu_kernels(tmp_path):
+    """Poses and activities of two 300-step trials, bit for bit, with OpenBLAS's kernels of
+    another CPU, numpy's SIMD code turned off, and numba compiling for a generic x86-64 CPU
+    (its own cache, so that nothing compiled for this CPU is reused)."""
+    baseline = _trial_digest(tmp_path)
+    variants = {
+        "OpenBLAS Prescott kernels": {"OPENBLAS_CORETYPE": "Prescott"},
+        "numpy without AVX2 and FMA3": {"NPY_DISABLE_CPU_FEATURES": "AVX2 FMA3"},
+        "numba for a generic CPU": {
+            "NUMBA_CPU_NAME": "generic",
+            "NUMBA_CACHE_DIR": str(tmp_path / "numba-generic"),
+        },
+    }
+    differ = [name for name, env in variants.items() if _trial_digest(tmp_path, **env) != baseline]
+    assert not differ, f"trials changed with {differ}"
