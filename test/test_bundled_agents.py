@@ -1,5 +1,6 @@
 """The bundled paper-preset agents (config/agents/paper/run_<k>/): each loads, and its best genome
-scores its recorded best fitness again on the trials of the generation that found it."""
+scores its recorded best fitness again on the trials of the generation that found it. The runs of
+2956b1d (config/agents/paper-2956b1d/, CPU-dependent numerics, docs/design.md §2.2) load."""
 
 import json
 from pathlib import Path
@@ -12,7 +13,9 @@ from tmaze_evolver.evaluation import trial_seeds_for_generation
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_study.study import agent_genome_file, bundled_runs
 
-BUNDLED = Path(__file__).resolve().parents[1] / "config" / "agents" / "paper"
+AGENTS = Path(__file__).resolve().parents[1] / "config" / "agents"
+BUNDLED = AGENTS / "paper"
+LEGACY = AGENTS / "paper-2956b1d"
 RUNS = sorted(p.name for p in BUNDLED.glob("run_*"))
 
 
@@ -36,7 +39,16 @@ def test_a_bundled_best_genome_scores_its_recorded_fitness_again(run):
 
 
 def test_provenance_names_command_commit_and_machine():
-    for run in RUNS:
-        provenance = json.loads((BUNDLED / run / "provenance.json").read_text())
+    for run_dir in [*BUNDLED.glob("run_*"), *LEGACY.glob("run_*")]:
+        provenance = json.loads((run_dir / "provenance.json").read_text())
         assert {"command", "commit", "machine", "wall_time_s"} <= set(provenance)
         assert np.isfinite(provenance["wall_time_s"])
+        assert run_dir.parent == LEGACY or "numerics" in provenance
+
+
+def test_the_runs_of_2956b1d_are_kept_as_agents():
+    runs = bundled_runs(LEGACY)
+    assert [p.name for p in runs] == ["run_0", "run_1", "run_2"]
+    for run_dir in runs:
+        provenance = json.loads((run_dir / "provenance.json").read_text())
+        assert provenance["commit"] in {"551e12c", "2956b1d"}

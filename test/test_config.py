@@ -142,7 +142,9 @@ def test_a_flat_config_json_migrates_to_the_current_form():
 
 def test_the_bundled_paper_agents_config_reads_as_the_paper_preset():
     # run_<K> is `tmaze evolve --preset paper --runs 1 --seed K`: its only run, index 0
-    for run_dir in sorted(BUNDLED.glob("run_*")):
+    for run_dir in sorted(
+        [*BUNDLED.glob("run_*"), *BUNDLED.with_name("paper-2956b1d").glob("run_*")]
+    ):
         stored = json.loads((run_dir / "config.json").read_text())
         seed = int(run_dir.name.removeprefix("run_"))
         expected = run_config(evolution_config("paper", {"runs": 1, "seed": seed}), 0)
