@@ -4,7 +4,6 @@ instead (tmaze_sim/libm.py), checked by running a trial with other kernels force
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
