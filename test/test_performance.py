@@ -298,7 +298,7 @@ def numpy_move_doors(task: TaskState, ids: np.ndarray, x: np.ndarray, y: np.ndar
 
 def test_glue_kernels_equal_the_numpy_steps_they_replace():
     """kernels.apply_command, move_doors, changed_rows, counter_uniforms_of_rows and the
-    controller's leaky_update give exactly what the numpy statements give."""
+    controller's recurrent_update give exactly what the numpy statements give."""
     from tmaze_controller.network import rnn_step, rnn_step_joined, unpack_genomes
     from tmaze_sim.kernels import apply_command, changed_rows, move_doors
     from tmaze_sim.sensing import sensor_noise_of_rows

@@ -8,8 +8,8 @@ Row n of every result depends on row n's inputs and weights only, bit for bit, w
 size and whatever the other rows hold: the fast evaluator (hundreds of rows) and the ROS node (one
 row) must agree exactly. And no result may depend on the CPU: a bundled agent must score its
 recorded fitness on any x86-64 machine. So no BLAS (whose kernels, chosen for the CPU, sum in
-their own orders: the bundled paper runs of 2956b1d, evolved on an AVX-512 machine, scored 2.85
-instead of 4.36 on an AVX2 one) and no numpy tanh (its SIMD code differs from the C library's in
+their own orders: the paper run 0 of 2956b1d, evolved on another machine, scores 2.85 instead
+of its recorded 4.36 on an AVX2 one) and no numpy tanh (its SIMD code differs from the C library's in
 the last bit for about a third of inputs): each synaptic input is summed input by input, in the
 order of [x, R(t-1)], and tanh is the C library's (tmaze_sim/libm.py).
 """
