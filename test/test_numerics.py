@@ -4,6 +4,8 @@ instead (tmaze_sim/libm.py), checked by running a trial with other kernels force
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import json
 import math
 import os
@@ -18,9 +20,10 @@ import pytest
 from tmaze_sim import libm
 
 REPO = Path(__file__).resolve().parents[1]
-# The modules a fast-evaluator trial runs, and the ROS nodes' sensor conversion of the sim's
-# 10 x 8 image (sensors.py's matmuls only weigh integer pixel means exactly, or images of sizes
-# that are not a multiple of 10 x 8, from real cameras, whose means are fractions).
+# The modules a trial runs, in the fast evaluator and in the ROS nodes. Not here: sensors.py,
+# whose matmuls weigh pixel means that are integers for the simulator's image (exact in any
+# order; fractions only for real cameras' images of sizes not a multiple of 10 x 8), and
+# maze.py, whose norms place analysis bins, not the robot.
 TRIAL_PATH = [
     "tmaze_sim/batch.py",
     "tmaze_sim/sensing.py",
@@ -29,16 +32,23 @@ TRIAL_PATH = [
     "tmaze_sim/task.py",
     "tmaze_sim/mjcf.py",
     "tmaze_sim/rollout.py",
+    "tmaze_sim/events.py",
+    "tmaze_sim/outcome.py",
+    "tmaze_sim/node.py",
+    "tmaze_ros/scene.py",
     "tmaze_controller/network.py",
     "tmaze_controller/kernels.py",
     "tmaze_controller/avoidance.py",
     "tmaze_controller/controller.py",
     "tmaze_controller/policy.py",
+    "tmaze_controller/ablation.py",
+    "tmaze_controller/node.py",
     "tmaze_evolver/fast.py",
 ]
 CPU_DEPENDENT = re.compile(
-    r"np\.(tanh|log|log1p|log2|exp|expm1|sin|cos|tan|arcsin|arccos|arctan|arctan2|sinh|cosh"
-    r"|power|matmul|dot|inner|einsum|linalg)\b|[\w\])] @ [\w(\[]"
+    r"\bnp\.(tanh|log|log1p|log2|log10|exp|exp2|expm1|sin|cos|tan|arcsin|arccos|arctan|arctan2"
+    r"|sinh|cosh|arcsinh|arccosh|arctanh|hypot|cbrt|power|matmul|dot|vdot|inner|tensordot|einsum"
+    r"|linalg)\b|\.dot\(|[\w\])]\s*@\s*[\w(\[]|from numpy import"
 )
 
 
@@ -50,6 +60,24 @@ def test_the_trial_path_calls_no_cpu_dependent_numpy_kernel():
         if CPU_DEPENDENT.search(line.split("#")[0]) and not line.lstrip().startswith(('"', "#"))
     ]
     assert not found, "\n".join(found)
+
+
+def test_numba_uses_no_svml():
+    import numba
+
+    import tmaze_sim  # noqa: F401  (sets NUMBA_DISABLE_INTEL_SVML before numba loads)
+
+    assert not numba.config.USING_SVML
+
+
+def test_libm_hypot_is_the_c_librarys():
+    c_library = ctypes.CDLL(ctypes.util.find_library("m"))
+    c_library.hypot.restype = ctypes.c_double
+    c_library.hypot.argtypes = [ctypes.c_double, ctypes.c_double]
+    rng = np.random.default_rng(4)
+    x, y = rng.normal(0, 10, (2, 20000))
+    want = np.array([c_library.hypot(a, b) for a, b in zip(x, y, strict=True)])
+    assert np.array_equal(libm.hypot(x, y).view(np.uint64), want.view(np.uint64))
 
 
 @pytest.mark.parametrize("name", ["tanh", "log", "cos", "sin", "tan"])
@@ -96,12 +124,13 @@ def _trial_digest(tmp_path: Path, **env: str) -> str:
 @pytest.mark.slow
 def test_a_trial_is_the_same_with_other_cpu_kernels(tmp_path):
     """Poses and activities of two 300-step trials, bit for bit, with OpenBLAS's kernels of
-    another CPU, numpy's SIMD code turned off, and numba compiling for a generic x86-64 CPU
-    (its own cache, so that nothing compiled for this CPU is reused)."""
+    another CPU, numpy's SIMD code above its baseline turned off, and numba compiling for a
+    generic x86-64 CPU (its own cache, so that nothing compiled for this CPU is reused). The C
+    library's FMA variants are not varied: glibc without them gives other numbers (§2.2)."""
     baseline = _trial_digest(tmp_path)
     variants = {
         "OpenBLAS Prescott kernels": {"OPENBLAS_CORETYPE": "Prescott"},
-        "numpy without AVX2 and FMA3": {"NPY_DISABLE_CPU_FEATURES": "AVX2 FMA3"},
+        "numpy's baseline code only": {"NPY_ENABLE_CPU_FEATURES": "X86_V2"},
         "numba for a generic CPU": {
             "NUMBA_CPU_NAME": "generic",
             "NUMBA_CACHE_DIR": str(tmp_path / "numba-generic"),

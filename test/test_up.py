@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from tmaze_analysis.bag import read_bag
 from tmaze_cli.cmd_up import DEFAULT_GENOME, default_genome_path
@@ -45,6 +46,7 @@ def test_up_records_every_episode_to_its_end(tmp_path):
 
 def test_the_default_genome_is_found_without_an_ament_index(monkeypatch):
     """An editable install or a checkout on PYTHONPATH has no AMENT_PREFIX_PATH: the checkout's."""
+    pytest.importorskip("ament_index_python")
     monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
     path = default_genome_path()
     assert path.name == DEFAULT_GENOME

@@ -193,7 +193,8 @@ class _InProcessGraph:
     def close(self) -> None:
         if self.recorder is not None:  # let it write what is still on its way (its thread spins)
             recorder = self.recorder
-            settle(lambda: recorder.messages_received, lambda: time.sleep(0.05))
+            if not settle(lambda: recorder.messages_received, lambda: time.sleep(0.05)):
+                print("tmaze up: the recorder was still receiving; stopped", file=sys.stderr)
         for executor in self.executors:
             executor.shutdown()
         for thread in self.threads:

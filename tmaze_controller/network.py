@@ -6,12 +6,11 @@ y(t)       = W_ry^T R(t)
 
 Row n of every result depends on row n's inputs and weights only, bit for bit, whatever the batch
 size and whatever the other rows hold: the fast evaluator (hundreds of rows) and the ROS node (one
-row) must agree exactly. And no result may depend on the CPU: a bundled agent must score its
-recorded fitness on any x86-64 machine. So no BLAS (whose kernels, chosen for the CPU, sum in
-their own orders: the paper run 0 of 2956b1d, evolved on another machine, scores 2.85 instead
-of its recorded 4.36 on an AVX2 one) and no numpy tanh (its SIMD code differs from the C library's in
-the last bit for about a third of inputs): each synaptic input is summed input by input, in the
-order of [x, R(t-1)], and tanh is the C library's (tmaze_sim/libm.py).
+row) must agree exactly. Nor may a result depend on the CPU's instruction set (docs/design.md
+§2.2): no BLAS, whose kernels are chosen for the CPU and sum in their own orders (the paper run 0
+of 2956b1d scores 2.85 instead of its recorded 4.36 here), and no numpy tanh, whose SIMD code
+differs from the C library's in the last bit for about a third of inputs. Each synaptic input is
+summed term by term in the order of [x, R(t-1)], and tanh is the C library's (tmaze_sim/libm.py).
 """
 
 from dataclasses import dataclass, field
@@ -76,7 +75,7 @@ class RNNWeights:
         object.__setattr__(self, "w_xr", _read_only(w_xr))
         object.__setattr__(self, "w_rr", _read_only(w_rr))
         object.__setattr__(self, "w_ry", _read_only(w_ry))
-        # [x, R(t-1)] @ [[W_xr], [W_rr]]: one vector-matrix product per row instead of two.
+        # [x, R(t-1)] against [[W_xr], [W_rr]]: one sum over 141 inputs per neuron, not two.
         object.__setattr__(self, "w_in", _read_only(np.concatenate((w_xr, w_rr), axis=1)))
         # W_ry transposed so each output is a contiguous length-50 reduction.
         object.__setattr__(self, "w_out", _read_only(np.ascontiguousarray(w_ry.transpose(0, 2, 1))))

@@ -102,9 +102,14 @@ def node_main(
         executor.add_node(wrapper.node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
-        if settle_progress is not None:
+        if settle_progress is not None and rclpy.ok():
             done = wrapper
-            settle(lambda: settle_progress(done), lambda: executor.spin_once(timeout_sec=0.05))
+            if not settle(
+                lambda: settle_progress(done), lambda: executor.spin_once(timeout_sec=0.05)
+            ):
+                print(
+                    f"{prog}: still receiving after {SETTLE_MAX_S:.0f} s; stopped", file=sys.stderr
+                )
         executor.shutdown()
     except (ValueError, r.ParameterException) as exc:
         print(f"{prog}: {exc}", file=sys.stderr)

@@ -18,6 +18,7 @@ from rosbags.typesys.stores.ros2_jazzy import nav_msgs__msg__Odometry as Odometr
 
 from tmaze_ros.cdr import Layout, deserialize, layout, typestore
 from tmaze_ros.topics import TOPICS, QosProfile, TopicSpec
+from tmaze_sim import libm
 from tmaze_sim.maze import DEFAULT_MAZE
 from tmaze_sim.offline import replay_task
 from tmaze_sim.scene import (
@@ -107,7 +108,7 @@ def odom_tf_cdr(stamps_ns: np.ndarray, poses: np.ndarray) -> list[bytes]:
     stamps = np.asarray(stamps_ns, np.int64)
     sec, nanosec = np.divmod(stamps, 10**9)
     yaw = np.asarray(poses, np.float64)[:, 2]
-    zw = np.stack([np.sin(yaw / 2.0), np.cos(yaw / 2.0)], axis=1)
+    zw = np.stack([libm.sin(yaw / 2.0), libm.cos(yaw / 2.0)], axis=1)
     return _odom_tf_layout().fill(
         len(stamps), sec=sec, nanosec=nanosec, xy=np.asarray(poses)[:, :2], zw=zw
     )

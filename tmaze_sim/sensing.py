@@ -81,7 +81,7 @@ def _camera_columns() -> tuple[np.ndarray, np.ndarray]:
     f = (R.CAMERA_WIDTH / 2) / libm.tan(R.CAMERA_HFOV / 2)
     u = np.arange(R.CAMERA_WIDTH) + 0.5 - R.CAMERA_WIDTH / 2
     v = np.arange(R.CAMERA_HEIGHT) + 0.5 - R.CAMERA_HEIGHT / 2
-    h = np.hypot(f, u)  # horizontal extent of each column's pixel rays
+    h = libm.hypot(f, u)  # horizontal extent of each column's pixel rays
     directions = np.stack([f / h, -u / h], axis=1)
     tan_elevation = -v[:, None] / h[None, :]
     return directions, tan_elevation

@@ -39,6 +39,7 @@ from tmaze_analysis.records import TrialRecord
 from tmaze_ros import topics as tp
 from tmaze_ros.cdr import Layout, layout, typestore
 from tmaze_ros.topics import TOPICS
+from tmaze_sim import libm
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Msg
@@ -190,7 +191,7 @@ def write_trial_bag(
     sec, nanosec = np.divmod(trial.t0_ns + dt_ns * np.arange(n, dtype=np.int64), 1_000_000_000)
     stamp = {"sec": sec, "nanosec": nanosec}
     yaw = np.asarray(trial.pose[:, 2], dtype=np.float64)
-    zw = np.stack([np.sin(yaw / 2.0), np.cos(yaw / 2.0)], axis=1)
+    zw = np.stack([libm.sin(yaw / 2.0), libm.cos(yaw / 2.0)], axis=1)
     per_topic: dict[str, list[bytes]] = {
         tp.CLOCK_TOPIC: _clock_layout().fill(n, **stamp),
         **{
