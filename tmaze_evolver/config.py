@@ -97,7 +97,7 @@ PRESETS: dict[str, EvolutionConfig] = {
         runs=1, generations=30, trials=3, max_steps=TIMEOUT_STEPS, ga=GAConfig(population=30)
     ),
     # 5 x 200 x 50 x 5 x 5000 = 1.25 G steps at most: under 13 h at 27,000 steps/s (one run of
-    # config/agents/paper took 87 min).
+    # config/agents/paper took 93 min).
     "paper": EvolutionConfig(),
 }
 
