@@ -63,16 +63,20 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def default_genome_path() -> Path:
-    """The example genome installed with the package (share/tmaze/config), or the checkout's."""
+    """The example genome installed with the package (share/tmaze/config, found through the
+    ament index, else under this environment's prefix), or the checkout's."""
+    shares = [Path(sys.prefix) / "share" / "tmaze"]
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        installed = Path(get_package_share_directory("tmaze")) / "config" / DEFAULT_GENOME
-        if installed.exists():
-            return installed
+        shares.insert(0, Path(get_package_share_directory("tmaze")))
     except (ImportError, LookupError, ValueError, OSError):  # OSError: no AMENT_PREFIX_PATH
         pass
-    return Path(__file__).resolve().parents[1] / "config" / DEFAULT_GENOME
+    checkout = Path(__file__).resolve().parents[1]
+    for root in [*shares, checkout]:
+        if (root / "config" / DEFAULT_GENOME).is_file():
+            return root / "config" / DEFAULT_GENOME
+    return checkout / "config" / DEFAULT_GENOME
 
 
 def run(args: argparse.Namespace) -> int:
