@@ -107,7 +107,7 @@ print(json.dumps(digest.hexdigest()))
 """
 
 
-def _trial_digest(tmp_path: Path, **env: str) -> str:
+def _trial_digest(**env: str) -> str:
     genome = REPO / "config" / "example_genome.json"
     done = subprocess.run(
         [sys.executable, "-c", TRIAL, str(genome)],
@@ -127,7 +127,7 @@ def test_a_trial_is_the_same_with_other_cpu_kernels(tmp_path):
     another CPU, numpy's SIMD code above its baseline turned off, and numba compiling for a
     generic x86-64 CPU (its own cache, so that nothing compiled for this CPU is reused). The C
     library's FMA variants are not varied: glibc without them gives other numbers (§2.2)."""
-    baseline = _trial_digest(tmp_path)
+    baseline = _trial_digest()
     variants = {
         "OpenBLAS Prescott kernels": {"OPENBLAS_CORETYPE": "Prescott"},
         "numpy's baseline code only": {"NPY_ENABLE_CPU_FEATURES": "X86_V2"},
@@ -136,5 +136,5 @@ def test_a_trial_is_the_same_with_other_cpu_kernels(tmp_path):
             "NUMBA_CACHE_DIR": str(tmp_path / "numba-generic"),
         },
     }
-    differ = [name for name, env in variants.items() if _trial_digest(tmp_path, **env) != baseline]
+    differ = [name for name, env in variants.items() if _trial_digest(**env) != baseline]
     assert not differ, f"trials changed with {differ}"
