@@ -72,6 +72,22 @@ def test_a_study_from_bundled_agents_skips_evolution(tmp_path: Path, capsys):
         "agent_1",
     ]
     assert "baselines" in results and "memory" in results
+    base = results["baselines"]
+    assert {"fitness_mean", "fitness_ci95", "steps_mean", "n_trials", "memory"} <= set(
+        base["blind_drive"]
+    )
+    for agent in ("agent_0", "agent_1"):
+        for control in ("state_reset", "memoryless_own_pace"):
+            assert len(base[control][agent]["fitness_ci95"]) == 2
+        memory = results["memory"][agent]
+        assert {"p_paired", "p_paired_holm", "markov"} <= set(memory)
+        assert 0 < memory["p_paired"] <= 1 and "p_markov" in memory["markov"]
+    provenance = results["provenance"]
+    assert {"commit", "libraries", "cpu", "seeds", "demo_trials", "ablation_trials"} <= set(
+        provenance
+    )
+    assert len(provenance["demo_trials"]["agent_0"]) == 20
+    assert len(base["blind_drive"]["trials"]) == 20
 
 
 @pytest.mark.parametrize("layout", ["missing", "empty", "no genome", "bad genome"])

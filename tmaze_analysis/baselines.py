@@ -25,7 +25,22 @@ import numpy as np
 from scipy import stats
 
 from tmaze_analysis.decoding import Trial
-from tmaze_analysis.memory import N_PERMUTATIONS, arm_frequencies, memory_statistic
+from tmaze_analysis.intervals import bootstrap_ci
+from tmaze_analysis.memory import (
+    N_PERMUTATIONS,
+    arm_frequencies,
+    markov_null_statistic,
+    memory_statistic,
+    paired_memory_test,
+)
+from tmaze_analysis.reactive import (
+    agent_twins,
+    blind_drive,
+    memoryless_chooser,
+    outcome_rows,
+    own_pace_trials,
+    paired_test_power,
+)
 from tmaze_controller.policy import WithReflex
 from tmaze_sim.batch import BatchSimulator
 from tmaze_sim.oracle import OraclePolicy, max_laps
@@ -74,9 +89,10 @@ def behaviour_summary(
     sequences: Sequence[Sequence[int]],
     reflex: Sequence[float | None] = (),
 ) -> dict[str, Any]:
-    """Mean and sd of fitness and steps over trials, mean distinct rewards and repeats (from the
-    reward sequences), how many trials collected all four rewards, and the mean fraction of
-    steps on which the reflex changed the command (over the trials that report it)."""
+    """Mean, sd and bootstrap 95 % interval of the mean (trials resampled) of fitness and steps,
+    mean distinct rewards and repeats (from the reward sequences), how many trials collected all
+    four rewards, and the mean fraction of steps on which the reflex changed the command (over
+    the trials that report it)."""
     f, s = np.asarray(fitness, float), np.asarray(steps, float)
     r = np.array([x for x in reflex if x is not None], float)
     rewards = np.array([len(set(q)) for q in sequences], float)
@@ -91,8 +107,10 @@ def behaviour_summary(
     return {
         "fitness_mean": mean(f),
         "fitness_sd": sd(f),
+        "fitness_ci95": bootstrap_ci(f),
         "steps_mean": mean(s),
         "steps_sd": sd(s),
+        "steps_ci95": bootstrap_ci(s),
         "rewards_mean": mean(rewards),
         "repeats_mean": mean(repeats),
         "n_all_rewards": int((rewards == N_ARMS).sum()),
@@ -133,13 +151,18 @@ def baselines(
     seeds: Sequence[int] | np.ndarray,
     max_steps: int,
     *,
+    genomes: Mapping[str, np.ndarray] | None = None,
     n_permutations: int = N_PERMUTATIONS,
     seed: int = 0,
     nthread: int = 0,
 ) -> dict[str, Any]:
-    """The three baselines on these trial seeds and timeout. ``memoryless_agent`` pools the
+    """The oracle's three baselines and the blind robot on these trial seeds and timeout, and,
+    with each agent's genome, its reactive controls (`tmaze_analysis.reactive`): ``state_reset``
+    and ``memoryless_own_pace`` per agent, and ``paired`` per agent, the paired memory test of
+    the agent against its state-reset twin with the test's power. ``memoryless_agent`` pools the
     agents' own-frequency baselines and keeps each under ``agents``; an agent without a reward
-    entry has no frequencies, and its baseline draws uniformly (``frequencies_from``)."""
+    entry has no frequencies, and its baseline draws uniformly (``frequencies_from``). Every
+    baseline keeps its per-trial outcomes (``trials``)."""
     trial_seeds = np.asarray(seeds, np.int64)
     n_laps = max_laps(max_steps)
     freqs: dict[str, np.ndarray] = {}
@@ -157,12 +180,22 @@ def baselines(
     for agent, p in freqs.items():
         orders[f"agent:{agent}"] = [memoryless_arms(s, p, n_laps) for s in trial_seeds]
     outcomes = run_oracle(orders, trial_seeds, max_steps, nthread)
+    speed, tuning, blind = blind_drive(trial_seeds, max_steps, nthread=nthread)
+    outcomes["blind_drive"] = blind.outcomes
+    twins = agent_twins(genomes, trial_seeds, max_steps, nthread) if genomes else {}
+    for agent, pair in twins.items():
+        outcomes[f"reset:{agent}"] = pair["state_reset"].outcomes
+        p = freqs.get(agent, UNIFORM)
+        own = own_pace_trials(pair["intact"], memoryless_chooser(p), max_steps)
+        outcomes[f"own_pace:{agent}"] = own
 
     def summary(name: str) -> dict[str, Any]:
         sequences = [o.reward_sequence for o in outcomes[name]]
         return {
             **outcomes_behaviour(outcomes[name]),
             "memory": memory_statistic(sequences, n_permutations, seed),
+            "markov": markov_null_statistic(sequences),
+            "trials": outcome_rows(outcomes[name]),
         }
 
     per_agent = {
@@ -174,14 +207,48 @@ def baselines(
         for agent in freqs
     }
     pooled = [o for agent in freqs for o in outcomes[f"agent:{agent}"]]
-    return {
+    result: dict[str, Any] = {
         "seeds": [int(s) for s in trial_seeds],
         "max_steps": int(max_steps),
         "arms_drawn_per_trial": n_laps,
         "perfect_memory": summary("perfect_memory"),
         "memoryless_uniform": summary("memoryless_uniform"),
         "memoryless_agent": {**outcomes_behaviour(pooled), "agents": per_agent},
+        "blind_drive": {
+            **summary("blind_drive"),
+            "speed": speed,
+            "tuning_fitness": tuning,
+            "tuning_seeds": "tmaze_analysis.reactive.tuning_seeds(20)",
+        },
     }
+    if twins:
+        result["state_reset"] = {a: summary(f"reset:{a}") for a in twins}
+        result["memoryless_own_pace"] = {
+            a: {**summary(f"own_pace:{a}"), "agent_arm_frequencies": [float(v) for v in freqs[a]]}
+            for a in twins
+        }
+        result["agent_rerun"] = {
+            a: summary_of(pair["intact"].outcomes) for a, pair in twins.items()
+        }
+        result["paired"] = {
+            a: {
+                **paired_memory_test(
+                    [o.reward_sequence for o in pair["intact"].outcomes],
+                    [o.reward_sequence for o in pair["state_reset"].outcomes],
+                    [o.fitness for o in pair["intact"].outcomes],
+                    [o.fitness for o in pair["state_reset"].outcomes],
+                    seed,
+                ),
+                "power": paired_test_power(pair["intact"], freqs[a], max_steps, seed=seed),
+            }
+            for a, pair in twins.items()
+        }
+    return result
+
+
+def summary_of(outcomes: Sequence[TrialOutcome]) -> dict[str, Any]:
+    """`outcomes_behaviour` with the per-trial outcomes kept."""
+    return {**outcomes_behaviour(outcomes), "trials": outcome_rows(outcomes)}
 
 
 def fitness_comparison(

@@ -28,10 +28,13 @@ Two simpler tests are wrong here:
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
+from scipy.stats import norm
 
+from tmaze_analysis.intervals import bootstrap_ci, sign_flip_p
 from tmaze_sim.task import N_ARMS
 
 N_PERMUTATIONS = 1000
@@ -95,6 +98,8 @@ def memory_statistic(
         "n_trials": len(sequences),
         "n_permutations": n_permutations,
         "arm_frequencies": [float("nan")] * N_ARMS,
+        "observed_ci95": [float("nan")] * 2,
+        "excess_ci95": [float("nan")] * 2,
     }
     if n_laps == 0:
         return out
@@ -113,12 +118,18 @@ def memory_statistic(
     excess_perm = r_perm[:, is_lap].mean(axis=1) - q_perm[:, is_lap].mean(axis=1)
     # a tolerance for permutations whose excess equals the observed one up to rounding
     at_most = int((excess_perm <= excess + 1e-12).sum())
+    # intervals over trials: each trial's revisits, null terms and laps resampled together
+    trial_laps = is_lap.sum(axis=1)
+    trial_r = (r & is_lap).sum(axis=1)
+    trial_q = np.where(is_lap, q, 0.0).sum(axis=1)
     out.update(
         observed=observed,
         null_mean=null_mean,
         excess=excess,
         p_permutation=(1 + at_most) / (1 + n_permutations),
         arm_frequencies=[float(v) for v in p],
+        observed_ci95=bootstrap_ci(trial_r, trial_laps, seed=seed),
+        excess_ci95=bootstrap_ci(trial_r - trial_q, trial_laps, seed=seed),
     )
     return out
 
@@ -132,3 +143,133 @@ def memory_verdict(m: Mapping[str, Any]) -> str:
         f"revisits {m['observed']:.2f} vs memoryless null {m['null_mean']:.2f}, "
         f"p = {m['p_permutation']:.3f}: {says}"
     )
+
+
+# --- the paired test against the state-reset twin ------------------------------------------
+
+
+def revisit_rate(sequence: Sequence[int]) -> float:
+    """One trial's revisits per lap (entries after the first whose arm was entered before);
+    0 for a trial with no lap, which has no chance to revisit."""
+    laps = len(sequence) - 1
+    return (len(sequence) - len(set(sequence))) / laps if laps > 0 else 0.0
+
+
+def paired_memory_test(
+    agent_sequences: Sequence[Sequence[int]],
+    twin_sequences: Sequence[Sequence[int]],
+    agent_fitness: Sequence[float],
+    twin_fitness: Sequence[float],
+    seed: int = 0,
+) -> dict[str, Any]:
+    """The agent against its state-reset twin, trial for trial on the same seeds.
+
+    Per pair: the twin's revisit rate less the agent's (memory: the agent revisits less) and the
+    agent's fitness less the twin's (memory: the agent scores more). ``p_paired`` is the
+    one-sided sign-flip p of the mean revisit difference (`intervals.sign_flip_p`), the memory
+    test; ``p_paired_fitness`` the same for fitness; each mean difference has a bootstrap 95 %
+    interval over pairs. A network whose state carries nothing from lap to lap has a twin that
+    behaves as it does, and its differences centre on zero."""
+    n = len(agent_sequences)
+    if not n == len(twin_sequences) == len(agent_fitness) == len(twin_fitness):
+        raise ValueError("the agent and its twin need the same trials, one outcome each")
+    revisit = np.array(
+        [
+            revisit_rate(t) - revisit_rate(a)
+            for a, t in zip(agent_sequences, twin_sequences, strict=True)
+        ]
+    )
+    fitness = np.asarray(agent_fitness, float) - np.asarray(twin_fitness, float)
+
+    def mean(x: np.ndarray) -> float:
+        return float(x.mean()) if x.size else float("nan")
+
+    return {
+        "n_pairs": n,
+        "revisit_rate_agent": mean(np.array([revisit_rate(a) for a in agent_sequences])),
+        "revisit_rate_twin": mean(np.array([revisit_rate(t) for t in twin_sequences])),
+        "revisit_difference_mean": mean(revisit),
+        "revisit_difference_ci95": bootstrap_ci(revisit, seed=seed),
+        "p_paired": sign_flip_p(revisit, seed=seed),
+        "fitness_difference_mean": mean(fitness),
+        "fitness_difference_ci95": bootstrap_ci(fitness, seed=seed),
+        "p_paired_fitness": sign_flip_p(fitness, seed=seed),
+        "identical_pairs": int(
+            sum(a == t for a, t in zip(agent_sequences, twin_sequences, strict=True)) if n else 0
+        ),
+    }
+
+
+def paired_verdict(test: Mapping[str, Any], p_adjusted: float | None = None) -> str:
+    """The paired test in words: the revisit rates, the difference's interval and p."""
+    if not test["n_pairs"]:
+        return "no paired trials: memory untestable"
+    p = test["p_paired"] if p_adjusted is None else p_adjusted
+    low, high = test["revisit_difference_ci95"]
+    says = (
+        "the network carries memory" if p < ALPHA else "no evidence that the network carries memory"
+    )
+    which = "Holm-adjusted p" if p_adjusted is not None else "p"
+    return (
+        f"revisits {test['revisit_rate_agent']:.2f} vs {test['revisit_rate_twin']:.2f} with the "
+        f"state reset at every lap (difference {test['revisit_difference_mean']:.2f}, 95 % CI "
+        f"{low:.2f} to {high:.2f}), {which} = {p:.3f}: {says}"
+    )
+
+
+# --- a null that conditions on the previous arm ----------------------------------------------
+
+
+def transition_frequencies(sequences: Sequence[Sequence[int]]) -> np.ndarray:
+    """(4, 4) P(next arm | previous arm) from consecutive entries pooled over trials; a previous
+    arm never followed by another takes the pooled arm frequencies."""
+    counts = np.zeros((N_ARMS, N_ARMS))
+    for s in sequences:
+        for a, b in pairwise(s):
+            counts[a - 1, b - 1] += 1
+    marginal = arm_frequencies(sequences)
+    rows = counts.sum(axis=1, keepdims=True)
+    return np.where(rows > 0, counts / np.maximum(rows, 1), marginal)
+
+
+def markov_null_statistic(sequences: Sequence[Sequence[int]]) -> dict[str, float | int]:
+    """Revisits against a memoryless chooser that conditions on the previous arm: lap j's null
+    revisit probability is the sum, over the arms visited before it, of P(arm | arm at j - 1)
+    (`transition_frequencies`). A robot whose body alternates sides, and so rarely revisits
+    without any memory, is no longer read as remembering. Each term depends only on the laps
+    before it, so sum(revisit - q) is a martingale under this null whatever ends a trial: z is
+    that sum over sqrt(sum q (1 - q)) and p = Phi(z), one-sided (memory: fewer revisits)."""
+    out: dict[str, float | int] = {
+        "observed": float("nan"),
+        "null_mean": float("nan"),
+        "excess": float("nan"),
+        "z": float("nan"),
+        "p_markov": float("nan"),
+        "n_laps": 0,
+    }
+    laps = lap_matrix(sequences)
+    if laps.size == 0 or not (laps[:, 1:] >= 0).any():
+        return out
+    p = transition_frequencies(sequences)
+    onehot = laps[..., None] == np.arange(N_ARMS)
+    before = (np.cumsum(onehot, axis=-2) - onehot) > 0
+    r = (before & onehot).any(axis=-1)
+    previous = np.concatenate([np.full((len(laps), 1), -1), laps[:, :-1]], axis=1)
+    is_lap = (laps >= 0) & (previous >= 0)
+    q = np.where(is_lap, (before * p[np.maximum(previous, 0)]).sum(axis=-1), 0.0)
+    observed, null_mean = float(r[is_lap].mean()), float(q[is_lap].mean())
+    var = float((q[is_lap] * (1 - q[is_lap])).sum())
+    z = (
+        (float(r[is_lap].sum()) - float(q[is_lap].sum())) / np.sqrt(var)
+        if var > 0
+        else float("nan")
+    )
+    out.update(
+        observed=observed,
+        null_mean=null_mean,
+        excess=observed - null_mean,
+        z=float(z),
+        p_markov=float(norm.cdf(z)) if np.isfinite(z) else float("nan"),
+        n_laps=int(is_lap.sum()),
+    )
+    return out

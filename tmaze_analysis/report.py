@@ -63,9 +63,17 @@ from tmaze_analysis.figures import (
     plot_trajectory,
     plot_transition_diagrams,
 )
-from tmaze_analysis.memory import ALPHA, memory_statistic, memory_verdict
+from tmaze_analysis.intervals import holm
+from tmaze_analysis.memory import (
+    ALPHA,
+    markov_null_statistic,
+    memory_statistic,
+    memory_verdict,
+    paired_verdict,
+)
 from tmaze_analysis.order import order_effects
 from tmaze_analysis.trajectory import SEGMENT_ROUTES, SIGNIFICANCE, trajectory_coding
+from tmaze_evolver.provenance import provenance as provenance_of
 from tmaze_sim.maze import DEFAULT_MAZE
 from tmaze_sim.task import TIMEOUT_STEPS
 
@@ -733,32 +741,50 @@ def ablation_blocks(table: Mapping[str, Any], figures: Mapping[str, Path]) -> li
 
 
 def memory_rows(memory: Mapping[str, Any]) -> list[Row]:
-    """Per agent: does it revisit arms less than a memoryless chooser would (the paper's claim
-    of working memory for visited rewards)?"""
+    """Per agent: does its network carry memory of the visited arms (the paper's claim of
+    working memory)? Decided by the paired test against its state-reset twin where it ran
+    (Holm-adjusted across agents), else by the independent-arms statistic, labelled so."""
     rows = []
     for agent, m in memory.items():
-        if m["n_laps"]:
+        if "paired" in m and m["paired"]["n_pairs"]:
+            shows = m["p_paired_holm"] < ALPHA
+            low, high = m["paired"]["revisit_difference_ci95"]
+            ours = (
+                f"{'yes' if shows else 'no'} (reset twin revisits "
+                f"{fmt(m['paired']['revisit_difference_mean'], 2)} more, 95 % CI {fmt(low, 2)} "
+                f"to {fmt(high, 2)}; Holm p = {fmt(m['p_paired_holm'], 3)})"
+            )
+            label = f"fewer revisits than its state-reset twin, paired (Holm p < {ALPHA})"
+        elif m["n_laps"]:
             shows = m["p_permutation"] < ALPHA
             ours = f"{'yes' if shows else 'no'} ({memory_verdict(m).split(':')[0]})"
-            judged = agreement(shows, True)
+            label = (
+                f"fewer revisits than memoryless with its arm frequencies (p < {ALPHA}; "
+                "no reset twin: body and doors not controlled)"
+            )
         else:
-            ours, judged = "n/a (no lap after a first reward)", "n/a"
-        label = f"fewer revisits than memoryless with its arm frequencies (p < {ALPHA})"
-        rows.append([f"memory: {agent}", label, ours, "yes (working memory)", judged])
+            rows.append([f"memory: {agent}", "revisits", "n/a (no lap after a first reward)",
+                         "yes (working memory)", "n/a"])  # fmt: skip
+            continue
+        rows.append(
+            [f"memory: {agent}", label, ours, "yes (working memory)", agreement(shows, True)]
+        )
     return rows
 
 
 BEHAVIOUR_HEADER = [
     "",
-    "fitness",
-    "steps",
+    "fitness: mean ± sd [95 % CI]",
+    "steps: mean ± sd",
     "rewards",
     "repeats",
     "all four",
     "reflex active",
-    "revisit prob.",
-    "memoryless null",
+    "revisit prob. [95 % CI]",
+    "independent-arms null",
     "p (perm.)",
+    "previous-arm null",
+    "p (Markov)",
     "laps",
     "trials",
 ]
@@ -769,45 +795,118 @@ def percent(fraction: float | None) -> str:
     return "n/a" if fraction is None or not math.isfinite(fraction) else f"{100 * fraction:.1f} %"
 
 
+def interval(ci: Sequence[float | None] | None, decimals: int) -> str:
+    """A 95 % interval as '[low, high]'."""
+    low, high = ci if ci else (None, None)
+    return f"[{fmt(low, decimals)}, {fmt(high, decimals)}]"
+
+
+def with_interval(values: Mapping[str, Any], name: str, decimals: int) -> str:
+    """`name`_mean and its `name`_ci95 as 'mean [low, high]'."""
+    return (
+        f"{fmt(values[f'{name}_mean'], decimals)} {interval(values.get(f'{name}_ci95'), decimals)}"
+    )
+
+
 def behaviour_row(name: str, s: Mapping[str, Any], m: Mapping[str, Any]) -> Row:
-    """One line of the behaviour table: a summary and its memory statistic."""
+    """One line of the behaviour table: a summary and its memory statistics."""
+    markov = m.get("markov") or s.get("markov") or {}
     return [
         name,
-        f"{fmt(s['fitness_mean'], 2)} ± {fmt(s['fitness_sd'], 2)}",
+        f"{fmt(s['fitness_mean'], 2)} ± {fmt(s['fitness_sd'], 2)} "
+        + interval(s.get("fitness_ci95"), 2),
         f"{fmt(s['steps_mean'], 0)} ± {fmt(s['steps_sd'], 0)}",
         fmt(s["rewards_mean"], 2),
         fmt(s["repeats_mean"], 2),
         f"{s['n_all_rewards']} of {s['n_trials']}",
         percent(s.get("reflex_active_fraction_mean")),
-        fmt(m["observed"], 2),
+        f"{fmt(m['observed'], 2)} {interval(m.get('observed_ci95'), 2)}",
         fmt(m["null_mean"], 2),
         fmt(m["p_permutation"], 3),
+        fmt(markov.get("null_mean"), 2),
+        fmt(markov.get("p_markov"), 3),
         str(m["n_laps"]),
         str(s["n_trials"]),
     ]
 
 
+PAIRED_HEADER = [
+    "agent",
+    "fitness: agent / reset twin",
+    "fitness difference [95 % CI]",
+    "p (fitness)",
+    "revisits per lap: agent / reset twin",
+    "revisit difference [95 % CI]",
+    "p (paired)",
+    "Holm p",
+    "pairs",
+    "trials for 80 % power",
+    "the network carries memory",
+]
+
+
+def paired_rows(results: Mapping[str, Any]) -> list[Row]:
+    """One row per agent with a state-reset twin: the paired memory test."""
+    rows = []
+    base = results.get("baselines", {})
+    for agent, m in results["memory"].items():
+        if "paired" not in m:
+            continue
+        t = m["paired"]
+        twin = base["state_reset"][agent]
+        rerun = base["agent_rerun"][agent]
+        n80 = t["power"]["n_for_80_percent"]
+        rows.append(
+            [
+                agent,
+                f"{fmt(rerun['fitness_mean'], 2)} / {fmt(twin['fitness_mean'], 2)}",
+                with_interval(t, "fitness_difference", 2),
+                fmt(t["p_paired_fitness"], 3),
+                f"{fmt(t['revisit_rate_agent'], 2)} / {fmt(t['revisit_rate_twin'], 2)}",
+                with_interval(t, "revisit_difference", 2),
+                fmt(t["p_paired"], 3),
+                fmt(m["p_paired_holm"], 3),
+                str(t["n_pairs"]),
+                "more than tried" if n80 is None else str(n80),
+                "yes" if m["p_paired_holm"] < ALPHA else "no",
+            ]
+        )
+    return rows
+
+
 def behaviour_blocks(results: Mapping[str, Any]) -> list[Block]:
-    """Each agent's fitness, steps and memory beside the oracle baselines, with verdicts."""
+    """Each agent's fitness, steps and memory beside the baselines and reactive controls, the
+    paired memory test, and verdicts."""
     behaviour, memory = results["behaviour"], results["memory"]
     base = results.get("baselines")
     rows = [behaviour_row(f"**{a}**", behaviour[a], memory[a]) for a in memory]
     text = [
         Paragraph(
-            "Revisit probability: the share of reward entries after each trial's first whose "
-            "arm was entered before in the trial. Memoryless null: what a chooser drawing every "
-            "lap's arm from the agent's own arm frequencies would revisit on the same laps. "
-            "p: one-sided, the agent's laps permuted across trials "
-            f"({next(iter(memory.values()))['n_permutations']} permutations; arm frequencies "
-            "and lap counts kept). Permuting within a trial would change nothing: a trial's "
-            "revisits are its laps minus its distinct arms in any order."
+            "Fitness: mean ± sd over trials, then the bootstrap 95 % confidence interval of the "
+            "mean (trials resampled); the paper's ± figures are 95 % CIs. Revisit probability: "
+            "the share of reward entries after each trial's first whose arm was entered before "
+            "in the trial, with its 95 % CI. Independent-arms null: what a chooser drawing every "
+            "lap's arm from the agent's own arm frequencies would revisit on the same laps; p: "
+            "one-sided, the agent's laps permuted across trials "
+            f"({next(iter(memory.values()))['n_permutations']} permutations). Previous-arm "
+            "null: the same chooser conditioned on the arm of the lap before (a robot whose body "
+            "alternates sides is not memory); p from its martingale z. Neither null controls "
+            "for what the body and the doors carry from lap to lap: the paired test below does."
         )
     ]
+    paired: list[Block] = []
     if base:
         own = base["memoryless_agent"]["agents"]
-        named = {f"memoryless, {a}'s arm frequencies": own[a] for a in own}
-        named["memoryless uniform"] = base["memoryless_uniform"]
-        named["perfect memory"] = base["perfect_memory"]
+        named = {f"memoryless (oracle), {a}'s arm frequencies": own[a] for a in own}
+        named["memoryless uniform (oracle)"] = base["memoryless_uniform"]
+        named["perfect memory (oracle)"] = base["perfect_memory"]
+        named[f"blind drive ({base['blind_drive']['speed']:g} rad/s, no network)"] = base[
+            "blind_drive"
+        ]
+        for a, s in base.get("state_reset", {}).items():
+            named[f"{a}, state reset at every lap"] = s
+        for a, s in base.get("memoryless_own_pace", {}).items():
+            named[f"memoryless at {a}'s own pace"] = s
         rows += [behaviour_row(name, s, s["memory"]) for name, s in named.items()]
         perfect = base["perfect_memory"]
         text.append(
@@ -815,7 +914,10 @@ def behaviour_blocks(results: Mapping[str, Any]) -> list[Block]:
                 "Baselines: the oracle navigator (true pose, corridor centre lines) driven by "
                 f"the arm choices named, on the demo's {len(base['seeds'])} trial seeds with its "
                 f"{base['max_steps']}-step timeout; they show what the choice of arms alone is "
-                "worth at the oracle's speed."
+                "worth at the oracle's speed. Reactive controls: the blind robot (no network, "
+                "both wheels at the best constant speed of a small grid, chosen on other seeds, "
+                "through the reflex); each agent with its network state zeroed whenever it leaves "
+                "home; memoryless arm choices at the agent's own lap times."
                 + (
                     ""
                     if perfect["n_all_rewards"] == perfect["n_trials"]
@@ -825,9 +927,24 @@ def behaviour_blocks(results: Mapping[str, Any]) -> list[Block]:
                 )
             )
         )
+        if rows_paired := paired_rows(results):
+            paired = [
+                Heading("Does the network carry memory? The paired test"),
+                Paragraph(
+                    "Each agent against itself with its network state zeroed at every lap start, "
+                    "trial for trial on the same seeds: whatever the body, the reflex and the "
+                    "doors carry from lap to lap, both keep; only the network's memory is gone. "
+                    "Differences: the twin's revisits per lap less the agent's, the agent's "
+                    "fitness less the twin's, with bootstrap 95 % CIs over pairs; p: one-sided "
+                    "sign-flip permutation; Holm: adjusted across agents. Power: the least "
+                    "number of trials (of 5, 10, 20, 40) at which this test detects perfect "
+                    "memory against memoryless choices at the agent's own pace 80 % of the time."
+                ),
+                Table(PAIRED_HEADER, rows_paired),
+            ]
     for agent, m in memory.items():
         mine = behaviour[agent]
-        line = f"**{agent}**: fitness {fmt(mine['fitness_mean'], 2)} ± {fmt(mine['fitness_sd'], 2)}"
+        line = f"**{agent}**: fitness {with_interval(mine, 'fitness', 2)} (95 % CI)"
         if base:
             own = base["memoryless_agent"]["agents"][agent]
             line += (
@@ -835,11 +952,18 @@ def behaviour_blocks(results: Mapping[str, Any]) -> list[Block]:
                 f"frequencies ({fmt(own['fitness_mean'], 2)}), "
                 f"{fitness_comparison(mine, base['memoryless_uniform'])} memoryless "
                 f"uniform ({fmt(base['memoryless_uniform']['fitness_mean'], 2)}), "
+                f"{fitness_comparison(mine, base['blind_drive'])} the blind robot "
+                f"({fmt(base['blind_drive']['fitness_mean'], 2)}), "
                 f"{fitness_comparison(mine, base['perfect_memory'])} perfect memory "
                 f"({fmt(base['perfect_memory']['fitness_mean'], 2)}) (Welch's t-tests, p < 0.05)"
             )
-        text.append(Paragraph(f"{line}. {memory_verdict(m).capitalize()}."))
-    return [Heading("Behaviour and memory"), Table(BEHAVIOUR_HEADER, rows), *text]
+        verdict = (
+            paired_verdict(m["paired"], m["p_paired_holm"])
+            if "paired" in m
+            else memory_verdict(m) + " (independent-arms null only)"
+        )
+        text.append(Paragraph(f"{line}. {verdict[0].upper()}{verdict[1:]}."))
+    return [Heading("Behaviour and memory"), Table(BEHAVIOUR_HEADER, rows), *text, *paired]
 
 
 def figure_blocks(figures: Mapping[str, Path], names: Sequence[str]) -> list[Block]:
@@ -1003,12 +1127,18 @@ def analyze(
     n_train: int = N_TRAIN,
     baseline_seeds: Sequence[int] | np.ndarray | None = None,
     baseline_steps: int | None = None,
+    genomes: Mapping[str, np.ndarray] | None = None,
+    provenance: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run every analysis, write figures, results.json and the report; return the results.
 
     `ablation`: {condition: {"fitness": values, "steps": values}}. With `baseline_seeds` and
-    `baseline_steps` (the demo's trial seeds and timeout) the oracle baselines run too. Returns
-    the JSON-ready results exactly as written to results.json.
+    `baseline_steps` (the demo's trial seeds and timeout) the baselines run too: the oracle's,
+    the blind robot, and with `genomes` ({agent: genome}) each agent's reactive controls and the
+    paired memory test against its state-reset twin (`memory.paired_memory_test`, Holm-adjusted
+    across agents). `provenance` (seeds and per-trial outcomes of the stages before) is written
+    beside the code, libraries and machine. Returns the JSON-ready results exactly as written
+    to results.json.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -1033,8 +1163,31 @@ def analyze(
             for a, t in trials_by_agent.items()
         },
     }
+    for a, t in trials_by_agent.items():
+        results["memory"][a]["markov"] = markov_null_statistic([x.reward_sequence for x in t])
+    adjust(results["memory"], "p_permutation")
     if baseline_seeds is not None and baseline_steps is not None:
-        results["baselines"] = baselines(trials_by_agent, baseline_seeds, baseline_steps)
+        base = baselines(trials_by_agent, baseline_seeds, baseline_steps, genomes=genomes)
+        results["baselines"] = base
+        for a, test in base.get("paired", {}).items():
+            results["memory"][a].update(paired=test, p_paired=test["p_paired"])
+        adjust(results["memory"], "p_paired")
+    results["provenance"] = {
+        **provenance_of(),
+        **(provenance or {}),
+        "demo_trials": {
+            a: [
+                {
+                    "seed": x.seed,
+                    "fitness": x.fitness,
+                    "steps": len(x.pose),
+                    "reward_sequence": list(x.reward_sequence),
+                }
+                for x in t
+            ]
+            for a, t in trials_by_agent.items()
+        },
+    }
     top = max(trials_by_agent, key=lambda a: mean_fitness(trials_by_agent[a]))
     reference = reference_matrix(trial_matrices(trials_by_agent[top][:n_train], n_bins))
     agent, trial = best_trial(trials_by_agent)
@@ -1079,6 +1232,13 @@ def analyze(
     return clean
 
 
+def adjust(per_agent: Mapping[str, dict[str, Any]], key: str) -> None:
+    """Holm-adjust `key`'s p-values across agents, written beside it as `key`_holm."""
+    agents = [a for a, m in per_agent.items() if key in m]
+    for a, p in zip(agents, holm([per_agent[a][key] for a in agents]), strict=True):
+        per_agent[a][f"{key}_holm"] = p
+
+
 def print_summary(results: dict[str, Any], out: Path) -> None:
     """The headline numbers and where everything went."""
     meta = results["meta"]
@@ -1096,11 +1256,15 @@ def print_summary(results: dict[str, Any], out: Path) -> None:
         )
     for agent, m in results["memory"].items():
         b = results["behaviour"][agent]
-        print(f"{agent}: fitness {fmt(b['fitness_mean'], 2)}; {memory_verdict(m)}")
-    for name in ("perfect_memory", "memoryless_uniform", "memoryless_agent"):
+        says = (
+            paired_verdict(m["paired"], m["p_paired_holm"]) if "paired" in m else memory_verdict(m)
+        )
+        print(f"{agent}: fitness {fmt(b['fitness_mean'], 2)}; {says}")
+    for name in ("perfect_memory", "memoryless_uniform", "memoryless_agent", "blind_drive"):
         if base := results.get("baselines", {}).get(name):
             print(
-                f"baseline {name}: fitness {fmt(base['fitness_mean'], 2)}, "
-                f"steps {fmt(base['steps_mean'], 0)} ({base['n_trials']} oracle trials)"
+                f"baseline {name}: fitness {fmt(base['fitness_mean'], 2)} "
+                f"{interval(base.get('fitness_ci95'), 2)} (95 % CI), "
+                f"steps {fmt(base['steps_mean'], 0)} ({base['n_trials']} trials)"
             )
     print(f"results.json, report.html, report.md and {len(results['figures'])} figures in {out}")

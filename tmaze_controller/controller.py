@@ -88,6 +88,12 @@ class Controller:
             else ablation_rngs(self.ablation_seed, self._trial_seeds)
         )
 
+    def zero_state(self, rows: np.ndarray) -> None:
+        """R = 0 in these rows only, as at a trial's start; the others and every ablation
+        generator run on (the state-reset control, tmaze_analysis.reactive)."""
+        self._r[rows] = 0.0
+        self._u[rows, N_INPUTS:] = 0.0
+
     def step(
         self, proximity: np.ndarray, accelerometer: np.ndarray, camera: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:

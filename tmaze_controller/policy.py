@@ -65,3 +65,22 @@ class WithReflex:
         command, changed = wheel_command(wheels, avoidance)
         self.reflex_steps[ids] += changed
         return command
+
+
+class ConstantDrive:
+    """No network at all: both wheels of each row at one constant speed (rad/s), one for all
+    rows or one per row. Under `WithReflex` it is the blind robot of the reactive controls
+    (tmaze_analysis.reactive): whatever it scores, the body, the reflex and the doors score
+    without memory."""
+
+    def __init__(self, speed: float | np.ndarray) -> None:
+        self.speed = np.asarray(speed, float)
+        if self.speed.ndim > 1 or not np.isfinite(self.speed).all():
+            raise ValueError(f"constant drive speeds must be finite, one or one per row: {speed}")
+
+    def reset(self, ids: np.ndarray) -> None:
+        """Nothing to forget."""
+
+    def __call__(self, readings: Readings, ids: np.ndarray) -> np.ndarray:
+        speed = self.speed if self.speed.ndim == 0 else self.speed[ids]
+        return np.repeat(np.broadcast_to(speed, (len(ids),))[:, None], 2, axis=1)

@@ -43,6 +43,7 @@ from tmaze_sim.sensing import sensor_noise
 from .config import PRESETS
 from .fast import FastEvaluator
 from .ga import initial_population
+from .provenance import cpu_model
 from .run import estimate_duration
 
 POPULATION, TRIALS, STEPS = 50, 5, 400
@@ -54,20 +55,9 @@ TARGETS = {
 }
 
 
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
 def machine() -> dict:
     return {
-        "cpu": _cpu_model(),
+        "cpu": cpu_model(),
         "cores": os.cpu_count(),
         "load_average": [round(x, 2) for x in os.getloadavg()],
         "python": platform.python_version(),

@@ -262,7 +262,10 @@ class Study:
 
     def _stage_report(self) -> None:
         from tmaze_analysis.agents import load_agents
+        from tmaze_analysis.reactive import tuning_seeds
         from tmaze_analysis.report import analyze, print_summary
+        from tmaze_controller.genome import load_genome
+        from tmaze_evolver.run import derive_run_seed
         from tmaze_study.ablation_run import read_ablation_trials, values_by_condition
         from tmaze_study.demo import demo_trial_seeds
 
@@ -272,14 +275,31 @@ class Study:
             progress=self.progress,
         )
         runs = self.run_dirs
-        ablation = values_by_condition(read_ablation_trials(self.out / "ablation"))
+        ablation_trials = read_ablation_trials(self.out / "ablation")
+        demo_seeds = demo_trial_seeds(self.study.seed, self.study.demo_trials)
+        genomes = {p.stem: load_genome(p) for p in self.agent_files}
+        evo = self.study.evolution
         results = analyze(
             agents,
             self.out / "report",
             run_dirs=runs,
-            ablation=ablation,
-            baseline_seeds=demo_trial_seeds(self.study.seed, self.study.demo_trials),
+            ablation=values_by_condition(ablation_trials),
+            baseline_seeds=demo_seeds,
             baseline_steps=self.study.demo_steps,
+            genomes={a: genomes[a] for a in agents},
+            provenance={
+                "study": self.study.to_dict(),
+                "seeds": {
+                    "evolution_runs": [derive_run_seed(evo.seed, k) for k in range(evo.runs)]
+                    if not self.study.agents
+                    else "bundled runs: each run's config.json",
+                    "demo": [int(x) for x in demo_seeds],
+                    "baselines": [int(x) for x in demo_seeds],
+                    "blind_drive_tuning": [int(x) for x in tuning_seeds(20)],
+                    "ablation": sorted({int(r["seed"]) for r in ablation_trials}),
+                },
+                "ablation_trials": ablation_trials,
+            },
         )
         print_summary(results, self.out / "report")
 
