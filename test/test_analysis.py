@@ -498,3 +498,71 @@ def test_analyze_writes_every_section_figure_and_report(tmp_path, route_coded):
     assert "58.0" in md and "| verdict |" in md
     for name in ("ablation.csv", "ablation.json", "ablation.md"):
         assert (out / name).exists()
+
+
+# --- intervals, both readings of "% of the bins", the lap clock, Holm -----------------------
+def test_decoding_intervals_and_both_readings_of_percent_exact(route_coded):
+    res = spatial_decoding_by_agent(route_coded, controls=control_sources(route_coded))
+    pooled = res["pooled"]
+    low, high = pooled["percent_exact_ci95"]
+    assert low <= pooled["percent_exact"] <= high
+    low, high = pooled["mean_error_bins_ci95"]
+    assert low <= pooled["mean_error_bins"] <= high
+    assert 0 <= pooled["percent_exact_bin_average"] <= 100
+    for name in ("inputs", "unevolved", "lap_clock", "majority"):
+        c = res["controls"][name]
+        assert c["p_rnn_beyond"] <= c["p_rnn_beyond_holm"] <= 1
+        assert len(c["percent_exact_ci95"]) == 2
+
+
+def test_the_bin_average_weighs_bins_not_visits():
+    from tmaze_analysis.decoding import DecodingOutcome, summarise_decoding
+
+    # trial 0 decodes bins 0, 1 and 2 right; trial 1 visits bin 3 only and gets it wrong
+    outcome = DecodingOutcome(
+        true=np.array([0, 1, 2, 3]),
+        predicted=np.array([0, 1, 2, 0]),
+        chance_exact=np.zeros(4),
+        chance_error=np.zeros(4),
+        referenced=np.ones(4, bool),
+        trial=np.array([0, 0, 0, 1]),
+    )
+    s = summarise_decoding(outcome)
+    assert s["percent_exact"] == 75.0 and s["percent_exact_bin_average"] == 75.0
+    outcome = DecodingOutcome(
+        true=np.array([0, 0, 0, 3]),
+        predicted=np.array([0, 0, 0, 0]),
+        chance_exact=np.zeros(4),
+        chance_error=np.zeros(4),
+        referenced=np.ones(4, bool),
+        trial=np.array([0, 1, 2, 3]),
+    )
+    s = summarise_decoding(outcome)
+    assert s["percent_exact"] == 75.0 and s["percent_exact_bin_average"] == 50.0
+
+
+def test_lap_clock_knows_route_and_time_and_nothing_sensed(route_coded):
+    from tmaze_analysis.controls import LAP_CLOCK_ROUTE_WEIGHT, lap_clock_activity
+
+    trial = route_coded["agent0"][0]
+    clock = lap_clock_activity(trial)
+    laps = trial_laps(trial)
+    first = laps[0]
+    assert clock[first.start, 4] == 0 and clock[first.start + 7, 4] == 7
+    assert clock[first.start, first.route - 1] == LAP_CLOCK_ROUTE_WEIGHT
+    assert clock[: first.start, :4].sum() == 0  # no route before the first lap
+
+
+def test_route_p_values_are_holm_adjusted_across_segments_and_sources(route_coded):
+    sources = control_sources(route_coded)
+    res = trajectory_coding(route_coded, controls={k: sources[k] for k in ("inputs", "unevolved")})
+    family = [res[s] for s in res] + [c for s in res for c in res[s]["controls"].values()]
+    assert len(family) == 15
+    for r in family:
+        assert r["p_permutation"] <= r["p_permutation_holm"] <= 1
+    smallest = min(family, key=lambda r: r["p_permutation"])
+    assert smallest["p_permutation_holm"] == pytest.approx(
+        min(1.0, 15 * smallest["p_permutation"])
+    )
+    low, high = res["seg1"]["balanced_accuracy_ci95"]
+    assert low <= res["seg1"]["balanced_accuracy"] <= high

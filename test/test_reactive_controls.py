@@ -16,16 +16,16 @@ from tmaze_analysis.memory import (
     transition_frequencies,
 )
 from tmaze_analysis.reactive import (
-    Lap,
+    LapTimes,
     Run,
     agent_twins,
     constant_drive,
     home_dwell,
+    lap_times,
     memoryless_chooser,
     own_pace_trial,
     paired_test_power,
     perfect_chooser,
-    trial_laps,
 )
 from tmaze_controller.controller import Controller
 from tmaze_controller.policy import RNNPolicy
@@ -39,16 +39,16 @@ DEMO_TRIALS = 20  # the demo's seed-set size
 UNIFORM = np.full(4, 0.25)
 # a lap at about an agent's pace: reward entered 350 steps after leaving home, home at 1000,
 # the next lap 1050 steps after this one began (so at most 5 laps in the 5000-step timeout)
-PACE = Lap(start=0, reward=350, home=1000, length=1050)
+PACE = LapTimes(start=0, reward=350, home=1000, length=1050)
 
 
-def paced_laps(first: int = 20) -> list[Lap]:
+def paced_laps(first: int = 20) -> list[LapTimes]:
     """An agent that drives laps at PACE until the timeout (its last lap cut short)."""
     laps, t = [], first
     while t + PACE.length < TIMEOUT_STEPS:
-        laps.append(Lap(t, PACE.reward, PACE.home, PACE.length))
+        laps.append(LapTimes(t, PACE.reward, PACE.home, PACE.length))
         t += PACE.length
-    laps.append(Lap(t, PACE.reward, None, None))
+    laps.append(LapTimes(t, PACE.reward, None, None))
     return laps
 
 
@@ -114,8 +114,8 @@ def test_trial_laps_from_events():
         {"event": "lap_start", "step": 1070},
         {"event": "reward", "step": 1400, "arm": 3, "repeat": False},
     ]
-    assert trial_laps(events) == [Lap(20, 350, 1000, 1050), Lap(1070, 330, None, None)]
-    assert home_dwell([trial_laps(events)]) == 50
+    assert lap_times(events) == [LapTimes(20, 350, 1000, 1050), LapTimes(1070, 330, None, None)]
+    assert home_dwell([lap_times(events)]) == 50
 
 
 def test_own_pace_choosers_by_hand():
@@ -133,7 +133,8 @@ def test_own_pace_choosers_by_hand():
 
 
 def test_own_pace_goes_on_after_an_agent_that_finished():
-    laps = [Lap(20 + k * 1050, 350, 1000, 1050) for k in range(3)] + [Lap(3170, 350, 1000, None)]
+    laps = [LapTimes(20 + k * 1050, 350, 1000, 1050) for k in range(3)]
+    laps.append(LapTimes(3170, 350, 1000, None))
     rng = np.random.default_rng(3)
     out = own_pace_trial(laps, laps[:-1], memoryless_chooser(UNIFORM), rng, 5000, 50, True)
     assert len(out.reward_sequence) >= 4  # not cut off where the agent stopped

@@ -26,6 +26,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from tmaze_analysis.decoding import Trial
+from tmaze_analysis.trajectory import trial_laps
 from tmaze_controller.genome import N_INPUTS, N_NEURONS
 from tmaze_controller.network import rnn_step, unpack_genomes
 from tmaze_controller.sensors import (
@@ -35,10 +36,16 @@ from tmaze_controller.sensors import (
     proximity_input,
 )
 from tmaze_evolver.ga import GAConfig, GeneticAlgorithm
+from tmaze_sim.task import N_ARMS
 
 # The GA seed whose initial population supplies the unevolved networks (documented, fixed).
 UNEVOLVED_SEED = 0
-CONTROL_SOURCES = ("inputs", "unevolved")
+CONTROL_SOURCES = ("inputs", "unevolved", "lap_clock")
+# the controls of route decoding: the lap clock holds the lap's route itself
+ROUTE_CONTROL_SOURCES = ("inputs", "unevolved")
+# lap-clock features: the route's one-hot weighs as this many steps of the clock, so that bins
+# are told apart by route first and by time within it
+LAP_CLOCK_ROUTE_WEIGHT = 1000.0
 
 
 class SensedTrial(Trial, Protocol):
@@ -98,6 +105,21 @@ def offline_activity(genome: np.ndarray, inputs: Sequence[np.ndarray]) -> list[n
     return [activity[i, : len(xi)] for i, xi in enumerate(inputs)]
 
 
+def lap_clock_activity(trial: Trial) -> np.ndarray:
+    """(T, 5) features with no sensing at all: the route of the lap under way (one-hot, x
+    `LAP_CLOCK_ROUTE_WEIGHT`; zero before the first lap and in a lap without a reward) and the
+    steps since that lap began (since the trial began, before the first lap). A decoder that
+    places the robot from these alone reads how repeatable the paths are, not a code."""
+    n = len(trial.bin)
+    out = np.zeros((n, 1 + N_ARMS))
+    out[:, N_ARMS] = np.arange(n)
+    for lap in trial_laps(trial):
+        out[lap.start : lap.stop, N_ARMS] = np.arange(lap.stop - lap.start)
+        if lap.route is not None:
+            out[lap.start : lap.stop, lap.route - 1] = LAP_CLOCK_ROUTE_WEIGHT
+    return out
+
+
 def with_activity(trial: Trial, activity: np.ndarray) -> Trial:
     """A shallow copy of a trial whose activity is replaced (the decoders read only that)."""
     view = copy.copy(trial)
@@ -120,6 +142,7 @@ def control_sources(
         sources["unevolved"][agent] = [
             with_activity(t, a) for t, a in zip(trials, unevolved, strict=True)
         ]
+        sources["lap_clock"][agent] = [with_activity(t, lap_clock_activity(t)) for t in trials]
     return sources
 
 
@@ -130,5 +153,9 @@ def control_description(seed: int = UNEVOLVED_SEED) -> dict[str, Any]:
         "unevolved": (
             f"activity of genome k of the initial population of GeneticAlgorithm(GAConfig(), "
             f"seed={seed}) for agent k, run offline on the recorded inputs"
+        ),
+        "lap_clock": (
+            "no sensing: the route of the lap under way (one-hot) and the steps since the lap "
+            "began; place decoding only (it holds the route)"
         ),
     }

@@ -33,6 +33,7 @@ from typing import Any, Protocol
 import numpy as np
 from scipy.spatial.distance import cdist
 
+from tmaze_analysis.intervals import N_BOOTSTRAP, bootstrap_ci, holm, percentile_interval
 from tmaze_analysis.permutation import paired_swap_p
 from tmaze_sim.maze import DEFAULT_MAZE, Maze
 
@@ -207,16 +208,53 @@ def mean_or_nan(values: np.ndarray) -> float:
     return float(np.mean(values)) if len(values) else float("nan")
 
 
+def bin_average(by_bin: np.ndarray) -> float:
+    """The other reading of the paper's "% of the bins": per bin, the share of the test trials
+    that visited it in which it was decoded exactly, averaged over bins (NaN: none visited)."""
+    seen = np.isfinite(by_bin).sum(axis=0)
+    if not seen.any():
+        return float("nan")
+    return float((np.nansum(by_bin, axis=0)[seen > 0] / seen[seen > 0]).mean())
+
+
+def bin_average_samples(by_bin: np.ndarray, n_boot: int = N_BOOTSTRAP, seed: int = 0) -> np.ndarray:
+    """`bin_average` of (trials, bins) exactness over test trials resampled with replacement."""
+    if len(by_bin) == 0:
+        return np.zeros(0)
+    idx = np.random.default_rng(seed).integers(0, len(by_bin), size=(n_boot, len(by_bin)))
+    return np.array([bin_average(by_bin[i]) for i in idx])
+
+
 def summarise_decoding(outcome: DecodingOutcome, maze: Maze = DEFAULT_MAZE) -> dict[str, Any]:
-    """Percent exact, mean error (bins and metres), per-bin mean error, counts and chance."""
+    """Percent exact (per test trial and bin, and per bin averaged over trials), mean error
+    (bins and metres), per-bin mean error, counts and chance; bootstrap 95 % intervals over test
+    trials (`outcome.trial` names the units)."""
     n_bins = len(maze.bin_centers)
     error = maze.bin_distance(outcome.true, outcome.predicted)
     error_m = np.linalg.norm(
         maze.bin_centers[outcome.true] - maze.bin_centers[outcome.predicted], axis=1
     )
+    trials = (
+        np.unique(outcome.trial, return_inverse=True)[1] if len(outcome.trial) else outcome.trial
+    )
+    n_units = int(trials.max()) + 1 if len(trials) else 0
+    exact = (error == 0).astype(float)
+
+    def per_trial(values: np.ndarray) -> np.ndarray:
+        return np.bincount(trials, weights=values, minlength=n_units)
+
+    count = per_trial(np.ones_like(exact))
+    by_bin = np.full((n_units, n_bins), np.nan)
+    by_bin[trials, outcome.true] = exact
     return {
-        "percent_exact": 100 * mean_or_nan(error == 0),
+        "percent_exact": 100 * mean_or_nan(exact),
+        "percent_exact_ci95": [100 * v for v in bootstrap_ci(per_trial(exact), count)],
+        "percent_exact_bin_average": 100 * bin_average(by_bin),
+        "percent_exact_bin_average_ci95": [
+            100 * v for v in percentile_interval(bin_average_samples(by_bin))
+        ],
         "mean_error_bins": mean_or_nan(error),
+        "mean_error_bins_ci95": bootstrap_ci(per_trial(error), count),
         "mean_error_m": mean_or_nan(error_m),
         "chance_percent_exact": 100 * mean_or_nan(outcome.chance_exact),
         "chance_mean_error_bins": mean_or_nan(outcome.chance_error),
@@ -273,6 +311,9 @@ def spatial_decoding_by_agent(
             "agents": summary["agents"],
             "p_rnn_beyond": paired_swap_p(*ours, *trial_hits(outcomes, n_test)),
         }
+    adjusted = holm([c["p_rnn_beyond"] for c in result["controls"].values()])
+    for c, p in zip(result["controls"].values(), adjusted, strict=True):
+        c["p_rnn_beyond_holm"] = p
     result["controls"]["chance"] = {
         "percent_exact": result["pooled"]["chance_percent_exact"],
         "mean_error_bins": result["pooled"]["chance_mean_error_bins"],
@@ -291,7 +332,12 @@ def pooled_and_agents(
         a: {**summarise_decoding(o, maze), "n_test_trials": len(trials_by_agent[a]) - n_train}
         for a, o in outcomes.items()
     }
-    pooled = summarise_decoding(DecodingOutcome.concat(list(outcomes.values())), maze)
+    # test trials numbered apart across agents, so that the pooled intervals resample trials
+    offsets = np.cumsum([0, *(len(trials_by_agent[a]) - n_train for a in outcomes)])
+    renumbered = [
+        replace(o, trial=o.trial + k) for o, k in zip(outcomes.values(), offsets, strict=False)
+    ]
+    pooled = summarise_decoding(DecodingOutcome.concat(renumbered), maze)
     n_test = sum(s["n_test_trials"] for s in agents.values())
     return {
         "pooled": {**pooled, "n_test_trials": n_test, "n_train_trials_per_agent": n_train},

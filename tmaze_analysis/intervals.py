@@ -43,15 +43,10 @@ def bootstrap_ci(
     num, den = num[keep], den[keep]
     if num.size == 0:
         return [float("nan"), float("nan")]
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, num.size, size=(n_boot, num.size))
-    sums = den[idx].sum(axis=1)
-    if (sums == 0).any():
+    sums = resample_sums(np.stack([num, den], axis=1), n_boot, seed)
+    if (sums[:, 1] == 0).any():
         return [float("nan"), float("nan")]
-    stat = num[idx].sum(axis=1) / sums
-    tail = 100 * (1 - confidence) / 2
-    low, high = np.percentile(stat, [tail, 100 - tail])
-    return [float(low), float(high)]
+    return percentile_interval(sums[:, 0] / sums[:, 1], confidence)
 
 
 def sign_flip_p(
@@ -85,3 +80,37 @@ def holm(p_values: Sequence[float]) -> list[float]:
         running = max(running, min(1.0, (m - rank) * p[i]))
         out[i] = running
     return [float(v) for v in out]
+
+
+def resample_sums(values: np.ndarray, n_boot: int = N_BOOTSTRAP, seed: int = 0) -> np.ndarray:
+    """(n_boot, ...) sums over units (axis 0 of `values`) resampled with replacement."""
+    values = np.asarray(values, float)
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(values), size=(n_boot, len(values)))
+    return values[idx].sum(axis=1)
+
+
+def percentile_interval(samples: np.ndarray, confidence: float = CONFIDENCE) -> list[float]:
+    """[low, high] percentiles of bootstrap samples, NaN ones left out ([NaN, NaN] if all)."""
+    samples = np.asarray(samples, float)
+    samples = samples[np.isfinite(samples)]
+    if samples.size == 0:
+        return [float("nan"), float("nan")]
+    tail = 100 * (1 - confidence) / 2
+    low, high = np.percentile(samples, [tail, 100 - tail])
+    return [float(low), float(high)]
+
+
+def class_rate_ci(hits: np.ndarray, n: np.ndarray, seed: int = 0) -> list[float]:
+    """Interval of the mean per-class hit rate (balanced accuracy) from (units, classes) hits
+    and counts, units resampled together with all their classes; [NaN, NaN] without units."""
+    hits, n = np.asarray(hits, float), np.asarray(n, float)
+    if len(hits) == 0:
+        return [float("nan"), float("nan")]
+    h, c = resample_sums(hits, seed=seed), resample_sums(n, seed=seed)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rate = np.where(c > 0, h / c, np.nan)
+    has = np.isfinite(rate).any(axis=1)
+    mean = np.full(len(rate), np.nan)
+    mean[has] = np.nanmean(rate[has], axis=1)
+    return percentile_interval(mean)

@@ -136,7 +136,7 @@ def agent_twins(
 
 
 @dataclass(frozen=True)
-class Lap:
+class LapTimes:
     """One lap of a trial, in steps: its start; the reward entry and the return home, each
     counted from the start (None: not reached); its length to the next lap's start (None for a
     trial's last lap)."""
@@ -147,7 +147,7 @@ class Lap:
     length: int | None
 
 
-def trial_laps(events: Sequence[TaskEvent]) -> list[Lap]:
+def lap_times(events: Sequence[TaskEvent]) -> list[LapTimes]:
     """A trial's laps from its task events (the first reward entry of a lap counts)."""
     starts = [int(e["step"]) for e in events if e["event"] == "lap_start"]
     laps = []
@@ -161,7 +161,7 @@ def trial_laps(events: Sequence[TaskEvent]) -> list[Lap]:
             return next((int(e["step"]) - start for e in inside if e["event"] == name), None)
 
         laps.append(
-            Lap(
+            LapTimes(
                 start,
                 first("reward"),
                 first("route_completed"),
@@ -186,7 +186,7 @@ def perfect_chooser(visited: set[int], rng: np.random.Generator) -> int:
     return int(left[rng.integers(len(left))])
 
 
-def home_dwell(laps_by_trial: Sequence[Sequence[Lap]]) -> int:
+def home_dwell(laps_by_trial: Sequence[Sequence[LapTimes]]) -> int:
     """Median steps from coming home to leaving again, over the laps that did both (a finished
     trial's last lap gets it to end; 0 without such a lap)."""
     dwell = [
@@ -199,8 +199,8 @@ def home_dwell(laps_by_trial: Sequence[Sequence[Lap]]) -> int:
 
 
 def own_pace_trial(
-    laps: Sequence[Lap],
-    pool: Sequence[Lap],
+    laps: Sequence[LapTimes],
+    pool: Sequence[LapTimes],
     choose: Chooser,
     rng: np.random.Generator,
     max_steps: int,
@@ -218,7 +218,7 @@ def own_pace_trial(
     t = laps[0].start if laps else max_steps
     own = list(laps)
     if ended_home and own and own[-1].length is None and own[-1].home is not None:
-        own[-1] = Lap(own[-1].start, own[-1].reward, own[-1].home, own[-1].home + dwell)
+        own[-1] = LapTimes(own[-1].start, own[-1].reward, own[-1].home, own[-1].home + dwell)
     i = 0
     while t < max_steps:
         if i < len(own):
@@ -262,7 +262,7 @@ def own_pace_trials(
 ) -> list[TrialOutcome]:
     """`own_pace_trial` for every trial of an agent's run, each with a generator seeded by
     (stream, the trial seed)."""
-    laps = [trial_laps(e) for e in run.events]
+    laps = [lap_times(e) for e in run.events]
     pool = [lap for trial in laps for lap in trial if lap.length is not None]
     dwell = home_dwell(laps)
     out = []
@@ -302,7 +302,7 @@ def paired_test_power(
     per size n, `n_sets` sets of n trials drawn from the agent's (their laps kept), each trial
     run by both choosers, the share of sets with p < alpha; ``n_for_80_percent`` is the least
     size tried that reaches 0.8 (None if none does)."""
-    laps = [trial_laps(e) for e in run.events]
+    laps = [lap_times(e) for e in run.events]
     pool = [lap for trial in laps for lap in trial if lap.length is not None]
     dwell = home_dwell(laps)
     ended = [o.rewards == N_ARMS and o.steps < max_steps for o in run.outcomes]

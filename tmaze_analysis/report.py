@@ -47,7 +47,12 @@ from tmaze_analysis.ablation_stats import (
     write_ablation_markdown,
 )
 from tmaze_analysis.baselines import agent_behaviour, baselines, fitness_comparison
-from tmaze_analysis.controls import SensedTrial, control_description, control_sources
+from tmaze_analysis.controls import (
+    ROUTE_CONTROL_SOURCES,
+    SensedTrial,
+    control_description,
+    control_sources,
+)
 from tmaze_analysis.curves import evolution_curves
 from tmaze_analysis.decoding import (
     Trial,
@@ -154,11 +159,18 @@ def jsonable(obj: Any) -> Any:
 
 
 # --- verdicts ------------------------------------------------------------------------------
-def verdict(ours: float | None, paper: float, metric: Metric) -> str:
-    """'similar' within tolerance, else 'better' or 'worse' in the metric's direction."""
+def verdict(
+    ours: float | None, paper: float, metric: Metric, ci: Sequence[float | None] | None = None
+) -> str:
+    """'similar' when the paper's value lies in our 95 % interval (or, without one, within the
+    metric's tolerance), else 'better' or 'worse' in the metric's direction."""
     if ours is None or not math.isfinite(ours):
         return "n/a"
-    if abs(ours - paper) <= metric.tolerance:
+    low, high = ci if ci else (None, None)
+    if low is not None and high is not None and math.isfinite(low) and math.isfinite(high):
+        if low <= paper <= high:
+            return "similar"
+    elif abs(ours - paper) <= metric.tolerance:
         return "similar"
     return "better" if (ours > paper) == metric.higher_is_better else "worse"
 
@@ -189,15 +201,21 @@ def fmt(value: float | None, decimals: int) -> str:
 Row = list[str]
 
 
-def metric_row(section: str, key: str, ours: float | None, paper: float) -> Row:
-    """Section, metric, ours, paper, verdict."""
+def metric_row(
+    section: str,
+    key: str,
+    ours: float | None,
+    paper: float,
+    ci: Sequence[float | None] | None = None,
+) -> Row:
+    """Section, metric, ours (with its 95 % CI where there is one), paper, verdict."""
     m = METRICS[key]
     return [
         section,
         m.label,
-        fmt(ours, m.decimals),
+        fmt(ours, m.decimals) + (f" {interval(ci, m.decimals)}" if ci else ""),
         fmt(paper, m.decimals),
-        verdict(ours, paper, m),
+        verdict(ours, paper, m, ci),
     ]
 
 
@@ -281,23 +299,29 @@ def not_comparable(setting: Mapping[str, Any]) -> str | None:
     )
 
 
-def beyond(p_rnn_beyond: float | None) -> bool:
-    """Whether the paired permutation test finds the evolved network better than a control."""
-    return p_rnn_beyond is not None and p_rnn_beyond < SIGNIFICANCE
+def beyond(control: Mapping[str, Any]) -> bool:
+    """Whether the paired permutation test finds the evolved network better than a control
+    (Holm-adjusted across the family of comparisons where it was)."""
+    p = control.get("p_rnn_beyond_holm", control.get("p_rnn_beyond"))
+    return p is not None and p < SIGNIFICANCE
 
 
 def spatial_verdict(pooled: Mapping[str, Any], controls: Mapping[str, Any]) -> str:
     """The evolved network's % exact against its controls' and the majority baseline's."""
     inputs, unevolved = controls["inputs"], controls["unevolved"]
+    clock = controls.get("lap_clock")
     head = (
         f"RNN {fmt(pooled['percent_exact'], 1)} % vs inputs {fmt(inputs['percent_exact'], 1)} %, "
         f"unevolved {fmt(unevolved['percent_exact'], 1)} %"
+        + (f", lap clock {fmt(clock['percent_exact'], 1)} %" if clock else "")
     )
-    if not beyond(controls["majority"]["p_rnn_beyond"]):
+    if not beyond(controls["majority"]):
         tail = "no place code beyond always guessing the most frequent bin"
-    elif not beyond(inputs["p_rnn_beyond"]):
+    elif not beyond(inputs):
         tail = "no place code beyond the sensors"
-    elif not beyond(unevolved["p_rnn_beyond"]):
+    elif clock and not beyond(clock):
+        tail = "no place code beyond a clock of the lap (its route and time, no sensing)"
+    elif not beyond(unevolved):
         tail = "place code beyond the sensors, but no more than an unevolved network's"
     else:
         tail = "place code beyond the sensors and beyond an unevolved network"
@@ -320,8 +344,8 @@ def route_verdict(seg: Mapping[str, Any]) -> str:
     if few := too_few_laps(seg):
         return few
     head = f"RNN {fmt(seg['balanced_accuracy'], 1)} % (p {fmt(seg['p_permutation'], 4)})"
-    if not seg["coded"]:
-        return f"{head}: no route code"
+    if seg.get("p_permutation_holm", seg["p_permutation"]) >= SIGNIFICANCE:
+        return f"{head}: no route code (Holm-adjusted p {fmt(seg.get('p_permutation_holm'), 4)})"
     controls = seg.get("controls")
     if not controls:
         return f"{head}: route code (no controls)"
@@ -330,9 +354,9 @@ def route_verdict(seg: Mapping[str, Any]) -> str:
         f" vs inputs {fmt(inputs['balanced_accuracy'], 1)} %, "
         f"unevolved {fmt(unevolved['balanced_accuracy'], 1)} %"
     )
-    if not beyond(inputs["p_rnn_beyond"]):
+    if not beyond(inputs):
         return f"{head}: route code, but none beyond the sensors"
-    if not beyond(unevolved["p_rnn_beyond"]):
+    if not beyond(unevolved):
         return f"{head}: route code beyond the sensors, but no more than an unevolved network's"
     return f"{head}: route code beyond the sensors and beyond an unevolved network"
 
@@ -341,7 +365,7 @@ def spatial_rows(spatial: Mapping[str, Any], setting: Mapping[str, Any]) -> list
     """Pooled spatial decoding against the paper's (when comparable) and against the controls."""
     pooled = spatial["pooled"]
     rows = [
-        metric_row("spatial decoding", k, pooled[k], v)
+        metric_row("spatial decoding", k, pooled[k], v, pooled.get(f"{k}_ci95"))
         for k, v in PAPER["spatial_decoding"].items()
     ]
     if reason := not_comparable(setting):
@@ -369,7 +393,8 @@ def trajectory_rows(traj: Mapping[str, Any], setting: Mapping[str, Any]) -> list
         section = f"trajectory {seg} ({ours['kind']})"
         few = too_few_laps(ours)
         metrics = [
-            metric_row(section, k, ours[k], paper[k]) for k in ("correct_percent", "bins_off")
+            metric_row(section, k, ours[k], paper[k], ours.get(f"{k}_ci95"))
+            for k in ("correct_percent", "bins_off")
         ]
         for row in metrics:
             row[-1] = few or reason or row[-1]
@@ -570,9 +595,10 @@ VERDICT_STYLE = {
 }
 
 
-SPATIAL_COLUMNS = (  # header, key, decimals
-    ("% exact", "percent_exact", 1),
-    ("mean error (bins)", "mean_error_bins", 2),
+SPATIAL_COLUMNS = (  # header, key, decimals; a key with a `key`_ci95 shows its interval
+    ("% exact per trial and bin [95 % CI]", "percent_exact", 1),
+    ("% exact per bin, trials averaged [95 % CI]", "percent_exact_bin_average", 1),
+    ("mean error (bins) [95 % CI]", "mean_error_bins", 2),
     ("mean error (m)", "mean_error_m", 3),
     ("chance % exact", "chance_percent_exact", 1),
     ("chance error (bins)", "chance_mean_error_bins", 2),
@@ -581,13 +607,18 @@ SPATIAL_COLUMNS = (  # header, key, decimals
 
 def spatial_row(name: str, summary: Mapping[str, Any]) -> Row:
     """One line of the spatial decoding table."""
-    values = [fmt(summary.get(key), d) for _, key, d in SPATIAL_COLUMNS]
+    values = [
+        fmt(summary.get(key), d)
+        + (f" {interval(summary[f'{key}_ci95'], d)}" if f"{key}_ci95" in summary else "")
+        for _, key, d in SPATIAL_COLUMNS
+    ]
     return [name, *values, str(summary.get("n_predictions", "")), str(summary["n_test_trials"])]
 
 
 CONTROL_NAMES = {  # results key -> row name
     "inputs": "control: the network's 91 inputs",
     "unevolved": "control: unevolved network",
+    "lap_clock": "control: lap clock (route and time, no sensing)",
     "majority": "baseline: most frequent training bin",
 }
 
@@ -608,7 +639,8 @@ def spatial_blocks(spatial: Mapping[str, Any], figures: Mapping[str, Path]) -> l
     for key, name in CONTROL_NAMES.items():
         if key in controls:
             c = controls[key]
-            rows.append([*spatial_row(name, c), fmt(c["p_rnn_beyond"], 4)])
+            p = f"{fmt(c['p_rnn_beyond'], 4)} (Holm {fmt(c.get('p_rnn_beyond_holm'), 4)})"
+            rows.append([*spatial_row(name, c), p])
     rows.append([*spatial_row("paper", {**PAPER["spatial_decoding"], "n_test_trials": 25}), ""])
     text = (
         "Each agent's test bins are decoded against the mean bin-activity matrix of its "
@@ -620,10 +652,15 @@ def spatial_blocks(spatial: Mapping[str, Any], figures: Mapping[str, Path]) -> l
     if controls:
         text += (
             " Controls, decoded by the same rule from the same trials: the 91 inputs the "
-            "network received (rebuilt from the recorded sensors), and an unevolved network "
-            "(a genome of the GA's initial population) run offline on those inputs. p (RNN "
-            "beyond): one-sided paired permutation test, test trials swapped between the "
-            f"evolved network and the control. **{spatial_verdict(pooled, controls)}.**"
+            "network received (rebuilt from the recorded sensors), an unevolved network "
+            "(a genome of the GA's initial population) run offline on those inputs, and a lap "
+            "clock with no sensing at all (the route of the lap and the steps since it began), "
+            "which decodes place as well as the paths repeat. p (RNN beyond): one-sided paired "
+            "permutation test, test trials swapped between the evolved network and the "
+            'control, Holm-adjusted across the controls. The paper\'s "58 % of the bins" '
+            "is read both ways: over every test trial and bin, and per bin averaged over the "
+            "test trials that visited it. Intervals: bootstrap 95 % CIs, test trials "
+            f"resampled. **{spatial_verdict(pooled, controls)}.**"
         )
     return [
         Heading("Spatial decoding"),
@@ -1155,7 +1192,11 @@ def analyze(
             "controls": control_description(),
         },
         "spatial_decoding": spatial_decoding_by_agent(trials_by_agent, n_train, controls=sources),
-        "trajectory_coding": trajectory_coding(trials_by_agent, n_train, controls=sources),
+        "trajectory_coding": trajectory_coding(
+            trials_by_agent,
+            n_train,
+            controls={k: v for k, v in sources.items() if k in ROUTE_CONTROL_SOURCES},
+        ),
         "order_effects": order_effects(trials_by_agent),
         "behaviour": {a: agent_behaviour(t) for a, t in trials_by_agent.items()},
         "memory": {

@@ -59,6 +59,7 @@ from tmaze_analysis.decoding import (
     split_train_test,
     visited_rows,
 )
+from tmaze_analysis.intervals import bootstrap_ci, class_rate_ci, holm
 from tmaze_analysis.permutation import mean_class_rate, paired_swap_p
 from tmaze_sim.maze import DEFAULT_MAZE, Maze
 
@@ -285,6 +286,25 @@ def confusion(preds: Sequence[LapPrediction], routes: Sequence[int]) -> list[lis
     return table.tolist()
 
 
+def unit_route_hits(
+    preds: Sequence[LapPrediction],
+    routes: Sequence[int],
+    units: Sequence[tuple[str, int]] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(U, k) laps of each route decoded right and (U, k) laps of each route, one row per test
+    trial (agent, trial): those of `units` in order, else each one with a prediction (the units
+    the intervals resample)."""
+    units = sorted({(p.agent, p.trial) for p in preds}) if units is None else units
+    row = {u: i for i, u in enumerate(units)}
+    index = {r: i for i, r in enumerate(routes)}
+    hits = np.zeros((len(units), len(routes)), np.int64)
+    n = np.zeros_like(hits)
+    for p in preds:
+        n[row[p.agent, p.trial], index[p.route]] += 1
+        hits[row[p.agent, p.trial], index[p.route]] += p.predicted == p.route
+    return hits, n
+
+
 def summarise_segment(preds: Sequence[LapPrediction], routes: Sequence[int]) -> dict[str, Any]:
     """Correctness, balanced accuracy, baselines and tests over a set of lap predictions."""
     true = np.array([p.route for p in preds], np.int64)
@@ -296,9 +316,12 @@ def summarise_segment(preds: Sequence[LapPrediction], routes: Sequence[int]) -> 
     per_route = {str(r): int(np.count_nonzero(true == r)) for r in routes}
     p_perm = permutation_p_value(true, predicted, groups, routes)
     enough = min(per_route.values()) >= MIN_TEST_LAPS_PER_ROUTE
+    hits, n = unit_route_hits(preds, routes)
     return {
         "correct_percent": 100 * mean_or_nan(correct),
+        "correct_percent_ci95": [100 * v for v in bootstrap_ci(hits.sum(axis=1), n.sum(axis=1))],
         "balanced_accuracy": 100 * float(balanced_accuracy(true, predicted, routes)),
+        "balanced_accuracy_ci95": [100 * v for v in class_rate_ci(hits, n)],
         "bins_off": mean_or_nan(np.array([p.bins_off for p in preds])),
         "chance_percent": 100 * chance,
         "majority_percent": 100 * mean_or_nan(np.array([q.majority == q.route for q in preds])),
@@ -349,17 +372,11 @@ def trial_route_hits(
     per_agent: PerAgent, n_test: Mapping[str, int], routes: Sequence[int]
 ) -> tuple[np.ndarray, np.ndarray]:
     """(U, k) laps of each route decoded right and (U, k) laps of each route, per test trial
-    (agents in `n_test`'s order), the units of the paired permutation test."""
-    offsets = dict(zip(n_test, np.cumsum([0, *n_test.values()])[:-1], strict=True))
-    hits = np.zeros((sum(n_test.values()), len(routes)), np.int64)
-    n = np.zeros_like(hits)
-    index = {r: i for i, r in enumerate(routes)}
-    for agent, (preds, _) in per_agent.items():
-        for p in preds:
-            unit = offsets[agent] + p.trial
-            n[unit, index[p.route]] += 1
-            hits[unit, index[p.route]] += p.predicted == p.route
-    return hits, n
+    (agents in `n_test`'s order, every test trial, with laps or not), the units of the paired
+    permutation test."""
+    units = [(a, i) for a, n in n_test.items() for i in range(n)]
+    preds = [p for predictions, _ in per_agent.values() for p in predictions]
+    return unit_route_hits(preds, routes, units)
 
 
 def trajectory_coding(
@@ -386,4 +403,18 @@ def trajectory_coding(
                 **segment_result(theirs[segment], segment),
                 "p_rnn_beyond": paired_swap_p(*ours_hits, *their_hits),
             }
+    holm_across_segments(out)
     return out
+
+
+def holm_across_segments(out: Mapping[str, dict[str, Any]]) -> None:
+    """Holm-adjust the label-permutation p of every segment x source (the network and each
+    control) as one family, and each control's `p_rnn_beyond` across segments x controls as
+    another; written beside each p as `..._holm`."""
+    sources = [(seg, r) for seg, r in out.items()]
+    sources += [(seg, c) for seg, r in out.items() for c in r.get("controls", {}).values()]
+    for (_, r), p in zip(sources, holm([r["p_permutation"] for _, r in sources]), strict=True):
+        r["p_permutation_holm"] = p
+    beyond = [c for r in out.values() for c in r.get("controls", {}).values()]
+    for c, p in zip(beyond, holm([c["p_rnn_beyond"] for c in beyond]), strict=True):
+        c["p_rnn_beyond_holm"] = p
