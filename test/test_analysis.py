@@ -561,8 +561,6 @@ def test_route_p_values_are_holm_adjusted_across_segments_and_sources(route_code
     for r in family:
         assert r["p_permutation"] <= r["p_permutation_holm"] <= 1
     smallest = min(family, key=lambda r: r["p_permutation"])
-    assert smallest["p_permutation_holm"] == pytest.approx(
-        min(1.0, 15 * smallest["p_permutation"])
-    )
+    assert smallest["p_permutation_holm"] == pytest.approx(min(1.0, 15 * smallest["p_permutation"]))
     low, high = res["seg1"]["balanced_accuracy_ci95"]
     assert low <= res["seg1"]["balanced_accuracy"] <= high

@@ -317,3 +317,16 @@ def test_paired_test_calibration_on_the_robot_at_full_size():
         part = slice(k * DEMO_TRIALS, (k + 1) * DEMO_TRIALS)
         assert paired_p(out["perfect"][part], out["reset"][part], 10_000) < 0.05
     assert paired_p(blind.outcomes, blind.outcomes, 10_000) == 1.0
+
+
+def test_decoding_on_the_oracles_paths():
+    from tmaze_analysis.controls import oracle_path_decoding, oracle_path_trials
+
+    trials = oracle_path_trials([0, 1], 300)
+    assert [t.activity.shape for t in trials] == [(300, 91), (300, 91)]
+    assert (trials[0].bin >= 0).mean() > 0.9  # on the centre lines, in the bins
+    genome = GeneticAlgorithm(GAConfig(population=2), 0).ask()[1]
+    out = oracle_path_decoding({"a": genome}, [0, 1, 2], 300, n_train=2)
+    assert set(out) == {"inputs", "unevolved", "agents", "n_trials", "max_steps"}
+    assert out["inputs"]["percent_exact"] > 50  # the same path three times: the inputs place it
+    assert out["agents"]["a"]["n_test_trials"] == 1

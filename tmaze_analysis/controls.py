@@ -21,21 +21,30 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 
-from tmaze_analysis.decoding import Trial
+from tmaze_analysis.baselines import perfect_memory_arms
+from tmaze_analysis.decoding import Trial, spatial_decoding
 from tmaze_analysis.trajectory import trial_laps
 from tmaze_controller.genome import N_INPUTS, N_NEURONS
 from tmaze_controller.network import rnn_step, unpack_genomes
+from tmaze_controller.policy import WithReflex
 from tmaze_controller.sensors import (
     accelerometer_input,
     camera_input,
     controller_inputs,
+    network_inputs,
     proximity_input,
 )
 from tmaze_evolver.ga import GAConfig, GeneticAlgorithm
+from tmaze_sim.batch import BatchSimulator, Readings
+from tmaze_sim.events import RowEvents
+from tmaze_sim.maze import DEFAULT_MAZE
+from tmaze_sim.oracle import OraclePolicy
+from tmaze_sim.rollout import run_trials
 from tmaze_sim.task import N_ARMS
 
 # The GA seed whose initial population supplies the unevolved networks (documented, fixed).
@@ -159,3 +168,84 @@ def control_description(seed: int = UNEVOLVED_SEED) -> dict[str, Any]:
             "began; place decoding only (it holds the route)"
         ),
     }
+
+
+# --- decoding on the oracle's paths -------------------------------------------------------------
+
+
+@dataclass
+class PathTrial:
+    """A trial driven in process, with what the decoders read (`decoding.Trial`)."""
+
+    seed: int | None
+    bin: np.ndarray
+    pose: np.ndarray
+    activity: np.ndarray  # here: the network inputs at each step
+    events: list[dict[str, Any]]
+    reward_sequence: list[int]
+    fitness: float | None
+
+
+def oracle_path_trials(seeds: Sequence[int] | np.ndarray, max_steps: int) -> list[PathTrial]:
+    """The oracle with perfect memory (`baselines.perfect_memory_arms`) on these seeds, its
+    network inputs at every step as the activity: centre-line paths, as repeatable as paths get."""
+    seeds = np.asarray(seeds, np.int64)
+    n = len(seeds)
+    sim = BatchSimulator(n, max_steps=max_steps)
+    inputs: list[list[np.ndarray]] = [[] for _ in range(n)]
+    poses: list[list[np.ndarray]] = [[] for _ in range(n)]
+    events: list[list[dict[str, Any]]] = [[] for _ in range(n)]
+
+    def on_step(step: int, ids: np.ndarray, r: Readings, wheels: np.ndarray, ev: RowEvents) -> None:
+        x = network_inputs(r.ranges, r.accel, r.image)
+        for k, i in enumerate(ids):
+            inputs[i].append(x[k])
+            poses[i].append(r.pose[k])
+        for i, e in ev:
+            events[i].append(e)
+
+    policy = WithReflex(OraclePolicy([perfect_memory_arms(int(s)) for s in seeds]), n)
+    outcomes = run_trials(sim, policy, seeds, on_step)
+    out = []
+    for i, o in enumerate(outcomes):
+        pose = np.array(poses[i])
+        out.append(
+            PathTrial(
+                o.seed,
+                DEFAULT_MAZE.bin_index(pose[:, :2]),
+                pose,
+                np.array(inputs[i]),
+                events[i],
+                list(o.reward_sequence),
+                o.fitness,
+            )  # fmt: skip
+        )
+    return out
+
+
+def oracle_path_decoding(
+    genomes: Mapping[str, np.ndarray],
+    seeds: Sequence[int] | np.ndarray,
+    max_steps: int,
+    n_train: int,
+) -> dict[str, Any]:
+    """Place decoded on the oracle's centre-line paths (the demo's seeds and timeout, the same
+    train/test split): from the network inputs, from each agent's network run open loop on
+    those inputs, and from an unevolved network, by the rules of `decoding.spatial_decoding`.
+    Where the paths repeat this well, whatever decodes from the inputs is the sensors' and the
+    paths', so an agent's network adds a code only if it decodes beyond them here too."""
+    trials = oracle_path_trials(seeds, max_steps)
+    x = [t.activity for t in trials]
+    out: dict[str, Any] = {"inputs": spatial_decoding(trials, n_train), "agents": {}}
+    unevolved = unevolved_genomes(1)[0]
+    out["unevolved"] = spatial_decoding(
+        [with_activity(t, a) for t, a in zip(trials, offline_activity(unevolved, x), strict=True)],
+        n_train,
+    )
+    for agent, genome in genomes.items():
+        activity = offline_activity(np.asarray(genome, float), x)
+        out["agents"][agent] = spatial_decoding(
+            [with_activity(t, a) for t, a in zip(trials, activity, strict=True)], n_train
+        )
+    out["n_trials"], out["max_steps"] = len(trials), int(max_steps)
+    return out

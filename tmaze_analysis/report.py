@@ -52,6 +52,7 @@ from tmaze_analysis.controls import (
     SensedTrial,
     control_description,
     control_sources,
+    oracle_path_decoding,
 )
 from tmaze_analysis.curves import evolution_curves
 from tmaze_analysis.decoding import (
@@ -662,10 +663,36 @@ def spatial_blocks(spatial: Mapping[str, Any], figures: Mapping[str, Path]) -> l
             "test trials that visited it. Intervals: bootstrap 95 % CIs, test trials "
             f"resampled. **{spatial_verdict(pooled, controls)}.**"
         )
+    paths: list[Block] = []
+    if oracle := spatial.get("oracle_paths"):
+        named = {
+            "the network's 91 inputs": oracle["inputs"],
+            "unevolved network, open loop": oracle["unevolved"],
+            **{f"{a}'s network, open loop": s for a, s in oracle["agents"].items()},
+        }
+        paths = [
+            Paragraph(
+                "The same decoding on the oracle's centre-line paths (perfect memory, the "
+                f"demo's {oracle['n_trials']} seeds and timeout, the same split), each network "
+                "run open loop on the oracle's inputs: paths that repeat this well are decoded "
+                "from the sensors alone, so a network shows a place code of its own only if it "
+                "decodes beyond its inputs here too."
+            ),
+            Table(
+                [
+                    "source (oracle paths)",
+                    *(h for h, _, _ in SPATIAL_COLUMNS),
+                    "predictions",
+                    "test trials",
+                ],  # fmt: skip
+                [spatial_row(name, summary) for name, summary in named.items()],
+            ),
+        ]
     return [
         Heading("Spatial decoding"),
         Paragraph(text),
         Table(header, rows),
+        *paths,
         *figure_blocks(figures, ("bin_error_map", "activity_heatmaps")),
     ]
 
@@ -1213,6 +1240,10 @@ def analyze(
         for a, test in base.get("paired", {}).items():
             results["memory"][a].update(paired=test, p_paired=test["p_paired"])
         adjust(results["memory"], "p_paired")
+        if genomes and len(baseline_seeds) > n_train:
+            results["spatial_decoding"]["oracle_paths"] = oracle_path_decoding(
+                genomes, baseline_seeds, baseline_steps, n_train
+            )
     results["provenance"] = {
         **provenance_of(),
         **(provenance or {}),
