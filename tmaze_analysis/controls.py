@@ -218,7 +218,7 @@ def oracle_path_trials(seeds: Sequence[int] | np.ndarray, max_steps: int) -> lis
                 events[i],
                 list(o.reward_sequence),
                 o.fitness,
-            )  # fmt: skip
+            )
         )
     return out
 

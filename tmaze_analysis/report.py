@@ -684,7 +684,7 @@ def spatial_blocks(spatial: Mapping[str, Any], figures: Mapping[str, Path]) -> l
                     *(h for h, _, _ in SPATIAL_COLUMNS),
                     "predictions",
                     "test trials",
-                ],  # fmt: skip
+                ],
                 [spatial_row(name, summary) for name, summary in named.items()],
             ),
         ]
