@@ -42,11 +42,12 @@ from tmaze_analysis.reactive import (
     paired_test_power,
 )
 from tmaze_controller.policy import WithReflex
-from tmaze_sim.batch import BatchSimulator
+from tmaze_sim.batch import DEFAULT_TASK, BatchSimulator
 from tmaze_sim.oracle import OraclePolicy, max_laps
 from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.rollout import run_trials
 from tmaze_sim.task import N_ARMS
+from tmaze_sim.task_config import TaskConfig
 
 PERFECT_STREAM, MEMORYLESS_STREAM = 0, 1
 UNIFORM = np.full(N_ARMS, 1 / N_ARMS)
@@ -66,7 +67,11 @@ def memoryless_arms(seed: int, p: np.ndarray, n_laps: int) -> list[int]:
 
 
 def run_oracle(
-    orders: Mapping[str, Sequence[list[int]]], seeds: np.ndarray, max_steps: int, nthread: int = 0
+    orders: Mapping[str, Sequence[list[int]]],
+    seeds: np.ndarray,
+    max_steps: int,
+    nthread: int = 0,
+    task: TaskConfig = DEFAULT_TASK,
 ) -> dict[str, list[TrialOutcome]]:
     """Every named baseline's arm lists (one per seed) on the oracle, all in one batch;
     {name: outcomes in seed order}."""
@@ -75,9 +80,9 @@ def run_oracle(
     rows = [list(o) for name in names for o in orders[name]]
     if len(rows) != len(names) * len(seeds):
         raise ValueError("every baseline needs one arm list per seed")
-    sim = BatchSimulator(len(rows), max_steps=max_steps, nthread=nthread)
+    sim = BatchSimulator(len(rows), max_steps=max_steps, nthread=nthread, task=task)
     # the oracle drives the same robot as the agents, reflex included
-    policy = WithReflex(OraclePolicy(rows), len(rows))
+    policy = WithReflex(OraclePolicy(rows), len(rows), task)
     outcomes = run_trials(sim, policy, np.tile(seeds, len(names)))
     k = len(seeds)
     return {name: outcomes[i * k : (i + 1) * k] for i, name in enumerate(names)}
@@ -155,6 +160,7 @@ def baselines(
     n_permutations: int = N_PERMUTATIONS,
     seed: int = 0,
     nthread: int = 0,
+    task: TaskConfig = DEFAULT_TASK,
 ) -> dict[str, Any]:
     """The oracle's three baselines and the blind robot on these trial seeds and timeout, and,
     with each agent's genome, its reactive controls (`tmaze_analysis.reactive`): ``state_reset``
@@ -179,14 +185,16 @@ def baselines(
     }
     for agent, p in freqs.items():
         orders[f"agent:{agent}"] = [memoryless_arms(s, p, n_laps) for s in trial_seeds]
-    outcomes = run_oracle(orders, trial_seeds, max_steps, nthread)
-    speed, tuning, blind = blind_drive(trial_seeds, max_steps, nthread=nthread)
+    outcomes = run_oracle(orders, trial_seeds, max_steps, nthread, task)
+    speed, tuning, blind = blind_drive(trial_seeds, max_steps, nthread=nthread, task=task)
     outcomes["blind_drive"] = blind.outcomes
-    twins = agent_twins(genomes, trial_seeds, max_steps, nthread) if genomes else {}
+    twins = agent_twins(genomes, trial_seeds, max_steps, nthread, task) if genomes else {}
     for agent, pair in twins.items():
         outcomes[f"reset:{agent}"] = pair["state_reset"].outcomes
         p = freqs.get(agent, UNIFORM)
-        own = own_pace_trials(pair["intact"], memoryless_chooser(p), max_steps)
+        own = own_pace_trials(
+            pair["intact"], memoryless_chooser(p), max_steps, time_weight=task.fitness_time_weight
+        )
         outcomes[f"own_pace:{agent}"] = own
 
     def summary(name: str) -> dict[str, Any]:
@@ -208,6 +216,7 @@ def baselines(
     }
     pooled = [o for agent in freqs for o in outcomes[f"agent:{agent}"]]
     result: dict[str, Any] = {
+        "task": task.to_dict(),
         "seeds": [int(s) for s in trial_seeds],
         "max_steps": int(max_steps),
         "arms_drawn_per_trial": n_laps,

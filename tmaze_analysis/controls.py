@@ -40,12 +40,13 @@ from tmaze_controller.sensors import (
     proximity_input,
 )
 from tmaze_evolver.ga import GAConfig, GeneticAlgorithm
-from tmaze_sim.batch import BatchSimulator, Readings
+from tmaze_sim.batch import DEFAULT_TASK, BatchSimulator, Readings
 from tmaze_sim.events import RowEvents
 from tmaze_sim.maze import DEFAULT_MAZE
 from tmaze_sim.oracle import OraclePolicy
 from tmaze_sim.rollout import run_trials
 from tmaze_sim.task import N_ARMS
+from tmaze_sim.task_config import TaskConfig
 
 # The GA seed whose initial population supplies the unevolved networks (documented, fixed).
 UNEVOLVED_SEED = 0
@@ -186,12 +187,14 @@ class PathTrial:
     fitness: float | None
 
 
-def oracle_path_trials(seeds: Sequence[int] | np.ndarray, max_steps: int) -> list[PathTrial]:
+def oracle_path_trials(
+    seeds: Sequence[int] | np.ndarray, max_steps: int, task: TaskConfig = DEFAULT_TASK
+) -> list[PathTrial]:
     """The oracle with perfect memory (`baselines.perfect_memory_arms`) on these seeds, its
     network inputs at every step as the activity: centre-line paths, as repeatable as paths get."""
     seeds = np.asarray(seeds, np.int64)
     n = len(seeds)
-    sim = BatchSimulator(n, max_steps=max_steps)
+    sim = BatchSimulator(n, max_steps=max_steps, task=task)
     inputs: list[list[np.ndarray]] = [[] for _ in range(n)]
     poses: list[list[np.ndarray]] = [[] for _ in range(n)]
     events: list[list[dict[str, Any]]] = [[] for _ in range(n)]
@@ -204,7 +207,7 @@ def oracle_path_trials(seeds: Sequence[int] | np.ndarray, max_steps: int) -> lis
         for i, e in ev:
             events[i].append(e)
 
-    policy = WithReflex(OraclePolicy([perfect_memory_arms(int(s)) for s in seeds]), n)
+    policy = WithReflex(OraclePolicy([perfect_memory_arms(int(s)) for s in seeds]), n, task)
     outcomes = run_trials(sim, policy, seeds, on_step)
     out = []
     for i, o in enumerate(outcomes):
@@ -228,13 +231,14 @@ def oracle_path_decoding(
     seeds: Sequence[int] | np.ndarray,
     max_steps: int,
     n_train: int,
+    task: TaskConfig = DEFAULT_TASK,
 ) -> dict[str, Any]:
     """Place decoded on the oracle's centre-line paths (the demo's seeds and timeout, the same
     train/test split): from the network inputs, from each agent's network run open loop on
     those inputs, and from an unevolved network, by the rules of `decoding.spatial_decoding`.
     Where the paths repeat this well, whatever decodes from the inputs is the sensors' and the
     paths', so an agent's network adds a code only if it decodes beyond them here too."""
-    trials = oracle_path_trials(seeds, max_steps)
+    trials = oracle_path_trials(seeds, max_steps, task)
     x = [t.activity for t in trials]
     out: dict[str, Any] = {"inputs": spatial_decoding(trials, n_train), "agents": {}}
     unevolved = unevolved_genomes(1)[0]

@@ -29,11 +29,12 @@ import numpy as np
 from tmaze_analysis.intervals import sign_flip_p
 from tmaze_analysis.memory import revisit_rate
 from tmaze_controller.policy import ConstantDrive, RNNPolicy, WithReflex
-from tmaze_sim.batch import BatchSimulator, Readings
+from tmaze_sim.batch import DEFAULT_TASK, BatchSimulator, Readings
 from tmaze_sim.events import RowEvents, TaskEvent
 from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.rollout import Policy, run_trials
-from tmaze_sim.task import N_ARMS, trial_fitness
+from tmaze_sim.task import N_ARMS, time_bonus, trial_fitness
+from tmaze_sim.task_config import TaskConfig
 
 BLIND_SPEEDS = (3.0, 3.5, 4.0, 4.5, 5.0)  # rad/s; the e-puck's top speed is 6.28
 TUNING_SEED_START = 1_000_000  # above every demo seed of a --seed below 1000 (seed * 1000 + i)
@@ -85,23 +86,30 @@ def blind_drive(
     speeds: Sequence[float] = BLIND_SPEEDS,
     n_tuning: int = 20,
     nthread: int = 0,
+    task: TaskConfig = DEFAULT_TASK,
 ) -> tuple[float, dict[str, float], Run]:
     """The blind robot: its speed (the best mean fitness on `tuning_seeds(n_tuning)`, every
     speed in one batch), every speed's tuning fitness, and its run on `seeds`."""
     tune = tuning_seeds(n_tuning)
     grid = np.repeat(np.asarray(speeds, float), n_tuning)
-    run = constant_drive(grid, np.tile(tune, len(speeds)), max_steps, nthread)
+    run = constant_drive(grid, np.tile(tune, len(speeds)), max_steps, nthread, task)
     fitness = np.array([o.fitness for o in run.outcomes]).reshape(len(speeds), n_tuning)
     tuning = {str(float(s)): float(f) for s, f in zip(speeds, fitness.mean(axis=1), strict=True)}
     best = float(speeds[int(np.argmax(fitness.mean(axis=1)))])
     seeds = np.asarray(seeds, np.int64)
-    return best, tuning, constant_drive(np.full(len(seeds), best), seeds, max_steps, nthread)
+    return best, tuning, constant_drive(np.full(len(seeds), best), seeds, max_steps, nthread, task)
 
 
-def constant_drive(speeds: np.ndarray, seeds: np.ndarray, max_steps: int, nthread: int = 0) -> Run:
+def constant_drive(
+    speeds: np.ndarray,
+    seeds: np.ndarray,
+    max_steps: int,
+    nthread: int = 0,
+    task: TaskConfig = DEFAULT_TASK,
+) -> Run:
     """The blind robot at speeds[i] on seeds[i], through the reflex, in one batch."""
-    sim = BatchSimulator(len(seeds), max_steps=max_steps, nthread=nthread)
-    return run_with_events(sim, WithReflex(ConstantDrive(speeds), len(seeds)), seeds)
+    sim = BatchSimulator(len(seeds), max_steps=max_steps, nthread=nthread, task=task)
+    return run_with_events(sim, WithReflex(ConstantDrive(speeds), len(seeds), task), seeds)
 
 
 def agent_twins(
@@ -109,6 +117,7 @@ def agent_twins(
     seeds: Sequence[int] | np.ndarray,
     max_steps: int,
     nthread: int = 0,
+    task: TaskConfig = DEFAULT_TASK,
 ) -> dict[str, dict[str, Run]]:
     """{agent: {"intact": run, "state_reset": run}}, every agent and twin on `seeds`, one batch:
     the intact rows first, then the twins, whose network state is zeroed at each lap start."""
@@ -116,8 +125,8 @@ def agent_twins(
     names = list(genomes)
     stacked = np.stack([np.asarray(genomes[a], float) for a in names])
     k, g = len(seeds), len(names)
-    policy = RNNPolicy(np.concatenate([stacked, stacked]), rows_per_genome=k)
-    sim = BatchSimulator(2 * g * k, max_steps=max_steps, nthread=nthread)
+    policy = RNNPolicy(np.concatenate([stacked, stacked]), rows_per_genome=k, task=task)
+    sim = BatchSimulator(2 * g * k, max_steps=max_steps, nthread=nthread, task=task)
 
     def reset_twins(rows: np.ndarray) -> None:
         policy.controller.zero_state(rows[rows >= g * k])
@@ -207,6 +216,7 @@ def own_pace_trial(
     dwell: int,
     ended_home: bool,
     seed: int | None = None,
+    time_weight: float = 0.0,
 ) -> TrialOutcome:
     """A chooser's trial at an agent's pace: the agent's own laps in order, each lap with a
     reward entry entering the chooser's arm instead; once they are used up (the agent finished
@@ -242,7 +252,8 @@ def own_pace_trial(
         t += lap.length
     rewards = len(set(sequence))
     repeats = len(sequence) - rewards
-    fitness = trial_fitness(
+    steps = int(min(t, max_steps))
+    fitness = time_bonus(np.array([steps]), max_steps, time_weight) + trial_fitness(
         np.array([rewards]), np.array([routes]), np.array([len(sequence)]), np.array([repeats])
     )
     return TrialOutcome(
@@ -252,13 +263,17 @@ def own_pace_trial(
         repeats=repeats,
         reward_visits=len(sequence),
         routes_completed=routes,
-        steps=int(min(t, max_steps)),
+        steps=steps,
         reward_sequence=sequence,
     )
 
 
 def own_pace_trials(
-    run: Run, choose: Chooser, max_steps: int, stream: int = OWN_PACE_STREAM
+    run: Run,
+    choose: Chooser,
+    max_steps: int,
+    stream: int = OWN_PACE_STREAM,
+    time_weight: float = 0.0,
 ) -> list[TrialOutcome]:
     """`own_pace_trial` for every trial of an agent's run, each with a generator seeded by
     (stream, the trial seed)."""
@@ -270,7 +285,9 @@ def own_pace_trials(
         rng = np.random.default_rng([stream, int(outcome.seed or 0)])
         ended_home = outcome.rewards == N_ARMS and outcome.steps < max_steps
         out.append(
-            own_pace_trial(trial, pool, choose, rng, max_steps, dwell, ended_home, outcome.seed)
+            own_pace_trial(
+                trial, pool, choose, rng, max_steps, dwell, ended_home, outcome.seed, time_weight
+            )
         )
     return out
 

@@ -80,8 +80,10 @@ from tmaze_analysis.memory import (
 from tmaze_analysis.order import order_effects
 from tmaze_analysis.trajectory import SEGMENT_ROUTES, SIGNIFICANCE, trajectory_coding
 from tmaze_evolver.provenance import provenance as provenance_of
+from tmaze_sim.batch import DEFAULT_TASK
 from tmaze_sim.maze import DEFAULT_MAZE
 from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.task_config import TaskConfig
 
 N_TRAIN = 15
 
@@ -1193,6 +1195,7 @@ def analyze(
     baseline_steps: int | None = None,
     genomes: Mapping[str, np.ndarray] | None = None,
     provenance: Mapping[str, Any] | None = None,
+    task: TaskConfig = DEFAULT_TASK,
 ) -> dict[str, Any]:
     """Run every analysis, write figures, results.json and the report; return the results.
 
@@ -1217,6 +1220,7 @@ def analyze(
             "null_means": "undefined: not a number or infinite (e.g. no data)",
             "decoding_setting": decoding_setting(trials_by_agent, n_train),
             "controls": control_description(),
+            "task": task.to_dict(),
         },
         "spatial_decoding": spatial_decoding_by_agent(trials_by_agent, n_train, controls=sources),
         "trajectory_coding": trajectory_coding(
@@ -1235,14 +1239,16 @@ def analyze(
         results["memory"][a]["markov"] = markov_null_statistic([x.reward_sequence for x in t])
     adjust(results["memory"], "p_permutation")
     if baseline_seeds is not None and baseline_steps is not None:
-        base = baselines(trials_by_agent, baseline_seeds, baseline_steps, genomes=genomes)
+        base = baselines(
+            trials_by_agent, baseline_seeds, baseline_steps, genomes=genomes, task=task
+        )
         results["baselines"] = base
         for a, test in base.get("paired", {}).items():
             results["memory"][a].update(paired=test, p_paired=test["p_paired"])
         adjust(results["memory"], "p_paired")
         if genomes and len(baseline_seeds) > n_train:
             results["spatial_decoding"]["oracle_paths"] = oracle_path_decoding(
-                genomes, baseline_seeds, baseline_steps, n_train
+                genomes, baseline_seeds, baseline_steps, n_train, task
             )
     results["provenance"] = {
         **provenance_of(),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import sys
+from dataclasses import replace
 
 from tmaze_evolver.config import (
     BACKENDS,
@@ -17,6 +18,7 @@ from tmaze_evolver.config import (
     overrides_given,
 )
 from tmaze_evolver.run import RunSummary
+from tmaze_sim.task_config import TASK_PRESETS, TaskConfig
 
 _BACKENDS = ("fast", "ray")  # of tmaze_evolver.config.BACKENDS, the ones this command offers
 _RAY_ONLY = ("ray_address", "chunk_size", "parallel_runs")
@@ -31,6 +33,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "genome; SIGINT/SIGTERM stop at a checkpoint, --resume continues from it.",
     )
     e.add_argument("--preset", choices=list(PRESETS), default="quick", help="(default quick)")
+    e.add_argument(
+        "--task",
+        choices=list(TASK_PRESETS),
+        default="paper",
+        help="the task's free choices (docs/design.md §5.2; default paper, the bundled agents')",
+    )
     add_override_arguments(e)
     e.add_argument("--out", required=True, help="output directory")
     e.add_argument("--resume", action="store_true", help="continue from the last checkpoints")
@@ -65,7 +73,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def configuration(args: argparse.Namespace) -> EvolutionConfig:
     """The preset with the flags given on the command line applied on top."""
-    return evolution_config(args.preset, overrides_given(args))
+    config = evolution_config(args.preset, overrides_given(args))
+    return replace(config, task=TASK_PRESETS[getattr(args, "task", "paper")])
 
 
 def _settings(config: EvolutionConfig) -> str:
@@ -73,8 +82,9 @@ def _settings(config: EvolutionConfig) -> str:
     return " ".join(
         f"{k}={v}"
         for k, v in [
-            *((k, v) for k, v in config.to_dict().items() if k != "ga"),
+            *((k, v) for k, v in config.to_dict().items() if k not in ("ga", "task")),
             *((f"ga.{k}", v) for k, v in config.ga.to_dict().items()),
+            *((f"task.{k}", v) for k, v in config.task.to_dict().items()),
         ]
     )
 
@@ -97,9 +107,13 @@ def run(args: argparse.Namespace) -> int:
     if backend == "fast":
         from tmaze_evolver.fast import FastEvaluator
 
-        evaluator = FastEvaluator(nthread=0 if args.threads is None else args.threads)
+        evaluator = FastEvaluator(
+            nthread=0 if args.threads is None else args.threads, task=config.task
+        )
         summaries = run_evolution(config, args.out, evaluator, resume=args.resume)
     else:
+        if config.task != TaskConfig():
+            raise ValueError("--backend ray runs the paper task only; use --backend fast")
         if importlib.util.find_spec("ray") is None:
             raise ValueError("--backend ray needs Ray, an optional extra: pip install '.[ray]'")
         from tmaze_evolver.ray_backend import RayEvaluator

@@ -6,6 +6,7 @@ from pathlib import Path
 
 def register(sub: argparse._SubParsersAction) -> None:
     from tmaze_evolver.config import add_override_arguments
+    from tmaze_sim.task_config import TASK_PRESETS
     from tmaze_study.study import STUDY_OVERRIDES, STUDY_PRESETS
 
     p = sub.add_parser(
@@ -28,6 +29,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="a directory of bundled runs (run_<k>/ with agent_genome.json or best_genome.json "
         "and generations.csv, e.g. config/agents/paper): skip evolution, start from their agents",
     )
+    p.add_argument(
+        "--task",
+        choices=list(TASK_PRESETS),
+        help="the task's free choices (default paper; with --agents, the one they were evolved "
+        "in, which a different --task is refused against)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -36,5 +43,5 @@ def run(args: argparse.Namespace) -> int:
     from tmaze_evolver.config import overrides_given
     from tmaze_study.study import Study, study_for
 
-    study = study_for(args.preset, agents=args.agents, **overrides_given(args))
+    study = study_for(args.preset, agents=args.agents, task=args.task, **overrides_given(args))
     return Study(study, Path(args.out), progress=not args.quiet).run()

@@ -32,6 +32,7 @@ from tmaze_sim.robot import (
     WHEEL_SPEED_MIN,
     ir_contact_distances,
 )
+from tmaze_sim.task_config import TaskConfig
 
 SENSOR_YAW = np.deg2rad(IR_YAW_DEG)  # counter-clockwise from forward, ps0..ps7
 CONTACT_DISTANCE = ir_contact_distances()  # (8,) m, each sensor's reading at contact
@@ -55,7 +56,7 @@ def contact_strength(clearance: np.ndarray) -> np.ndarray:
     return np.clip(1.0 - clearance / AVOID_ONSET_CLEARANCE, 0.0, 1.0)
 
 
-def avoidance_wheel_speeds(proximity_input: np.ndarray) -> np.ndarray:
+def avoidance_wheel_speeds(proximity_input: np.ndarray, tables: tuple | None = None) -> np.ndarray:
     """(N, 8) proximity inputs (raw / 4095) -> (N, 2) left, right wheel speeds (rad/s) to add:
     away from the closest point of contact, zero unless it is within AVOID_ONSET_CLEARANCE.
 
@@ -67,7 +68,7 @@ def avoidance_wheel_speeds(proximity_input: np.ndarray) -> np.ndarray:
     # kernels.avoidance computes, in one pass, what reflex_reference computes (on a contiguous
     # copy: one compiled version whatever the caller's layout)
     out = np.empty((len(p), 2))
-    kernels.avoidance(np.ascontiguousarray(p), REFLEX_TABLES, out)
+    kernels.avoidance(np.ascontiguousarray(p), REFLEX_TABLES if tables is None else tables, out)
     return out
 
 
@@ -82,17 +83,32 @@ def reflex_reference(p: np.ndarray) -> np.ndarray:
     return differential_wheel_speeds(drive, turn)
 
 
-REFLEX_TABLES = (
-    np.ascontiguousarray(IR_TABLE_RAW[::-1]),
-    np.ascontiguousarray(IR_TABLE_DISTANCE[::-1]),
-    IR_RAW_MAX,
-    CONTACT_DISTANCE,
-    libm.cos(SENSOR_YAW),
-    np.sign(SENSOR_YAW),
-    AVOID_ONSET_CLEARANCE,
-    AVOID_DRIVE_GAIN,
-    AVOID_TURN_GAIN,
-)
+def reflex_tables(
+    onset: float = AVOID_ONSET_CLEARANCE,
+    drive_gain: float = AVOID_DRIVE_GAIN,
+    turn_gain: float = AVOID_TURN_GAIN,
+) -> tuple:
+    """What kernels.avoidance reads: the IR tables, the sensors' contact readings and headings,
+    and the reflex's onset clearance and gains (a task's knobs, tmaze_sim.task_config)."""
+    return (
+        np.ascontiguousarray(IR_TABLE_RAW[::-1]),
+        np.ascontiguousarray(IR_TABLE_DISTANCE[::-1]),
+        IR_RAW_MAX,
+        CONTACT_DISTANCE,
+        libm.cos(SENSOR_YAW),
+        np.sign(SENSOR_YAW),
+        float(onset),
+        float(drive_gain),
+        float(turn_gain),
+    )
+
+
+def task_reflex_tables(task: TaskConfig) -> tuple:
+    """`reflex_tables` of a task's reflex knobs."""
+    return reflex_tables(task.reflex_onset_clearance, task.reflex_drive_gain, task.reflex_turn_gain)
+
+
+REFLEX_TABLES = reflex_tables()
 
 
 def differential_wheel_speeds(drive: np.ndarray, turn: np.ndarray) -> np.ndarray:

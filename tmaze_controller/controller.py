@@ -16,13 +16,16 @@ from tmaze_controller.ablation import (
     apply_weight_ablation,
     parse_ablation,
 )
-from tmaze_controller.avoidance import REFLEX_TABLES, avoidance_wheel_speeds, wheel_command
+from tmaze_controller.avoidance import avoidance_wheel_speeds, task_reflex_tables, wheel_command
 from tmaze_controller.genome import N_INPUTS, N_NEURONS
 from tmaze_controller.network import rnn_step_joined, unpack_genomes
 from tmaze_controller.sensors import N_PROXIMITY, controller_inputs
 from tmaze_sim.robot import DRIVER_WHEEL_DISTANCE as WHEEL_DISTANCE
 from tmaze_sim.robot import DRIVER_WHEEL_RADIUS as WHEEL_RADIUS
 from tmaze_sim.robot import twist_from_wheel_speeds as epuck_twist
+from tmaze_sim.task_config import TaskConfig
+
+DEFAULT_TASK = TaskConfig()
 
 
 def twist_from_wheel_speeds(
@@ -49,12 +52,14 @@ class Controller:
         ablation: str | Ablation = Ablation.NONE,
         ablation_seed: int = 0,
         trial_seeds: Sequence[int] | None = None,
+        task: TaskConfig = DEFAULT_TASK,
     ) -> None:
-        """Unpack the genomes and start every row at R(0) = 0."""
+        """Unpack the genomes and start every row at R(0) = 0; `task` sets the reflex."""
         array = np.asarray(genomes, dtype=np.float64)
         self.weights = unpack_genomes(array[None] if array.ndim == 1 else array, rows_per_genome)
         self.ablation = parse_ablation(ablation)
         self.ablation_seed = int(ablation_seed)
+        self.reflex_tables = task_reflex_tables(task)
         self._trial_seeds = list(range(self.n_rows))
         self.reset(trial_seeds)
         # load (on a fresh install, compile: seconds) the reflex and command kernels now, rather
@@ -130,7 +135,7 @@ class Controller:
             # kernel reads the proximity columns, the first 8, of the whole input in place
             avoidance = np.empty((self.n_rows, 2))
             kernels.avoidance(
-                np.ascontiguousarray(reflex_input, np.float64), REFLEX_TABLES, avoidance
+                np.ascontiguousarray(reflex_input, np.float64), self.reflex_tables, avoidance
             )
         wheels, self.reflex_active = wheel_command(y, avoidance)
         return wheels, self._r.copy()

@@ -6,12 +6,13 @@ from __future__ import annotations
 import numpy as np
 
 from tmaze_controller.ablation import Ablation
-from tmaze_controller.avoidance import avoidance_wheel_speeds, wheel_command
-from tmaze_controller.controller import Controller
+from tmaze_controller.avoidance import avoidance_wheel_speeds, task_reflex_tables, wheel_command
+from tmaze_controller.controller import DEFAULT_TASK, Controller
 from tmaze_controller.genome import N_NEURONS
 from tmaze_controller.sensors import network_inputs, proximity_input
 from tmaze_sim.batch import Readings
 from tmaze_sim.rollout import Policy
+from tmaze_sim.task_config import TaskConfig
 
 
 class RNNPolicy:
@@ -26,9 +27,14 @@ class RNNPolicy:
         rows_per_genome: int = 1,
         ablation: str | Ablation = Ablation.NONE,
         ablation_seed: int = 0,
+        task: TaskConfig = DEFAULT_TASK,
     ) -> None:
         self.controller = Controller(
-            genomes, rows_per_genome=rows_per_genome, ablation=ablation, ablation_seed=ablation_seed
+            genomes,
+            rows_per_genome=rows_per_genome,
+            ablation=ablation,
+            ablation_seed=ablation_seed,
+            task=task,
         )
         self.activities = np.zeros((self.controller.n_rows, N_NEURONS))
         self.reflex_steps = np.zeros(self.controller.n_rows, np.int64)
@@ -51,9 +57,10 @@ class WithReflex:
     it to the network's (tmaze_controller.avoidance); for the oracle and the baselines, so that
     every robot in the study has the same reflex. Counts `reflex_steps` like RNNPolicy."""
 
-    def __init__(self, policy: Policy, n: int) -> None:
+    def __init__(self, policy: Policy, n: int, task: TaskConfig = DEFAULT_TASK) -> None:
         self.policy = policy
         self.reflex_steps = np.zeros(n, np.int64)
+        self.tables = task_reflex_tables(task)
 
     def reset(self, ids: np.ndarray) -> None:
         self.policy.reset(ids)
@@ -61,7 +68,7 @@ class WithReflex:
 
     def __call__(self, readings: Readings, ids: np.ndarray) -> np.ndarray:
         wheels = self.policy(readings, ids)
-        avoidance = avoidance_wheel_speeds(proximity_input(readings.ranges[ids]))
+        avoidance = avoidance_wheel_speeds(proximity_input(readings.ranges[ids]), self.tables)
         command, changed = wheel_command(wheels, avoidance)
         self.reflex_steps[ids] += changed
         return command

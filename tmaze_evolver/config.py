@@ -26,6 +26,7 @@ from typing import Any
 from tmaze_controller.genome import GENOME_LENGTH
 from tmaze_evolver.ga import GAConfig
 from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.task_config import TaskConfig
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,7 @@ class EvolutionConfig:
     validation_candidates: int = 10
     validation_trials: int = 20
     ga: GAConfig = field(default_factory=GAConfig)  # for controller genomes (§6.3)
+    task: TaskConfig = field(default_factory=TaskConfig)  # the task's free choices (§5.2)
 
     def __post_init__(self) -> None:
         for name in (
@@ -60,6 +62,8 @@ class EvolutionConfig:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
         if not isinstance(self.ga, GAConfig):
             raise TypeError(f"ga must be a GAConfig, got {type(self.ga).__name__}")
+        if not isinstance(self.task, TaskConfig):
+            raise TypeError(f"task must be a TaskConfig, got {type(self.task).__name__}")
         if self.ga.genome_length != GENOME_LENGTH:
             raise ValueError(
                 f"ga.genome_length must be the controller genome's {GENOME_LENGTH}, "
@@ -156,7 +160,7 @@ def evolution_config(
         if preset not in PRESETS:
             raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
         preset = PRESETS[preset]
-    run: dict[str, int] = {}
+    run: dict[str, Any] = {}
     ga: dict[str, int] = {}
     for name, value in (overrides or {}).items():
         if value is None:
@@ -229,8 +233,11 @@ _FLAT_GA_KEYS = tuple(f.name for f in fields(GAConfig) if f.name != "genome_leng
 def migrate_config(document: Mapping[str, Any]) -> dict[str, Any]:
     """A stored configuration in the current form (a copy; other keys, such as a run's run_index
     and run_seed, kept). A flat one, from before composed configuration, has its GA fields moved
-    under "ga" with the controller's genome length, which it did not record."""
+    under "ga" with the controller's genome length, which it did not record; one from before the
+    task's choices were recorded gets the default task, the only one there was."""
     migrated = dict(document)
+    if "task" not in migrated:  # from before the task's choices were recorded: the default
+        migrated["task"] = TaskConfig().to_dict()
     if "ga" in migrated or not any(k in migrated for k in _FLAT_GA_KEYS):
         return migrated
     moved = {k: migrated.pop(k) for k in _FLAT_GA_KEYS if k in migrated}

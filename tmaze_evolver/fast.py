@@ -16,9 +16,10 @@ import numpy as np
 from tmaze_controller.ablation import Ablation
 from tmaze_controller.genome import validate_genomes
 from tmaze_controller.policy import RNNPolicy
-from tmaze_sim.batch import BatchSimulator
+from tmaze_sim.batch import DEFAULT_TASK, BatchSimulator
 from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.rollout import StepHook, run_trials
+from tmaze_sim.task_config import TaskConfig
 
 from .evaluation import EvaluationResult
 
@@ -34,9 +35,15 @@ class FastEvaluator:
     rows share its batch, so the outcomes are those of one batch. `run` uses one batch on every
     core, as it returns the one policy and calls the step hook in order."""
 
-    def __init__(self, nthread: int = 0, ablation: str | Ablation = Ablation.NONE) -> None:
+    def __init__(
+        self,
+        nthread: int = 0,
+        ablation: str | Ablation = Ablation.NONE,
+        task: TaskConfig = DEFAULT_TASK,
+    ) -> None:
         self.nthread = nthread
         self.ablation = ablation
+        self.task = task
         self._sims: dict[int, BatchSimulator] = {}
         self._lane_sims: dict[tuple[int, ...], list[BatchSimulator]] = {}
         self._pool: ThreadPoolExecutor | None = None
@@ -50,7 +57,9 @@ class FastEvaluator:
     def simulator(self, n: int, max_steps: int) -> BatchSimulator:
         """A batch simulator of n rows, built once and reused across generations."""
         if n not in self._sims:
-            self._sims = {n: BatchSimulator(n, max_steps=max_steps, nthread=self.nthread)}
+            self._sims = {
+                n: BatchSimulator(n, max_steps=max_steps, nthread=self.nthread, task=self.task)
+            }
         sim = self._sims[n]
         sim.task.max_steps = max_steps
         return sim
@@ -70,7 +79,11 @@ class FastEvaluator:
             raise ValueError(f"max_steps must be at least 1, got {max_steps}")
         p, t = len(genomes), len(seeds)
         policy = RNNPolicy(
-            genomes, rows_per_genome=t, ablation=self.ablation, ablation_seed=ablation_seed
+            genomes,
+            rows_per_genome=t,
+            ablation=self.ablation,
+            ablation_seed=ablation_seed,
+            task=self.task,
         )
         row_seeds = np.tile(seeds, p)
         policy.trial_seeds = row_seeds
@@ -98,7 +111,9 @@ class FastEvaluator:
         parts = np.array_split(np.arange(len(genomes)), lanes)
         sizes = tuple(len(p) * len(seeds) for p in parts)
         if sizes not in self._lane_sims:
-            self._lane_sims = {sizes: [BatchSimulator(n, max_steps, nthread=1) for n in sizes]}
+            self._lane_sims = {
+                sizes: [BatchSimulator(n, max_steps, nthread=1, task=self.task) for n in sizes]
+            }
         if self._pool is None or self._pool_size != lanes:
             self._pool = ThreadPoolExecutor(lanes, thread_name_prefix="tmaze-lane")
             self._pool_size = lanes
@@ -108,7 +123,10 @@ class FastEvaluator:
             sim = self._lane_sims[sizes][k]
             sim.task.max_steps = max_steps
             policy = RNNPolicy(
-                genomes[parts[k]], rows_per_genome=len(seeds), ablation=self.ablation
+                genomes[parts[k]],
+                rows_per_genome=len(seeds),
+                ablation=self.ablation,
+                task=self.task,
             )
             policy.trial_seeds = np.tile(seeds, len(parts[k]))
             return run_trials(sim, policy, policy.trial_seeds)

@@ -68,6 +68,7 @@ from tmaze_evolver.validation import (
     validation_seeds,
     write_agent,
 )
+from tmaze_sim.task_config import TaskConfig
 
 # The fast evaluator's throughput while evolving on the 2-core machine, as an upper bound of
 # steps over wall time: the fresh-clone quick study's 13.5 M steps took 499 s (27,000 steps/s;
@@ -220,6 +221,12 @@ def run_evolution(
     """
     if parallel_runs < 1:
         raise ValueError(f"parallel_runs must be >= 1, got {parallel_runs}")
+    runs_task = getattr(evaluator, "task", TaskConfig())
+    if runs_task != config.task:
+        raise ValueError(
+            f"the evaluator runs the task {runs_task.changed() or 'paper'}, the configuration "
+            f"asks for {config.task.changed() or 'paper'}"
+        )
     run_dirs = prepare_run_dirs(config, out_dir, resume, progress)
     pending: queue.SimpleQueue[int] = queue.SimpleQueue()
     for k in range(config.runs):

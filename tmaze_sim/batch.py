@@ -28,17 +28,19 @@ from .kernels import RayGrid, apply_command, changed_rows, readings
 from .maze import DEFAULT_MAZE, Maze
 from .mjcf import PHYSICS, SENSED_GROUP, PhysicsSettings, build_model, door_state
 from .sensing import (
-    ACCEL_NOISE,
     BACKGROUND_GREY,
+    CH_HOME,
     CH_START,
-    PIXEL_NOISE,
     SHADING_LENGTH,
     CameraModel,
     RayLayout,
     counter_uniform,
     sensor_noise_of_rows,
 )
-from .task import TIMEOUT_STEPS, DoorLogic, TaskState
+from .task import TIMEOUT_STEPS, DoorLogic, Phase, TaskState
+from .task_config import TaskConfig
+
+DEFAULT_TASK = TaskConfig()
 
 START_JITTER_XY = 0.005  # m, uniform in +-
 START_JITTER_YAW = 0.05  # rad, uniform in +-
@@ -67,10 +69,12 @@ class BatchSimulator:
         maze: Maze = DEFAULT_MAZE,
         nthread: int = 0,
         physics: PhysicsSettings = PHYSICS,
+        task: TaskConfig = DEFAULT_TASK,
     ) -> None:
         self.n = n
         self.maze = maze
         self.physics = physics
+        self.task_config = task
         # the model stepped lacks the scenery the sensors see (panels, floor); rays and the camera
         # read it from the whole scene
         self.model = build_model(maze, physics, scenery=False)
@@ -84,7 +88,8 @@ class BatchSimulator:
         # doors open and close per simulation through their collision bits and geom group
         self._door_geoms = np.array([self.model.geom(d).id for d in maze.door_names])
         self.ray_grid = self._ray_grid()
-        tables = (epuck.IR_TABLE_DISTANCE, epuck.IR_TABLE_RAW, epuck.IR_TABLE_NOISE)
+        ir_noise = epuck.IR_TABLE_NOISE * task.ir_noise_scale
+        tables = (epuck.IR_TABLE_DISTANCE, epuck.IR_TABLE_RAW, ir_noise)
         reversed_tables = (epuck.IR_TABLE_RAW[::-1], epuck.IR_TABLE_DISTANCE[::-1])
         self._ir_model = (
             *(np.ascontiguousarray(t) for t in tables + reversed_tables),
@@ -103,8 +108,8 @@ class BatchSimulator:
             float(epuck.CAMERA_POSITION[2]),
             BACKGROUND_GREY,
             SHADING_LENGTH,
-            PIXEL_NOISE,
-            ACCEL_NOISE,
+            float(task.pixel_noise),
+            float(task.accel_noise),
             epuck.CONTROL_PERIOD,
             epuck.GRAVITY,
         )
@@ -116,8 +121,8 @@ class BatchSimulator:
         self._door_conaffinity = self.batch.expand("geom_conaffinity")
         self._door_group = self.batch.expand("geom_group")
         self._doors_placed = np.ones((n, len(self._door_geoms)), bool)  # closed, as compiled
-        self.logic = DoorLogic(maze)
-        self.task = TaskState(n, self.logic, max_steps)
+        self.logic = DoorLogic(maze, task.door_set)
+        self.task = TaskState(n, self.logic, max_steps, task.fitness_time_weight)
         self.seeds = np.zeros(n, np.int64)
         self._prev_velocity = np.zeros((n, 2))
         # allocated once, refilled in place by every reset and step
@@ -219,10 +224,37 @@ class BatchSimulator:
             raise ValueError("wheel speeds must be finite")
         # every simulation running (sorted unique ids): None spares the batch's id checks
         self.batch.step(None if len(rows) == self.n else rows, nstep=self.physics.substeps)
-        events = self.task.update(rows, self._qpos[rows, :2])
+        if self.task_config.home_rule == "redraw":
+            was_home = self.task.phase[rows] == Phase.HOME
+            events = self.task.update(rows, self._qpos[rows, :2])
+            self._redraw_at_home(rows[~was_home & (self.task.phase[rows] == Phase.HOME)])
+        else:
+            events = self.task.update(rows, self._qpos[rows, :2])
         self._place_doors(rows)
         self._sense(rows)
         return self.readings, events
+
+    def home_pose(self, seeds: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """Home again under the "redraw" rule: within home_jitter of home, facing north within
+        home_heading_deg, drawn from (trial seed, step), so a trial stays a function of its seed."""
+        t = self.task_config
+        u = counter_uniform(seeds, steps, CH_HOME, 3) * 2 - 1
+        hx, hy = self.maze.spec.home
+        return np.column_stack(
+            [
+                hx + t.home_jitter * u[:, 0],
+                hy + t.home_jitter * u[:, 1],
+                np.pi / 2 + np.deg2rad(t.home_heading_deg) * u[:, 2],
+            ]
+        )
+
+    def _redraw_at_home(self, rows: np.ndarray) -> None:
+        """Place rows that just got home at a freshly drawn home pose, at rest."""
+        if rows.size == 0:
+            return
+        self._qpos[rows] = self.home_pose(self.seeds[rows], self.task.steps[rows])
+        self._qvel[rows] = 0.0
+        self._prev_velocity[rows] = 0.0
 
     # --- internals -------------------------------------------------------------------------
     def _place_doors(self, ids: np.ndarray) -> None:

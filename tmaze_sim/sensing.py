@@ -27,14 +27,16 @@ from .kernels import (
     counter_bits,
     counter_uniforms_of_rows,
 )
+from .task_config import TaskConfig
 
 BACKGROUND_GREY = 0.0  # above the walls: a dark room
 SHADING_LENGTH = 1.0  # m; grey falls to half at this distance (simple distance shading)
-ACCEL_NOISE = 0.05  # m/s^2
-PIXEL_NOISE = 2.0  # grey levels
+# the noise levels are task knobs; these are the default task's (tmaze_sim.task_config)
+ACCEL_NOISE = TaskConfig().accel_noise  # m/s^2
+PIXEL_NOISE = TaskConfig().pixel_noise  # grey levels
 
 # noise channels: separate streams of the counter-based generator
-CH_SENSORS, CH_START = 1, 2
+CH_SENSORS, CH_START, CH_HOME = 1, 2, 3
 # one step's sensor noise is one (N, 91) block of standard normals, in input order
 # (the compiled sensor models read the same columns: kernels.ACCEL_NOISE_COL, PIXEL_NOISE_COL)
 N_NOISE = PIXEL_NOISE_COL + R.CAMERA_WIDTH * R.CAMERA_HEIGHT

@@ -50,11 +50,33 @@ def trial_fitness(
     return np.asarray(rewards, float) + portion - 0.2 * np.asarray(repeats, float)
 
 
+def time_bonus(steps: np.ndarray, max_steps: int, weight: float) -> np.ndarray:
+    """The optional time term (TaskConfig.fitness_time_weight): weight x (1 - steps / max_steps),
+    more for a trial that ends sooner, 0 for one that runs to the timeout."""
+    return weight * (1.0 - np.asarray(steps, float) / max_steps)
+
+
+def paper_doors(maze: Maze) -> tuple[str, ...]:
+    """The doors the paper names (docs/design.md §14, D6): one closing behind the robot at each
+    T-intersection below the top corridor, and, past the third, the far side of the top corridor."""
+    out = []
+    for j in maze.spec.junctions:
+        branches = (
+            [b for b in j.door_branches if b != "S"]
+            if j.name.startswith("T3_")
+            else j.door_branches
+        )
+        out += [f"{j.name}_{b}" for b in branches]
+    return tuple(out)
+
+
 @dataclass
 class DoorLogic:
-    """Which doors each rule touches, derived once from the maze."""
+    """Which doors each rule touches, derived once from the maze; with door_set "paper", the
+    doors outside `paper_doors` never close (their geometry stays, open)."""
 
     maze: Maze
+    door_set: str = "full"
     names: tuple[str, ...] = field(init=False)
     pass_distance: float = field(init=False)
 
@@ -80,6 +102,10 @@ class DoorLogic:
                 continue
             for b in j.door_branches:
                 self.behind.append((idx[f"{j.name}_{b}"], j.center, DIRECTIONS[b]))
+        kept = self.names if self.door_set == "full" else paper_doors(m)
+        self.never_closed = np.array(
+            [i for i, n in enumerate(self.names) if n not in kept], np.int64
+        )
         self.behind_door = np.array([d for d, _, _ in self.behind])
         self.behind_center = np.array([c for _, c, _ in self.behind], float)
         self.behind_direction = np.array([u for _, _, u in self.behind], float)
@@ -119,9 +145,12 @@ class DoorLogic:
 class TaskState:
     """Task state of N trials; `update` advances it by one control step."""
 
-    def __init__(self, n: int, logic: DoorLogic, max_steps: int) -> None:
+    def __init__(
+        self, n: int, logic: DoorLogic, max_steps: int, fitness_time_weight: float = 0.0
+    ) -> None:
         self.logic = logic
         self.max_steps = max_steps
+        self.fitness_time_weight = fitness_time_weight
         self.n = n
         d = len(logic.names)
         self.phase = np.zeros(n, np.int64)
@@ -149,13 +178,18 @@ class TaskState:
         self.done[ids] = False
         self.door_wanted[ids] = False
         self.door_wanted[np.ix_(ids, self.logic.home_doors)] = True
+        if self.logic.never_closed.size:
+            self.door_wanted[np.ix_(ids, self.logic.never_closed)] = False
         self.door_closed[ids] = self.door_wanted[ids]
         for i in np.atleast_1d(ids):
             self.reward_sequence[i] = []
 
     @property
     def fitness(self) -> np.ndarray:
-        return trial_fitness(self.rewards, self.routes_completed, self.reward_visits, self.repeats)
+        eq3 = trial_fitness(self.rewards, self.routes_completed, self.reward_visits, self.repeats)
+        if self.fitness_time_weight == 0:
+            return eq3
+        return eq3 + time_bonus(self.steps, self.max_steps, self.fitness_time_weight)
 
     def update(self, ids: np.ndarray, xy: np.ndarray) -> RowEvents:
         """Apply one control step's rules to trials `ids` at positions xy (len(ids), 2);
@@ -221,6 +255,8 @@ class TaskState:
             if self.rewards[i] == N_ARMS:
                 self.done[i] = True
 
+        if L.never_closed.size:
+            self.door_wanted[np.ix_(ids, L.never_closed)] = False
         # done at max_steps; doors open at once and close once the robot is clear of them
         move_doors(
             ids, xy, L.door_boxes, DOOR_CLEARANCE * DOOR_CLEARANCE,

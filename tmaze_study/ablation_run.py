@@ -40,7 +40,9 @@ from tmaze_analysis.ablation_stats import (
 )
 from tmaze_controller.ablation import Ablation
 from tmaze_evolver.fast import FastEvaluator
+from tmaze_sim.batch import DEFAULT_TASK
 from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.task_config import TaskConfig
 from tmaze_study.demo import demo_trial_seeds, file_sha256
 
 CONDITIONS: tuple[Ablation, ...] = tuple(Ablation)  # "none" first: the control
@@ -100,6 +102,7 @@ def run_ablations(
     *,
     nthread: int = 0,
     progress: bool = True,
+    task: TaskConfig = DEFAULT_TASK,
 ) -> AblationResult:
     """Run every agent on the same n_trials trials under each of the seven conditions."""
     genomes = np.atleast_2d(np.asarray(genomes, np.float64))
@@ -119,7 +122,7 @@ def run_ablations(
         for index, condition in enumerate(CONDITIONS):
             bar.set_postfix(condition=condition.value)
             start = time.perf_counter()
-            outcomes, _ = FastEvaluator(nthread=nthread, ablation=condition).run(
+            outcomes, _ = FastEvaluator(nthread=nthread, ablation=condition, task=task).run(
                 genomes, seeds, max_steps, on_step=advance, ablation_seed=seed
             )
             timing[condition.value] = time.perf_counter() - start
@@ -145,6 +148,7 @@ def run_ablations(
         "seed": seed,
         "ablation_seed": seed,
         "trial_seeds": seeds.tolist(),
+        "task": task.to_dict(),
         "conditions": [c.value for c in CONDITIONS],
         "elapsed_s": timing,
         "robot_steps": steps,

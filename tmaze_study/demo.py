@@ -40,11 +40,12 @@ from tmaze_controller.genome import N_NEURONS, load_genome
 from tmaze_controller.policy import RNNPolicy
 from tmaze_ros.topics import IMAGE_HEIGHT, IMAGE_WIDTH
 from tmaze_sim import robot as epuck
-from tmaze_sim.batch import BatchSimulator, Readings
+from tmaze_sim.batch import DEFAULT_TASK, BatchSimulator, Readings
 from tmaze_sim.events import RowEvents, TaskEvent
 from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.rollout import run_trials
 from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.task_config import TaskConfig
 
 _log = logging.getLogger(__name__)
 
@@ -187,6 +188,7 @@ def run_demo_trials(
     *,
     nthread: int = 0,
     progress: bool = True,
+    task: TaskConfig = DEFAULT_TASK,
 ) -> DemoRecording:
     """Run one genome on every trial seed together and record every step in memory.
 
@@ -198,9 +200,13 @@ def run_demo_trials(
         raise ValueError(f"--steps must be at least 1, got {max_steps}")
     seeds = np.asarray(seeds, np.int64).reshape(-1)
     n = len(seeds)
-    sim = BatchSimulator(n, max_steps=max_steps, nthread=nthread)
+    sim = BatchSimulator(n, max_steps=max_steps, nthread=nthread, task=task)
     policy = RNNPolicy(
-        np.asarray(genome)[None], rows_per_genome=n, ablation=ablation, ablation_seed=ablation_seed
+        np.asarray(genome)[None],
+        rows_per_genome=n,
+        ablation=ablation,
+        ablation_seed=ablation_seed,
+        task=task,
     )
     policy.trial_seeds = seeds
     recording = DemoRecording.empty(n, max_steps)
@@ -262,6 +268,7 @@ def record_demo(
     overwrite: bool = False,
     nthread: int = 0,
     progress: bool = True,
+    task: TaskConfig = DEFAULT_TASK,
 ) -> DemoSummary:
     """Run and record ``n_trials`` demo trials of the genome in ``genome_path`` to
     ``out_dir/trial_<i>/`` (see the module docstring); returns what was written."""
@@ -275,7 +282,14 @@ def record_demo(
 
     start = time.perf_counter()
     recording = run_demo_trials(
-        genome, seeds, max_steps, ablation, ablation_seed=seed, nthread=nthread, progress=progress
+        genome,
+        seeds,
+        max_steps,
+        ablation,
+        ablation_seed=seed,
+        nthread=nthread,
+        progress=progress,
+        task=task,
     )
     simulated = time.perf_counter()
 
@@ -287,6 +301,7 @@ def record_demo(
         "ablation_seed": seed,
         "demo_seed": seed,
         "max_steps": max_steps,
+        "task": task.to_dict(),
         "recorded_by": "tmaze demo",
     }
     out_dir.mkdir(parents=True, exist_ok=True)

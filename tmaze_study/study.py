@@ -25,6 +25,7 @@ from tmaze_evolver.checkpoint import config_differences
 from tmaze_evolver.config import PRESETS, EvolutionConfig, evolution_config, migrate_config
 from tmaze_evolver.run import estimate_duration, format_duration
 from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.task_config import TASK_PRESETS, TaskConfig, task_config_from_dict
 
 STAGES = ("evolution", "agents", "demo", "ablation", "report")
 DEMO_TRIALS = 20  # docs/design.md §10: the first 15 build the references, the last 5 are tested
@@ -210,7 +211,7 @@ class Study:
         summaries = run_evolution(
             self.study.evolution,
             self.out / "evolution",
-            FastEvaluator(),
+            FastEvaluator(task=self.study.evolution.task),
             resume=True,
             progress=self.progress,
         )
@@ -240,6 +241,7 @@ class Study:
                 agent=path.stem,
                 overwrite=True,
                 progress=self.progress,
+                task=self.study.evolution.task,
             )
             (out / "demo.done").write_text("")
 
@@ -257,6 +259,7 @@ class Study:
             self.study.ablation_steps,
             self.study.seed,
             progress=self.progress,
+            task=self.study.evolution.task,
         )
         write_ablation_results(result, self.out / "ablation", self.agent_files)
 
@@ -287,6 +290,7 @@ class Study:
             baseline_seeds=demo_seeds,
             baseline_steps=self.study.demo_steps,
             genomes={a: genomes[a] for a in agents},
+            task=self.study.evolution.task,
             provenance={
                 "study": self.study.to_dict(),
                 "seeds": {
@@ -304,13 +308,42 @@ class Study:
         print_summary(results, self.out / "report")
 
 
-def study_for(preset: str, agents: str | None = None, **overrides: int | None) -> StudyConfig:
-    """A study preset with evolution overrides (runs, generations, ...) applied; with `agents`,
-    a directory of bundled runs, the study starts from their agents (one per run)."""
+def study_for(
+    preset: str, agents: str | None = None, task: str | None = None, **overrides: int | None
+) -> StudyConfig:
+    """A study preset with evolution overrides (runs, generations, ...) applied, in the task
+    preset named (default paper); with `agents`, a directory of bundled runs, the study starts
+    from their agents (one per run), in the task they were evolved in."""
     study = STUDY_PRESETS[preset]
     evo = {k: v for k, v in overrides.items() if v is not None}
+    chosen = None if task is None else TASK_PRESETS[task]
     if agents is not None:
         root = str(Path(agents).resolve())
-        evo["runs"] = len(bundled_runs(root))
+        runs = bundled_runs(root)
+        evo["runs"] = len(runs)
         study = replace(study, agents=root)
-    return replace(study, evolution=evolution_config(study.evolution, evo)) if evo else study
+        evolved_in = bundled_task(runs)
+        if chosen is not None and chosen != evolved_in:
+            raise ValueError(
+                f"--task {task}: the agents in {agents} were evolved in the task "
+                f"{evolved_in.changed() or 'paper'}"
+            )
+        chosen = evolved_in
+    if evo:
+        study = replace(study, evolution=evolution_config(study.evolution, evo))
+    if chosen is not None:
+        study = replace(study, evolution=replace(study.evolution, task=chosen))
+    return study
+
+
+def bundled_task(runs: list[Path]) -> TaskConfig:
+    """The task bundled runs were evolved in (their config.json; one from before the task was
+    recorded: the default); a ValueError where the runs disagree."""
+    tasks = []
+    for run in runs:
+        path = run / "config.json"
+        stored = migrate_config(json.loads(path.read_text())) if path.is_file() else {}
+        tasks.append(task_config_from_dict(stored.get("task")))
+    if any(t != tasks[0] for t in tasks):
+        raise ValueError("--agents: the runs were evolved in different tasks")
+    return tasks[0]
