@@ -49,6 +49,7 @@ _OS_FIXES = {
 COMMANDS = (
     "reproduce",
     "evolve",
+    "sweep",
     "demo",
     "ablate",
     "analyze",

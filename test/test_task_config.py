@@ -1,0 +1,168 @@
+"""The task's free choices (tmaze_sim.task_config) and `tmaze sweep` over them."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tmaze_analysis.baselines import perfect_memory_arms, run_oracle
+from tmaze_analysis.reactive import constant_drive
+from tmaze_controller.avoidance import avoidance_wheel_speeds, task_reflex_tables
+from tmaze_evolver.config import PRESETS, migrate_config
+from tmaze_sim.batch import BatchSimulator
+from tmaze_sim.task import Phase, paper_doors, time_bonus
+from tmaze_sim.task_config import TaskConfig, task_config_from_dict
+from tmaze_study.sweep import Sweep, parse_grid, run_sweep
+
+PAPER_TASK = TaskConfig()
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"door_set": "some"},
+        {"home_rule": "teleport"},
+        {"reflex_onset_clearance": 0.0},
+        {"reflex_drive_gain": -1.0},
+        {"pixel_noise": float("nan")},
+        {"home_heading_deg": 120.0},
+        {"home_jitter": 0.5},
+    ],
+)
+def test_bad_knobs_are_refused_with_their_name(bad):
+    name = next(iter(bad))
+    with pytest.raises(ValueError, match=name):
+        TaskConfig(**bad)
+
+
+def test_stored_tasks_read_back_and_old_files_read_as_the_default():
+    task = TaskConfig(door_set="paper", home_rule="redraw")
+    assert task_config_from_dict(json.loads(json.dumps(task.to_dict()))) == task
+    assert task_config_from_dict(None) == PAPER_TASK
+    with pytest.raises(ValueError, match="unknown fields"):
+        task_config_from_dict({"doors": "paper"})
+    old = PRESETS["paper"].to_dict()
+    del old["task"]
+    assert migrate_config(old)["task"] == PAPER_TASK.to_dict()
+    assert PRESETS["paper"].task == PAPER_TASK
+    assert task.changed() == {"door_set": "paper", "home_rule": "redraw"}
+
+
+def test_the_default_noise_is_the_sensor_models():
+    from tmaze_sim.sensing import ACCEL_NOISE, PIXEL_NOISE
+
+    assert (PAPER_TASK.accel_noise, PAPER_TASK.pixel_noise) == (ACCEL_NOISE, PIXEL_NOISE)
+
+
+def test_the_paper_door_set_keeps_only_the_doors_the_paper_names():
+    doors = paper_doors(BatchSimulator(1).maze)
+    assert "T1_W" in doors and "T3_1_E" in doors
+    assert not any(d.startswith(("H_", "C8_")) or d.endswith("_S") for d in doors)
+    sim = BatchSimulator(2, max_steps=400, task=TaskConfig(door_set="paper"))
+    sim.reset(np.array([0, 1]))
+    closed = np.array(sim.logic.names)[sim.task.door_closed[0]]
+    assert closed.size == 0  # the home doors are not the paper's: open at the start
+    for _ in range(50):
+        sim.step(np.full((2, 2), 4.0))
+    never = sim.logic.never_closed
+    assert not sim.task.door_closed[:, never].any()
+
+
+def test_a_robot_redrawn_at_home_arrives_at_rest_facing_north():
+    seeds = np.array([3])
+    task = TaskConfig(home_rule="redraw", home_heading_deg=20.0, home_jitter=0.004)
+    sim = BatchSimulator(1, max_steps=2600, task=task)
+    out = run_oracle({"p": [perfect_memory_arms(3)]}, seeds, 2600, task=task)["p"][0]
+    assert out.rewards == 4 and out.fitness == 5.0  # the oracle still solves it
+    pose = sim.home_pose(seeds, np.array([700]))[0]
+    home = np.array(sim.maze.spec.home)
+    assert np.abs(pose[:2] - home).max() <= 0.004 and abs(pose[2] - np.pi / 2) <= np.deg2rad(20)
+    assert not np.array_equal(pose, sim.home_pose(seeds, np.array([701]))[0])
+    assert Phase.HOME == 0  # the rule keys on the task's home phase
+
+
+def test_reflex_knobs_change_the_reflex_and_the_default_is_the_reflex():
+    p = np.full((1, 8), 0.0)
+    p[0, 0] = 0.4  # a wall a few millimetres ahead of ps0
+    default = avoidance_wheel_speeds(p)
+    assert np.array_equal(default, avoidance_wheel_speeds(p, task_reflex_tables(PAPER_TASK)))
+    late = avoidance_wheel_speeds(p, task_reflex_tables(TaskConfig(reflex_onset_clearance=0.001)))
+    assert np.abs(late).sum() < np.abs(default).sum()
+
+
+def test_the_time_term():
+    assert time_bonus(np.array([0, 2500, 5000]), 5000, 0.5).tolist() == [0.5, 0.25, 0.0]
+    seeds = np.array([1])
+    task = TaskConfig(fitness_time_weight=0.5)
+    plain = run_oracle({"p": [perfect_memory_arms(1)]}, seeds, 5000)["p"][0]
+    timed = run_oracle({"p": [perfect_memory_arms(1)]}, seeds, 5000, task=task)["p"][0]
+    assert timed.fitness == pytest.approx(plain.fitness + 0.5 * (1 - plain.steps / 5000))
+
+
+def test_the_default_task_is_bit_for_bit_the_task_without_knobs():
+    seeds = np.array([0, 1])
+    a = constant_drive(np.full(2, 4.0), seeds, 300)
+    b = constant_drive(np.full(2, 4.0), seeds, 300, task=replace(PAPER_TASK))
+    assert a.outcomes == b.outcomes and a.events == b.events
+
+
+# --- tmaze sweep ----------------------------------------------------------------------------------
+
+
+def test_grid_options_parse_to_typed_values():
+    assert parse_grid(["door_set=full,paper", "reflex_onset_clearance=0.006,0.003"]) == {
+        "door_set": ["full", "paper"],
+        "reflex_onset_clearance": [0.006, 0.003],
+    }
+    for bad in (["doors=paper"], ["door_set"], ["reflex_onset_clearance=a"]):
+        with pytest.raises(ValueError, match="--grid"):
+            parse_grid(bad)
+    with pytest.raises(ValueError, match="door_set"):
+        Sweep({"door_set": ["nowhere"]})
+
+
+def tiny_sweep() -> Sweep:
+    return Sweep({"door_set": ["full", "paper"]}, seeds=(0,), trials=2, preset="smoke")
+
+
+def test_a_sweep_resumes_to_the_same_table(tmp_path: Path):
+    whole = run_sweep(tiny_sweep(), tmp_path / "whole", progress=False)
+    assert [r["knobs"] for r in whole] == [{"door_set": "full"}, {"door_set": "paper"}]
+    assert {"table.csv", "table.json", "memory_worth.png"} <= {
+        p.name for p in (tmp_path / "whole").iterdir()
+    }
+    part = tmp_path / "part"
+    run_sweep(tiny_sweep(), part, progress=False)
+    (part / "cells" / "door_set=paper_seed=0.json").unlink()  # as if killed before that cell
+    assert run_sweep(tiny_sweep(), part, progress=False) == whole
+    with pytest.raises(ValueError, match="different sweep"):
+        run_sweep(replace(tiny_sweep(), trials=3), part, progress=False)
+
+
+@pytest.mark.slow
+def test_tmaze_sweep_killed_then_rerun_gives_the_same_table(tmp_path: Path):
+    argv = ["--grid", "door_set=full,paper", "--trials", "2", "--preset", "smoke", "--quiet"]
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    tmaze = [sys.executable, "-m", "tmaze_cli.main", "sweep", *argv]
+    subprocess.run([*tmaze, "--out", str(whole)], check=True, timeout=600)
+    proc = subprocess.Popen([*tmaze, "--out", str(part)])
+    deadline = time.monotonic() + 600
+    while not list((part / "cells").glob("*.json")) and proc.poll() is None:
+        assert time.monotonic() < deadline, "no cell written"
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=60)
+    assert not (part / "table.json").exists() or proc.returncode == 0
+    subprocess.run([*tmaze, "--out", str(part)], check=True, timeout=600)
+    assert json.loads((part / "table.json").read_text()) == json.loads(
+        (whole / "table.json").read_text()
+    )
