@@ -496,7 +496,7 @@ def test_analyze_writes_every_section_figure_and_report(tmp_path, route_coded):
     assert page.count('src="data:image/png;base64,') == len(names)
     md = (out / "report.md").read_text()
     assert "58.0" in md and "| verdict |" in md
-    for name in ("ablation.csv", "ablation.json", "ablation.md"):
+    for name in ("ablation.csv", "ablation.json", "ablation.md", "summary.md"):
         assert (out / name).exists()
 
 

@@ -867,6 +867,12 @@ def interval(ci: Sequence[float | None] | None, decimals: int) -> str:
     return f"[{fmt(low, decimals)}, {fmt(high, decimals)}]"
 
 
+def exact(summary: Mapping[str, Any]) -> str:
+    """A decoding summary's % exact with its interval, where it has one."""
+    ci = summary.get("percent_exact_ci95")
+    return fmt(summary["percent_exact"], 1) + (f" {interval(ci, 1)}" if ci else "")
+
+
 def with_interval(values: Mapping[str, Any], name: str, decimals: int) -> str:
     """`name`_mean and its `name`_ci95 as 'mean [low, high]'."""
     return (
@@ -1151,16 +1157,97 @@ def html_page(blocks: Sequence[Block]) -> str:
     )
 
 
+def summary_rows(results: Mapping[str, Any]) -> list[Row]:
+    """The headline of a study, one column per agent: fitness against the reactive controls,
+    the paired memory test beside the other nulls, and place decoding against its controls,
+    every figure with its 95 % interval (what the README's results tables show)."""
+    memory, behaviour = results["memory"], results["behaviour"]
+    base = results.get("baselines", {})
+    spatial = results["spatial_decoding"]
+    agents = list(memory)
+
+    def each(cell: Callable[[str], str]) -> list[str]:
+        return [cell(a) for a in agents]
+
+    def fit(s: Mapping[str, Any]) -> str:
+        return with_interval(s, "fitness", 2)
+
+    rows = [["fitness (demo, mean [95 % CI])", *each(lambda a: fit(behaviour[a]))]]
+    if "state_reset" in base:
+        rows += [
+            ["its state-reset twin", *each(lambda a: fit(base["state_reset"][a]))],
+            ["memoryless at its own pace", *each(lambda a: fit(base["memoryless_own_pace"][a]))],
+        ]
+    if "blind_drive" in base:
+        blind = base["blind_drive"]
+        rows.append(
+            [f"blind robot ({blind['speed']:g} rad/s, no network)", *each(lambda a: fit(blind))]
+        )
+        rows.append(["perfect memory (oracle)", *each(lambda a: fit(base["perfect_memory"]))])
+        rows.append(
+            ["memoryless uniform (oracle)", *each(lambda a: fit(base["memoryless_uniform"]))]
+        )
+    if all("paired" in memory[a] for a in agents):
+        rows += [
+            [
+                "revisits per lap: agent / reset twin, difference [95 % CI]",
+                *each(
+                    lambda a: (
+                        f"{fmt(memory[a]['paired']['revisit_rate_agent'], 2)} / "
+                        f"{fmt(memory[a]['paired']['revisit_rate_twin'], 2)}, "
+                        + with_interval(memory[a]["paired"], "revisit_difference", 2)
+                    )
+                ),
+            ],
+            [
+                "paired test: p (Holm p)",
+                *each(
+                    lambda a: (
+                        f"{fmt(memory[a]['p_paired'], 3)} ({fmt(memory[a]['p_paired_holm'], 3)})"
+                    )
+                ),
+            ],
+            [
+                "the network carries memory",
+                *each(lambda a: "yes" if memory[a]["p_paired_holm"] < ALPHA else "no"),
+            ],
+        ]
+
+    def p_holm(a: str, key: str) -> str:
+        return f"{fmt(memory[a][key], 3)} ({fmt(memory[a].get(f'{key}_holm'), 3)})"
+
+    rows.append(["independent-arms null: p (Holm p)", *each(lambda a: p_holm(a, "p_permutation"))])
+    rows.append(["previous-arm null: p", *each(lambda a: fmt(memory[a]["markov"]["p_markov"], 3))])
+    place = spatial["agents"]
+    rows.append(["place decoding, % exact [95 % CI]", *each(lambda a: exact(place[a]))])
+    for key, name in (("inputs", "its inputs"), ("lap_clock", "the lap clock")):
+        if key in spatial.get("controls", {}):
+            c = spatial["controls"][key]["agents"]
+            rows.append([f"place decoding from {name}", *each(lambda a, c=c: exact(c[a]))])
+    if oracle := spatial.get("oracle_paths"):
+        inputs = exact(oracle["inputs"])
+        rows.append(
+            [
+                "on the oracle's paths: its network open loop / the inputs",
+                *each(lambda a: f"{exact(oracle['agents'][a])} / {inputs}"),
+            ]
+        )
+    return [["", *agents], *rows]
+
+
 def build_report(
     results: Mapping[str, Any], figures: Mapping[str, Path], out_dir: Path
 ) -> tuple[Path, Path]:
-    """Write report.md and report.html into out_dir; returns their paths."""
+    """Write report.md, report.html and summary.md (`summary_rows`) into out_dir; returns the
+    report's two paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     blocks = report_blocks(results, figures)
     md, page = out_dir / "report.md", out_dir / "report.html"
     md.write_text(markdown(blocks, out_dir), encoding="utf-8")
     page.write_text(html_page(blocks), encoding="utf-8")
+    header, *rows = summary_rows(results)
+    (out_dir / "summary.md").write_text(markdown([Table(header, rows)], out_dir), encoding="utf-8")
     return md, page
 
 

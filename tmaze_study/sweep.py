@@ -14,7 +14,7 @@ cell, on the trial seeds ``seed * 1000 + i`` (the demo's) and the preset's trial
 Each cell is written to OUT/cells/<name>.json as it finishes (atomically); a rerun skips the
 cells that are there, so a killed sweep resumes where it stopped and ends with the same table.
 OUT/sweep.json holds the sweep's definition (a rerun must match it); OUT/table.csv,
-OUT/table.json and OUT/memory_worth.png are written from the cells at the end.
+OUT/table.json, OUT/table.md and OUT/memory_worth.png are written from the cells at the end.
 """
 
 from __future__ import annotations
@@ -280,7 +280,40 @@ def write_table(rows: Sequence[Mapping[str, Any]], out: Path) -> None:
             knobs = " ".join(f"{k}={v}" for k, v in r["knobs"].items())
             writer.writerow([knobs if c == "knobs" else _cell_text(r[c]) for c in TABLE_COLUMNS])
     (out / "table.csv.tmp").replace(out / "table.csv")
+    atomic_write_bytes(out / "table.md", table_markdown(rows).encode())
     plot_sweep(rows, out / "memory_worth.png")
+
+
+def table_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The table as markdown: each control's mean fitness with its 95 % interval."""
+
+    def ci(r: Mapping[str, Any], name: str) -> str:
+        low, high = r[f"{name}_ci95"]
+        return f"{r[name]:.2f} [{low:.2f}, {high:.2f}]"
+
+    knobs = list(rows[0]["knobs"]) if rows else []
+    header = [*knobs, "seed", "perfect memory", "memoryless", "blind robot (speed)",
+              "memory worth", "oracle's reflex active"]  # fmt: skip
+    if any(r["agent"] is not None for r in rows):
+        header += ["agent", "state reset", "p (paired)"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        cells = [str(r["knobs"][k]) for k in knobs] + [
+            str(r["seed"]),
+            ci(r, "perfect"),
+            ci(r, "memoryless"),
+            f"{ci(r, 'blind')} ({r['blind_speed']:g} rad/s)",
+            f"{r['memory_worth']:.2f}",
+            f"{100 * r['perfect_reflex_fraction']:.1f} %",
+        ]
+        if len(header) > len(cells):
+            cells += [
+                _cell_text(r["agent"]),
+                _cell_text(r["state_reset"]),
+                _cell_text(r["p_paired"]),
+            ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def _cell_text(value: Any) -> str:
