@@ -778,7 +778,7 @@ def evolution_blocks(evo: Mapping[str, Any], figures: Mapping[str, Path]) -> lis
     chosen = "; ".join(
         f"generation {a['generation']}: training {fmt(a['training_fitness'], 2)}, "
         f"{a['validation_trials']} fresh seeds {fmt(a['validation_fitness_mean'], 2)} "
-        f"± {fmt(a['validation_fitness_sd'], 2)}"
+        f"± {fmt(a['validation_fitness_sd'], 2)} (sd)"
         for a in agents
     )
     return [
