@@ -166,3 +166,32 @@ def test_tmaze_sweep_killed_then_rerun_gives_the_same_table(tmp_path: Path):
     assert json.loads((part / "table.json").read_text()) == json.loads(
         (whole / "table.json").read_text()
     )
+
+
+@pytest.mark.slow
+def test_the_memory_task_is_one_a_robot_without_memory_cannot_do_well():
+    """docs/task-calibration.md's variant, at full size on the demo seeds 0-19: perfect memory
+    scores 5.00, a memoryless chooser at the oracle's pace at most 4.0, the blind robot at its
+    best constant speed at most 2.0."""
+    from tmaze_analysis.baselines import UNIFORM, memoryless_arms
+    from tmaze_analysis.reactive import blind_drive
+    from tmaze_sim.oracle import max_laps
+    from tmaze_sim.task import TIMEOUT_STEPS
+    from tmaze_sim.task_config import TASK_PRESETS
+
+    task, seeds = TASK_PRESETS["memory"], np.arange(20)
+    out = run_oracle(
+        {
+            "perfect": [perfect_memory_arms(int(s)) for s in seeds],
+            "memoryless": [
+                memoryless_arms(int(s), UNIFORM, max_laps(TIMEOUT_STEPS)) for s in seeds
+            ],
+        },
+        seeds,
+        TIMEOUT_STEPS,
+        task=task,
+    )
+    assert np.mean([o.fitness for o in out["perfect"]]) == 5.0
+    assert np.mean([o.fitness for o in out["memoryless"]]) <= 4.0
+    _, _, blind = blind_drive(seeds, TIMEOUT_STEPS, task=task)
+    assert np.mean([o.fitness for o in blind.outcomes]) <= 2.0

@@ -113,4 +113,7 @@ def task_config_from_dict(data: Any) -> TaskConfig:
 # (docs/task-calibration.md says how it was chosen).
 TASK_PRESETS: dict[str, TaskConfig] = {
     "paper": TaskConfig(),
+    # one choice changed: the reflex starts at 2.5 mm instead of 6 mm, the largest onset of the
+    # calibration at which the blind robot scores at most 2.0 (0.10; at 3 mm it scores 2.14)
+    "memory": TaskConfig(reflex_onset_clearance=0.0025),
 }
