@@ -111,8 +111,13 @@ def test_baselines_and_memory_at_the_demo_settings(report_dir: Path) -> None:
     assert set(base["memoryless_agent"]["agents"]) == {"walker"}
     assert set(results["memory"]) == {"walker"}
     assert {"observed", "null_mean", "p_permutation", "n_laps"} <= set(results["memory"]["walker"])
+    # the genome the bags name is found, so the agent has its state-reset twin and paired test
+    assert base["state_reset"]["walker"]["n_trials"] == 20
+    assert 0 < results["memory"]["walker"]["p_paired"] <= 1
+    assert base["blind_drive"]["n_trials"] == 20
     markdown = (report_dir / "report.md").read_text()
-    assert "## Behaviour and memory" in markdown and "| perfect memory |" in markdown
+    assert "## Behaviour and memory" in markdown and "| perfect memory (oracle) |" in markdown
+    assert "## Does the network carry memory? The paired test" in markdown
 
 
 def test_every_figure_is_a_png(report_dir: Path) -> None:

@@ -7,10 +7,15 @@ paths differ, else after the path's directory name.
 
 from __future__ import annotations
 
+import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from tmaze_sim.task_config import TaskConfig, task_config_from_dict
 
 if TYPE_CHECKING:
     from tmaze_analysis.records import TrialArrays
@@ -84,3 +89,40 @@ def load_agents(
             )
         agents[name] = trials
     return agents
+
+
+def recorded_genomes(trials_by_agent: Mapping[str, Sequence[Any]]) -> dict[str, np.ndarray]:
+    """Each agent's genome where its bags name one (`tmaze demo` records the file and its
+    SHA-256) that still exists with that hash; an agent without one is named on stderr (its
+    reactive controls that need the network, the state-reset twin, are left out)."""
+    import hashlib
+
+    from tmaze_controller.genome import load_genome
+
+    out: dict[str, np.ndarray] = {}
+    for agent, trials in trials_by_agent.items():
+        named = {(t.metadata.get("genome"), t.metadata.get("genome_sha256")) for t in trials}
+        path, sha = next(iter(named)) if len(named) == 1 else (None, None)
+        found = bool(path and sha) and Path(str(path)).is_file()
+        if found and hashlib.sha256(Path(str(path)).read_bytes()).hexdigest() == sha:
+            out[agent] = load_genome(str(path))
+            continue
+        print(
+            f"tmaze analyze: {agent}: its bags name no genome file that is still there unchanged; "
+            "no state-reset twin or paired memory test for it",
+            file=sys.stderr,
+        )
+    return out
+
+
+def recorded_task(trials_by_agent: Mapping[str, Sequence[Any]]) -> TaskConfig:
+    """The task the bags were recorded in (`tmaze demo` writes it; bags from before: the
+    default); a ValueError where they disagree."""
+    tasks = {
+        json.dumps(t.metadata.get("task"), sort_keys=True)
+        for trials in trials_by_agent.values()
+        for t in trials
+    }
+    if len(tasks) > 1:
+        raise ValueError("the bags were recorded in different tasks; analyse them apart")
+    return task_config_from_dict(json.loads(tasks.pop()) if tasks else None)

@@ -1222,8 +1222,8 @@ def summary_rows(results: Mapping[str, Any]) -> list[Row]:
     rows.append(["place decoding, % exact [95 % CI]", *each(lambda a: exact(place[a]))])
     for key, name in (("inputs", "its inputs"), ("lap_clock", "the lap clock")):
         if key in spatial.get("controls", {}):
-            c = spatial["controls"][key]["agents"]
-            rows.append([f"place decoding from {name}", *each(lambda a, c=c: exact(c[a]))])
+            control: Mapping[str, Any] = spatial["controls"][key]["agents"]
+            rows.append([f"place decoding from {name}", *[exact(control[a]) for a in agents]])
     if oracle := spatial.get("oracle_paths"):
         inputs = exact(oracle["inputs"])
         rows.append(

@@ -44,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tmaze_analysis.agents import load_agents
+    from tmaze_analysis.agents import load_agents, recorded_genomes, recorded_task
     from tmaze_analysis.bag import BagError
     from tmaze_analysis.baselines import demo_settings
     from tmaze_analysis.report import analyze, print_summary
@@ -82,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
         n_train=args.train,
         baseline_seeds=seeds,
         baseline_steps=steps,
+        genomes=recorded_genomes(agents) if settings else None,
+        task=recorded_task(agents),
     )
     print_summary(results, out)
     return 0
