@@ -31,6 +31,17 @@ STAGES = ("evolution", "agents", "demo", "ablation", "report")
 DEMO_TRIALS = 20  # docs/design.md §10: the first 15 build the references, the last 5 are tested
 DEMO_STEPS_PER_S = 4_000  # recorded control steps per second (simulation + bag writing)
 ABLATION_STEPS_PER_S = 8_000  # weight ablations reshuffle a matrix at every step
+CONTROL_STEPS_PER_S = 30_000  # the baselines' and reactive controls' batches, at most this many
+POWER_SECONDS_PER_AGENT = 20.0  # the paired test's power, 200 sets at four sizes
+
+
+def reactive_control_steps(agents: int, trials: int) -> int:
+    """Trials the report's baselines and controls run (each at most the demo's steps): the blind
+    robot's speed grid on 20 tuning seeds and its trials, the oracle's baselines and paths, each
+    agent's own-frequency baseline, rerun and state-reset twin."""
+    from tmaze_analysis.reactive import BLIND_SPEEDS
+
+    return len(BLIND_SPEEDS) * 20 + trials + 3 * trials + agents * 3 * trials
 
 
 @dataclass(frozen=True)
@@ -112,7 +123,10 @@ def estimate(study: StudyConfig) -> dict[str, float]:
         * study.ablation_trials
         * study.ablation_steps
         / ABLATION_STEPS_PER_S,
-        "report": 10.0 + 2.0 * agents * study.demo_trials * study.demo_steps / 100_000,
+        "report": 10.0
+        + 2.0 * agents * study.demo_trials * study.demo_steps / 100_000
+        + reactive_control_steps(agents, study.demo_trials) * study.demo_steps / CONTROL_STEPS_PER_S
+        + POWER_SECONDS_PER_AGENT * agents,
     }
 
 
