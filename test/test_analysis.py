@@ -518,26 +518,24 @@ def test_decoding_intervals_and_both_readings_of_percent_exact(route_coded):
 def test_the_bin_average_weighs_bins_not_visits():
     from tmaze_analysis.decoding import DecodingOutcome, summarise_decoding
 
+    def summary(true: list[int], predicted: list[int], trial: list[int]) -> dict:
+        n = len(true)
+        return summarise_decoding(
+            DecodingOutcome(
+                np.array(true),
+                np.array(predicted),
+                np.zeros(n),
+                np.zeros(n),
+                np.ones(n, bool),
+                np.array(trial),
+            )
+        )
+
     # trial 0 decodes bins 0, 1 and 2 right; trial 1 visits bin 3 only and gets it wrong
-    outcome = DecodingOutcome(
-        true=np.array([0, 1, 2, 3]),
-        predicted=np.array([0, 1, 2, 0]),
-        chance_exact=np.zeros(4),
-        chance_error=np.zeros(4),
-        referenced=np.ones(4, bool),
-        trial=np.array([0, 0, 0, 1]),
-    )
-    s = summarise_decoding(outcome)
+    s = summary([0, 1, 2, 3], [0, 1, 2, 0], [0, 0, 0, 1])
     assert s["percent_exact"] == 75.0 and s["percent_exact_bin_average"] == 75.0
-    outcome = DecodingOutcome(
-        true=np.array([0, 0, 0, 3]),
-        predicted=np.array([0, 0, 0, 0]),
-        chance_exact=np.zeros(4),
-        chance_error=np.zeros(4),
-        referenced=np.ones(4, bool),
-        trial=np.array([0, 1, 2, 3]),
-    )
-    s = summarise_decoding(outcome)
+    # bin 0 right in three trials, bin 3 wrong in one: by visits 75 %, by bins 50 %
+    s = summary([0, 0, 0, 3], [0, 0, 0, 0], [0, 1, 2, 3])
     assert s["percent_exact"] == 75.0 and s["percent_exact_bin_average"] == 50.0
 
 
