@@ -232,17 +232,18 @@ def transition_frequencies(sequences: Sequence[Sequence[int]]) -> np.ndarray:
     return np.where(rows > 0, counts / np.maximum(rows, 1), marginal)
 
 
-def markov_null_statistic(sequences: Sequence[Sequence[int]]) -> dict[str, float | int]:
+def markov_null_statistic(sequences: Sequence[Sequence[int]]) -> dict[str, Any]:
     """Revisits against a memoryless chooser that conditions on the previous arm: lap j's null
     revisit probability is the sum, over the arms visited before it, of P(arm | arm at j - 1)
     (`transition_frequencies`). A robot whose body alternates sides, and so rarely revisits
     without any memory, is no longer read as remembering. Each term depends only on the laps
     before it, so sum(revisit - q) is a martingale under this null whatever ends a trial: z is
     that sum over sqrt(sum q (1 - q)) and p = Phi(z), one-sided (memory: fewer revisits)."""
-    out: dict[str, float | int] = {
+    out: dict[str, Any] = {
         "observed": float("nan"),
         "null_mean": float("nan"),
         "excess": float("nan"),
+        "excess_ci95": [float("nan")] * 2,
         "z": float("nan"),
         "p_markov": float("nan"),
         "n_laps": 0,
@@ -264,10 +265,13 @@ def markov_null_statistic(sequences: Sequence[Sequence[int]]) -> dict[str, float
         if var > 0
         else float("nan")
     )
+    trial_laps = is_lap.sum(axis=1)
+    trial_excess = (r & is_lap).sum(axis=1) - np.where(is_lap, q, 0.0).sum(axis=1)
     out.update(
         observed=observed,
         null_mean=null_mean,
         excess=observed - null_mean,
+        excess_ci95=bootstrap_ci(trial_excess, trial_laps),
         z=float(z),
         p_markov=float(norm.cdf(z)) if np.isfinite(z) else float("nan"),
         n_laps=int(is_lap.sum()),
