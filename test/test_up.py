@@ -1,11 +1,15 @@
 """`tmaze up`: the graph comes up and drives episodes through its services."""
 
 import re
+import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from tmaze_analysis.bag import read_bag
 from tmaze_cli.cmd_up import DEFAULT_GENOME, default_genome_path
@@ -58,3 +62,65 @@ def test_up_refuses_a_bad_genome(tmp_path):
     np.save(bad, np.zeros(7149))
     done = _up("--episodes", "1", "--genome", str(bad))
     assert done.returncode == 2 and "7150" in done.stderr
+
+
+def _recording(bag: Path) -> bool:
+    """Whether the bag's metadata.yaml (rewritten every 0.5 s) counts messages yet."""
+    try:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        return False
+    return info["message_count"] > 0
+
+
+def _finished(bag: Path) -> int:
+    """Messages in the bag's files, each read through its summary (a finished file)."""
+    from mcap.reader import make_reader
+
+    total = 0
+    for file in sorted(bag.glob("*.mcap")):
+        with file.open("rb") as stream:
+            summary = make_reader(stream).get_summary()
+            assert summary is not None, f"{file} is unfinished"
+            total += summary.statistics.message_count
+    return total
+
+
+@pytest.mark.parametrize(
+    ("sig", "ignored_before"),
+    [(signal.SIGTERM, False), (signal.SIGINT, True)],
+    ids=["sigterm", "sigint-in-a-script's-background"],
+)
+def test_a_signal_ends_up_record_within_2_s_with_a_finished_bag(tmp_path, sig, ignored_before):
+    """SIGTERM, or SIGINT to a background job of a script (which inherits SIGINT ignored), ends
+    `tmaze up --record` at once with status 130, its bag finished (summary and footer)."""
+    bag = tmp_path / "bag"
+
+    def start_as_a_script_would() -> None:
+        if ignored_before:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    up = subprocess.Popen(
+        [sys.executable, "-m", "tmaze_cli.main", "up", "--record", str(bag)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=start_as_a_script_would,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not _recording(bag) and up.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _recording(bag), up.stderr.read() if up.poll() is not None else "not recording"
+        up.send_signal(sig)
+        signalled = time.monotonic()
+        rc = up.wait(timeout=60)
+        took = time.monotonic() - signalled
+    finally:
+        up.kill()
+        up.wait()
+    stderr = up.stderr.read()
+    assert rc == 130, stderr
+    assert took < 2.0, f"{took:.2f} s after {sig.name}"
+    assert f"{sig.name}: the graph is closed" in stderr
+    assert _finished(bag) > 0

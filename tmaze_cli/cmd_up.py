@@ -4,11 +4,17 @@ In one process each node spins on a thread of its own; with `--processes` each r
 own process, as `ros2 run tmaze <node>` would start it. With `--episodes N` the command drives
 N episodes through the graph's services (as the evolver's ROS back-end does), prints each
 fitness and exits; without it the graph runs until Ctrl-C.
+
+SIGINT and SIGTERM are caught here, not by rclpy (whose handler shuts the context down and
+leaves this thread waiting for ever): the first interrupts the command, the graph is closed
+producers first, so that the recorder's last messages settle at once and its bag is finished,
+and the exit status is 130. Signals that come while it closes are ignored (closing is bounded).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import subprocess
 import sys
 import threading
@@ -18,6 +24,8 @@ from typing import TYPE_CHECKING, Any
 
 from tmaze_ros.entry import settle
 from tmaze_sim.task import TIMEOUT_STEPS
+
+EXIT_INTERRUPTED = 130  # tmaze_cli.main's status for an interrupted command
 
 if TYPE_CHECKING:
     from rclpy.parameter import Parameter
@@ -106,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
         "autostart": not args.episodes,
     }
     ctl_params = {"genome_file": str(genome_file), "lockstep": lockstep}
-    rclpy.init()
+    signals = _Signals()
+    rclpy.init(signal_handler_options=ros().SignalHandlerOptions.NO)
     children: list[subprocess.Popen] = []
     graph = None
     try:
@@ -125,21 +134,60 @@ def run(args: argparse.Namespace) -> int:
         if args.episodes:
             _run_episodes(args.episodes, args.seed, args.steps)
         else:
-            threading.Event().wait()  # until Ctrl-C
+            threading.Event().wait()  # until a signal
     except KeyboardInterrupt:
-        pass
+        signals.received = signals.received or "SIGINT"
     finally:
-        if graph is not None:
-            graph.close()
-        for child in children:
-            child.terminate()
-        for child in children:
-            try:
-                child.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                child.kill()
-        rclpy.try_shutdown()
+        signals.closing = True
+        try:
+            if graph is not None:
+                graph.close()
+            # All at once: each node stops publishing within 0.1 s of its SIGTERM, so a recorder
+            # process settles as soon as the simulator's last messages are in.
+            _stop_children(children)
+            rclpy.try_shutdown()
+        finally:
+            signals.restore()
+    if signals.received:
+        print(f"tmaze up: {signals.received}: the graph is closed", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return 0
+
+
+class _Signals:
+    """SIGINT and SIGTERM as a KeyboardInterrupt in the main thread, the first only; installed
+    whatever the inherited disposition (a script's background job inherits SIGINT ignored, and a
+    `kill -INT` must still stop it)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.received: str | None = None
+        self.closing = False
+        self._previous = {sig: signal.getsignal(sig) for sig in self.SIGNALS}
+        for sig in self.SIGNALS:
+            signal.signal(sig, self._handle)
+
+    def _handle(self, signum: int, frame: object) -> None:
+        if self.received or self.closing:
+            return
+        self.received = signal.Signals(signum).name
+        raise KeyboardInterrupt
+
+    def restore(self) -> None:
+        for sig, old in self._previous.items():
+            signal.signal(sig, old if old is not None else signal.SIG_DFL)
+
+
+def _stop_children(children: list[subprocess.Popen]) -> None:
+    for child in children:
+        child.terminate()
+    for child in children:
+        try:
+            child.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
 
 
 def _run_episodes(n: int, seed: int, steps: int) -> None:
@@ -195,13 +243,19 @@ class _InProcessGraph:
             self.threads.append(thread)
 
     def close(self) -> None:
-        if self.recorder is not None:  # let it write what is still on its way (its thread spins)
+        # The simulator and controller stop first, so nothing new is published; the recorder
+        # (last, its thread still spinning) then writes what is on its way and goes idle at once.
+        spinning = list(zip(self.executors, self.threads, strict=True))
+        producers, recorder_part = spinning[:2], spinning[2:]
+        for executor, thread in producers:
+            executor.shutdown()
+            thread.join(timeout=5)
+        if self.recorder is not None:
             recorder = self.recorder
             if not settle(lambda: recorder.messages_received, lambda: time.sleep(0.05)):
                 print("tmaze up: the recorder was still receiving; stopped", file=sys.stderr)
-        for executor in self.executors:
+        for executor, thread in recorder_part:
             executor.shutdown()
-        for thread in self.threads:
             thread.join(timeout=5)
         for close in self.closers:
             close()
