@@ -19,7 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "and footer: our reader reads it, rosbags, mcap and Foxglove refuse it. recover "
         "rewrites each such file in place, keeping every whole chunk (the writer flushes "
         "every 0.5 s, so at most about a second is lost), and metadata.yaml to match. "
-        "Finished files are kept as they are.",
+        "Finished files are kept as they are. A bag still being recorded, or a file that is not "
+        "an MCAP file, is refused with every file left as it is.",
     )
     r.add_argument("bags", nargs="+", metavar="BAG", help="bag directory or .mcap file")
     r.set_defaults(func=run)
@@ -30,7 +31,12 @@ def run(args: argparse.Namespace) -> int:
 
     for bag in args.bags:
         for f in recover_bag(bag):
-            if f.recovered:
+            if f.empty:
+                print(
+                    f"{f.file}: holds nothing (cut before the end of its header); left as it "
+                    "is, and out of metadata.yaml"
+                )
+            elif f.recovered:
                 print(
                     f"{f.file}: recovered {f.messages} messages (dropped the last "
                     f"{f.lost_bytes} bytes, an unfinished chunk)"

@@ -1,9 +1,18 @@
 """`recover_bag` (``tmaze bag recover``): a bag whose recorder was killed mid-file, rewritten into
-finished files that every MCAP reader opens."""
+finished files that every MCAP reader opens.
+
+It never touches a file it cannot make whole: everything is checked before anything is written,
+and a bag that is still being recorded, or a file that is no MCAP file, is refused (BagError)
+with every file left as it is. A live recording is told by the flock its writer holds on the open
+file (tmaze_analysis.bag.writer.writer_holds), and, for a writer that takes no lock, by an
+unfinished file that is still growing: one changed under `QUIET_S` ago is watched until it has
+been quiet that long (tmaze's writer flushes every 0.5 s).
+"""
 
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,13 +27,18 @@ from mcap.writer import CompressionType, Writer
 from tmaze_analysis.bag.reader import bag_files
 from tmaze_analysis.bag.writer import (
     CHUNK_SIZE,
+    FLUSH_PERIOD_S,
     METADATA_FILE,
     BagError,
     FileStats,
     bag_information,
     finish_mcap,
     write_metadata,
+    writer_holds,
 )
+
+# An unfinished file unchanged this long is taken to have no live writer (two flush periods).
+QUIET_S = 2 * FLUSH_PERIOD_S
 
 
 @dataclass(frozen=True)
@@ -35,6 +49,7 @@ class FileRecovery:
     recovered: bool  # False: it was finished already and is kept as it is
     messages: int
     lost_bytes: int  # the unfinished record at the end (part of a chunk), dropped
+    empty: bool = False  # cut before the end of its header: left as it is, out of metadata.yaml
 
 
 def _summary(file: Path) -> Any:
@@ -92,6 +107,15 @@ class _Rewrite:
         self.file, self.lost_bytes = file, file.stat().st_size - good
         self.tmp = file.with_name(f".{file.name}.recovering")
         self.stream = self.tmp.open("wb")
+        try:
+            self._copy(header, records, stats)
+        except BaseException:
+            self.abort()
+            raise
+
+    def _copy(
+        self, header: Header, records: list[Schema | Channel | Message | Metadata], stats: FileStats
+    ) -> None:
         self.writer = Writer(self.stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         self.writer.start(profile=header.profile, library=header.library)
         self.channels: dict[int, tuple[str, str, dict[str, str], int]] = {}
@@ -116,6 +140,11 @@ class _Rewrite:
             elif isinstance(r, Metadata):
                 self.writer.add_metadata(r.name, dict(r.metadata))
 
+    def abort(self) -> None:
+        """Drop the copy: the original stays as it was."""
+        self.stream.close()
+        self.tmp.unlink(missing_ok=True)
+
     def commit(self, information: Mapping[str, Any]) -> None:
         finish_mcap(self.writer, information)
         self.stream.flush()
@@ -124,48 +153,101 @@ class _Rewrite:
         self.tmp.replace(self.file)
 
 
+def _growing(file: Path, quiet_s: float = QUIET_S) -> bool:
+    """Whether ``file`` changes within ``quiet_s`` of its last modification (waits at most that
+    long, and only for a file changed under ``quiet_s`` ago)."""
+    before = file.stat()
+    age = time.time() - before.st_mtime
+    if age >= quiet_s:
+        return False
+    time.sleep(quiet_s - age)
+    after = file.stat()
+    return (after.st_size, after.st_mtime_ns) != (before.st_size, before.st_mtime_ns)
+
+
+def _refuse_if_written(file: Path) -> None:
+    if writer_holds(file):
+        raise BagError(
+            f"{file} is being recorded (its writer holds it open): stop the recorder first "
+            "(SIGINT finishes the bag itself); nothing was changed"
+        )
+
+
 def recover_bag(path: str | os.PathLike[str]) -> list[FileRecovery]:
     """Rewrite every unfinished .mcap file of a bag (a recorder killed mid-file) into a finished
     one that rosbags, mcap and Foxglove open, keeping every whole chunk, and metadata.yaml to
-    match; finished files are kept as they are, and a file cut before the end of its header
-    (begun just before the kill: nothing in it) is deleted. Returns one entry per file."""
+    match; finished files are kept as they are. A file of a bag directory cut before the end of
+    its header (begun just before the kill: nothing in it) is left as it is and out of
+    metadata.yaml. Returns one entry per file.
+
+    BagError, with nothing changed, for a bag still being recorded, a file that is not an MCAP
+    file (a single file given that holds no whole header, or a file of the bag that is corrupt),
+    or a bag whose files cannot be read."""
     path = Path(path)
-    files = [path] if path.is_file() else bag_files(path)[0]
-    results: list[FileRecovery] = []
-    for file in [f for f in files if _cut_before_its_header(f)]:
-        results.append(FileRecovery(file, True, 0, file.stat().st_size))
-        file.unlink()  # nothing to keep; no reader would open it
-        files.remove(file)
+    single = path.is_file()
+    files = [path] if single else bag_files(path)[0]
+    order = {f: k for k, f in enumerate(files)}
+    for file in files:
+        _refuse_if_written(file)
+    empty = [f for f in files if _cut_before_its_header(f)]
+    if single and empty:
+        raise BagError(
+            f"{path}: not an MCAP file ({path.stat().st_size} bytes, no whole MCAP header); "
+            "nothing to recover, left as it is"
+        )
+    results = [FileRecovery(f, False, 0, 0, empty=True) for f in empty]
+    files = [f for f in files if f not in empty]
+    for file in files:
+        with file.open("rb") as stream:
+            if stream.read(len(_MCAP_MAGIC)) != _MCAP_MAGIC:
+                raise BagError(
+                    f"{file}: not an MCAP file (it does not begin with the MCAP magic); "
+                    "nothing was changed"
+                )
+    summaries = {f: _summary(f) for f in files}
+    for file in files:
+        if summaries[file] is None and _growing(file):
+            raise BagError(
+                f"{file} is unfinished and still growing: a recorder is writing it; stop it "
+                "first; nothing was changed"
+            )
     stats = [FileStats(f.name) for f in files]
     topics = _TopicTable()
     rewrites: list[_Rewrite] = []
-    for file, stat in zip(files, stats, strict=True):
-        summary = _summary(file)
-        if summary is None:
-            rewrite = _Rewrite(file, stat)
-            for topic, type_name, metadata, n in rewrite.channels.values():
-                topics.add(topic, type_name, metadata, n)
-            rewrites.append(rewrite)
-            results.append(FileRecovery(file, True, stat.count, rewrite.lost_bytes))
-            continue
-        counts = summary.statistics.channel_message_counts
-        for channel_id, channel in summary.channels.items():
-            schema = summary.schemas.get(channel.schema_id)
-            type_name = schema.name if schema else ""
-            topics.add(channel.topic, type_name, channel.metadata, counts.get(channel_id, 0))
-        st = summary.statistics
-        stat.count, stat.start_ns, stat.end_ns = (
-            st.message_count,
-            st.message_start_time,
-            st.message_end_time,
-        )
-        results.append(FileRecovery(file, False, stat.count, 0))
+    try:
+        for file, stat in zip(files, stats, strict=True):
+            summary = summaries[file]
+            if summary is None:
+                rewrite = _Rewrite(file, stat)
+                rewrites.append(rewrite)
+                for topic, type_name, metadata, n in rewrite.channels.values():
+                    topics.add(topic, type_name, metadata, n)
+                results.append(FileRecovery(file, True, stat.count, rewrite.lost_bytes))
+                continue
+            counts = summary.statistics.channel_message_counts
+            for channel_id, channel in summary.channels.items():
+                schema = summary.schemas.get(channel.schema_id)
+                type_name = schema.name if schema else ""
+                topics.add(channel.topic, type_name, channel.metadata, counts.get(channel_id, 0))
+            st = summary.statistics
+            stat.count, stat.start_ns, stat.end_ns = (
+                st.message_count,
+                st.message_start_time,
+                st.message_end_time,
+            )
+            results.append(FileRecovery(file, False, stat.count, 0))
+        for file in files:  # a recorder started meanwhile
+            _refuse_if_written(file)
+    except BaseException:
+        for rewrite in rewrites:
+            rewrite.abort()
+        raise
     information = bag_information(stats, topics.entries(), _raw_custom_data(path))
     for rewrite in rewrites:
         rewrite.commit(information)
     if path.is_dir():
         write_metadata(path, information)
-    return results
+    return sorted(results, key=lambda r: order[r.file])
 
 
 def _raw_custom_data(path: Path) -> Mapping[str, str] | None:

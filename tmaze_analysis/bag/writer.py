@@ -7,11 +7,15 @@ finished and the next begun once its messages span that much log time), and ``me
 rosbags provides the types, CDR serialisation, schema text and type hashes; mcap writes the
 files. The writer flushes its open chunk and rewrites metadata.yaml every ``flush_period_s`` of
 wall time, so a killed process loses at most that much (what the reader and `recover_bag` then
-make of such a file: tmaze_analysis.bag.reader, tmaze_analysis.bag.recovery).
+make of such a file: tmaze_analysis.bag.reader, tmaze_analysis.bag.recovery). The open file is
+held with an exclusive flock for as long as it is written (`writer_holds`): the kernel drops it
+when the writer finishes the file or its process dies, so `recover_bag` can tell a live
+recording from a killed one.
 """
 
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
 import threading
@@ -51,6 +55,23 @@ def _schema(msgtype: str) -> tuple[bytes, str]:
     """ros2msg schema text (the type, then each dependency after a ``MSG:`` rule), RIHS01 hash."""
     text, _ = typestore().generate_msgdef(msgtype, ros_version=2)
     return text.encode(), typestore().hash_rihs01(msgtype)
+
+
+def lock_for_writing(fd: int) -> None:
+    """Hold an open .mcap file's exclusive flock while it is written (see `writer_holds`)."""
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
+def writer_holds(file: Path) -> bool:
+    """Whether a live writer holds ``file`` (its flock, `lock_for_writing`). flock is per open
+    file, so this also sees a writer in this process."""
+    with file.open("rb") as stream:
+        try:
+            fcntl.flock(stream.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(stream.fileno(), fcntl.LOCK_UN)
+    return False
 
 
 def _prepare_directory(path: Path, overwrite: bool) -> None:
@@ -244,6 +265,7 @@ class BagWriter:
         """Begin the next .mcap file, declaring every topic in it."""
         stats = FileStats(f"{self.path.name}_{len(self._files)}.mcap")
         self._stream = (self.path / stats.name).open("xb")
+        lock_for_writing(self._stream.fileno())
         self._writer = Writer(
             self._stream, chunk_size=self._chunk_size, compression=CompressionType.ZSTD
         )

@@ -1,0 +1,170 @@
+"""A careless or hostile user's inputs, ROS-free: each refused in one line with exit status 2 and
+nothing lost, or read the one way the docs define.
+
+`tmaze bag recover` on a bag still being recorded or on a file that is no bag; stray files in a
+trial directory; a bag whose chunk inflates far beyond its size; checkpoints edited by hand or
+malformed."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from tmaze_analysis.bag import BagError, BagWriter, recover_bag, typestore
+from tmaze_cli.main import EXIT_USER, main
+from tmaze_ros import topics as tp
+
+
+def one_line_error(capsys: pytest.CaptureFixture[str], *fragments: str) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err, "no error printed"
+    assert "Traceback" not in "\n".join(err)
+    last = err[-1]
+    assert last.startswith("tmaze ") and ": error: " in last, last
+    for fragment in fragments:
+        assert fragment in last, last
+    return last
+
+
+def snapshot(directory: Path) -> dict[str, bytes]:
+    """Every file under ``directory`` (names and bytes), to show nothing was changed."""
+    return {
+        str(p.relative_to(directory)): p.read_bytes() for p in directory.rglob("*") if p.is_file()
+    }
+
+
+def _event_cdr(text: str) -> bytes:
+    return bytes(
+        typestore().serialize_cdr(
+            typestore().types["std_msgs/msg/String"](data=text), "std_msgs/msg/String"
+        )
+    )
+
+
+def _write_events(writer: BagWriter, n: int, start: int = 0) -> None:
+    for k in range(start, start + n):
+        writer.write(tp.EVENTS_TOPIC, _event_cdr(f'{{"event": "lap_start", "step": {k}}}'), k)
+
+
+# ------------------------------------------------------------------------------- bag recover
+
+
+def test_recover_refuses_a_bag_that_is_still_being_recorded(tmp_path, capsys):
+    """The writer holds its open file locked: recovering it then would swap the file under it."""
+    bag = tmp_path / "live"
+    writer = BagWriter(bag, [tp.EVENTS_TOPIC], chunk_size=1024)
+    try:
+        _write_events(writer, 200)
+        writer.flush()  # whole chunks on disk, no summary: what a killed recorder leaves
+        before = snapshot(bag)
+        with pytest.raises(BagError, match="being recorded"):
+            recover_bag(bag)
+        assert main(["bag", "recover", str(bag)]) == EXIT_USER
+        one_line_error(capsys, "being recorded", "stop the recorder")
+        assert snapshot(bag) == before
+        _write_events(writer, 50, start=200)  # the recording goes on, unharmed
+    finally:
+        writer.close()
+    (report,) = recover_bag(bag)  # finished now: kept
+    assert not report.recovered and report.messages == 250
+
+
+def test_recover_refuses_an_unfinished_file_that_is_still_growing(tmp_path):
+    """A writer that takes no lock (another tool): the file changing while it is watched."""
+    bag = tmp_path / "live"
+    writer = BagWriter(bag, [tp.EVENTS_TOPIC], chunk_size=1024)
+    _write_events(writer, 200)
+    writer.flush()
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    file = foreign / "foreign_0.mcap"
+    file.write_bytes((bag / "live_0.mcap").read_bytes())  # unfinished, and no one holds it
+    writer.close()
+    stop = threading.Event()
+
+    def keep_writing() -> None:
+        while not stop.wait(0.05):
+            with file.open("ab") as f:
+                f.write(b"\x06")  # a record begun
+            os.utime(file)
+
+    grower = threading.Thread(target=keep_writing)
+    grower.start()
+    try:
+        with pytest.raises(BagError, match="still growing"):
+            recover_bag(foreign)
+    finally:
+        stop.set()
+        grower.join()
+    assert not list(foreign.glob(".*.recovering"))
+
+
+@pytest.mark.parametrize(
+    ("name", "content"),
+    [
+        ("empty.mcap", b""),
+        ("two_bytes.mcap", b"\x89M"),
+        ("notes.txt", b"my notes on run 3\n"),
+        ("demo.done", b""),
+        ("demo.done.json", b'{"seconds": 12.5}'),
+    ],
+)
+def test_recover_never_touches_a_file_that_is_not_a_bag(tmp_path, capsys, name, content):
+    file = tmp_path / name
+    file.write_bytes(content)
+    assert main(["bag", "recover", str(file)]) == EXIT_USER
+    one_line_error(capsys, "not an MCAP file", "nothing")
+    assert file.read_bytes() == content
+
+
+def test_recover_changes_nothing_when_one_file_of_the_bag_is_no_mcap(tmp_path, capsys):
+    """Checked before anything is written: no file of the bag rewritten, no copy left beside."""
+    bag = tmp_path / "bag"
+    writer = BagWriter(bag, [tp.EVENTS_TOPIC], chunk_size=1024)
+    _write_events(writer, 100)
+    writer.flush()
+    killed = tmp_path / "killed"
+    killed.mkdir()
+    (killed / "killed_0.mcap").write_bytes((bag / "bag_0.mcap").read_bytes())
+    writer.close()
+    (killed / "killed_1.mcap").write_bytes(b"not a bag at all\n")
+    before = snapshot(killed)
+    assert main(["bag", "recover", str(killed)]) == EXIT_USER
+    one_line_error(capsys, "killed_1.mcap", "not an MCAP file")
+    assert snapshot(killed) == before
+
+
+def test_a_file_of_a_bag_cut_before_its_header_is_kept_and_left_out(tmp_path, capsys):
+    """The last file of a split bag, begun just before a kill, holds nothing: it is neither
+    deleted nor listed, and the bag reads."""
+    bag = tmp_path / "bag"
+    with BagWriter(bag, [tp.EVENTS_TOPIC]) as writer:
+        _write_events(writer, 10)
+    (bag / "bag_1.mcap").write_bytes(b"\x89MC")
+    assert main(["bag", "recover", str(bag)]) == 0
+    assert "holds nothing" in capsys.readouterr().out
+    assert (bag / "bag_1.mcap").read_bytes() == b"\x89MC"
+    from rosbags.rosbag2 import Reader
+
+    with Reader(bag) as reader:
+        assert reader.message_count == 10
+
+
+def test_recover_waits_out_a_file_changed_just_now_and_then_recovers_it(tmp_path):
+    """A recorder killed a moment ago: its file stops changing, and is recovered."""
+    bag = tmp_path / "bag"
+    writer = BagWriter(bag, [tp.EVENTS_TOPIC], chunk_size=1024)
+    _write_events(writer, 100)
+    writer.flush()
+    killed = tmp_path / "killed"
+    killed.mkdir()
+    (killed / "killed_0.mcap").write_bytes((bag / "bag_0.mcap").read_bytes())
+    writer.close()
+    started = time.monotonic()
+    (report,) = recover_bag(killed)
+    assert report.recovered and report.messages > 0
+    assert time.monotonic() - started < 30
