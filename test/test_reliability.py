@@ -7,7 +7,9 @@ malformed."""
 
 from __future__ import annotations
 
+import logging
 import os
+import shutil
 import threading
 import time
 from pathlib import Path
@@ -168,3 +170,62 @@ def test_recover_waits_out_a_file_changed_just_now_and_then_recovers_it(tmp_path
     (report,) = recover_bag(killed)
     assert report.recovered and report.messages > 0
     assert time.monotonic() - started < 30
+
+
+# ----------------------------------------------------------------------- stray files, trials
+
+
+def _demo_dir(tmp_path: Path, n: int = 4) -> Path:
+    """What `tmaze demo` writes: DIR/trial_000/ ... one bag per trial, trial i of seed i."""
+    from test_bag import make_trial
+
+    from tmaze_analysis.bag import write_trial_bag
+
+    demo = tmp_path / "demo"
+    for i in range(n):
+        write_trial_bag(demo / f"trial_{i:03d}", make_trial(n=40, seed=i))
+    return demo
+
+
+def _seeds(path: Path) -> list[int | None]:
+    from tmaze_analysis.agents import load_agents
+
+    (trials,) = load_agents([path], 1, progress=False).values()
+    return [t.seed for t in trials]
+
+
+def test_a_stray_mcap_in_a_trial_bag_is_not_read_as_one_of_its_trials(tmp_path, caplog):
+    """A copy of trial 2's file in trial 1's bag: trial 1 lost and trial 2 counted twice,
+    before; a bag's files are those its metadata.yaml lists (and their split continuation)."""
+    demo = _demo_dir(tmp_path)
+    shutil.copy(demo / "trial_002" / "trial_002_0.mcap", demo / "trial_001")
+    with caplog.at_level(logging.WARNING):
+        assert _seeds(demo) == [0, 1, 2, 3]
+    (warning,) = [
+        r.getMessage() for r in caplog.records if "not part of this bag" in r.getMessage()
+    ]
+    assert "trial_002_0.mcap" in warning and "\n" not in warning
+
+
+def test_a_stray_mcap_beside_the_trial_bags_is_not_taken_for_the_agent(tmp_path, caplog):
+    """Before, a loose .mcap made the whole directory one bag: one trial instead of four."""
+    demo = _demo_dir(tmp_path)
+    shutil.copy(demo / "trial_002" / "trial_002_0.mcap", demo / "stray.mcap")
+    with caplog.at_level(logging.WARNING):
+        assert _seeds(demo) == [0, 1, 2, 3]
+    assert any("stray.mcap" in r.getMessage() for r in caplog.records)
+
+
+def test_the_split_files_of_a_bag_are_read_in_split_order_even_unlisted(tmp_path):
+    """A split rosbag2 names <bag>_<N>.mcap: unlisted ones past the last listed continue it,
+    and _10 comes after _9, not after _1."""
+    from tmaze_analysis.bag.reader import bag_files
+
+    bag = tmp_path / "rec"
+    with BagWriter(bag, [tp.EVENTS_TOPIC], max_duration_s=1e-9) as writer:
+        for k in range(12):
+            writer.write(tp.EVENTS_TOPIC, _event_cdr('{"event": "lap_start"}'), k + 1)
+    files, _ = bag_files(bag)
+    assert [f.name for f in files] == [f"rec_{k}.mcap" for k in range(12)]
+    (bag / "metadata.yaml").unlink()
+    assert [f.name for f in bag_files(bag)[0]] == [f"rec_{k}.mcap" for k in range(12)]

@@ -18,17 +18,11 @@ if TYPE_CHECKING:
 
 def bag_paths(path: Path) -> list[Path]:
     """The bags an argument names: itself if it is a bag (a .mcap file, or a directory with
-    metadata.yaml or .mcap files), else its subdirectories that are bags, in name order."""
-    from tmaze_analysis.bag import BagError, is_bag
+    metadata.yaml or .mcap files), else its subdirectories that are bags, in name order
+    (tmaze_analysis.bag.reader.bags_in: stray .mcap files beside them are not read)."""
+    from tmaze_analysis.bag.reader import bags_in
 
-    if is_bag(path):
-        return [path]
-    if not path.is_dir():
-        raise BagError(f"{path}: no such bag or directory")
-    bags = [d for d in sorted(path.iterdir()) if d.is_dir() and is_bag(d)]
-    if not bags:
-        raise BagError(f"{path}: neither a bag nor a directory of bags")
-    return bags
+    return bags_in(path)
 
 
 def agent_name(path: Path, trials: Sequence[TrialArrays]) -> str | None:

@@ -421,8 +421,21 @@ def _decode_custom_data(custom: Mapping[str, Any] | None) -> dict[str, Any]:
     return decoded
 
 
+def _split_index(bag: Path, file: Path) -> int | None:
+    """N of a file named as rosbag2 names the files of a split bag, ``<bag>_<N>.mcap``."""
+    prefix = f"{bag.name}_"
+    number = file.stem[len(prefix) :] if file.stem.startswith(prefix) else ""
+    return int(number) if number.isdigit() else None
+
+
 def bag_files(path: Path) -> tuple[list[Path], dict[str, Any]]:
-    """The .mcap files of a bag (directory or single file) in order, and its custom_data."""
+    """The .mcap files of a bag (directory or single file) in order, and its custom_data.
+
+    A bag directory's files are those its metadata.yaml lists, followed by any that continue
+    their numbering (``<bag>_<N>.mcap`` past the last listed: a split its recorder had not yet
+    written into metadata.yaml); any other .mcap file beside them is not part of the bag and is
+    not read, with a warning. Without a readable metadata.yaml, every .mcap file, by split number
+    then name."""
     if path.is_file():
         return [path], {}
     if not path.is_dir():
@@ -439,7 +452,25 @@ def bag_files(path: Path) -> tuple[list[Path], dict[str, Any]]:
             _log.warning("%s: unreadable (%s); reading the .mcap files beside it", meta, exc)
         if missing := [p.name for p in listed if not p.exists()]:
             raise BagError(f"{path}: {METADATA_FILE} lists missing files {missing}")
-    extra = [p for p in sorted(path.glob("*.mcap")) if p not in listed]
+
+    def split_order(file: Path) -> tuple[float, str]:
+        n = _split_index(path, file)
+        return (n if n is not None else math.inf, file.name)
+
+    unlisted = sorted((p for p in path.glob("*.mcap") if p not in listed), key=split_order)
+    extra = unlisted
+    if listed:
+        numbers = [n for n in (_split_index(path, p) for p in listed) if n is not None]
+        last = max(numbers, default=-1)
+        extra = [p for p in unlisted if (_split_index(path, p) or -1) > last]
+        if strays := [p.name for p in unlisted if p not in extra]:
+            _log.warning(
+                "%s: %s not listed in %s: not part of this bag, not read (move it into a bag "
+                "of its own to read it)",
+                path,
+                ", ".join(strays),
+                METADATA_FILE,
+            )
     files = listed + extra
     if not files:
         raise BagError(f"{path}: no .mcap file in this bag directory")
@@ -518,9 +549,44 @@ def read_bag(
 
 
 def is_bag(path: Path) -> bool:
+    """A .mcap file, a directory with metadata.yaml, or a directory of .mcap files that holds no
+    bag directories (with them, it is a directory of bags: see `bags_in`)."""
     if path.is_file():
         return path.suffix == ".mcap"
-    return path.is_dir() and ((path / METADATA_FILE).exists() or any(path.glob("*.mcap")))
+    if not path.is_dir():
+        return False
+    if (path / METADATA_FILE).exists():
+        return True
+    return any(path.glob("*.mcap")) and not _bag_subdirectories(path)
+
+
+def _bag_subdirectories(path: Path) -> list[Path]:
+    return [
+        d
+        for d in sorted(path.iterdir())
+        if d.is_dir() and ((d / METADATA_FILE).exists() or any(d.glob("*.mcap")))
+    ]
+
+
+def bags_in(path: Path) -> list[Path]:
+    """The bags a path names: itself if it is a bag (`is_bag`), else its subdirectories that are
+    bags, in name order; .mcap files loose beside them are no trial of any, and are not read,
+    with a warning."""
+    if is_bag(path):
+        return [path]
+    if not path.is_dir():
+        raise BagError(f"{path}: no such bag or directory")
+    bags = _bag_subdirectories(path)
+    if not bags:
+        raise BagError(f"{path}: neither a bag nor a directory of bags")
+    if loose := sorted(p.name for p in path.glob("*.mcap")):
+        _log.warning(
+            "%s: %s beside its bag directories: in no bag, not read (move it into a bag "
+            "directory of its own to read it)",
+            path,
+            ", ".join(loose),
+        )
+    return bags
 
 
 def read_bags(
@@ -536,14 +602,6 @@ def read_bags(
         paths_or_dirs = [paths_or_dirs]
     trials: list[TrialArrays] = []
     for path in map(Path, paths_or_dirs):
-        if is_bag(path):
-            bags = [path]
-        elif path.is_dir():
-            bags = [d for d in sorted(path.iterdir()) if d.is_dir() and is_bag(d)]
-            if not bags:
-                raise BagError(f"{path}: neither a bag nor a directory of bags")
-        else:
-            raise BagError(f"{path}: no such bag")
-        for bag in bags:
+        for bag in bags_in(path):
             trials.extend(read_bag(bag, bin_index=bin_index, namespace=namespace))
     return trials
