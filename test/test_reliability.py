@@ -10,13 +10,18 @@ from __future__ import annotations
 import logging
 import os
 import shutil
+import subprocess
+import sys
 import threading
 import time
+import types
 from pathlib import Path
 
+import lz4.frame
 import pytest
+import zstandard
 
-from tmaze_analysis.bag import BagError, BagWriter, recover_bag, typestore
+from tmaze_analysis.bag import BagError, BagWriter, read_bag, recover_bag, typestore
 from tmaze_cli.main import EXIT_USER, main
 from tmaze_ros import topics as tp
 
@@ -229,3 +234,124 @@ def test_the_split_files_of_a_bag_are_read_in_split_order_even_unlisted(tmp_path
     assert [f.name for f in files] == [f"rec_{k}.mcap" for k in range(12)]
     (bag / "metadata.yaml").unlink()
     assert [f.name for f in bag_files(bag)[0]] == [f"rec_{k}.mcap" for k in range(12)]
+
+
+# ------------------------------------------------------------------- decompression bounded
+
+BOMB_BYTES = 1536 * 1024 * 1024  # what 48 KB of zstd inflates to
+
+
+def _zstd_bomb() -> bytes:
+    compressor = zstandard.ZstdCompressor().compressobj()
+    zeros = bytes(16 * 1024 * 1024)
+    return b"".join(compressor.compress(zeros) for _ in range(BOMB_BYTES // len(zeros))) + (
+        compressor.flush()
+    )
+
+
+def _lz4_bomb() -> bytes:
+    compressor = lz4.frame.LZ4FrameCompressor()
+    zeros = bytes(16 * 1024 * 1024)
+    parts = [compressor.begin()]
+    parts += [compressor.compress(zeros) for _ in range(BOMB_BYTES // len(zeros))]
+    return b"".join([*parts, compressor.flush()])
+
+
+def bomb_bag(path: Path, compression: str = "zstd") -> Path:
+    """A finished bag (summary, footer, metadata.yaml) whose one chunk, of one small message,
+    holds ``bomb`` instead of that message compressed: it declares the message's few hundred
+    bytes and inflates to 1.5 GB."""
+    import mcap.writer
+
+    bomb = _zstd_bomb() if compression == "zstd" else _lz4_bomb()
+    fake = types.SimpleNamespace(compress=lambda data: bomb)
+    with pytest.MonkeyPatch.context() as patch:
+        if compression == "zstd":
+            patch.setattr(mcap.writer, "zstandard", fake)
+            with BagWriter(path, [tp.EVENTS_TOPIC]) as writer:
+                writer.write(tp.EVENTS_TOPIC, _event_cdr('{"event": "lap_start"}'), 1)
+            return path
+        patch.setattr(mcap.writer, "lz4", types.SimpleNamespace(frame=fake))
+        path.mkdir()
+        file = path / "lz4.mcap"
+        with file.open("wb") as stream:
+            writer = mcap.writer.Writer(stream, compression=mcap.writer.CompressionType.LZ4)
+            writer.start(profile="ros2", library="test")
+            schema = writer.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
+            channel = writer.register_channel(tp.EVENTS_TOPIC, "cdr", schema)
+            writer.add_message(channel, 1, _event_cdr('{"event": "lap_start"}'), 1)
+            writer.finish()
+        return file
+
+
+@pytest.fixture(scope="module")
+def zstd_bomb(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return bomb_bag(tmp_path_factory.mktemp("bomb") / "bag")
+
+
+def test_a_chunk_that_inflates_to_1_5_gb_is_refused_in_one_line(zstd_bomb, tmp_path, capsys):
+    assert zstd_bomb.joinpath("bag_0.mcap").stat().st_size < 64 * 1024
+    started = time.monotonic()
+    assert main(["analyze", str(zstd_bomb), "--out", str(tmp_path / "report")]) == EXIT_USER
+    assert time.monotonic() - started < 60
+    one_line_error(capsys, "bag_0.mcap", "inflates to more than", "refused")
+    assert not (tmp_path / "report").exists()
+
+
+def test_a_chunk_that_declares_1_5_gb_is_refused_unread(zstd_bomb, tmp_path):
+    from mcap.reader import make_reader
+
+    bag = tmp_path / "declared"
+    shutil.copytree(zstd_bomb, bag)
+    file = bag / "bag_0.mcap"
+    with file.open("rb") as stream:
+        (chunk,) = make_reader(stream).get_summary().chunk_indexes
+    with file.open("r+b") as stream:  # the chunk record's uncompressed_size field
+        stream.seek(chunk.chunk_start_offset + 9 + 16)
+        stream.write(BOMB_BYTES.to_bytes(8, "little"))
+    with pytest.raises(BagError, match=f"declares {BOMB_BYTES} bytes"):
+        read_bag(bag)
+
+
+def test_an_lz4_chunk_that_inflates_to_1_5_gb_is_refused(tmp_path):
+    file = bomb_bag(tmp_path / "lz4", "lz4")
+    with pytest.raises(BagError, match="bytes of lz4\\) inflates to more than"):
+        read_bag(file)
+
+
+def test_recover_refuses_a_bomb_too(zstd_bomb, tmp_path):
+    """recover streams an unfinished file through mcap, which inflates each chunk whole."""
+    from mcap.reader import make_reader
+
+    bag = tmp_path / "killed"
+    shutil.copytree(zstd_bomb, bag)
+    file = bag / "bag_0.mcap"
+    with file.open("rb") as stream:
+        (chunk,) = make_reader(stream).get_summary().chunk_indexes
+    # what a kill leaves: the file up to the end of its chunk, no summary or footer
+    file.write_bytes(file.read_bytes()[: chunk.chunk_start_offset + chunk.chunk_length])
+    os.utime(file, (time.time() - 60, time.time() - 60))
+    before = snapshot(bag)
+    with pytest.raises(BagError, match="inflates to more than"):
+        recover_bag(bag)
+    assert snapshot(bag) == before
+
+
+@pytest.mark.slow
+def test_reading_a_bomb_stays_under_500_mb(zstd_bomb):
+    """The process's peak memory, imports included: before, it inflated the chunk whole (3.3
+    GB here)."""
+    code = (
+        "import resource, sys\n"
+        "from tmaze_analysis.bag import BagError, read_bag\n"
+        "try:\n"
+        f"    read_bag({str(zstd_bomb)!r})\n"
+        "except BagError as exc:\n"
+        "    print('refused:', exc)\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    refused, peak_kib = done.stdout.strip().splitlines()
+    assert refused.startswith("refused:") and "inflates to more than" in refused
+    assert int(peak_kib) < 500 * 1024, f"{int(peak_kib) / 1024:.0f} MiB"

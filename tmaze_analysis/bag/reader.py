@@ -20,6 +20,7 @@ import yaml
 from mcap.reader import NonSeekingReader
 from rosbags.rosbag2 import Reader, ReaderError
 
+from tmaze_analysis.bag.chunks import check_chunks
 from tmaze_analysis.bag.writer import METADATA_FILE, BagError
 from tmaze_analysis.records import TrialArrays
 from tmaze_controller.sensors import CAMERA_HEIGHT, CAMERA_WIDTH, image_to_grey
@@ -68,6 +69,7 @@ class _RawMessages:
 
     def __iter__(self) -> Iterator[tuple[str, str, bytes]]:
         """Yield (topic, ROS type name, CDR bytes)."""
+        check_chunks(self.file)  # before any reader inflates a chunk whole
         try:
             reader = Reader(self.file)
             reader.open()

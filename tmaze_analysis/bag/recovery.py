@@ -24,6 +24,7 @@ from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
+from tmaze_analysis.bag.chunks import check_chunks
 from tmaze_analysis.bag.reader import bag_files
 from tmaze_analysis.bag.writer import (
     CHUNK_SIZE,
@@ -63,6 +64,7 @@ def _summary(file: Path) -> Any:
 
 def _whole_records(file: Path) -> tuple[Header, list[Schema | Channel | Message | Metadata], int]:
     """The file's header, its records up to its last whole chunk, and the bytes they span."""
+    check_chunks(file)  # the stream reader below inflates each chunk whole
     header, records, good = None, [], 0
     with file.open("rb") as stream:
         size = os.fstat(stream.fileno()).st_size
