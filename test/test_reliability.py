@@ -7,6 +7,7 @@ malformed."""
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import shutil
@@ -355,3 +356,166 @@ def test_reading_a_bomb_stays_under_500_mb(zstd_bomb):
     refused, peak_kib = done.stdout.strip().splitlines()
     assert refused.startswith("refused:") and "inflates to more than" in refused
     assert int(peak_kib) < 500 * 1024, f"{int(peak_kib) / 1024:.0f} MiB"
+
+
+# ---------------------------------------------------------------------------- checkpoints
+
+
+def _stopped_run(tmp_path: Path, after: int = 2) -> Path:
+    """A toy run stopped at a checkpoint after generation ``after``."""
+    from test_evolution_run import TOY, ToyEvaluator
+
+    from tmaze_evolver.run import run_evolution
+
+    stop = threading.Event()
+    run_evolution(
+        TOY,
+        tmp_path,
+        ToyEvaluator(),
+        progress=False,
+        stop=stop,
+        on_generation=lambda r: r.generation == after and stop.set(),
+    )
+    return tmp_path / "run_0"
+
+
+def _edit(path: Path, edit) -> None:
+    record = json.loads(path.read_text())
+    edit(record)
+    path.write_text(json.dumps(record, indent=2))
+
+
+@pytest.mark.parametrize(
+    "field",
+    ["generation", "best_fitness", "elapsed_s"],
+)
+def test_an_edited_checkpoint_field_is_detected_and_the_previous_one_used(tmp_path, capsys, field):
+    """Only the arrays were hashed: generation 999 was trusted ("done after 999 generations"),
+    and a best_fitness of 99 went into generations.csv."""
+    from test_evolution_run import TOY, ToyEvaluator, read_rows
+
+    from tmaze_evolver.run import run_evolution
+
+    run_dir = _stopped_run(tmp_path)
+
+    def edit(record: dict) -> None:
+        if field == "elapsed_s":
+            record["state"]["elapsed_s"] = 1e6
+        else:
+            record["state"]["ga"][field] = {"generation": 999, "best_fitness": 99.0}[field]
+
+    _edit(run_dir / "checkpoint.json", edit)
+    (summary,) = run_evolution(TOY, tmp_path, ToyEvaluator(), resume=True, progress=False)
+    err = capsys.readouterr().err
+    assert "checkpoint.json was edited" in err and "resuming from the previous checkpoint" in err
+    assert summary.completed and summary.generations_done == TOY.generations
+    run_evolution(TOY, tmp_path / "full", ToyEvaluator(), progress=False)
+    assert read_rows(run_dir) == read_rows(tmp_path / "full" / "run_0")
+    assert float(read_rows(run_dir, timing=True)[-1]["elapsed_s"]) < 1e5
+
+
+SMOKE = ["evolve", "--preset", "smoke", "--generations", "2"]
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("smoke") / "evo"
+    assert main([*SMOKE, "--out", str(out)]) == 0
+    return out
+
+
+def _resume_with(tmp_path: Path, smoke_run: Path, edit, names: tuple[str, ...]) -> int:
+    out = tmp_path / "evo"
+    shutil.copytree(smoke_run, out)
+    for name in names:
+        _edit(out / "run_0" / name, edit)
+    return main([*SMOKE, "--out", str(out), "--resume"])
+
+
+def _forged(edit):
+    """``edit``, with the record's hash recomputed (what a forger, or a bug, would write)."""
+    from tmaze_evolver.checkpoint import _record_sha256
+
+    def forge(record: dict) -> None:
+        edit(record)
+        record["record_sha256"] = _record_sha256(record)
+
+    return forge
+
+
+BOTH = ("checkpoint.json", "checkpoint.prev.json")
+
+
+def test_edited_checkpoints_with_no_good_one_left_are_one_line_exit_2(tmp_path, smoke_run, capsys):
+    capsys.readouterr()
+    edit = lambda r: r["state"]["ga"].update(generation=999)  # noqa: E731
+    assert _resume_with(tmp_path, smoke_run, edit, BOTH) == EXIT_USER
+    one_line_error(capsys, "was edited", "previous checkpoint cannot be used", "afresh")
+
+
+@pytest.mark.parametrize(
+    "edit",
+    [
+        lambda r: r["state"]["ga"].update(rng_state="PCG64"),
+        lambda r: r["state"]["ga"].pop("best_generation"),
+        lambda r: r["state"].update(elapsed_s="soon"),
+        lambda r: r["state"].update(ga=[1, 2]),
+        lambda r: r.update(state=None),
+        lambda r: r.update(config="quick"),
+    ],
+    ids=["rng-a-string", "field-missing", "elapsed-a-string", "ga-a-list", "no-state", "config"],
+)
+def test_malformed_checkpoint_fields_are_user_errors_not_bugs(tmp_path, smoke_run, capsys, edit):
+    """Hash intact, content malformed: exit 2 in one line (it was 1, "internal error")."""
+    capsys.readouterr()
+    assert _resume_with(tmp_path, smoke_run, _forged(edit), BOTH) == EXIT_USER
+    one_line_error(capsys, "checkpoint")
+
+
+def test_a_malformed_latest_checkpoint_falls_back_to_the_previous(tmp_path, smoke_run, capsys):
+    capsys.readouterr()
+    edit = _forged(lambda r: r["state"]["ga"].update(rng_state="PCG64"))
+    assert _resume_with(tmp_path, smoke_run, edit, ("checkpoint.json",)) == 0
+    assert "resuming from the previous checkpoint" in capsys.readouterr().err
+
+
+def test_a_checkpoint_loads_without_running_code(tmp_path):
+    """Arrays are read with allow_pickle=False: an object array (a pickle) is corrupt, never
+    unpickled."""
+    import hashlib
+    import io
+
+    import numpy as np
+    from test_evolution_run import TOY
+
+    from tmaze_evolver.checkpoint import CheckpointError, load_checkpoint
+    from tmaze_evolver.run import run_config
+
+    run_dir = _stopped_run(tmp_path)
+    buffer = io.BytesIO()
+    np.savez(buffer, population=np.array([Exploding()], dtype=object), allow_pickle=True)
+    record = json.loads((run_dir / "checkpoint.json").read_text())
+    (run_dir / record["arrays_file"]).write_bytes(buffer.getvalue())
+
+    def forge(r: dict) -> None:  # a forger recomputes both hashes
+        from tmaze_evolver.checkpoint import _record_sha256
+
+        r["arrays_sha256"] = hashlib.sha256(buffer.getvalue()).hexdigest()
+        r["record_sha256"] = _record_sha256(r)
+
+    _edit(run_dir / "checkpoint.json", forge)
+    (run_dir / "checkpoint.prev.json").unlink()
+    with pytest.raises(CheckpointError, match="corrupt checkpoint arrays"):
+        load_checkpoint(run_dir, run_config(TOY, 0))
+    assert not Exploding.ran
+
+
+class Exploding:
+    ran = False
+
+    def __reduce__(self):
+        return (Exploding._run, ())
+
+    @staticmethod
+    def _run() -> None:
+        Exploding.ran = True

@@ -6,6 +6,14 @@ arrays file (named by its content's SHA-256, which it also records, so a torn or
 detected instead of silently mixed). Saving keeps the one before as ``checkpoint.prev.json``
 (with its arrays), so a corrupt latest checkpoint falls back one generation, with a warning.
 
+The record is whole or refused: ``checkpoint.json`` carries the SHA-256 of its own content (its
+format, the arrays' name and hash, the configuration and the caller's state, as canonical
+JSON), so a hand-edited ``generation`` or ``best_fitness`` is detected like a torn file, and the
+previous checkpoint is used instead. (A hash detects an edit or a corruption, not a forger, who
+can recompute it; version-1 records, written before the hash, load without that check.) A state
+the caller cannot rebuild from (``load_checkpoint``'s ``check``: a field missing or of the wrong
+type) counts as corrupt too.
+
 Every file is written to a temporary file and moved into place with os.replace, so a process
 killed at any moment leaves the old file or the new one, never half a file. A kill during a
 write leaves its ``.NAME.*.tmp``; the next save, and a resume, remove it. Checkpoints written
@@ -34,7 +42,9 @@ PREVIOUS_META_FILE = "checkpoint.prev.json"
 _ARRAYS_PATTERN = "checkpoint-*.npz"
 TEMPORARY_PATTERN = ".*.tmp"
 FORMAT = "tmaze-evolution-checkpoint"
-VERSION = 1
+VERSION = 2  # 2: the record's own SHA-256 (record_sha256)
+_READABLE_VERSIONS = (1, 2)
+_RECORD_HASH = "record_sha256"
 
 
 class CheckpointError(RuntimeError):
@@ -77,6 +87,13 @@ def remove_temporaries(directory: Path) -> list[Path]:
     for p in removed:
         p.unlink(missing_ok=True)
     return removed
+
+
+def _record_sha256(meta: Mapping[str, Any]) -> str:
+    """SHA-256 of a record's content but its own hash, as canonical JSON (sorted keys)."""
+    content = {k: v for k, v in meta.items() if k != _RECORD_HASH}
+    canonical = json.dumps(content, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(canonical.encode()).hexdigest()
 
 
 def json_bytes(obj: Any) -> bytes:
@@ -142,6 +159,9 @@ def save_checkpoint(
         "config": dict(config),
         "state": dict(state),
     }
+    # A JSON round trip first: the hash is of what a reader will load (tuples as lists ...).
+    meta = json.loads(json.dumps(meta, allow_nan=False))
+    meta[_RECORD_HASH] = _record_sha256(meta)
     # Encode before writing anything, so that a non-serialisable state leaves the old pair intact.
     meta_bytes = json_bytes(meta)
     atomic_write_bytes(run_dir / arrays_file, npz)
@@ -170,16 +190,19 @@ def load_checkpoint(
     run_dir: Path,
     expected_config: Mapping[str, Any],
     migrate: Callable[[Mapping[str, Any]], dict[str, Any]] = dict,
+    check: Callable[[Checkpoint], object] | None = None,
 ) -> Checkpoint:
     """Load the checkpoint in run_dir, refusing one written for a different configuration.
 
     migrate turns the stored configuration into the form of expected_config (a checkpoint
     written by an earlier version may store another); the loaded Checkpoint holds its result.
-    A latest checkpoint that is missing or corrupt falls back to the previous one, with a
-    warning on stderr; CheckpointError if neither can be used."""
+    check, if given, rebuilds the caller's objects from a loaded checkpoint: a KeyError,
+    TypeError, ValueError, AttributeError or IndexError it raises makes that checkpoint corrupt.
+    A latest checkpoint that is missing or corrupt (edited by hand included) falls back to the
+    previous one, with a warning on stderr; CheckpointError if neither can be used."""
     run_dir = Path(run_dir)
     try:
-        return _load(run_dir / META_FILE, expected_config, migrate)
+        return _load(run_dir / META_FILE, expected_config, migrate, check)
     except ConfigMismatchError:
         raise
     except CheckpointError as latest:
@@ -188,7 +211,7 @@ def load_checkpoint(
         if not previous.is_file():
             raise CheckpointError(f"{latest}; no previous checkpoint either. {afresh}") from latest
         try:
-            checkpoint = _load(previous, expected_config, migrate)
+            checkpoint = _load(previous, expected_config, migrate, check)
         except CheckpointError as exc:
             raise CheckpointError(
                 f"{latest}; and the previous checkpoint cannot be used either: {exc}. {afresh}"
@@ -205,10 +228,14 @@ def _load(
     meta_path: Path,
     expected_config: Mapping[str, Any],
     migrate: Callable[[Mapping[str, Any]], dict[str, Any]],
+    check: Callable[[Checkpoint], object] | None = None,
 ) -> Checkpoint:
     meta = _read_meta(meta_path)
     npz_path = meta_path.parent / Path(str(meta.get("arrays_file", ARRAYS_FILE))).name
-    config = migrate(meta["config"])
+    try:
+        config = migrate(meta["config"])
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise CheckpointError(f"corrupt checkpoint file {meta_path}: its config: {exc!r}") from None
     if config_differences(config, expected_config):
         raise ConfigMismatchError(
             f"checkpoint {meta_path} was written for a different configuration; differing keys: "
@@ -229,7 +256,15 @@ def _load(
             arrays = {name: archive[name] for name in archive.files}
     except (OSError, ValueError, zipfile.BadZipFile) as exc:
         raise CheckpointError(f"corrupt checkpoint arrays {npz_path}: {exc}") from exc
-    return Checkpoint(config=config, state=meta["state"], arrays=arrays)
+    checkpoint = Checkpoint(config=config, state=meta["state"], arrays=arrays)
+    if check is not None:
+        try:
+            check(checkpoint)
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+            raise CheckpointError(
+                f"corrupt checkpoint file {meta_path}: its state cannot be used ({exc!r})"
+            ) from None
+    return checkpoint
 
 
 def _read_meta(meta_path: Path) -> dict[str, Any]:
@@ -241,11 +276,18 @@ def _read_meta(meta_path: Path) -> dict[str, Any]:
         raise CheckpointError(f"corrupt checkpoint file {meta_path}: {exc}") from exc
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise CheckpointError(f"{meta_path} is not a {FORMAT} file")
-    if meta.get("version") != VERSION:
+    if meta.get("version") not in _READABLE_VERSIONS:
         raise CheckpointError(
-            f"{meta_path} has checkpoint version {meta.get('version')!r}; this code reads {VERSION}"
+            f"{meta_path} has checkpoint version {meta.get('version')!r}; this code reads "
+            f"{', '.join(map(str, _READABLE_VERSIONS))}"
         )
     for key in ("arrays_sha256", "config", "state"):
         if key not in meta:
             raise CheckpointError(f"corrupt checkpoint file {meta_path}: no {key!r}")
+    if meta["version"] >= 2 and meta.get(_RECORD_HASH) != _record_sha256(meta):
+        raise CheckpointError(
+            f"{meta_path} was edited or is corrupt: its content does not match its {_RECORD_HASH}"
+        )
+    if not isinstance(meta["config"], dict) or not isinstance(meta["state"], dict):
+        raise CheckpointError(f"corrupt checkpoint file {meta_path}: config or state no object")
     return meta

@@ -25,6 +25,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import queue
 import signal
 import sys
@@ -33,6 +34,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +49,7 @@ from tmaze_controller.genome import (
     save_genome,
 )
 from tmaze_evolver.checkpoint import (
+    Checkpoint,
     CheckpointError,
     ConfigMismatchError,
     atomic_write_bytes,
@@ -301,9 +304,10 @@ def run_one(
     run_dir.mkdir(parents=True, exist_ok=True)
     remove_temporaries(run_dir)  # what a kill mid-write left
     if resume and has_checkpoint(run_dir):
-        checkpoint = load_checkpoint(run_dir, this_run, migrate=migrate_config)
-        ga = GeneticAlgorithm.from_state(config.ga, checkpoint.arrays, checkpoint.state["ga"])
-        elapsed = float(checkpoint.state["elapsed_s"])
+        checkpoint = load_checkpoint(
+            run_dir, this_run, migrate=migrate_config, check=partial(_resumed, config)
+        )
+        ga, elapsed = _resumed(config, checkpoint)
         _truncate_csv(run_dir / CSV_NAME, ga.generation)
         candidates = Candidates.load(run_dir, config.validation_candidates, GENOME_LENGTH).before(
             ga.generation
@@ -374,6 +378,16 @@ def run_one(
         best_generation=best_generation,
         completed=generations_done >= config.generations,
     )
+
+
+def _resumed(config: EvolutionConfig, checkpoint: Checkpoint) -> tuple[GeneticAlgorithm, float]:
+    """The GA and elapsed time a checkpoint holds; KeyError, TypeError or ValueError where its
+    state is malformed (load_checkpoint then takes it for corrupt)."""
+    ga = GeneticAlgorithm.from_state(config.ga, checkpoint.arrays, checkpoint.state["ga"])
+    elapsed = float(checkpoint.state["elapsed_s"])
+    if ga.generation < 0 or not math.isfinite(elapsed):
+        raise ValueError(f"generation {ga.generation}, elapsed {elapsed} s")
+    return ga, elapsed
 
 
 def _evaluate(
