@@ -519,3 +519,41 @@ class Exploding:
     @staticmethod
     def _run() -> None:
         Exploding.ran = True
+
+
+# ------------------------------------------------------------------ run directories up front
+
+PAPER_AGENTS = Path(__file__).resolve().parents[1] / "config" / "agents" / "paper"
+
+
+@pytest.mark.parametrize(
+    ("name", "content"),
+    [
+        ("validation.json", '{"chosen": 0}'),
+        ("validation.json", "[1, 2]"),
+        ("validation.json", "{not json"),
+        ("config.json", '"quick"'),
+    ],
+    ids=["validation-no-candidates", "validation-a-list", "validation-no-json", "config"],
+)
+def test_a_bad_bundled_run_is_refused_before_any_stage_runs(tmp_path, capsys, name, content):
+    """Found only at the report stage before (after the demo and ablation), as exit 1."""
+    agents = tmp_path / "agents"
+    shutil.copytree(PAPER_AGENTS, agents)
+    (agents / "run_0" / name).write_text(content)
+    out = tmp_path / "study"
+    argv = ["reproduce", "--preset", "smoke", "--agents", str(agents), "--out", str(out)]
+    assert main([*argv, "--quiet"]) == EXIT_USER
+    one_line_error(capsys, "run_0")
+    assert not (out / "stages").exists()
+
+
+def test_a_bad_run_directory_for_analyze_is_refused_before_reading_bags(tmp_path, capsys):
+    run = tmp_path / "run_0"
+    shutil.copytree(
+        Path(__file__).resolve().parents[1] / "config" / "agents" / "paper" / "run_0", run
+    )
+    (run / "validation.json").write_text('{"chosen": 3, "candidates": []}')
+    argv = ["analyze", str(tmp_path / "no-such-bags"), "--runs", str(run), "--out", str(tmp_path)]
+    assert main(argv) == EXIT_USER
+    one_line_error(capsys, "--runs", "run_0", "validation.json")

@@ -56,6 +56,9 @@ def run(args: argparse.Namespace) -> int:
     for r in runs:
         if not (r / "generations.csv").is_file():
             raise FileNotFoundError(f"{r}: no generations.csv (is it a run directory of evolve?)")
+    from tmaze_cli.runs import check_run_dirs
+
+    check_run_dirs(runs, "--runs")
     ablation = values_by_condition(read_ablation_trials(args.ablation)) if args.ablation else None
     try:
         agents = load_agents(

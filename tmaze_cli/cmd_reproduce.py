@@ -37,4 +37,9 @@ def run(args: argparse.Namespace) -> int:
     from tmaze_study.study import Study, study_for
 
     study = study_for(args.preset, agents=args.agents, **overrides_given(args))
+    if args.agents:
+        from tmaze_cli.runs import check_run_dirs
+        from tmaze_study.study import bundled_runs
+
+        check_run_dirs(bundled_runs(args.agents), "--agents:")
     return Study(study, Path(args.out), progress=not args.quiet).run()
