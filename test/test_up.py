@@ -124,3 +124,65 @@ def test_a_signal_ends_up_record_within_2_s_with_a_finished_bag(tmp_path, sig, i
     assert took < 2.0, f"{took:.2f} s after {sig.name}"
     assert f"{sig.name}: the graph is closed" in stderr
     assert _finished(bag) > 0
+
+
+def test_up_refuses_to_start_beside_a_node_of_its_own(tmp_path, ros_context):
+    """A second controller on the domain answered the simulator's readings too, and changed
+    `tmaze up`'s results without a word."""
+    import rclpy
+
+    other = rclpy.create_node("tmaze_controller", context=ros_context)
+    try:
+        done = _up("--lockstep", "--episodes", "1", "--steps", "20")
+    finally:
+        other.destroy_node()
+    assert done.returncode == 2, done.stderr
+    line = done.stderr.strip().splitlines()[-1]
+    assert line.startswith("tmaze up: error: /tmaze_controller "), line
+    assert " on ROS_DOMAIN_ID=" in line
+
+
+@pytest.mark.parametrize("role", ["sim", "controller"])
+def test_a_node_warns_when_another_of_its_name_joins(ros_context, role):
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from tmaze_controller.node import ControllerNode
+    from tmaze_sim.node import SimNode
+
+    genome = [Parameter("genome_file", value=str(default_genome_path()))]
+    node = (
+        SimNode(context=ros_context)
+        if role == "sim"
+        else ControllerNode(context=ros_context, parameter_overrides=genome)
+    )
+    warnings: list[str] = []
+
+    class Logger:  # the node's logger, as the watcher calls it
+        def warning(self, text: str) -> None:
+            warnings.append(text)
+
+        def __getattr__(self, name: str):
+            return lambda *a, **k: None
+
+    node.node.get_logger = Logger  # type: ignore[method-assign]
+    elsewhere = Context()  # another participant, as another process would be
+    rclpy.init(context=elsewhere)
+    name = node.node.get_name()
+    twin = rclpy.create_node(name, context=elsewhere)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node.node)
+    try:
+        deadline = time.monotonic() + 60
+        while not any("other node(s) named" in w for w in warnings):
+            assert time.monotonic() < deadline, warnings
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
+        twin.destroy_node()
+        elsewhere.try_shutdown()
+        node.node.destroy_node()
+    (warning,) = [w for w in warnings if "other node(s) named" in w]
+    assert f"1 other node(s) named /{name} on ROS_DOMAIN_ID=" in warning

@@ -19,6 +19,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -28,6 +29,7 @@ from tmaze_sim.task import TIMEOUT_STEPS
 EXIT_INTERRUPTED = 130  # tmaze_cli.main's status for an interrupted command
 
 if TYPE_CHECKING:
+    from rclpy.node import Node
     from rclpy.parameter import Parameter
 
     from tmaze_analysis.recorder_node import Recorder
@@ -118,7 +120,10 @@ def run(args: argparse.Namespace) -> int:
     rclpy.init(signal_handler_options=ros().SignalHandlerOptions.NO)
     children: list[subprocess.Popen] = []
     graph = None
+    probe = ros().Node("tmaze_up")
     try:
+        roles = ROLES if args.record else ROLES[:2]  # another recorder changes no result
+        _refuse_namesakes(probe, roles, wait_s=NAMESAKE_WAIT_S)
         if args.processes:
             children = _start_processes(sim_params, ctl_params, args.record)
         else:
@@ -133,6 +138,8 @@ def run(args: argparse.Namespace) -> int:
         )
         if args.episodes:
             _run_episodes(args.episodes, args.seed, args.steps)
+            # one that discovery reported late, after the episodes began, would have mixed in
+            _refuse_namesakes(probe, roles, own=1)
         else:
             threading.Event().wait()  # until a signal
     except KeyboardInterrupt:
@@ -145,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
             # All at once: each node stops publishing within 0.1 s of its SIGTERM, so a recorder
             # process settles as soon as the simulator's last messages are in.
             _stop_children(children)
+            probe.destroy_node()
             rclpy.try_shutdown()
         finally:
             signals.restore()
@@ -152,6 +160,34 @@ def run(args: argparse.Namespace) -> int:
         print(f"tmaze up: {signals.received}: the graph is closed", file=sys.stderr)
         return EXIT_INTERRUPTED
     return 0
+
+
+# How long discovery gets to report a node already running: 0 to 2.5 s measured on loopback
+# here, at once when one is found. A namesake reported later is still caught after --episodes,
+# and the nodes themselves warn about one (tmaze_ros.namesakes).
+NAMESAKE_WAIT_S = 3.0
+ROLES = ("/tmaze_sim", "/tmaze_controller", "/tmaze_recorder")
+
+
+def _refuse_namesakes(probe: Node, names: Sequence[str], wait_s: float = 0.0, own: int = 0) -> None:
+    """ValueError if more than ``own`` nodes of one of these names are on the domain (``own``:
+    this graph's): another one's messages would mix with this graph's (a second controller
+    answers the simulator's readings too)."""
+    from tmaze_ros.namesakes import domain, find_namesakes, graph_names
+
+    if own:
+        names_now = graph_names(probe)
+        found = [n for n in names if names_now.count(n) > own]
+        when = "joined while the episodes ran; their results are not to be trusted"
+    else:
+        found = find_namesakes(probe, names, wait_s)
+        when = "already running"
+    if found:
+        raise ValueError(
+            f"{', '.join(found)} {when} on ROS_DOMAIN_ID={domain()}: a second one mixes its "
+            "messages into this graph's; stop it (one killed just now leaves the graph within "
+            "about 20 s) or set another ROS_DOMAIN_ID"
+        )
 
 
 class _Signals:

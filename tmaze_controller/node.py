@@ -69,6 +69,7 @@ from tmaze_ros import interfaces
 from tmaze_ros import topics as T  # noqa: N812
 from tmaze_ros.entry import node_main
 from tmaze_ros.guard import ThrottledLog, guarded
+from tmaze_ros.namesakes import watch_namesakes
 from tmaze_ros.params import descriptor
 from tmaze_sim.events import EventError, count_field, parse_event
 from tmaze_sim.robot import CONTROL_PERIOD
@@ -188,6 +189,7 @@ class ControllerNode:
         self._episode_stamp_ns: int | None = None  # stamp_ns of the episode_start reset for
         self.log = ThrottledLog(self.node.get_logger())
         self._waiting_log = ThrottledLog(self.node.get_logger(), WAITING_LOG_PERIOD_S)
+        watch_namesakes(self.node)  # a second controller would answer the readings too
         try:
             self._declare_parameters()
         except Exception:

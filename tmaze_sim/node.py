@@ -52,6 +52,7 @@ from tmaze_ros import interfaces, scene
 from tmaze_ros import topics as T  # noqa: N812
 from tmaze_ros.entry import node_main
 from tmaze_ros.guard import ThrottledLog, guarded
+from tmaze_ros.namesakes import watch_namesakes
 from tmaze_ros.params import descriptor as _descriptor
 
 from . import robot as epuck
@@ -185,6 +186,7 @@ class SimNode:
                 clock=steady,
             )
         n.create_timer(ANNOUNCE_PERIOD_S, guard("announce", self._on_announce_timer), clock=steady)
+        watch_namesakes(n)  # a second simulator on the domain would mix in its messages
         if n.get_parameter("use_sim_time").value:
             n.get_logger().info(
                 "use_sim_time ignored: sim_node publishes /clock and steps on the steady clock"
