@@ -143,3 +143,60 @@ def test_this_sessions_participant_is_on_loopback_and_talks_to_a_node(ros_contex
         proc.wait(timeout=10)
         executor.shutdown()
         node.destroy_node()
+
+
+OWN_PROFILE = (
+    '<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">'
+    '<participant profile_name="mine" is_default_profile="true"><rtps/></participant></profiles>'
+)
+
+
+def _doctor_discovery(env: dict[str, str]) -> tuple[int, str]:
+    done = subprocess.run(
+        [sys.executable, "-m", "tmaze_cli.main", "doctor"],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    lines = done.stdout.splitlines()
+    at = next(i for i, line in enumerate(lines) if "] discovery" in line)
+    return done.returncode, "\n".join(lines[at : at + 2])
+
+
+@pytest.mark.parametrize("profile", ["missing", "not-xml", "own-binding-every-interface"])
+def test_the_doctor_checks_the_sockets_a_participant_binds(tmp_path, profile):
+    """It reported "loopback only" from the settings while the nodes listened on every
+    interface (a missing or broken profile file: Fast DDS's defaults)."""
+    env = {k: v for k, v in os.environ.items() if k not in (ros_env.RANGE, ros_env.PROFILES)}
+    path = tmp_path / "profile.xml"
+    if profile == "not-xml":
+        path.write_text("<profiles>")
+    elif profile == "own-binding-every-interface":
+        path.write_text(OWN_PROFILE)
+    env[ros_env.PROFILES] = str(path)
+    status, report = _doctor_discovery(env)
+    assert status != 0 and report.startswith("[FAIL] discovery"), report
+    if profile == "own-binding-every-interface":
+        assert "beyond loopback" in report and "0.0.0.0" in report, report
+    else:
+        assert str(path) in report and "fix:" in report, report
+
+
+def test_the_doctor_reads_the_loopback_sockets_by_default():
+    env = {k: v for k, v in os.environ.items() if k not in (ros_env.RANGE, ros_env.PROFILES)}
+    _, report = _doctor_discovery(env)
+    assert report.startswith("[ OK ] discovery loopback only"), report
+    assert "/proc/net" in report
+
+
+def test_a_node_refuses_a_missing_profile_file_instead_of_binding_everywhere(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != ros_env.RANGE}
+    env[ros_env.PROFILES] = str(tmp_path / "missing.xml")
+    done = subprocess.run(
+        [sys.executable, "-c", SIM], cwd=REPO, env=env, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 2, done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    assert "missing.xml: cannot be read" in line and ros_env.PROFILES in line

@@ -557,3 +557,33 @@ def test_a_bad_run_directory_for_analyze_is_refused_before_reading_bags(tmp_path
     argv = ["analyze", str(tmp_path / "no-such-bags"), "--runs", str(run), "--out", str(tmp_path)]
     assert main(argv) == EXIT_USER
     one_line_error(capsys, "--runs", "run_0", "validation.json")
+
+
+# ----------------------------------------------------------------------- DDS profile file
+
+
+@pytest.mark.parametrize("kind", ["missing", "directory", "not-xml", "not-profiles", "good"])
+def test_a_profile_file_that_fast_dds_cannot_use_is_a_problem(tmp_path, kind):
+    from tmaze_ros.env import LOOPBACK_PROFILE, PROFILES, profile_problem
+
+    path = {
+        "missing": tmp_path / "missing.xml",
+        "directory": tmp_path,
+        "not-xml": tmp_path / "broken.xml",
+        "not-profiles": tmp_path / "other.xml",
+        "good": LOOPBACK_PROFILE,
+    }[kind]
+    (tmp_path / "broken.xml").write_text("<profiles><participant>")
+    (tmp_path / "other.xml").write_text("<html></html>")
+    problem = profile_problem({PROFILES: str(path)})
+    if kind == "good":
+        assert problem is None
+    else:
+        assert problem is not None and str(path) in problem and "\n" not in problem
+    assert profile_problem({}) is None
+
+
+def test_up_refuses_a_missing_profile_file_in_one_line(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("FASTRTPS_DEFAULT_PROFILES_FILE", str(tmp_path / "missing.xml"))
+    assert main(["up", "--episodes", "1"]) == EXIT_USER
+    one_line_error(capsys, "missing.xml", "cannot be read", "unset it")

@@ -104,7 +104,11 @@ def run(args: argparse.Namespace) -> int:
 
     import os
 
+    from tmaze_ros.env import PROFILE_FIX, profile_problem
     from tmaze_ros.interfaces import ros
+
+    if problem := profile_problem():
+        raise ValueError(f"{problem}; {PROFILE_FIX}")
 
     rclpy = ros().rclpy
 

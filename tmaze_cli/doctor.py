@@ -10,6 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from tmaze_ros import env as ros_env
+from tmaze_ros.sockets import beyond_loopback, bound_addresses
 
 MIN_FREE_DISK = 2 * 1024**3  # a paper-preset study writes about a GiB of bags
 DDS_TIMEOUT = 10.0  # s for discovery, one message and one service call
@@ -146,10 +147,26 @@ def check_discovery() -> Check:
             f"ROS_DOMAIN_ID={domain!r} is not a domain ID",
             f"set ROS_DOMAIN_ID to an integer 0..{MAX_DOMAIN_ID} (0..101 is safe on Linux)",
         )
+    if problem := ros_env.profile_problem():
+        return Check("discovery", False, problem, ros_env.PROFILE_FIX)
+    # What the nodes bind, not what the settings promise: a participant made as a node makes one.
+    bound = participant_sockets()
+    beyond = beyond_loopback(bound)
+    if beyond and (ros_env.loopback_only() or rng == ros_env.LOCALHOST):
+        shown = ", ".join(f"{proto} {ip}:{port}" for proto, ip, port in beyond[:3])
+        return Check(
+            "discovery",
+            False,
+            f"range {rng}, but a DDS participant here binds {len(beyond)} socket(s) beyond "
+            f"loopback ({shown}): a peer elsewhere that names this host sees every topic",
+            f"unset {ros_env.PROFILES} and {ros_env.RANGE} (tmaze then uses its loopback-only "
+            "profile), or widen the range on purpose",
+        )
     if ros_env.loopback_only():
         detail = (
-            f"loopback only (tmaze's Fast DDS profile: every socket on 127.0.0.1), "
-            f"ROS_DOMAIN_ID {domain}; {ros_env.OPEN_SWITCH} opens it to the network"
+            f"loopback only (tmaze's Fast DDS profile: all {len(bound)} sockets of a participant "
+            f"on 127.0.0.1, read in /proc/net), ROS_DOMAIN_ID {domain}; {ros_env.OPEN_SWITCH} "
+            "opens it to the network"
         )
         if peers:
             return Check(
@@ -165,6 +182,28 @@ def check_discovery() -> Check:
         f"range {rng} ({DISCOVERY_RANGES[rng]}), ROS_DOMAIN_ID {domain}, "
         f"static peers {peers or 'none'}",
     )
+
+
+def participant_sockets() -> list[tuple[str, str, int]]:
+    """The sockets a DDS participant of this environment binds (as every tmaze node's does):
+    those this process holds once a node is up, less those it held before; empty without
+    rclpy."""
+    try:
+        import rclpy
+        from rclpy.context import Context
+    except ImportError:
+        return []
+    before = set(bound_addresses())
+    context = Context()
+    try:
+        rclpy.init(context=context)
+        node = rclpy.create_node("tmaze_doctor_sockets", context=context)
+        try:
+            return [a for a in bound_addresses() if a not in before]
+        finally:
+            node.destroy_node()
+    finally:
+        context.try_shutdown()
 
 
 def check_mujoco() -> Check:

@@ -10,7 +10,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any, Protocol
 
-from .env import apply_defaults
+from .env import PROFILE_FIX, apply_defaults, profile_problem
 from .interfaces import ros
 
 if TYPE_CHECKING:
@@ -88,6 +88,9 @@ def node_main(
     split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
     args = parser.parse_args(argv[:split])
     apply_defaults()
+    if problem := profile_problem():
+        print(f"{prog}: {problem}; {PROFILE_FIX}", file=sys.stderr)
+        return 2
     r = ros()
     rclpy = r.rclpy
     stop = threading.Event()
