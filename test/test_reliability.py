@@ -19,6 +19,7 @@ import types
 from pathlib import Path
 
 import lz4.frame
+import numpy as np
 import pytest
 import zstandard
 
@@ -587,3 +588,35 @@ def test_up_refuses_a_missing_profile_file_in_one_line(tmp_path, capsys, monkeyp
     monkeypatch.setenv("FASTRTPS_DEFAULT_PROFILES_FILE", str(tmp_path / "missing.xml"))
     assert main(["up", "--episodes", "1"]) == EXIT_USER
     one_line_error(capsys, "missing.xml", "cannot be read", "unset it")
+
+
+# ------------------------------------------------------------- NaN and missing topics in bags
+
+
+def test_nan_values_and_a_missing_topic_are_warned_in_one_line(tmp_path, caplog):
+    """They changed the analyses' results without a word before."""
+    from rosbags.rosbag2 import Reader
+    from test_bag import make_trial
+
+    from tmaze_analysis.bag import write_trial_bag
+    from tmaze_ros import scene
+
+    trial = make_trial(n=60, seed=4)
+    trial.pose[[5, 9, 11]] = np.nan
+    whole = write_trial_bag(tmp_path / "whole", trial)
+    cut = BagWriter(tmp_path / "cut", scene.DEMO_BAG_TOPICS)
+    with Reader(whole) as reader:
+        for connection, t, data in reader.messages():
+            if connection.topic != tp.ACTIVITY_TOPIC:
+                cut.write(connection.topic, data, t)
+    cut.close()
+    with caplog.at_level(logging.WARNING):
+        (read,) = read_bag(tmp_path / "cut")
+    assert read.n_steps == 60
+    (line,) = [r.getMessage() for r in caplog.records if "the analyses see NaN" in r.getMessage()]
+    assert "/rnn/activity missing in 1 of 1 episode(s)" in line
+    assert "/odom NaN in 3 of 60 steps" in line
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        read_bag(write_trial_bag(tmp_path / "clean", make_trial(n=60, seed=4)))
+    assert not [r for r in caplog.records if "the analyses see NaN" in r.getMessage()]

@@ -547,7 +547,42 @@ def read_bag(
             except (TypeError, ValueError) as exc:  # fields of its episode_end that are no numbers
                 why = f"its episode_end cannot be read ({exc})"
         _log.warning("%s: the episode starting %s is not a trial: %s", path, episode.events[0], why)
+    if gaps := _gaps(trials, prefix):
+        _log.warning(
+            "%s: %s; the analyses see NaN there (nothing is filled in)", path, "; ".join(gaps)
+        )
     return trials
+
+
+def _gaps(trials: list[TrialArrays], prefix: str = "") -> list[str]:
+    """Per topic the analyses read: in how many episodes it is missing, and in how many steps
+    of the others a value is NaN (a missing message, or a NaN in one)."""
+    fields = {
+        tp.ODOM_TOPIC: lambda t: np.hstack([t.pose, t.twist]),
+        tp.ACTIVITY_TOPIC: lambda t: t.activity,
+        tp.WHEEL_TOPIC: lambda t: t.wheel,
+        "/ps0../ps7": lambda t: t.ranges,
+        tp.IMU_TOPIC: lambda t: t.accel,
+        tp.CAMERA_TOPIC: lambda t: t.grey,
+    }
+    gaps = []
+    for topic, values in fields.items():
+        missing = steps = nan_steps = 0
+        for trial in trials:
+            if not trial.n_steps:
+                continue
+            nan = np.isnan(values(trial).reshape(trial.n_steps, -1)).any(axis=1)
+            if nan.all():
+                missing += 1
+            else:
+                steps += trial.n_steps
+                nan_steps += int(nan.sum())
+        name = prefix + topic
+        if missing:
+            gaps.append(f"{name} missing in {missing} of {len(trials)} episode(s)")
+        if nan_steps:
+            gaps.append(f"{name} NaN in {nan_steps} of {steps} steps")
+    return gaps
 
 
 def is_bag(path: Path) -> bool:
