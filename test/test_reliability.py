@@ -620,3 +620,78 @@ def test_nan_values_and_a_missing_topic_are_warned_in_one_line(tmp_path, caplog)
     with caplog.at_level(logging.WARNING):
         read_bag(write_trial_bag(tmp_path / "clean", make_trial(n=60, seed=4)))
     assert not [r for r in caplog.records if "the analyses see NaN" in r.getMessage()]
+
+
+# ------------------------------------------------------------------- a full disk, recorder
+
+FULL_DISK_RECORDER = """
+import errno, sys
+import tmaze_analysis.bag.writer as writer
+
+written = [0]
+real_append = writer.BagWriter._append
+
+
+def full(*message):
+    # the disk fills after a few messages, and stays full: finishing the file fails too
+    written[0] += 1
+    if written[0] > 3:
+        raise OSError(errno.ENOSPC, "No space left on device")
+    return real_append(*message)
+
+
+def finish(self):
+    raise OSError(errno.ENOSPC, "No space left on device")
+
+
+writer.BagWriter._append = full
+writer.BagWriter._finish_file = finish
+from tmaze_analysis.recorder_node import main
+sys.exit(main())
+"""
+
+
+def test_a_full_disk_stops_the_recorder_in_one_line_not_a_traceback(ros_context, tmp_path):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    bag = tmp_path / "bag"
+    recorder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            FULL_DISK_RECORDER,
+            "--output",
+            str(bag),
+            "--topics",
+            "/task/events",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    node = rclpy.create_node("full_disk_stream", context=ros_context)
+    events = node.create_publisher(String, "task/events", 10)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 120
+        step = 0
+        while recorder.poll() is None:
+            assert time.monotonic() < deadline, "the recorder did not stop"
+            events.publish(String(data=f'{{"event": "lap_start", "step": {step}}}'))
+            step += 1
+            executor.spin_once(timeout_sec=0.02)
+        status = recorder.wait()
+    finally:
+        recorder.kill()
+        recorder.wait()
+        executor.shutdown()
+        node.destroy_node()
+    stderr = recorder.stderr.read()
+    assert "Traceback" not in stderr, stderr
+    assert status == 2, stderr
+    failures = [line for line in stderr.splitlines() if line.startswith("recorder_node: ")]
+    assert failures and all("No space left on device" in line for line in failures), stderr
+    assert f"tmaze bag recover {bag}" in failures[0]

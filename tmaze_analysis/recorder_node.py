@@ -38,7 +38,8 @@ receive the topics in:
 
 A message whose log time cannot be read (cut short, a negative stamp, an event that is not a
 tmaze event: see tmaze_sim.events) is dropped with a warning, at most one a second per topic with
-a count; a failure of the bag itself (a full disk) still ends the recorder.
+a count; a failure of the bag itself (a full disk) still ends the recorder, in one line (exit
+status 2), not a traceback.
 
 Nothing is filtered: the readings the live simulator publishes after an episode's last command
 are recorded too, and the reader drops them (see ``tmaze_analysis.bag.reader``). The publishers keep
@@ -66,7 +67,7 @@ from tmaze_analysis.bag import BagError, BagWriter, typestore
 from tmaze_ros import scene
 from tmaze_ros import topics as tp
 from tmaze_ros.cdr import deserialize
-from tmaze_ros.entry import node_main
+from tmaze_ros.entry import NodeFailureError, node_main
 from tmaze_ros.guard import ThrottledLog
 from tmaze_ros.params import descriptor
 from tmaze_ros.topics import TOPICS, TopicSpec
@@ -325,9 +326,9 @@ class Recorder:
             self.bag.write(topic, data, log_time)
             if self._derive_tf and topic == self._names.get(tp.ODOM_TOPIC):
                 self._write_tf(data, log_time)
-        except BagError:
+        except (BagError, OSError) as exc:
             if not self._closed:  # a message served while closing is simply not recorded
-                raise
+                raise _cannot_write(self.bag.path, exc) from exc
 
     def _write_tf(self, odom: bytes, log_time: int) -> None:
         """/tf_static (once) and /tf for one recorded /odom."""
@@ -353,6 +354,18 @@ class Recorder:
             self.node.destroy_subscription(subscription)
         if self._own_node:
             self.node.destroy_node()
+
+
+def _cannot_write(path: os.PathLike[str], exc: BaseException) -> NodeFailureError:
+    """The recorder's one line for a bag it can no longer write (a full disk)."""
+    cause: BaseException | None = exc
+    while cause is not None and not isinstance(cause, OSError):
+        cause = cause.__cause__
+    why = f"{cause.strerror or cause}" if isinstance(cause, OSError) else str(exc)
+    return NodeFailureError(
+        f"recording stopped: cannot write {path} ({why}); what was flushed before stays "
+        f"readable, and `tmaze bag recover {path}` finishes it once there is space"
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -429,7 +442,11 @@ class RecorderNode:
 
     def destroy(self) -> None:
         """Finish the bag (summary and footer), say what it holds, destroy the node."""
-        self.recorder.close()
+        try:
+            self.recorder.close()
+        except (BagError, OSError) as exc:
+            self.node.destroy_node()
+            raise _cannot_write(self.recorder.bag.path, exc) from exc
         counts = self.recorder.message_counts
         print(
             f"recorder_node: {sum(counts.values())} messages on "

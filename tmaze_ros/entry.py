@@ -27,6 +27,11 @@ class NodeWrapper(Protocol):
     def destroy(self) -> None: ...
 
 
+class NodeFailureError(Exception):
+    """A node cannot go on (its output failed: a full disk): `node_main` ends it with this
+    message in one line and exit status 2, instead of a traceback."""
+
+
 # How long a stopping node goes on taking in what had already reached it (see `settle`).
 SETTLE_IDLE_S = 0.25
 SETTLE_MAX_S = 2.0
@@ -99,6 +104,7 @@ def node_main(
     overrides = [r.Parameter(k, value=v) for k, v in parameters(args).items() if v is not None]
     rclpy.init(args=[prog, *argv[split:]], signal_handler_options=r.SignalHandlerOptions.NO)
     wrapper: NodeWrapper | None = None
+    status = 0
     try:
         wrapper = make(overrides)
         executor = r.EventsExecutor()
@@ -114,11 +120,15 @@ def node_main(
                     f"{prog}: still receiving after {SETTLE_MAX_S:.0f} s; stopped", file=sys.stderr
                 )
         executor.shutdown()
-    except (ValueError, r.ParameterException) as exc:
+    except (ValueError, r.ParameterException, NodeFailureError) as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
-        return 2
+        status = 2
     finally:
         if wrapper is not None:
-            wrapper.destroy()
+            try:
+                wrapper.destroy()
+            except NodeFailureError as exc:
+                print(f"{prog}: {exc}", file=sys.stderr)
+                status = 2
         rclpy.try_shutdown()
-    return 0
+    return status
