@@ -1,11 +1,15 @@
 """`tmaze up`: the graph comes up and drives episodes through its services."""
 
 import re
+import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from tmaze_analysis.bag import read_bag
 from tmaze_cli.cmd_up import DEFAULT_GENOME, default_genome_path
@@ -58,3 +62,127 @@ def test_up_refuses_a_bad_genome(tmp_path):
     np.save(bad, np.zeros(7149))
     done = _up("--episodes", "1", "--genome", str(bad))
     assert done.returncode == 2 and "7150" in done.stderr
+
+
+def _recording(bag: Path) -> bool:
+    """Whether the bag's metadata.yaml (rewritten every 0.5 s) counts messages yet."""
+    try:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        return False
+    return info["message_count"] > 0
+
+
+def _finished(bag: Path) -> int:
+    """Messages in the bag's files, each read through its summary (a finished file)."""
+    from mcap.reader import make_reader
+
+    total = 0
+    for file in sorted(bag.glob("*.mcap")):
+        with file.open("rb") as stream:
+            summary = make_reader(stream).get_summary()
+            assert summary is not None, f"{file} is unfinished"
+            total += summary.statistics.message_count
+    return total
+
+
+@pytest.mark.parametrize(
+    ("sig", "ignored_before"),
+    [(signal.SIGTERM, False), (signal.SIGINT, True)],
+    ids=["sigterm", "sigint-in-a-script's-background"],
+)
+def test_a_signal_ends_up_record_within_2_s_with_a_finished_bag(tmp_path, sig, ignored_before):
+    """SIGTERM, or SIGINT to a background job of a script (which inherits SIGINT ignored), ends
+    `tmaze up --record` at once with status 130, its bag finished (summary and footer)."""
+    bag = tmp_path / "bag"
+
+    def start_as_a_script_would() -> None:
+        if ignored_before:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    up = subprocess.Popen(
+        [sys.executable, "-m", "tmaze_cli.main", "up", "--record", str(bag)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=start_as_a_script_would,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not _recording(bag) and up.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _recording(bag), up.stderr.read() if up.poll() is not None else "not recording"
+        up.send_signal(sig)
+        signalled = time.monotonic()
+        rc = up.wait(timeout=60)
+        took = time.monotonic() - signalled
+    finally:
+        up.kill()
+        up.wait()
+    stderr = up.stderr.read()
+    assert rc == 130, stderr
+    assert took < 2.0, f"{took:.2f} s after {sig.name}"
+    assert f"{sig.name}: the graph is closed" in stderr
+    assert _finished(bag) > 0
+
+
+def test_up_refuses_to_start_beside_a_node_of_its_own(tmp_path, ros_context):
+    """A second controller on the domain answered the simulator's readings too, and changed
+    `tmaze up`'s results without a word."""
+    import rclpy
+
+    other = rclpy.create_node("tmaze_controller", context=ros_context)
+    try:
+        done = _up("--lockstep", "--episodes", "1", "--steps", "20")
+    finally:
+        other.destroy_node()
+    assert done.returncode == 2, done.stderr
+    line = done.stderr.strip().splitlines()[-1]
+    assert line.startswith("tmaze up: error: /tmaze_controller "), line
+    assert " on ROS_DOMAIN_ID=" in line
+
+
+@pytest.mark.parametrize("role", ["sim", "controller"])
+def test_a_node_warns_when_another_of_its_name_joins(ros_context, role):
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from tmaze_controller.node import ControllerNode
+    from tmaze_sim.node import SimNode
+
+    genome = [Parameter("genome_file", value=str(default_genome_path()))]
+    node = (
+        SimNode(context=ros_context)
+        if role == "sim"
+        else ControllerNode(context=ros_context, parameter_overrides=genome)
+    )
+    warnings: list[str] = []
+
+    class Logger:  # the node's logger, as the watcher calls it
+        def warning(self, text: str) -> None:
+            warnings.append(text)
+
+        def __getattr__(self, name: str):
+            return lambda *a, **k: None
+
+    node.node.get_logger = Logger  # type: ignore[method-assign]
+    elsewhere = Context()  # another participant, as another process would be
+    rclpy.init(context=elsewhere)
+    name = node.node.get_name()
+    twin = rclpy.create_node(name, context=elsewhere)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node.node)
+    try:
+        deadline = time.monotonic() + 60
+        while not any("other node(s) named" in w for w in warnings):
+            assert time.monotonic() < deadline, warnings
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
+        twin.destroy_node()
+        elsewhere.try_shutdown()
+        node.node.destroy_node()
+    (warning,) = [w for w in warnings if "other node(s) named" in w]
+    assert f"1 other node(s) named /{name} on ROS_DOMAIN_ID=" in warning

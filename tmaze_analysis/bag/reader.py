@@ -20,6 +20,7 @@ import yaml
 from mcap.reader import NonSeekingReader
 from rosbags.rosbag2 import Reader, ReaderError
 
+from tmaze_analysis.bag.chunks import check_chunks
 from tmaze_analysis.bag.writer import METADATA_FILE, BagError
 from tmaze_analysis.records import TrialArrays
 from tmaze_controller.sensors import CAMERA_HEIGHT, CAMERA_WIDTH, image_to_grey
@@ -68,6 +69,7 @@ class _RawMessages:
 
     def __iter__(self) -> Iterator[tuple[str, str, bytes]]:
         """Yield (topic, ROS type name, CDR bytes)."""
+        check_chunks(self.file)  # before any reader inflates a chunk whole
         try:
             reader = Reader(self.file)
             reader.open()
@@ -421,8 +423,21 @@ def _decode_custom_data(custom: Mapping[str, Any] | None) -> dict[str, Any]:
     return decoded
 
 
+def _split_index(bag: Path, file: Path) -> int | None:
+    """N of a file named as rosbag2 names the files of a split bag, ``<bag>_<N>.mcap``."""
+    prefix = f"{bag.name}_"
+    number = file.stem[len(prefix) :] if file.stem.startswith(prefix) else ""
+    return int(number) if number.isdigit() else None
+
+
 def bag_files(path: Path) -> tuple[list[Path], dict[str, Any]]:
-    """The .mcap files of a bag (directory or single file) in order, and its custom_data."""
+    """The .mcap files of a bag (directory or single file) in order, and its custom_data.
+
+    A bag directory's files are those its metadata.yaml lists, followed by any that continue
+    their numbering (``<bag>_<N>.mcap`` past the last listed: a split its recorder had not yet
+    written into metadata.yaml); any other .mcap file beside them is not part of the bag and is
+    not read, with a warning. Without a readable metadata.yaml, every .mcap file, by split number
+    then name."""
     if path.is_file():
         return [path], {}
     if not path.is_dir():
@@ -439,7 +454,25 @@ def bag_files(path: Path) -> tuple[list[Path], dict[str, Any]]:
             _log.warning("%s: unreadable (%s); reading the .mcap files beside it", meta, exc)
         if missing := [p.name for p in listed if not p.exists()]:
             raise BagError(f"{path}: {METADATA_FILE} lists missing files {missing}")
-    extra = [p for p in sorted(path.glob("*.mcap")) if p not in listed]
+
+    def split_order(file: Path) -> tuple[float, str]:
+        n = _split_index(path, file)
+        return (n if n is not None else math.inf, file.name)
+
+    unlisted = sorted((p for p in path.glob("*.mcap") if p not in listed), key=split_order)
+    extra = unlisted
+    if listed:
+        numbers = [n for n in (_split_index(path, p) for p in listed) if n is not None]
+        last = max(numbers, default=-1)
+        extra = [p for p in unlisted if (_split_index(path, p) or -1) > last]
+        if strays := [p.name for p in unlisted if p not in extra]:
+            _log.warning(
+                "%s: %s not listed in %s: not part of this bag, not read (move it into a bag "
+                "of its own to read it)",
+                path,
+                ", ".join(strays),
+                METADATA_FILE,
+            )
     files = listed + extra
     if not files:
         raise BagError(f"{path}: no .mcap file in this bag directory")
@@ -514,13 +547,83 @@ def read_bag(
             except (TypeError, ValueError) as exc:  # fields of its episode_end that are no numbers
                 why = f"its episode_end cannot be read ({exc})"
         _log.warning("%s: the episode starting %s is not a trial: %s", path, episode.events[0], why)
+    if gaps := _gaps(trials, prefix):
+        _log.warning(
+            "%s: %s; the analyses see NaN there (nothing is filled in)", path, "; ".join(gaps)
+        )
     return trials
 
 
+def _gaps(trials: list[TrialArrays], prefix: str = "") -> list[str]:
+    """Per topic the analyses read: in how many episodes it is missing, and in how many steps
+    of the others a value is NaN (a missing message, or a NaN in one)."""
+    fields = {
+        tp.ODOM_TOPIC: lambda t: np.hstack([t.pose, t.twist]),
+        tp.ACTIVITY_TOPIC: lambda t: t.activity,
+        tp.WHEEL_TOPIC: lambda t: t.wheel,
+        "/ps0../ps7": lambda t: t.ranges,
+        tp.IMU_TOPIC: lambda t: t.accel,
+        tp.CAMERA_TOPIC: lambda t: t.grey,
+    }
+    gaps = []
+    for topic, values in fields.items():
+        missing = steps = nan_steps = 0
+        for trial in trials:
+            if not trial.n_steps:
+                continue
+            nan = np.isnan(values(trial).reshape(trial.n_steps, -1)).any(axis=1)
+            if nan.all():
+                missing += 1
+            else:
+                steps += trial.n_steps
+                nan_steps += int(nan.sum())
+        name = prefix + topic
+        if missing:
+            gaps.append(f"{name} missing in {missing} of {len(trials)} episode(s)")
+        if nan_steps:
+            gaps.append(f"{name} NaN in {nan_steps} of {steps} steps")
+    return gaps
+
+
 def is_bag(path: Path) -> bool:
+    """A .mcap file, a directory with metadata.yaml, or a directory of .mcap files that holds no
+    bag directories (with them, it is a directory of bags: see `bags_in`)."""
     if path.is_file():
         return path.suffix == ".mcap"
-    return path.is_dir() and ((path / METADATA_FILE).exists() or any(path.glob("*.mcap")))
+    if not path.is_dir():
+        return False
+    if (path / METADATA_FILE).exists():
+        return True
+    return any(path.glob("*.mcap")) and not _bag_subdirectories(path)
+
+
+def _bag_subdirectories(path: Path) -> list[Path]:
+    return [
+        d
+        for d in sorted(path.iterdir())
+        if d.is_dir() and ((d / METADATA_FILE).exists() or any(d.glob("*.mcap")))
+    ]
+
+
+def bags_in(path: Path) -> list[Path]:
+    """The bags a path names: itself if it is a bag (`is_bag`), else its subdirectories that are
+    bags, in name order; .mcap files loose beside them are no trial of any, and are not read,
+    with a warning."""
+    if is_bag(path):
+        return [path]
+    if not path.is_dir():
+        raise BagError(f"{path}: no such bag or directory")
+    bags = _bag_subdirectories(path)
+    if not bags:
+        raise BagError(f"{path}: neither a bag nor a directory of bags")
+    if loose := sorted(p.name for p in path.glob("*.mcap")):
+        _log.warning(
+            "%s: %s beside its bag directories: in no bag, not read (move it into a bag "
+            "directory of its own to read it)",
+            path,
+            ", ".join(loose),
+        )
+    return bags
 
 
 def read_bags(
@@ -536,14 +639,6 @@ def read_bags(
         paths_or_dirs = [paths_or_dirs]
     trials: list[TrialArrays] = []
     for path in map(Path, paths_or_dirs):
-        if is_bag(path):
-            bags = [path]
-        elif path.is_dir():
-            bags = [d for d in sorted(path.iterdir()) if d.is_dir() and is_bag(d)]
-            if not bags:
-                raise BagError(f"{path}: neither a bag nor a directory of bags")
-        else:
-            raise BagError(f"{path}: no such bag")
-        for bag in bags:
+        for bag in bags_in(path):
             trials.extend(read_bag(bag, bin_index=bin_index, namespace=namespace))
     return trials
