@@ -4,15 +4,21 @@ Asked over the nodes' parameter services, as `ros2 param describe` asks."""
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
 import time
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
 from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
 from rcl_interfaces.msg import ParameterType  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter import Parameter, parameter_value_to_python  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 
 from tmaze_analysis.recorder_node import RecorderNode  # noqa: E402
@@ -21,11 +27,8 @@ from tmaze_evolver.config import OVERRIDES  # noqa: E402
 from tmaze_evolver.node import EvolverNode  # noqa: E402
 from tmaze_sim.node import SimNode  # noqa: E402
 
+REPO = Path(__file__).resolve().parents[1]
 RCLPY_OWN = {"use_sim_time", "start_type_description_service"}  # declared by rclpy, undescribed
-# Declared by type, without a value until one is set.
-UNSET = {"genome": ParameterType.PARAMETER_DOUBLE_ARRAY} | dict.fromkeys(
-    [o.name for o in OVERRIDES], ParameterType.PARAMETER_INTEGER
-)
 READ_ONLY = {
     "tmaze_sim": {"lockstep", "real_time_factor", "autostart", "marker_bins"},
     "tmaze_controller": {"lockstep", "command_interface"},
@@ -59,18 +62,14 @@ def test_every_parameter_is_described_under_its_name_and_type(ros_context, tmp_p
             client = AsyncParameterClient(asker, name)
             assert client.wait_for_services(timeout_sec=10.0), name
             names = answer(ex, client.list_parameters()).result.names
-            # a parameter declared by type alone has no value to get (rclpy answers nothing)
-            valued = [p for p in names if p not in UNSET]
-            values = dict(
-                zip(valued, answer(ex, client.get_parameters(valued)).values, strict=True)
-            )
+            # rclpy answers nothing at all if one of the names has no value: each has one
+            values = dict(zip(names, answer(ex, client.get_parameters(names)).values, strict=True))
             descriptors = answer(ex, client.describe_parameters(names)).descriptors
             assert len(descriptors) == len(names) > 3, name
             for parameter, d in zip(names, descriptors, strict=True):
                 where = f"{name}.{parameter}"
                 assert d.name == parameter, where
-                want = UNSET[parameter] if parameter in UNSET else values[parameter].type
-                assert d.type == want != ParameterType.PARAMETER_NOT_SET, where
+                assert d.type == values[parameter].type != ParameterType.PARAMETER_NOT_SET, where
                 assert d.description or parameter in RCLPY_OWN, where
             read_only = {d.name for d in descriptors if d.read_only} - RCLPY_OWN
             assert read_only == (READ_ONLY[name] or set(names) - RCLPY_OWN)
@@ -84,3 +83,71 @@ def test_every_parameter_is_described_under_its_name_and_type(ros_context, tmp_p
         asker.destroy_node()
         for wrapper in reversed(nodes):
             wrapper.destroy()
+
+
+def _node_process(module: str, *args: str, log) -> subprocess.Popen:
+    """A node as its console script starts it (`ros2 run tmaze <node>`)."""
+    return subprocess.Popen(
+        [sys.executable, "-c", f"import sys; from {module} import main; sys.exit(main())", *args],
+        env=os.environ,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
+
+
+def _dump(ex, client) -> dict:
+    """Every parameter by name with its Python value, as `ros2 param dump` gathers them (one
+    ListParameters, then one GetParameters for every name it listed)."""
+    names = answer(ex, client.list_parameters()).result.names
+    values = answer(ex, client.get_parameters(names)).values
+    assert len(values) == len(names), f"GetParameters answered {len(values)} of {names}"
+    return {n: parameter_value_to_python(v) for n, v in zip(names, values, strict=True)}
+
+
+def test_every_parameter_is_dumped_with_the_genome_a_file_brought(ros_context, tmp_path):
+    from tmaze_controller.genome import load_genome
+
+    file = REPO / "config/example_genome.json"
+    other = tmp_path / "other.npy"
+    np.save(other, load_genome(file) * 0.5)
+    log = (tmp_path / "nodes.log").open("w+")
+    nodes = [
+        _node_process("tmaze_controller.node", "--genome-file", str(file), log=log),
+        _node_process("tmaze_evolver.node", log=log),
+    ]
+    asker = rclpy.create_node("asker", context=ros_context)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(asker)
+    try:
+        controller = AsyncParameterClient(asker, "tmaze_controller")
+        assert controller.wait_for_services(timeout_sec=60.0), Path(log.name).read_text()
+        dumped = _dump(ex, controller)
+        assert {"genome", "genome_file", "lockstep", "ablation"} <= set(dumped)
+        assert np.array_equal(dumped["genome"], load_genome(file))
+        # a file set later shows in `genome` too; one that cannot be read changes nothing
+        (result,) = answer(
+            ex, controller.set_parameters([Parameter("genome_file", value=str(other))])
+        ).results
+        assert result.successful, result.reason
+        assert np.array_equal(_dump(ex, controller)["genome"], load_genome(file) * 0.5)
+        bad = Parameter("genome_file", value=str(tmp_path / "missing.npy"))
+        (result,) = answer(ex, controller.set_parameters([bad])).results
+        assert not result.successful and "missing.npy" in result.reason
+        assert np.array_equal(_dump(ex, controller)["genome"], load_genome(file) * 0.5)
+
+        evolver = AsyncParameterClient(asker, "tmaze_evolver")
+        assert evolver.wait_for_services(timeout_sec=60.0), Path(log.name).read_text()
+        dumped = _dump(ex, evolver)
+        assert {o.name for o in OVERRIDES} <= set(dumped) and dumped["preset"] == "quick"
+    finally:
+        for process in nodes:
+            process.send_signal(signal.SIGINT)
+        for process in nodes:
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        ex.shutdown()
+        asker.destroy_node()
+        log.close()

@@ -250,8 +250,18 @@ class ControllerNode:
         declare(
             "genome",
             ros.Parameter.Type.DOUBLE_ARRAY,
-            descriptor(f"{GENOME_LENGTH} genes: {LAYOUT_TEXT}"),
+            descriptor(f"{GENOME_LENGTH} genes: {LAYOUT_TEXT} (empty: none)"),
         )
+        # rclpy's GetParameters answers nothing at all when one of the names asked for has no
+        # value (ros2 param dump prints an empty node), so `genome` always holds one: the genes
+        # in use, whichever parameter brought them, or an empty array.
+        genes = [] if self._genome is None else self._genome.tolist()
+        current = self.node.get_parameter_or("genome").value
+        if current is None or list(current) != genes:
+            self.node.set_parameters(
+                [ros.Parameter("genome", ros.Parameter.Type.DOUBLE_ARRAY, genes)]
+            )
+        self.node.add_pre_set_parameters_callback(self._mirror_genome_file)
 
     def _create_interfaces(self) -> None:
         """Publishers, subscriptions, the reset service and (free-running) the control timer."""
@@ -324,6 +334,21 @@ class ControllerNode:
 
     # --- parameters ----------------------------------------------------------------------------
 
+    def _mirror_genome_file(self, parameters: list[Parameter]) -> list[Parameter]:
+        """A new genome_file sets `genome` to its genes in the same request, so that the
+        `genome` parameter always shows the genes in use; a file that cannot be read is left to
+        `_on_set_parameters` to refuse."""
+        names = {p.name for p in parameters}
+        file = next((p.value for p in parameters if p.name == "genome_file"), None)
+        if not file or "genome" in names:
+            return parameters
+        try:
+            genes = load_genome(file).tolist()
+        except Exception:  # refused, with its reason, by _on_set_parameters
+            return parameters
+        ros = interfaces.ros()
+        return [*parameters, ros.Parameter("genome", ros.Parameter.Type.DOUBLE_ARRAY, genes)]
+
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate every parameter of one request; apply all of them or none."""
         genome, ablation, seed = self._genome, self._ablation, self._ablation_seed
@@ -332,7 +357,10 @@ class ControllerNode:
             for parameter in parameters:
                 name, value = parameter.name, parameter.value
                 if name == "genome" and value is not None and len(value) > 0:
-                    genome = validate_genome(value)
+                    candidate = validate_genome(value)
+                    # the genes already in use, mirrored into `genome`, are no new genome
+                    if genome is None or not np.array_equal(candidate, genome):
+                        genome = candidate
                 elif name == "genome_file" and value:
                     genome = load_genome(value)
                 elif name == "ablation":

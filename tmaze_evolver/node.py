@@ -13,7 +13,7 @@ one {"event": "finished" | "stopped", "runs": [per-run summary]} or {"event": "f
 Parameters
   preset            smoke | quick | paper (tmaze_evolver.config.PRESETS), default quick
   runs, generations, population, trials, max_steps, seed
-                    integers overriding the preset's values; unset = the preset's (the
+                    integers overriding the preset's values; -1 (the default) = the preset's (the
                     override table tmaze_evolver.config.OVERRIDES, as `tmaze evolve`'s flags)
   out_dir           output directory (required); one run_<k> folder per run
   resume            continue from the checkpoints in out_dir
@@ -39,7 +39,14 @@ from tmaze_ros import interfaces
 from tmaze_ros.entry import node_main
 from tmaze_ros.params import descriptor
 
-from .config import OVERRIDES, PRESETS, EvolutionConfig, backend_name, evolution_config
+from .config import (
+    OVERRIDES,
+    PRESETS,
+    EvolutionConfig,
+    Override,
+    backend_name,
+    evolution_config,
+)
 from .evaluation import Evaluator
 from .fast import FastEvaluator
 from .run import GenerationRecord, RunSummary, run_evolution
@@ -53,6 +60,7 @@ NODE_NAME = "tmaze_evolver"
 BACKENDS = ("fast", "ros")  # of tmaze_evolver.config.BACKENDS, the ones this node offers
 DEFAULT_PRESET = "quick"
 PROGRESS_DEPTH = 100  # a subscriber that lags a few generations still sees every one
+PRESET_VALUE = -1  # an override parameter at this value keeps the preset's
 
 
 def progress_message(record: GenerationRecord, generations: int) -> dict[str, Any]:
@@ -101,13 +109,16 @@ class EvolverNode:
         n.declare_parameter(
             "preset", DEFAULT_PRESET, descriptor(f"one of {', '.join(sorted(PRESETS))}")
         )
+        # Each override holds a value (rclpy's GetParameters answers nothing for a request
+        # naming one without, so ros2 param dump would show none): PRESET_VALUE keeps the
+        # preset's.
         for o in OVERRIDES:
             n.declare_parameter(
                 o.name,
-                ros.Parameter.Type.INTEGER,
+                PRESET_VALUE,
                 descriptor(
-                    f"overrides the preset's {o.name}: {o.help} (unset: the preset's)",
-                    integers=(o.minimum, o.maximum),
+                    f"overrides the preset's {o.name}: {o.help} ({PRESET_VALUE}: the preset's)",
+                    integers=(PRESET_VALUE, o.maximum),
                 ),
             )
         n.declare_parameter("out_dir", "", descriptor("output directory (required)"))
@@ -191,10 +202,22 @@ class EvolverNode:
                 )
         self.node.destroy_node()
 
+    def _override(self, override: Override) -> int | None:
+        """An override's value (None: the preset's); ValueError below its minimum."""
+        value = self.node.get_parameter(override.name).value
+        if value is None or value == PRESET_VALUE:
+            return None
+        if value < override.minimum:
+            raise ValueError(
+                f"parameter {override.name} must be at least {override.minimum} "
+                f"({PRESET_VALUE}: the preset's), got {value}"
+            )
+        return int(value)
+
     def _request(self) -> tuple[EvolutionConfig, str, bool, str]:
         """The run the parameters describe, or a ValueError saying what is wrong."""
         get = self.node.get_parameter
-        overrides = {o.name: self.node.get_parameter_or(o.name).value for o in OVERRIDES}
+        overrides = {o.name: self._override(o) for o in OVERRIDES}
         config = evolution_config(str(get("preset").value), overrides)
         out_dir = str(get("out_dir").value)
         if not out_dir:
