@@ -6,6 +6,12 @@ what the replay is for) is published again as the recorded CDR bytes, at the rec
 time) scaled by ``rate``, with each topic's QoS as tmaze offers it (the maze and /tf_static
 latched); /clock is published from the log times, so nodes on use_sim_time follow the bag's
 time. A topic whose message type has no Python package here (tf2_msgs from pip) is skipped.
+
+Before a bag is played, `Player.wait_for_subscribers` waits for discovery (a message published
+before its subscriber is matched is lost, and a lockstep controller then waits for ever), and
+`reset_controller` resets the bag's controller through its ~/reset: each bag's episode starts
+from its first sensor stamp again, which a controller that has answered a later stamp takes for
+a start that came late and ignores.
 """
 
 from __future__ import annotations
@@ -30,6 +36,8 @@ if TYPE_CHECKING:
 # What a live controller publishes itself.
 CONTROLLER_TOPICS = frozenset({tp.WHEEL_TOPIC, tp.ACTIVITY_TOPIC, CMD_VEL_TOPIC})
 SLEEP_SLICE_S = 0.05  # a stop request is seen within this
+DISCOVERY_SETTLE_S = 0.5  # matched subscriptions unchanged this long: discovery is done
+CONTROLLER_NODE = "tmaze_controller"
 
 
 def _spec(topic: str, msgtype: str) -> TopicSpec:
@@ -65,6 +73,50 @@ class Player:
                 )
         self._clock = node.create_publisher(Clock, tp.CLOCK_TOPIC, _qos(tp.TOPICS[tp.CLOCK_TOPIC]))
 
+    @property
+    def namespace(self) -> str:
+        """The namespace the bag was recorded in ("" for none), from its task events or, without
+        them, its first range topic."""
+        for suffix in (tp.EVENTS_TOPIC, tp.RANGE_TOPICS[0]):
+            for topic in self.publishers:
+                if topic.endswith(suffix):
+                    return topic.removesuffix(suffix)
+        return ""
+
+    def wait_for_subscribers(self, timeout: float) -> list[str]:
+        """Wait until every subscription the graph knows of on the bag's topics is matched to
+        its publisher, and the matches have not changed for DISCOVERY_SETTLE_S (discovery
+        matches topic by topic), at most ``timeout`` s; return the topics nobody subscribes to."""
+        deadline = time.monotonic() + timeout
+        matched: tuple[int, ...] = ()
+        since = time.monotonic()
+        while True:
+            now_matched = tuple(p.get_subscription_count() for p in self.publishers.values())
+            known = tuple(self.node.count_subscribers(t) for t in self.publishers)
+            if now_matched != matched:
+                matched, since = now_matched, time.monotonic()
+            done = any(matched) and matched == known
+            if (done and time.monotonic() - since >= DISCOVERY_SETTLE_S) or (
+                time.monotonic() >= deadline
+            ):
+                break
+            time.sleep(SLEEP_SLICE_S)
+        return [t for t, n in zip(self.publishers, matched, strict=True) if not n]
+
+    def wait_for_delivery(self, timeout: float) -> None:
+        """Wait (at most ``timeout`` s) until every subscriber has what was published, so that
+        what follows (a reset, the next bag) cannot overtake it."""
+        from rclpy.duration import Duration
+
+        for publisher in self.publishers.values():
+            publisher.wait_for_all_acked(Duration(seconds=timeout))
+
+    def close(self) -> None:
+        """Destroy the publishers (the node lives on, for the next bag)."""
+        for publisher in (*self.publishers.values(), self._clock):
+            self.node.destroy_publisher(publisher)
+        self.publishers.clear()
+
     def play(
         self, rate: float = 1.0, clock: bool = True, stop: threading.Event | None = None
     ) -> dict[str, int]:
@@ -94,3 +146,26 @@ class Player:
                 self.publishers[connection.topic].publish(bytes(data))
                 counts[connection.topic] = counts.get(connection.topic, 0) + 1
         return counts
+
+
+def reset_controller(node: Node, service: str, timeout: float) -> str | None:
+    """Call the std_srvs/Trigger ``service`` (a controller's ~/reset) and wait for its answer;
+    None once it answered, else why not."""
+    from std_srvs.srv import Trigger
+
+    client = node.create_client(Trigger, service)
+    try:
+        if not client.wait_for_service(timeout_sec=timeout):
+            return f"no service {service}"
+        future = client.call_async(Trigger.Request())
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(SLEEP_SLICE_S / 5)  # the node is spun by another thread
+        if not future.done():
+            return f"{service} did not answer in {timeout:g} s"
+        result = future.result()
+        if result is None or not result.success:
+            return f"{service} refused: {getattr(result, 'message', '')}"
+        return None
+    finally:
+        node.destroy_client(client)

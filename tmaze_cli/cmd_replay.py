@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+CONTROLLER_NODE = "tmaze_controller"  # tmaze_controller.node's NODE_NAME
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -14,26 +16,53 @@ def register(sub: argparse._SubParsersAction) -> None:
         "activity) at their recorded pace, and /clock from their log times, so a controller_node "
         "(use_sim_time:=true for a free-running one) runs on the recorded readings.",
     )
-    p.add_argument("bag", help="bag directory (rosbag2, .mcap)")
+    p.add_argument("bags", nargs="+", metavar="BAG", help="bag directories (rosbag2, .mcap)")
     p.add_argument("--rate", type=float, default=1.0, help="times the recorded pace (1.0)")
     p.add_argument(
         "--no-clock", action="store_true", help="publish no /clock (a live simulator's runs)"
     )
     p.add_argument("--skip", nargs="+", default=[], metavar="TOPIC", help="topics not to publish")
+    p.add_argument(
+        "--wait",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="at most this long for discovery to match the subscribers before a bag (5 s)",
+    )
+    p.add_argument(
+        "--delay", type=float, default=0.0, metavar="S", help="sleep this long before playing (0)"
+    )
+    p.add_argument(
+        "--controller",
+        default=CONTROLLER_NODE,
+        metavar="NODE",
+        help=f"the node whose ~/reset is called before each bag, in the bag's namespace unless "
+        f"absolute ({CONTROLLER_NODE})",
+    )
+    p.add_argument(
+        "--no-reset", action="store_true", help="call no controller's ~/reset before a bag"
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
     import threading
     import time
+
+    for bag in args.bags:
+        if not Path(bag).exists():
+            raise FileNotFoundError(2, "No such file or directory", bag)
+    if not args.rate > 0:
+        raise ValueError(f"--rate must be positive, got {args.rate}")
+    if args.wait < 0 or args.delay < 0:
+        raise ValueError("--wait and --delay must not be negative")
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from tmaze_analysis.replay import Player
+    from tmaze_analysis.replay import Player, reset_controller
 
-    if not Path(args.bag).exists():
-        raise FileNotFoundError(2, "No such file or directory", args.bag)
     rclpy.init()
     node = rclpy.create_node("tmaze_replay")
     executor = SingleThreadedExecutor()
@@ -47,14 +76,35 @@ def run(args: argparse.Namespace) -> int:
     spinner = threading.Thread(target=spin, daemon=True)
     spinner.start()
     try:
-        player = Player(node, args.bag, skip=args.skip)
-        time.sleep(max(args.delay, 0.0))  # discovery, as ros2 bag play's --delay
-        counts = player.play(rate=args.rate, clock=not args.no_clock, stop=stop)
+        time.sleep(args.delay)  # as ros2 bag play's --delay
+        for bag in args.bags:
+            player = Player(node, bag, skip=args.skip)
+            unheard = player.wait_for_subscribers(args.wait)
+            if len(unheard) == len(player.publishers):
+                print(
+                    f"{bag}: nothing subscribes to its topics yet; playing anyway", file=sys.stderr
+                )
+            if not args.no_reset:
+                service = _reset_service(args.controller, player.namespace)
+                problem = reset_controller(node, service, args.wait)
+                if problem:
+                    print(f"{bag}: controller not reset ({problem})", file=sys.stderr)
+            counts = player.play(rate=args.rate, clock=not args.no_clock, stop=stop)
+            player.wait_for_delivery(args.wait)
+            player.close()
+            print(f"replayed {sum(counts.values())} messages on {len(counts)} topics from {bag}")
     finally:
         stop.set()
         spinner.join()
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-    print(f"replayed {sum(counts.values())} messages on {len(counts)} topics from {args.bag}")
     return 0
+
+
+def _reset_service(controller: str, namespace: str) -> str:
+    """The controller's ~/reset: /<namespace>/<node>/reset, or <node>/reset for an absolute
+    node name."""
+    if controller.startswith("/"):
+        return f"{controller.rstrip('/')}/reset"
+    return f"{namespace}/{controller}/reset"

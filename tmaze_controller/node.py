@@ -406,8 +406,11 @@ class ControllerNode:
         self._fresh = False
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        """~/reset service: zero the state."""
+        """~/reset service: zero the state, and forget the stamps answered: the episode that
+        follows may start from an earlier stamp (a replayed bag, a restarted simulator), and its
+        episode_start, with its trial seed, must not be taken for a late one."""
         self.reset()
+        self._last_stamp_ns = self._episode_stamp_ns = None
         response.success = True
         response.message = "controller state zeroed"
         return response
