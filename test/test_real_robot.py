@@ -34,13 +34,13 @@ class StandInDriver:
     64 ms, image_raw (rgb8 640x480) at 10 Hz while subscribed; depth-1 reliable publishers and a
     depth-1 cmd_vel subscription, as the C++ nodes create them."""
 
-    def __init__(self, context):
+    def __init__(self, context, namespace=""):
         from geometry_msgs.msg import Twist
         from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import Image, Imu, Range
 
         self.Range, self.Imu, self.Image = Range, Imu, Image
-        self.node = rclpy.create_node("epuck_driver", context=context)
+        self.node = rclpy.create_node("epuck_driver", namespace=namespace, context=context)
         self.ranges = [self.node.create_publisher(Range, f"ps{i}", 1) for i in range(8)]
         self.imu = self.node.create_publisher(Imu, "imu", 1)
         self.image = self.node.create_publisher(Image, "image_raw", 1)
@@ -161,6 +161,58 @@ def test_the_controller_drives_a_stand_in_epuck_and_stops_it(ros_context, tmp_pa
         print(f"zero command {stop - interrupted:.3f} s after SIGINT")
     finally:
         if controller.poll() is None:
+            controller.kill()
+            controller.wait()
+        driver.close()
+        log.close()
+
+
+def test_a_namespaced_controller_from_the_shipped_file_drives_a_namespaced_epuck(
+    ros_context, tmp_path
+):
+    """The README's namespaced line: the driver under /epuck, the controller started from the
+    shipped file under `__ns:=/epuck`. The file's parameters must reach /epuck/tmaze_controller
+    (`ros2 param get /epuck/tmaze_controller lockstep` is false) and the robot must drive."""
+    from rclpy.parameter import parameter_value_to_python
+    from rclpy.parameter_client import AsyncParameterClient
+
+    driver = StandInDriver(ros_context, namespace="/epuck")
+    driver.camera_on = True
+    log = (tmp_path / "controller.log").open("w+")
+    controller = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from tmaze_controller.node import main; sys.exit(main())",
+            "--ros-args",
+            "-r",
+            "__ns:=/epuck",
+            "--params-file",
+            str(REPO / "config/epuck_real.yaml"),
+            "-r",
+            "camera/image_raw:=image_raw",
+            "-p",
+            f"genome_file:={REPO / 'config/example_genome.json'}",
+        ],
+        env=os.environ,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        client = AsyncParameterClient(driver.node, "/epuck/tmaze_controller")
+        assert client.wait_for_services(timeout_sec=DEADLINE_S), Path(log.name).read_text()
+        future = client.get_parameters(["lockstep", "command_interface"])
+        assert driver.wait(future.done)
+        values = [parameter_value_to_python(v) for v in future.result().values]
+        assert values == [False, "cmd_vel"], Path(log.name).read_text()
+        assert driver.wait(lambda: any(not is_zero(t) for _, t in driver.commands)), Path(
+            log.name
+        ).read_text()
+    finally:
+        controller.send_signal(signal.SIGINT)
+        try:
+            controller.wait(timeout=DEADLINE_S)
+        except subprocess.TimeoutExpired:
             controller.kill()
             controller.wait()
         driver.close()

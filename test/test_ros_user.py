@@ -191,7 +191,7 @@ def test_robot_real_runs_the_controller_from_the_shipped_config(launch_file):
     assert merged(controller["parameters"])["use_sim_time"] is False
     assert merged(nodes["recorder_node"]["parameters"])["use_sim_time"] is False
     shipped = yaml.safe_load((REPO / "config/epuck_real.yaml").read_text())
-    parameters = shipped["tmaze_controller"]["ros__parameters"]
+    parameters = shipped["/**/tmaze_controller"]["ros__parameters"]
     assert parameters["lockstep"] is False and parameters["command_interface"] == "cmd_vel"
 
 
