@@ -13,12 +13,17 @@ parameters file applied to every node before the arguments); the others are conv
 parameter's type here, so `real_time_factor:=2` is the double 2.0. `use_sim_time` (default true)
 applies to the controller and the recorder with the simulator; sim_node publishes /clock and
 never runs on it, and on the real robot every node runs on the wall clock.
+
+Every node is needed for what was asked (the world, the controller, the bag), so when any one
+exits, a bad argument such as `max_steps:=-3` among the reasons, the launch shuts down (the
+others get SIGINT: the controller stops the robot, the recorder finishes its bag).
 """
 
 from pathlib import Path
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler, Shutdown
+from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration
 
 PACKAGE = "tmaze"
@@ -115,7 +120,19 @@ def nodes(context: object) -> list:
                 **common,
             )
         )
-    return actions
+    return [*actions, *(shutdown_when_it_exits(node) for node in actions)]
+
+
+def shutdown_when_it_exits(node: object) -> RegisterEventHandler:
+    """Shut the launch down when ``node``'s process exits, for whatever reason."""
+
+    def shutdown(event: object, context: object) -> list:
+        # a launch.events.process.ProcessExited
+        name = getattr(getattr(event, "action", None), "name", "a node")
+        code = getattr(event, "returncode", None)
+        return [Shutdown(reason=f"{name} exited (status {code}): the graph cannot go on")]
+
+    return RegisterEventHandler(OnProcessExit(target_action=node, on_exit=shutdown))
 
 
 def generate_launch_description() -> LaunchDescription:

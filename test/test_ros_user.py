@@ -100,6 +100,10 @@ class Recorded:
         self.args, self.kwargs = args, kwargs
 
 
+class StubShutdown(Recorded):
+    pass
+
+
 class StubConfiguration(Recorded):
     def perform(self, context):
         return context[self.args[0]]
@@ -110,7 +114,13 @@ def launch_file(monkeypatch):
     """The launch file's module, its launch imports answered by recording stand-ins."""
     stubs = {
         "launch": {"LaunchDescription": Recorded},
-        "launch.actions": {"DeclareLaunchArgument": Recorded, "OpaqueFunction": Recorded},
+        "launch.actions": {
+            "DeclareLaunchArgument": Recorded,
+            "OpaqueFunction": Recorded,
+            "RegisterEventHandler": Recorded,
+            "Shutdown": StubShutdown,
+        },
+        "launch.event_handlers": {"OnProcessExit": Recorded},
         "launch.substitutions": {"LaunchConfiguration": StubConfiguration},
         "launch_ros": {},
         "launch_ros.actions": {"Node": Recorded},
@@ -133,8 +143,25 @@ def launched(module, **arguments):
     declared, opaque = description.args[0][:-1], description.args[0][-1]
     defaults = {a.args[0]: a.kwargs["default_value"] for a in declared}
     context = {**defaults, **arguments}
-    nodes = {n.kwargs["executable"]: n.kwargs for n in opaque.kwargs["function"](context)}
+    actions = opaque.kwargs["function"](context)
+    nodes = {n.kwargs["executable"]: n.kwargs for n in actions if "executable" in n.kwargs}
     return defaults, nodes
+
+
+def exit_handlers(module, **arguments):
+    """executable -> the actions the launch takes when that node's process exits."""
+    description = module.generate_launch_description()
+    context = {a.args[0]: a.kwargs["default_value"] for a in description.args[0][:-1]}
+    actions = description.args[0][-1].kwargs["function"]({**context, **arguments})
+    out = {}
+    for action in actions:
+        if "executable" in action.kwargs:
+            continue
+        (handler,) = action.args
+        node = handler.kwargs["target_action"]
+        event = types.SimpleNamespace(action=types.SimpleNamespace(name="tmaze_sim"), returncode=2)
+        out[node.kwargs["executable"]] = handler.kwargs["on_exit"](event, None)
+    return out
 
 
 def merged(parameters):
@@ -204,3 +231,16 @@ def test_every_tmaze_command_says_what_it_does_in_one_line():
     assert set(helps) == set(COMMANDS)
     for name, text in helps.items():
         assert text and "\n" not in text and len(text) <= 80, name
+
+
+@pytest.mark.parametrize("robot", ["sim", "real"])
+def test_the_launch_shuts_down_when_any_of_its_nodes_exits(launch_file, robot):
+    """A simulator that exits on a bad argument (max_steps:=-3) must not leave the controller
+    driving on: every node's exit shuts the launch down."""
+    _, nodes = launched(launch_file, robot=robot, record="/tmp/bag")
+    handlers = exit_handlers(launch_file, robot=robot, record="/tmp/bag")
+    assert set(handlers) == set(nodes)
+    for executable, actions in handlers.items():
+        (shutdown,) = actions
+        assert isinstance(shutdown, StubShutdown), executable
+        assert shutdown.kwargs["reason"].startswith("tmaze_sim exited (status 2)"), executable
