@@ -8,7 +8,8 @@ robot:=sim (default) runs the simulator, the controller and (with `record`) the 
 separate nodes, the same as `tmaze up --processes`; robot:=real runs the controller (and the
 recorder) against the epuck_ros2 driver, with the parameters of config/epuck_real.yaml and the
 driver's camera topic remapped in (`camera/image_raw` -> `image_raw`). The nodes live in
-`namespace`. Arguments left empty keep the node's default (or what `params_file` sets, a ROS 2
+`namespace`, each robot with a clock of its own there (`/clock` remapped to `clock`) and tf
+frames prefixed with the namespace (sim_node's `frame_prefix`). Arguments left empty keep the node's default (or what `params_file` sets, a ROS 2
 parameters file applied to every node before the arguments); the others are converted to the
 parameter's type here, so `real_time_factor:=2` is the double 2.0. `use_sim_time` (default true)
 applies to the controller and the recorder with the simulator; sim_node publishes /clock and
@@ -30,6 +31,9 @@ PACKAGE = "tmaze"
 REAL_ROBOT_PARAMS = "epuck_real.yaml"
 # The epuck_ros2 camera node publishes `image_raw` (relative: under the driver's namespace).
 REAL_ROBOT_REMAPS = [("camera/image_raw", "image_raw")]
+# In a namespace each robot has a clock of its own (/robot1/clock): sim_node publishes /clock,
+# and the nodes on sim time (rclpy's time source) subscribe to it, so one remap moves both.
+NAMESPACED_REMAPS = [("/clock", "clock")]
 
 # name -> (default, description, type of the parameter it sets; None: not a node parameter)
 ARGUMENTS = {
@@ -79,6 +83,8 @@ def nodes(context: object) -> list:
     files = [value["params_file"]] if value["params_file"] else []
     use_sim_time = False if real else given["use_sim_time"]
     common = {"namespace": value["namespace"], "output": "screen"}
+    namespaced = value["namespace"].strip("/") != ""
+    remaps = [*(REAL_ROBOT_REMAPS if real else []), *(NAMESPACED_REMAPS if namespaced else [])]
 
     def pick(*names: str) -> dict:
         return {n: given[n] for n in names if n in given}
@@ -94,7 +100,7 @@ def nodes(context: object) -> list:
             executable="controller_node",
             name="tmaze_controller",
             parameters=controller_parameters,
-            remappings=REAL_ROBOT_REMAPS if real else [],
+            remappings=remaps,
             **common,
         )
     ]
@@ -107,6 +113,7 @@ def nodes(context: object) -> list:
                 executable="sim_node",
                 name="tmaze_sim",
                 parameters=[*files, sim],
+                remappings=remaps,
                 **common,
             ),
         )
@@ -117,6 +124,8 @@ def nodes(context: object) -> list:
                 executable="recorder_node",
                 name="tmaze_recorder",
                 parameters=[*files, {"output": value["record"], "use_sim_time": use_sim_time}],
+                # the camera's remap too: the bag records the images as the controller sees them
+                remappings=remaps,
                 **common,
             )
         )

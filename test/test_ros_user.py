@@ -205,6 +205,10 @@ def test_launch_arguments_arrive_typed_and_namespaced(launch_file):
     }
     for node in nodes.values():
         assert node["namespace"] == "/robot1" and node["parameters"][0] == "/tmp/p.yaml"
+        # each robot its own clock: the simulator's /clock and the sim-time nodes' follow
+        assert ("/clock", "clock") in node["remappings"]
+    for node in launched(launch_file)[1].values():
+        assert ("/clock", "clock") not in node.get("remappings", [])
     with pytest.raises(ValueError, match="true or false"):
         launched(launch_file, lockstep="maybe")
 
@@ -215,6 +219,8 @@ def test_robot_real_runs_the_controller_from_the_shipped_config(launch_file):
     controller = nodes["controller_node"]
     assert Path(controller["parameters"][0]) == REPO / "config/epuck_real.yaml"
     assert controller["remappings"] == [("camera/image_raw", "image_raw")]
+    # the recorder records the driver's images under the name the controller reads them by
+    assert nodes["recorder_node"]["remappings"] == controller["remappings"]
     assert merged(controller["parameters"])["use_sim_time"] is False
     assert merged(nodes["recorder_node"]["parameters"])["use_sim_time"] is False
     shipped = yaml.safe_load((REPO / "config/epuck_real.yaml").read_text())

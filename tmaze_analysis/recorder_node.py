@@ -248,10 +248,8 @@ class Recorder:
             self._own_node, self.node = True, Node(NODE_NAME, context=node_or_context)
         # Relative names are the node's namespace's, as `ros2 bag record` resolves them; the bag
         # holds the resolved names (/robot1/odom for a recorder in /robot1).
-        resolved = {
-            "/" + t.lstrip("/"): t if t.startswith("/") else self.node.resolve_topic_name(t)
-            for t in given
-        }
+        # Remaps apply too (-r /clock:=clock gives each robot's bag its own clock).
+        resolved = {"/" + t.lstrip("/"): self.node.resolve_topic_name(t) for t in given}
         self._names = {spec.name: resolved[spec.name] for spec in specs}
         self.clock = SimClock()
         self.log = ThrottledLog(self.node.get_logger())
@@ -334,7 +332,8 @@ class Recorder:
         if self._tf_static_due:
             self._tf_static_due = False
             tf_static = self._names[scene.TF_STATIC_TOPIC]
-            self.bag.write(tf_static, scene.tf_static_cdr(log_time), log_time)
+            prefix = scene.odom_frame_prefix(odom)
+            self.bag.write(tf_static, scene.tf_static_cdr(log_time, prefix), log_time)
         if self._tf_from_odom:
             self.bag.write(self._names[scene.TF_TOPIC], scene.odom_tf_cdr_from_odom(odom), log_time)
 

@@ -4,8 +4,8 @@ without rosbag2 (`tmaze replay BAG`).
 Every recorded topic but the controller's own (its commands and activity: a live controller is
 what the replay is for) is published again as the recorded CDR bytes, at the recorded pace (log
 time) scaled by ``rate``, with each topic's QoS as tmaze offers it (the maze and /tf_static
-latched); /clock is published from the log times, so nodes on use_sim_time follow the bag's
-time. A topic whose message type has no Python package here (tf2_msgs from pip) is skipped.
+latched); /clock (or the bag's own clock topic, /robot1/clock) is published from the log
+times, so nodes on use_sim_time follow the bag's time. A topic whose message type has no Python package here (tf2_msgs from pip) is skipped.
 
 Before a bag is played, `Player.wait_for_subscribers` waits for discovery (a message published
 before its subscriber is matched is lost, and a lockstep controller then waits for ever), and
@@ -59,8 +59,11 @@ class Player:
         self.node, self.bag = node, Path(bag)
         left_out = (*CONTROLLER_TOPICS, tp.CLOCK_TOPIC, *skip)
         self.publishers: dict[str, Publisher] = {}
+        clock_topic = tp.CLOCK_TOPIC
         with Reader(self.bag) as reader:
             for c in reader.connections:
+                if c.topic.endswith(tp.CLOCK_TOPIC):
+                    clock_topic = c.topic  # a robot's own (/robot1/clock), where it had one
                 if c.topic.endswith(left_out) or c.topic in self.publishers:
                     continue
                 try:
@@ -71,7 +74,7 @@ class Player:
                 self.publishers[c.topic] = node.create_publisher(
                     kind, c.topic, _qos(_spec(c.topic, c.msgtype))
                 )
-        self._clock = node.create_publisher(Clock, tp.CLOCK_TOPIC, _qos(tp.TOPICS[tp.CLOCK_TOPIC]))
+        self._clock = node.create_publisher(Clock, clock_topic, _qos(tp.TOPICS[tp.CLOCK_TOPIC]))
 
     @property
     def namespace(self) -> str:

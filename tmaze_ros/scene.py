@@ -82,17 +82,33 @@ def tf_cdr(transforms: Sequence[Transform], stamp_ns: int) -> bytes:
     return _cdr(msg, TF_TYPE)
 
 
-def tf_static_cdr(stamp_ns: int) -> bytes:
-    """/tf_static: base_link -> every sensor."""
-    return tf_cdr(sensor_transforms(), stamp_ns)
+def frame_prefix(namespace: str) -> str:
+    """The tf prefix of a robot's frames in ``namespace``: "robot1/" in /robot1, none in /, so
+    that robots sharing /tf each have frames of their own (robot_state_publisher's
+    frame_prefix)."""
+    name = namespace.strip("/")
+    return f"{name}/" if name else ""
+
+
+def prefixed(transforms: Sequence[Transform], prefix: str) -> list[Transform]:
+    """The transforms with ``prefix`` before every frame id."""
+    return [
+        Transform(prefix + tf.parent, prefix + tf.child, tf.translation, tf.rotation)
+        for tf in transforms
+    ]
+
+
+def tf_static_cdr(stamp_ns: int, prefix: str = "") -> bytes:
+    """/tf_static: base_link -> every sensor (their frames after ``prefix``)."""
+    return tf_cdr(prefixed(sensor_transforms(), prefix), stamp_ns)
 
 
 @cache
-def _odom_tf_layout() -> Layout:
+def _odom_tf_layout(prefix: str = "") -> Layout:
     def build(v: dict[str, np.ndarray]) -> Msg:
         (x, y), (z, w) = v["xy"].tolist(), v["zw"].tolist()
         stamp = int(v["sec"][0]) * 10**9 + int(v["nanosec"][0])
-        tf = odom_transform(x, y, 0.0)
+        (tf,) = prefixed([odom_transform(x, y, 0.0)], prefix)
         return typestore().types[TF_TYPE](
             transforms=[
                 _transform(Transform(tf.parent, tf.child, tf.translation, (0, 0, z, w)), stamp)
@@ -103,24 +119,34 @@ def _odom_tf_layout() -> Layout:
     return layout(TF_TYPE, build, fields)
 
 
-def odom_tf_cdr(stamps_ns: np.ndarray, poses: np.ndarray) -> list[bytes]:
-    """/tf for each of T poses (x, y, yaw): odom -> base_link, stamped like the step."""
+def odom_tf_cdr(stamps_ns: np.ndarray, poses: np.ndarray, prefix: str = "") -> list[bytes]:
+    """/tf for each of T poses (x, y, yaw): odom -> base_link (after ``prefix``), stamped like
+    the step."""
     stamps = np.asarray(stamps_ns, np.int64)
     sec, nanosec = np.divmod(stamps, 10**9)
     yaw = np.asarray(poses, np.float64)[:, 2]
     zw = np.stack([libm.sin(yaw / 2.0), libm.cos(yaw / 2.0)], axis=1)
-    return _odom_tf_layout().fill(
+    return _odom_tf_layout(prefix).fill(
         len(stamps), sec=sec, nanosec=nanosec, xy=np.asarray(poses)[:, :2], zw=zw
     )
 
 
 def odom_tf_cdr_from_odom(odom: bytes) -> bytes:
-    """/tf for one serialised nav_msgs/Odometry: odom -> base_link at its pose and stamp."""
+    """/tf for one serialised nav_msgs/Odometry: its frame -> its child frame (odom ->
+    base_link, prefixed as the odometry names them) at its pose and stamp."""
     msg = deserialize(odom, Odometry)
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
     stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-    tf = Transform(ODOM_FRAME, BASE_FRAME, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
+    parent, child = msg.header.frame_id or ODOM_FRAME, msg.child_frame_id or BASE_FRAME
+    tf = Transform(parent, child, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
     return tf_cdr([tf], stamp)
+
+
+def odom_frame_prefix(odom: bytes) -> str:
+    """The prefix of a serialised nav_msgs/Odometry's child frame ("robot1/" of
+    "robot1/base_link")."""
+    child = deserialize(odom, Odometry).child_frame_id
+    return child.removesuffix(BASE_FRAME) if child.endswith(BASE_FRAME) else ""
 
 
 def markers_cdr(markers: Sequence[MarkerSpec], stamp_ns: int, frame_id: str) -> bytes:

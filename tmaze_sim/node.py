@@ -241,6 +241,17 @@ class SimNode:
         n.declare_parameter(
             "autostart", True, _descriptor("start an episode at start-up", read_only=True)
         )
+        self.frame_prefix = str(
+            n.declare_parameter(
+                "frame_prefix",
+                scene.frame_prefix(n.get_namespace()),
+                _descriptor(
+                    "before every frame id, so that robots sharing /tf have frames of their "
+                    "own (default: the namespace's, robot1/ in /robot1; none in /)",
+                    read_only=True,
+                ),
+            ).value
+        )
         self.marker_bins = bool(
             n.declare_parameter(
                 "marker_bins",
@@ -272,7 +283,7 @@ class SimNode:
         tf_qos = ros.QoSProfile(depth=scene.TF_QOS.depth)
         self.pub_tf = n.create_publisher(ros.TFMessage, scene.TF_TOPIC, tf_qos)
         self.pub_tf_static = n.create_publisher(ros.TFMessage, scene.TF_STATIC_TOPIC, latched)
-        self.pub_tf_static.publish(scene.tf_static_cdr(0))
+        self.pub_tf_static.publish(scene.tf_static_cdr(0, self.frame_prefix))
 
     def _publish_maze(self) -> None:
         """The maze markers, when the doors differ from those last shown."""
@@ -281,7 +292,8 @@ class SimNode:
             return
         self._doors_shown = doors.copy()
         markers = maze_markers(self.sim.maze, doors, bins=self.marker_bins)
-        self.pub_markers.publish(scene.markers_cdr(markers, self.time_ns, T.ODOM_FRAME))
+        frame = self.frame_prefix + T.ODOM_FRAME
+        self.pub_markers.publish(scene.markers_cdr(markers, self.time_ns, frame))
 
     def destroy(self) -> None:
         state = "one running" if self.running else "none running"
@@ -424,10 +436,11 @@ class SimNode:
     def _message_templates(self) -> None:
         """Messages built once; each step only writes the stamp and the readings into them."""
         m = self.ros
+        prefix = self.frame_prefix
         self._ranges = []
         for frame in T.RANGE_FRAMES:
             r = m.Range()
-            r.header.frame_id, r.radiation_type = frame, T.RANGE_RADIATION_TYPE
+            r.header.frame_id, r.radiation_type = prefix + frame, T.RANGE_RADIATION_TYPE
             r.field_of_view, r.min_range, r.max_range = (
                 T.RANGE_FIELD_OF_VIEW,
                 T.RANGE_MIN,
@@ -435,15 +448,16 @@ class SimNode:
             )
             self._ranges.append(r)
         self._imu = m.Imu()
-        self._imu.header.frame_id = T.IMU_FRAME
+        self._imu.header.frame_id = prefix + T.IMU_FRAME
         self._imu.orientation_covariance[0] = -1.0
         self._imu.angular_velocity_covariance[0] = -1.0
         self._image = m.Image()
-        self._image.header.frame_id = T.CAMERA_FRAME
+        self._image.header.frame_id = prefix + T.CAMERA_FRAME
         self._image.height, self._image.width = T.IMAGE_HEIGHT, T.IMAGE_WIDTH
         self._image.encoding, self._image.step = T.IMAGE_ENCODING, T.IMAGE_WIDTH
         self._odom = m.Odometry()
-        self._odom.header.frame_id, self._odom.child_frame_id = T.ODOM_FRAME, T.BASE_FRAME
+        self._odom.header.frame_id = prefix + T.ODOM_FRAME
+        self._odom.child_frame_id = prefix + T.BASE_FRAME
         self._clock = m.Clock()
 
     def _publish_readings(self) -> None:
@@ -475,7 +489,8 @@ class SimNode:
         odom.twist.twist.linear.x, odom.twist.twist.angular.z = r.twist[0].tolist()
         self.pub_odom.publish(odom)
         if self.pub_tf is not None:
-            self.pub_tf.publish(scene.odom_tf_cdr(np.array([self.time_ns]), r.pose[:1])[0])
+            stamps = np.array([self.time_ns])
+            self.pub_tf.publish(scene.odom_tf_cdr(stamps, r.pose[:1], self.frame_prefix)[0])
 
 
 def _parser() -> argparse.ArgumentParser:
