@@ -9,11 +9,12 @@ separate nodes, the same as `tmaze up --processes`; robot:=real runs the control
 recorder) against the epuck_ros2 driver, with the parameters of config/epuck_real.yaml and the
 driver's camera topic remapped in (`camera/image_raw` -> `image_raw`). The nodes live in
 `namespace`, each robot with a clock of its own there (`/clock` remapped to `clock`) and tf
-frames prefixed with the namespace (sim_node's `frame_prefix`). Arguments left empty keep the node's default (or what `params_file` sets, a ROS 2
-parameters file applied to every node before the arguments); the others are converted to the
-parameter's type here, so `real_time_factor:=2` is the double 2.0. `use_sim_time` (default true)
-applies to the controller and the recorder with the simulator; sim_node publishes /clock and
-never runs on it, and on the real robot every node runs on the wall clock.
+frames prefixed with the namespace (sim_node's `frame_prefix`). Arguments left empty keep the
+node's default (or what `params_file` sets, a ROS 2 parameters file applied to every node before
+the arguments); the others are converted to the parameter's type here, so `real_time_factor:=2`
+is the double 2.0. `use_sim_time` (default true) applies to the controller and the recorder with
+the simulator; sim_node publishes /clock and never runs on it, and on the real robot every node
+runs on the wall clock.
 
 Every node is needed for what was asked (the world, the controller, the bag), so when any one
 exits, a bad argument such as `max_steps:=-3` among the reasons, the launch shuts down (the

@@ -5,7 +5,8 @@ Every recorded topic but the controller's own (its commands and activity: a live
 what the replay is for) is published again as the recorded CDR bytes, at the recorded pace (log
 time) scaled by ``rate``, with each topic's QoS as tmaze offers it (the maze and /tf_static
 latched); /clock (or the bag's own clock topic, /robot1/clock) is published from the log
-times, so nodes on use_sim_time follow the bag's time. A topic whose message type has no Python package here (tf2_msgs from pip) is skipped.
+times, so nodes on use_sim_time follow the bag's time. A topic whose message type has no
+Python package here (tf2_msgs from pip) is skipped.
 
 Before a bag is played, `Player.wait_for_subscribers` waits for discovery (a message published
 before its subscriber is matched is lost, and a lockstep controller then waits for ever), and
