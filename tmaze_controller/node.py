@@ -47,6 +47,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from tmaze_controller import kernels
 from tmaze_controller.ablation import Ablation, parse_ablation
 from tmaze_controller.controller import (
     WHEEL_DISTANCE,
@@ -71,6 +72,7 @@ from tmaze_ros.entry import node_main
 from tmaze_ros.guard import ThrottledLog, guarded
 from tmaze_ros.params import descriptor
 from tmaze_sim.events import EventError, count_field, parse_event
+from tmaze_sim.jit_cache import compiling
 from tmaze_sim.robot import CONTROL_PERIOD
 
 if TYPE_CHECKING:
@@ -126,6 +128,15 @@ class SensorSet:
             accelerometer_input(self.acceleration)[None],
             camera_input(self.grey)[None],
         )
+
+
+# The compiled kernels a control step calls (the warm-up compiles them on a first start).
+STEP_KERNELS = (
+    kernels.avoidance,
+    kernels.network_output,
+    kernels.recurrent_update,
+    kernels.wheel_command,
+)
 
 
 @cache
@@ -194,7 +205,8 @@ class ControllerNode:
             self.node.destroy_node()  # a refused start-up parameter must not leak a live node
             raise
         self._create_interfaces()
-        _warm_up()
+        with compiling(self.node.get_logger(), *STEP_KERNELS):
+            _warm_up()
         if self._controller is None:
             self._warn_no_genome()
 

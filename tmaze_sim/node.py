@@ -54,9 +54,11 @@ from tmaze_ros.entry import node_main
 from tmaze_ros.guard import ThrottledLog, guarded
 from tmaze_ros.params import descriptor as _descriptor
 
+from . import kernels
 from . import robot as epuck
 from .batch import BatchSimulator, Readings
 from .events import TaskEvent
+from .jit_cache import compiling
 from .outcome import TrialOutcome
 from .rollout import trial_outcomes
 
@@ -77,6 +79,18 @@ AUTOSTART_SETTLE_S = 0.5  # matched subscriptions unchanged this long: discovery
 AUTOSTART_WAIT_S = 5.0  # a lone simulator (driven by cmd_vel, watched on odom) starts anyway
 MAX_STEPS_LIMIT = 10_000_000
 REAL_TIME_FACTOR_RANGE = (0.01, 1000.0)
+# The compiled kernels that building the simulator calls, compiled there on a first start (the
+# two a step adds, apply_command and changed_rows, take 0.1 s).
+INIT_KERNELS = (
+    kernels._cast_all,
+    kernels._counter_bits,
+    kernels.box_muller,
+    kernels.cast_rays,
+    kernels.counter_uniforms_of_rows,
+    kernels.move_doors,
+    kernels.readings,
+    kernels.task_flags,
+)
 # Service requests queued per service: 150 asynchronous calls at once are all answered.
 SERVICE_QUEUE_DEPTH = 256
 
@@ -156,7 +170,8 @@ class SimNode:
         )
 
         self._message_templates()
-        self.sim = BatchSimulator(1, max_steps=self.max_steps, nthread=1)
+        with compiling(n.get_logger(), *INIT_KERNELS):
+            self.sim = BatchSimulator(1, max_steps=self.max_steps, nthread=1)
         self.time_ns = 0  # sim time, monotonic across episodes
         self.running = False
         self.readings: Readings = self.sim.readings  # refilled in place by reset and step
