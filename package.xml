@@ -7,8 +7,13 @@
   <maintainer email="maintainers@tmaze-robotics.org">tmaze maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <!-- Every import under its rosdep key; mujoco, numba, mcap, mcap-ros2-support and rosbags
-       have none: the README's "Building with colcon" installs them with pip. -->
+  <!-- Every import under its rosdep key, but five that the README's "Building with colcon"
+       installs with pip at the versions setup.py asks for. rosdep has keys for four of them,
+       none of which gives those versions: python3-mujoco-pip installs the newest mujoco (the
+       agents need exactly 4.0.1: 4.1.0 integrates the model to other trajectories),
+       python3-numba is the distribution's package (Debian 12's is 0.56.4; setup.py asks for
+       0.61 or later), and python3-rosbags-pip and mcap-ros2-support install any version; mcap
+       itself has no key (mcap-ros2-support brings it). -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>

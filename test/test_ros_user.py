@@ -78,6 +78,24 @@ def test_package_xml_declares_every_import_under_its_rosdep_key():
     assert missing <= declared, f"package.xml lacks {missing - declared}"
 
 
+# The rosdep keys of the pip-only dependencies (rosdistro's rosdep/python.yaml), none of which
+# installs the version setup.py asks for; mcap has none.
+PIP_ONLY_ROSDEP_KEYS = {
+    "mujoco": "python3-mujoco-pip",
+    "numba": "python3-numba",
+    "rosbags": "python3-rosbags-pip",
+    "mcap-ros2-support": "mcap-ros2-support",
+}
+
+
+def test_package_xml_names_the_rosdep_keys_it_does_not_use():
+    text = " ".join((REPO / "package.xml").read_text().split())
+    comment = text[text.index("<!--") : text.index("-->")]
+    for distribution, key in PIP_ONLY_ROSDEP_KEYS.items():
+        assert f" {key} " in comment, distribution
+    assert "have none" not in comment and "mcap itself has no key" in comment
+
+
 def test_the_readme_pip_line_installs_every_pip_only_dependency_as_setup_py_pins_it():
     lines = [
         line
