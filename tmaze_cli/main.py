@@ -55,6 +55,7 @@ COMMANDS = (
     "trial",
     "up",
     "replay",
+    "layout",
     "bench",
     "bag",
     "maze",
