@@ -124,7 +124,12 @@ def nodes(context: object) -> list:
                 package=PACKAGE,
                 executable="recorder_node",
                 name="tmaze_recorder",
-                parameters=[*files, {"output": value["record"], "use_sim_time": use_sim_time}],
+                parameters=[
+                    *files,
+                    # the driver's own frames, not the simulator's sensor poses
+                    {"output": value["record"], "use_sim_time": use_sim_time}
+                    | ({"sensor_frames": False} if real else {}),
+                ],
                 # the camera's remap too: the bag records the images as the controller sees them
                 remappings=remaps,
                 **common,

@@ -36,13 +36,18 @@ class StandInDriver:
 
     def __init__(self, context, namespace=""):
         from geometry_msgs.msg import Twist
+        from nav_msgs.msg import Odometry
         from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import Image, Imu, Range
 
-        self.Range, self.Imu, self.Image = Range, Imu, Image
+        self.Range, self.Imu, self.Image, self.Odometry = Range, Imu, Image, Odometry
+        # odometry from the commands, from where the robot was switched on, as the driver's
+        self.pose = np.zeros(3)
+        self.odom = None
         self.node = rclpy.create_node("epuck_driver", namespace=namespace, context=context)
         self.ranges = [self.node.create_publisher(Range, f"ps{i}", 1) for i in range(8)]
         self.imu = self.node.create_publisher(Imu, "imu", 1)
+        self.odom = self.node.create_publisher(Odometry, "odom", 1)
         self.image = self.node.create_publisher(Image, "image_raw", 1)
         self.commands: list[tuple[float, Twist]] = []
         self.node.create_subscription(
@@ -80,6 +85,20 @@ class StandInDriver:
         imu.header.stamp = stamp
         imu.linear_acceleration.z = 9.81
         self.imu.publish(imu)
+        if self.commands:
+            twist = self.commands[-1][1]
+            x, y, yaw = self.pose
+            v, w = twist.linear.x, twist.angular.z
+            self.pose = np.array(
+                [x + v * np.cos(yaw) * DRIVER_PERIOD_S, y + v * np.sin(yaw) * DRIVER_PERIOD_S, yaw]
+            )
+            self.pose[2] += w * DRIVER_PERIOD_S
+        odom = self.Odometry()
+        odom.header.stamp, odom.header.frame_id, odom.child_frame_id = stamp, "odom", "base_link"
+        odom.pose.pose.position.x, odom.pose.pose.position.y = map(float, self.pose[:2])
+        odom.pose.pose.orientation.z = float(np.sin(self.pose[2] / 2))
+        odom.pose.pose.orientation.w = float(np.cos(self.pose[2] / 2))
+        self.odom.publish(odom)
 
     def _camera(self):
         if not (self.sensors_on and self.camera_on and self.image.get_subscription_count()):
@@ -217,3 +236,89 @@ def test_a_namespaced_controller_from_the_shipped_file_drives_a_namespaced_epuck
             controller.wait()
         driver.close()
         log.close()
+
+
+def test_a_real_robot_recording_holds_its_images_and_analyses_as_one_trial(ros_context, tmp_path):
+    """robot:=real record:=BAG namespace:=/epuck, node by node as the launch file starts them:
+    the recorder takes the controller's camera remap, so the bag holds the driver's images; it
+    holds no simulator sensor poses; and `tmaze analyze` makes the per-trial figures of the one
+    trial, saying that it takes the driver's odometry origin for the maze frame."""
+    from rosbags.rosbag2 import Reader
+
+    driver = StandInDriver(ros_context, namespace="/epuck")
+    driver.camera_on = True
+    log = (tmp_path / "nodes.log").open("w+")
+    ros = ["--ros-args", "-r", "__ns:=/epuck", "-r", "camera/image_raw:=image_raw"]
+    bag = tmp_path / "epuck"
+    processes = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-c",
+                "import sys; from tmaze_analysis.recorder_node import main; sys.exit(main())",
+                "--output",
+                str(bag),
+                *ros,
+                "-p",
+                "sensor_frames:=false",
+            ],
+            env=os.environ,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        ),
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-c",
+                "import sys; from tmaze_controller.node import main; sys.exit(main())",
+                *ros,
+                "--params-file",
+                str(REPO / "config/epuck_real.yaml"),
+                "-p",
+                f"genome_file:={REPO / 'config/example_genome.json'}",
+            ],
+            env=os.environ,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        ),
+    ]
+    try:
+        moving = lambda: sum(not is_zero(t) for _, t in driver.commands) >= 40  # noqa: E731
+        assert driver.wait(moving, timeout=60), Path(log.name).read_text()
+    finally:
+        for p in reversed(processes):  # the controller first: its zero command is recorded
+            p.send_signal(signal.SIGINT)
+            try:
+                p.wait(timeout=DEADLINE_S)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        driver.close()
+        log.close()
+    with Reader(bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts.get("/epuck/image_raw", 0) > 0, counts
+    assert counts.get("/epuck/rnn/activity", 0) > 0 and counts.get("/epuck/odom", 0) > 0, counts
+    assert not counts.get("/tf_static"), "the simulator's sensor poses in a real robot's bag"
+
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from tmaze_cli.main import main; sys.exit(main())",
+            "analyze",
+            str(bag),
+            "--namespace",
+            "/epuck",
+            "--out",
+            str(tmp_path / "report"),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "per-trial figures only" in result.stderr and "maze's frame" in result.stderr
+    figures = sorted(p.name for p in (tmp_path / "report/figures").iterdir())
+    assert figures == ["epuck_trial0_activity_heatmaps.png", "epuck_trial0_trajectory.png"]

@@ -240,7 +240,8 @@ def test_robot_real_runs_the_controller_from_the_shipped_config(launch_file):
     # the recorder records the driver's images under the name the controller reads them by
     assert nodes["recorder_node"]["remappings"] == controller["remappings"]
     assert merged(controller["parameters"])["use_sim_time"] is False
-    assert merged(nodes["recorder_node"]["parameters"])["use_sim_time"] is False
+    recorder = merged(nodes["recorder_node"]["parameters"])
+    assert recorder["use_sim_time"] is False and recorder["sensor_frames"] is False
     shipped = yaml.safe_load((REPO / "config/epuck_real.yaml").read_text())
     parameters = shipped["/**/tmaze_controller"]["ros__parameters"]
     assert parameters["lockstep"] is False and parameters["command_interface"] == "cmd_vel"

@@ -7,10 +7,11 @@ paths differ, else after the path's directory name.
 
 from __future__ import annotations
 
+import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from tmaze_analysis.records import TrialArrays
@@ -43,10 +44,15 @@ def agent_name(path: Path, trials: Sequence[TrialArrays]) -> str | None:
 
 
 def load_agents(
-    paths: Sequence[Path], n_train: int, progress: bool = True, namespace: str = ""
+    paths: Sequence[Path],
+    n_train: int,
+    progress: bool = True,
+    namespace: str = "",
+    few_ok: bool = False,
 ) -> dict[str, list[TrialArrays]]:
     """{agent: trials} of each argument's bags (see the module docstring; their topics under
-    `namespace`), checked."""
+    `namespace`), checked; with `few_ok`, an agent may have no more trials than `n_train` (for
+    `trial_figures`), but not none."""
     from tqdm import tqdm
 
     from tmaze_analysis.bag import read_bag
@@ -71,7 +77,9 @@ def load_agents(
         raise ValueError(f"agents need distinct directory names, got {named}")
     agents = {}
     for name, (path, trials) in zip(named, loaded, strict=True):
-        if len(trials) <= n_train:
+        if not trials:
+            raise ValueError(f"{path}: no trials (no episode in its bags)")
+        if len(trials) <= n_train and not few_ok:
             raise ValueError(
                 f"{path}: {len(trials)} trials; agent {name!r} needs more than --train "
                 f"{n_train} (those build the references, the rest are tested)"
@@ -84,3 +92,61 @@ def load_agents(
             )
         agents[name] = trials
     return agents
+
+
+def too_few(agents: Mapping[str, Sequence[TrialArrays]], n_train: int) -> list[str]:
+    """The agents with no trial to test once `n_train` have built the references."""
+    return [name for name, trials in agents.items() if len(trials) <= n_train]
+
+
+def trial_summary(trial: TrialArrays) -> dict[str, Any]:
+    """What one trial did, as results.json lists it."""
+    return {
+        "source": trial.source,
+        "seed": trial.seed,
+        "steps": trial.n_steps,
+        "complete": trial.complete,
+        "fitness": trial.fitness,
+        "rewards": trial.rewards,
+        "repeats": trial.repeats,
+        "routes_completed": trial.routes_completed,
+        "reward_sequence": list(trial.reward_sequence),
+    }
+
+
+def trial_figures(
+    agents: Mapping[str, Sequence[TrialArrays]], out_dir: Path, why: str
+) -> dict[str, Any]:
+    """The per-trial part of the analysis, for agents with too few trials for the rest (one
+    recorded trial of a real robot): each trial's path with its reward visits, and its neurons'
+    mean activity on the maze's bins, as figures; each trial's outcome in results.json, with
+    ``why`` the decoding analyses were left out. Returns what results.json holds."""
+    from tmaze_analysis.decoding import reference_matrix, trial_matrices
+    from tmaze_analysis.figures import plot_activity_heatmaps, plot_trajectory
+    from tmaze_sim.maze import DEFAULT_MAZE
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fig_dir = out_dir / "figures"
+    n_bins = len(DEFAULT_MAZE.bin_centers)
+    results: dict[str, Any] = {
+        "meta": {"agents": list(agents), "per_trial_only": why},
+        "trials": {},
+        "figures": {},
+    }
+    for name, trials in agents.items():
+        results["trials"][name] = [trial_summary(t) for t in trials]
+        for k, trial in enumerate(trials):
+            stem = f"{name}_trial{k}"
+            title = f"{name}, trial {k}" + ("" if trial.seed is None else f" (seed {trial.seed})")
+            figures = {
+                "trajectory": plot_trajectory(
+                    trial, fig_dir / f"{stem}_trajectory.png", title=title
+                ),
+                "activity_heatmaps": plot_activity_heatmaps(
+                    reference_matrix(trial_matrices([trial], n_bins)),
+                    fig_dir / f"{stem}_activity_heatmaps.png",
+                ),
+            }
+            results["figures"][stem] = {k: str(v.relative_to(out_dir)) for k, v in figures.items()}
+    (out_dir / "results.json").write_text(json.dumps(results, indent=2, allow_nan=False) + "\n")
+    return results

@@ -12,12 +12,12 @@ import os
 from pathlib import Path
 from typing import Any
 
+from tmaze_analysis.bag.reader import DRIVER_CAMERA_TOPIC
 from tmaze_controller.genome import N_NEURONS
 from tmaze_ros import scene
 from tmaze_ros import topics as tp
 
 N_ACTIVITY_PLOTTED = 8  # neurons in the activity plot
-DRIVER_CAMERA_TOPIC = "/image_raw"  # the epuck_ros2 camera's, recorded under the remap
 
 
 def _plot(title: str, paths: list[str], legend: bool) -> dict[str, Any]:

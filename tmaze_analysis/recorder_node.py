@@ -234,9 +234,12 @@ class Recorder:
         topics: Iterable[str] = DEFAULT_TOPICS,
         overwrite: bool = False,
         max_duration_s: float | None = MAX_BAG_DURATION_S,
+        sensor_frames: bool = True,
     ) -> None:
         """Open the bag (BagError if it exists and not ``overwrite``) and subscribe; a new .mcap
-        file every ``max_duration_s`` of log time (None: one file)."""
+        file every ``max_duration_s`` of log time (None: one file). Without tf2_msgs,
+        ``sensor_frames`` writes /tf_static from the simulator's sensor poses (a real robot's
+        differ: False leaves /tf_static to its driver)."""
         from rclpy.node import Node
 
         given = list(topics)
@@ -274,7 +277,7 @@ class Recorder:
         self._derive_tf = scene.TF_TYPE in {s.msgtype for s in specs} and not _has_type(
             scene.TF_TYPE
         )
-        self._tf_static_due = self._derive_tf and scene.TF_STATIC_TOPIC in names
+        self._tf_static_due = self._derive_tf and sensor_frames and scene.TF_STATIC_TOPIC in names
         self._tf_from_odom = self._derive_tf and {scene.TF_TOPIC, tp.ODOM_TOPIC} <= names
         try:
             for spec in specs:
@@ -416,9 +419,19 @@ class RecorderNode:
                     floats=(0.0, 1e9),
                 )
             )
+            sensor_frames = bool(
+                declare(
+                    "sensor_frames",
+                    True,
+                    "without tf2_msgs, /tf_static from the simulator's sensor poses (false on a "
+                    "real robot, whose driver has its own)",
+                )
+            )
             if not output:
                 raise ValueError("no bag directory: set the parameter output (or --output)")
-            self.recorder = Recorder(self.node, output, topics, overwrite, duration or None)
+            self.recorder = Recorder(
+                self.node, output, topics, overwrite, duration or None, sensor_frames
+            )
         except BagError as exc:
             self.node.destroy_node()
             raise ValueError(str(exc)) from exc

@@ -8,6 +8,8 @@ arguments differ, else after the argument's directory name.
 
 Bags without task events (a real robot's) are read as one episode each, its laps, rewards and
 routes reconstructed from /odom with the simulator's task rules (tmaze_analysis.bag.read_bag).
+An agent with no more trials than --train (one recorded trial) gets the per-trial figures only
+(tmaze_analysis.agents.trial_figures): the other analyses need trials to test.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tmaze_analysis.agents import load_agents
+    from tmaze_analysis.agents import load_agents, too_few, trial_figures
     from tmaze_analysis.bag import BagError
     from tmaze_analysis.baselines import demo_settings
     from tmaze_analysis.report import analyze, print_summary
@@ -59,12 +61,30 @@ def run(args: argparse.Namespace) -> int:
     ablation = values_by_condition(read_ablation_trials(args.ablation)) if args.ablation else None
     try:
         agents = load_agents(
-            [Path(b) for b in args.bags], args.train, not args.quiet, args.namespace
+            [Path(b) for b in args.bags], args.train, not args.quiet, args.namespace, few_ok=True
         )
     except BagError as exc:
         # main reports ValueErrors as one-line errors; a BagError already names the file
         raise ValueError(str(exc)) from exc
     out = Path(args.out)
+    if few := too_few(agents, args.train):
+        # one recorded trial (a real robot's) still has its path and its neurons on the maze
+        why = (
+            f"{', '.join(few)}: {min(len(agents[a]) for a in few)} trial(s), and the decoding, "
+            f"trajectory-coding and order analyses need more than --train {args.train} (those "
+            "build the references, the rest are tested): per-trial figures only"
+        )
+        print(f"tmaze analyze: {why}", file=sys.stderr)
+        results = trial_figures(agents, out, why)
+        for name, trials in results["trials"].items():
+            for k, t in enumerate(trials):
+                fitness = "unknown" if t["fitness"] is None else f"{t['fitness']:.2f}"
+                print(
+                    f"{name} trial {k}: {t['steps']} steps, fitness {fitness}, rewards "
+                    f"{t['rewards']}, arms {t['reward_sequence']}"
+                )
+        print(f"figures and results.json in {out}")
+        return 0
     # the baselines run on the first agent's trial seeds at the step limit the bags record
     settings = demo_settings(agents)
     if settings is None:

@@ -45,9 +45,26 @@ _SENSOR_ROWS: dict[str, Callable[[Any], np.ndarray]] = {
     ).reshape(-1),
 }
 # The per-step topics the analysis needs, plus the events that delimit episodes.
+# The epuck_ros2 camera's topic (its driver namespace's image_raw), read as tmaze's camera.
+DRIVER_CAMERA_TOPIC = "/image_raw"
 _READ_TOPICS = frozenset(
     {tp.ODOM_TOPIC, tp.ACTIVITY_TOPIC, tp.WHEEL_TOPIC, tp.EVENTS_TOPIC, *_SENSOR_ROWS}
 )
+
+
+def _has_driver_camera(file: Path, prefix: str) -> bool:
+    """Whether ``file`` holds the epuck_ros2 camera's topic under ``prefix`` and not tmaze's (a
+    real robot recorded with `camera/image_raw:=image_raw`); False if its index is unreadable."""
+    try:
+        reader = Reader(file)
+        reader.open()
+    except (ReaderError, OSError):
+        return False
+    try:
+        topics = {c.topic for c in reader.connections}
+    finally:
+        reader.close()
+    return prefix + DRIVER_CAMERA_TOPIC in topics and prefix + tp.CAMERA_TOPIC not in topics
 
 
 class _RawMessages:
@@ -466,10 +483,13 @@ def read_bag(
     skipped: list[str] = []
     prefix = "/" + namespace.strip("/") if namespace.strip("/") else ""
     wanted = frozenset(prefix + t for t in _READ_TOPICS)
+    driver_camera = prefix + DRIVER_CAMERA_TOPIC
     for file in files:
-        messages = _RawMessages(file, wanted, empty_ok=len(files) > 1 and file == files[-1])
+        # a real robot's images, recorded under the remap the controller reads them through
+        topics = wanted | {driver_camera} if _has_driver_camera(file, prefix) else wanted
+        messages = _RawMessages(file, topics, empty_ok=len(files) > 1 and file == files[-1])
         for topic, msgtype, data in messages:
-            topic = topic[len(prefix) :]
+            topic = tp.CAMERA_TOPIC if topic == driver_camera else topic[len(prefix) :]
             expected = TOPICS[topic].msgtype
             if msgtype != expected:
                 raise BagError(f"{file}: {topic} has type {msgtype!r}, expected {expected!r}")
@@ -486,7 +506,9 @@ def read_bag(
     if not splitter.episodes and splitter.reconstruct(files[0]):
         _log.warning(
             "%s: no task events: one episode, its laps, rewards and routes reconstructed from "
-            "/odom with the task's rules",
+            "/odom with the task's rules, its odometry taken to be in the maze's frame (a real "
+            "robot's driver counts odometry from where it was switched on: that point and "
+            "heading are taken as the maze frame's origin and x axis)",
             path,
         )
     if skipped:
