@@ -160,7 +160,7 @@ def test_rosbags_reads_every_message(bag: Path, trial: TrialRecord) -> None:
                 assert [accel.x, accel.y, accel.z] == trial.accel[k].tolist()
             elif connection.topic == tp.CAMERA_TOPIC:
                 assert (msg.encoding, msg.width, msg.height, msg.step) == ("mono8", 10, 8, 10)
-                assert msg.header.frame_id == "camera"
+                assert msg.header.frame_id == "camera_optical"
                 assert np.array_equal(msg.data.reshape(8, 10), trial.images[k])
             elif connection.topic == tp.ODOM_TOPIC:
                 assert (msg.header.frame_id, msg.child_frame_id) == ("odom", "base_link")

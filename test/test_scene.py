@@ -40,8 +40,16 @@ def yaw_of(q) -> float:
 
 def test_sensor_frames_are_where_the_simulator_puts_the_sensors():
     transforms = {tf.child: tf for tf in sensor_transforms()}
-    assert set(transforms) == {*tp.RANGE_FRAMES, tp.CAMERA_FRAME, tp.IMU_FRAME}
-    assert {tf.parent for tf in transforms.values()} == {tp.BASE_FRAME}
+    assert set(transforms) == {
+        *tp.RANGE_FRAMES,
+        tp.CAMERA_FRAME,
+        tp.CAMERA_OPTICAL_FRAME,
+        tp.IMU_FRAME,
+    }
+    # the optical frame hangs off the camera's (REP 103), the rest off the body
+    assert transforms[tp.CAMERA_OPTICAL_FRAME].parent == tp.CAMERA_FRAME
+    others = set(transforms) - {tp.CAMERA_OPTICAL_FRAME}
+    assert {transforms[f].parent for f in others} == {tp.BASE_FRAME}
     for i, frame in enumerate(tp.RANGE_FRAMES):
         tf = transforms[frame]
         assert tf.translation == (*robot.IR_POSITIONS[i], robot.IR_HEIGHT)

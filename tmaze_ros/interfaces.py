@@ -34,7 +34,7 @@ if TYPE_CHECKING:  # the real types, for the checker only: rclpy loads on the fi
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
     from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import Image, Imu, JointState, Range
+    from sensor_msgs.msg import CameraInfo, Image, Imu, JointState, Range
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
     from tf2_msgs.msg import TFMessage
@@ -68,6 +68,7 @@ class Ros:
     SetParameters: type[SetParameters]
     SetParametersResult: type[SetParametersResult]
     # messages and services
+    CameraInfo: type[CameraInfo]
     Clock: type[Clock]
     Image: type[Image]
     Imu: type[Imu]
@@ -108,7 +109,7 @@ def ros() -> Ros:
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
     from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import Image, Imu, JointState, Range
+    from sensor_msgs.msg import CameraInfo, Image, Imu, JointState, Range
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
     from visualization_msgs.msg import MarkerArray
@@ -137,6 +138,7 @@ def ros() -> Ros:
         SetParameters=SetParameters,
         SetParametersResult=SetParametersResult,
         # messages and services
+        CameraInfo=CameraInfo,
         Clock=Clock,
         Image=Image,
         Imu=Imu,

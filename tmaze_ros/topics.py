@@ -29,6 +29,7 @@ from tmaze_sim.robot import CAMERA_HEIGHT, CAMERA_WIDTH, IR_MAX_RANGE, N_IR
 from tmaze_sim.scene import (  # noqa: F401 (re-exported: the messages' frame ids)
     BASE_FRAME,
     CAMERA_FRAME,
+    CAMERA_OPTICAL_FRAME,
     IMU_FRAME,
     ODOM_FRAME,
     RANGE_FRAMES,

@@ -53,6 +53,7 @@ from tmaze_ros import topics as T  # noqa: N812
 from tmaze_ros.entry import node_main
 from tmaze_ros.guard import ThrottledLog, guarded
 from tmaze_ros.params import descriptor as _descriptor
+from tmaze_ros.urdf import epuck_urdf
 
 from . import kernels
 from . import robot as epuck
@@ -91,6 +92,19 @@ INIT_KERNELS = (
     kernels.readings,
     kernels.task_flags,
 )
+# The camera's pinhole model, beside its images (image_transport's name for it).
+CAMERA_INFO_TOPIC = "camera/camera_info"
+ROBOT_DESCRIPTION_TOPIC = "robot_description"
+
+
+def camera_intrinsics() -> tuple[float, float, float]:
+    """fx (= fy, square pixels), cx, cy of the camera in pixels, as sensing.py casts its rays:
+    pixel i's centre is i + 0.5 - width / 2 pixels from the optical axis, so in CameraInfo's
+    convention (pixel centres at whole numbers) the axis is at width / 2 - 0.5."""
+    fx = (T.IMAGE_WIDTH / 2) / math.tan(epuck.CAMERA_HFOV / 2)
+    return fx, T.IMAGE_WIDTH / 2 - 0.5, T.IMAGE_HEIGHT / 2 - 0.5
+
+
 # Service requests queued per service: 150 asynchronous calls at once are all answered.
 SERVICE_QUEUE_DEPTH = 256
 
@@ -144,6 +158,7 @@ class SimNode:
         self.pub_ranges = [n.create_publisher(ros.Range, rel(t), depth) for t in T.RANGE_TOPICS]
         self.pub_imu = n.create_publisher(ros.Imu, rel(T.IMU_TOPIC), depth)
         self.pub_image = n.create_publisher(ros.Image, rel(T.CAMERA_TOPIC), depth)
+        self.pub_camera_info = n.create_publisher(ros.CameraInfo, CAMERA_INFO_TOPIC, depth)
         self.pub_odom = n.create_publisher(ros.Odometry, rel(T.ODOM_TOPIC), depth)
         clock_qos = ros.QoSProfile(
             depth=T.CLOCK_QOS.depth, reliability=ros.ReliabilityPolicy.BEST_EFFORT
@@ -287,6 +302,9 @@ class SimNode:
         self.pub_markers = n.create_publisher(
             ros.MarkerArray, T.relative(scene.MARKERS_TOPIC), latched
         )
+        # robot_state_publisher's topic and QoS: RViz's RobotModel and Foxglove read it
+        self.pub_description = n.create_publisher(ros.String, ROBOT_DESCRIPTION_TOPIC, latched)
+        self.pub_description.publish(ros.String(data=epuck_urdf(self.frame_prefix)))
         self._doors_shown: np.ndarray | None = None
         if ros.TFMessage is None:
             self.pub_tf = None
@@ -467,9 +485,18 @@ class SimNode:
         self._imu.orientation_covariance[0] = -1.0
         self._imu.angular_velocity_covariance[0] = -1.0
         self._image = m.Image()
-        self._image.header.frame_id = prefix + T.CAMERA_FRAME
+        self._image.header.frame_id = prefix + T.CAMERA_OPTICAL_FRAME
         self._image.height, self._image.width = T.IMAGE_HEIGHT, T.IMAGE_WIDTH
         self._image.encoding, self._image.step = T.IMAGE_ENCODING, T.IMAGE_WIDTH
+        self._camera_info = m.CameraInfo()
+        info = self._camera_info
+        info.header.frame_id = self._image.header.frame_id
+        info.height, info.width = T.IMAGE_HEIGHT, T.IMAGE_WIDTH
+        info.distortion_model, info.d = "plumb_bob", [0.0] * 5
+        fx, cx, cy = camera_intrinsics()
+        info.k = [fx, 0.0, cx, 0.0, fx, cy, 0.0, 0.0, 1.0]
+        info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+        info.p = [fx, 0.0, cx, 0.0, 0.0, fx, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
         self._odom = m.Odometry()
         self._odom.header.frame_id = prefix + T.ODOM_FRAME
         self._odom.child_frame_id = prefix + T.BASE_FRAME
@@ -495,6 +522,8 @@ class SimNode:
         self._image.header.stamp = stamp
         self._image.data = r.image[0].tobytes()
         self.pub_image.publish(self._image)
+        self._camera_info.header.stamp = stamp
+        self.pub_camera_info.publish(self._camera_info)
         odom = self._odom
         odom.header.stamp = stamp
         x, y, yaw = r.pose[0].tolist()

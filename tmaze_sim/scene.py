@@ -27,11 +27,15 @@ from .task import HOME_RADIUS, REWARD_RADIUS
 ODOM_FRAME = "odom"
 BASE_FRAME = "base_link"
 CAMERA_FRAME = "camera"
+# REP 103: an image's frame has z forward, x right, y down; the camera's frame is the body's way
+# (x forward, z up). The images name this one.
+CAMERA_OPTICAL_FRAME = "camera_optical"
 IMU_FRAME = "imu"
 RANGE_FRAMES: tuple[str, ...] = tuple(f"ps{i}" for i in range(len(epuck.IR_YAW_DEG)))
 
 Vector = tuple[float, float, float]
 Quaternion = tuple[float, float, float, float]  # x, y, z, w
+OPTICAL_ROTATION: Quaternion = (-0.5, 0.5, -0.5, 0.5)  # camera -> camera_optical: rpy -90, 0, -90
 
 # visualization_msgs/Marker types used here
 CUBE, CYLINDER, TEXT_VIEW_FACING = 1, 3, 9
@@ -68,7 +72,8 @@ def _vector(v: Sequence[float] | np.ndarray) -> Vector:
 
 
 def sensor_transforms() -> tuple[Transform, ...]:
-    """base_link -> ps0..ps7, camera, imu: the sensors' poses on the robot."""
+    """base_link -> ps0..ps7, camera (-> camera_optical), imu: the sensors' poses on the
+    robot."""
     origins = epuck.ir_ray_origins()
     yaws = np.deg2rad(epuck.IR_YAW_DEG)
     ir = tuple(
@@ -81,8 +86,9 @@ def sensor_transforms() -> tuple[Transform, ...]:
         _vector(epuck.CAMERA_POSITION),
         yaw_quaternion(0.0),
     )
+    optical = Transform(CAMERA_FRAME, CAMERA_OPTICAL_FRAME, (0.0, 0.0, 0.0), OPTICAL_ROTATION)
     imu = Transform(BASE_FRAME, IMU_FRAME, (0.0, 0.0, 0.0), yaw_quaternion(0.0))
-    return (*ir, camera, imu)
+    return (*ir, camera, optical, imu)
 
 
 @dataclass(frozen=True)

@@ -96,7 +96,7 @@ def _imu_layout() -> Layout:
 def _image_layout() -> Layout:
     def build(v: dict[str, np.ndarray]) -> Msg:
         return typestore().types["sensor_msgs/msg/Image"](
-            header=_header(v, tp.CAMERA_FRAME),
+            header=_header(v, tp.CAMERA_OPTICAL_FRAME),
             height=tp.IMAGE_HEIGHT,
             width=tp.IMAGE_WIDTH,
             encoding=tp.IMAGE_ENCODING,

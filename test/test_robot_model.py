@@ -1,0 +1,158 @@
+"""A robot RViz and Foxglove can draw: the e-puck's URDF (robot_description, latched by sim_node),
+the camera's CameraInfo and its REP 103 optical frame, and every frame a message names found in
+the bag's tf tree, as an RViz-style consumer looks them up."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tmaze_ros import topics as tp
+from tmaze_ros.cdr import typestore
+from tmaze_ros.urdf import epuck_urdf, rpy
+from tmaze_sim.scene import sensor_transforms
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    cr, sr, cp, sp = (
+        math.cos(roll / 2),
+        math.sin(roll / 2),
+        math.cos(pitch / 2),
+        math.sin(pitch / 2),
+    )
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return np.array(
+        [
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy,
+        ]
+    )
+
+
+@pytest.mark.parametrize("prefix", ["", "robot1/"])
+def test_the_urdf_has_every_frame_where_tf_static_puts_it(prefix):
+    root = ET.fromstring(epuck_urdf(prefix))
+    links = {link.get("name") for link in root.iter("link")}
+    assert links == {prefix + "base_link", *(prefix + tf.child for tf in sensor_transforms())}
+    joints = {j.find("child").get("link"): j for j in root.iter("joint")}
+    for tf in sensor_transforms():
+        joint = joints[prefix + tf.child]
+        assert joint.get("type") == "fixed"
+        assert joint.find("parent").get("link") == prefix + tf.parent
+        origin = joint.find("origin")
+        xyz = [float(v) for v in origin.get("xyz").split()]
+        q = quaternion(*(float(v) for v in origin.get("rpy").split()))
+        assert np.allclose(xyz, tf.translation, atol=1e-9)
+        assert min(abs(q - tf.rotation).max(), abs(q + tf.rotation).max()) < 1e-8, tf.child
+
+
+def test_the_optical_frame_looks_along_the_cameras_x_axis_with_y_down():
+    (optical,) = [tf for tf in sensor_transforms() if tf.child == tp.CAMERA_OPTICAL_FRAME]
+    assert optical.parent == tp.CAMERA_FRAME
+    x, y, z, w = optical.rotation
+    matrix = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    # columns: the optical axes in the camera's frame (z forward, x right, y down)
+    assert np.allclose(matrix[:, 2], [1, 0, 0]) and np.allclose(matrix[:, 0], [0, -1, 0])
+    assert np.allclose(matrix[:, 1], [0, 0, -1])
+    assert np.allclose(rpy(optical.rotation), (-math.pi / 2, 0, -math.pi / 2))
+
+
+def test_every_frame_a_demo_bag_names_is_in_its_tf_tree(tmp_path):
+    from rosbags.rosbag2 import Reader
+
+    from tmaze_analysis.bag import write_trial_bag
+    from tmaze_controller.genome import load_genome
+    from tmaze_study.demo import run_demo_trials
+
+    genome = load_genome(REPO / "config/example_genome.json")
+    demo = run_demo_trials(genome, np.array([3]), 20, nthread=1, progress=False)
+    bag = write_trial_bag(tmp_path / "demo", demo.trial(0))
+    ts = typestore()
+    parents: dict[str, str] = {}
+    named: set[str] = set()
+    with Reader(bag) as reader:
+        for connection, _, raw in reader.messages():
+            msg = ts.deserialize_cdr(raw, connection.msgtype)
+            if connection.topic in ("/tf", "/tf_static"):
+                parents |= {t.child_frame_id: t.header.frame_id for t in msg.transforms}
+            elif connection.msgtype == "sensor_msgs/msg/JointState":
+                continue  # wheel speeds and activities: no place in space, no frame
+            elif hasattr(msg, "header"):
+                named.add(msg.header.frame_id)
+                named |= {msg.child_frame_id} if hasattr(msg, "child_frame_id") else set()
+            elif hasattr(msg, "markers"):
+                named |= {m.header.frame_id for m in msg.markers}
+    assert {tp.CAMERA_OPTICAL_FRAME, "ps0", "imu", "odom", "base_link"} <= named
+
+    def root(frame: str) -> str:
+        for _ in range(len(parents) + 1):
+            if frame not in parents:
+                return frame
+            frame = parents[frame]
+        raise AssertionError(f"a cycle in the tf tree at {frame}")
+
+    assert {f: root(f) for f in named} == dict.fromkeys(named, "odom")
+    urdf_links = {link.get("name") for link in ET.fromstring(epuck_urdf()).iter("link")}
+    assert set(parents) - {"base_link"} <= urdf_links
+
+
+@pytest.mark.slow
+def test_sim_node_publishes_its_robot_description_and_camera_info(ros_context, tmp_path):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from sensor_msgs.msg import CameraInfo, Image
+    from std_msgs.msg import String
+
+    log = (tmp_path / "sim.log").open("w+")
+    sim = subprocess.Popen(
+        [sys.executable, "-c", "import sys; from tmaze_sim.node import main; sys.exit(main())"],
+        env=os.environ,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
+    viewer = rclpy.create_node("viewer", context=ros_context)
+    got: dict[str, list] = {"description": [], "info": [], "image": []}
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    viewer.create_subscription(String, "robot_description", got["description"].append, latched)
+    viewer.create_subscription(CameraInfo, "camera/camera_info", got["info"].append, 10)
+    viewer.create_subscription(Image, "camera/image_raw", got["image"].append, 10)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(viewer)
+    try:
+        deadline = time.monotonic() + 120
+        while not all(got.values()) and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        sim.send_signal(signal.SIGINT)
+        sim.wait(timeout=30)
+        ex.shutdown()
+        viewer.destroy_node()
+        log.close()
+    assert all(got.values()), Path(log.name).read_text()
+    assert got["description"][0].data == epuck_urdf()
+    info, image = got["info"][0], got["image"][0]
+    assert info.header.frame_id == image.header.frame_id == tp.CAMERA_OPTICAL_FRAME
+    assert (info.width, info.height) == (image.width, image.height)
+    fx = info.k[0]
+    assert fx == info.k[4] and math.isclose(2 * math.atan(info.width / 2 / fx), 0.84)
+    assert (info.k[2], info.k[5]) == (info.width / 2 - 0.5, info.height / 2 - 0.5)
