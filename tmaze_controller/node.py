@@ -11,7 +11,10 @@ Parameters
   genome_file       path to a .npy or .json genome; hot-swappable likewise. At start-up `genome`
                     is applied after `genome_file`; afterwards the last one set wins; an empty
                     value changes nothing. Loading a genome zeroes the state (an old network's
-                    activity means nothing to a new one).
+                    activity means nothing to a new one); the genes already in use are no new
+                    genome. `genome` always shows the genes in use (a genome_file brings its
+                    genes into it), or an empty array before any: rclpy's GetParameters answers
+                    nothing for a request that names a parameter without a value.
   lockstep          (read-only) true: compute once per complete sensor set (8 ranges, imu, image
                     with one header.stamp), as the simulator's lockstep mode expects; false: a timer
                     every 64 ms computes from the latest reading of each sensor, whatever its rate
