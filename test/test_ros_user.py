@@ -78,6 +78,24 @@ def test_package_xml_declares_every_import_under_its_rosdep_key():
     assert missing <= declared, f"package.xml lacks {missing - declared}"
 
 
+# The rosdep keys of the pip-only dependencies (rosdistro's rosdep/python.yaml), none of which
+# installs the version setup.py asks for; mcap has none.
+PIP_ONLY_ROSDEP_KEYS = {
+    "mujoco": "python3-mujoco-pip",
+    "numba": "python3-numba",
+    "rosbags": "python3-rosbags-pip",
+    "mcap-ros2-support": "mcap-ros2-support",
+}
+
+
+def test_package_xml_names_the_rosdep_keys_it_does_not_use():
+    text = " ".join((REPO / "package.xml").read_text().split())
+    comment = text[text.index("<!--") : text.index("-->")]
+    for distribution, key in PIP_ONLY_ROSDEP_KEYS.items():
+        assert f" {key} " in comment, distribution
+    assert "have none" not in comment and "mcap itself has no key" in comment
+
+
 def test_the_readme_pip_line_installs_every_pip_only_dependency_as_setup_py_pins_it():
     lines = [
         line
@@ -100,6 +118,10 @@ class Recorded:
         self.args, self.kwargs = args, kwargs
 
 
+class StubShutdown(Recorded):
+    pass
+
+
 class StubConfiguration(Recorded):
     def perform(self, context):
         return context[self.args[0]]
@@ -110,7 +132,13 @@ def launch_file(monkeypatch):
     """The launch file's module, its launch imports answered by recording stand-ins."""
     stubs = {
         "launch": {"LaunchDescription": Recorded},
-        "launch.actions": {"DeclareLaunchArgument": Recorded, "OpaqueFunction": Recorded},
+        "launch.actions": {
+            "DeclareLaunchArgument": Recorded,
+            "OpaqueFunction": Recorded,
+            "RegisterEventHandler": Recorded,
+            "Shutdown": StubShutdown,
+        },
+        "launch.event_handlers": {"OnProcessExit": Recorded},
         "launch.substitutions": {"LaunchConfiguration": StubConfiguration},
         "launch_ros": {},
         "launch_ros.actions": {"Node": Recorded},
@@ -133,8 +161,25 @@ def launched(module, **arguments):
     declared, opaque = description.args[0][:-1], description.args[0][-1]
     defaults = {a.args[0]: a.kwargs["default_value"] for a in declared}
     context = {**defaults, **arguments}
-    nodes = {n.kwargs["executable"]: n.kwargs for n in opaque.kwargs["function"](context)}
+    actions = opaque.kwargs["function"](context)
+    nodes = {n.kwargs["executable"]: n.kwargs for n in actions if "executable" in n.kwargs}
     return defaults, nodes
+
+
+def exit_handlers(module, **arguments):
+    """executable -> the actions the launch takes when that node's process exits."""
+    description = module.generate_launch_description()
+    context = {a.args[0]: a.kwargs["default_value"] for a in description.args[0][:-1]}
+    actions = description.args[0][-1].kwargs["function"]({**context, **arguments})
+    out = {}
+    for action in actions:
+        if "executable" in action.kwargs:
+            continue
+        (handler,) = action.args
+        node = handler.kwargs["target_action"]
+        event = types.SimpleNamespace(action=types.SimpleNamespace(name="tmaze_sim"), returncode=2)
+        out[node.kwargs["executable"]] = handler.kwargs["on_exit"](event, None)
+    return out
 
 
 def merged(parameters):
@@ -178,6 +223,10 @@ def test_launch_arguments_arrive_typed_and_namespaced(launch_file):
     }
     for node in nodes.values():
         assert node["namespace"] == "/robot1" and node["parameters"][0] == "/tmp/p.yaml"
+        # each robot its own clock: the simulator's /clock and the sim-time nodes' follow
+        assert ("/clock", "clock") in node["remappings"]
+    for node in launched(launch_file)[1].values():
+        assert ("/clock", "clock") not in node.get("remappings", [])
     with pytest.raises(ValueError, match="true or false"):
         launched(launch_file, lockstep="maybe")
 
@@ -188,10 +237,13 @@ def test_robot_real_runs_the_controller_from_the_shipped_config(launch_file):
     controller = nodes["controller_node"]
     assert Path(controller["parameters"][0]) == REPO / "config/epuck_real.yaml"
     assert controller["remappings"] == [("camera/image_raw", "image_raw")]
+    # the recorder records the driver's images under the name the controller reads them by
+    assert nodes["recorder_node"]["remappings"] == controller["remappings"]
     assert merged(controller["parameters"])["use_sim_time"] is False
-    assert merged(nodes["recorder_node"]["parameters"])["use_sim_time"] is False
+    recorder = merged(nodes["recorder_node"]["parameters"])
+    assert recorder["use_sim_time"] is False and recorder["sensor_frames"] is False
     shipped = yaml.safe_load((REPO / "config/epuck_real.yaml").read_text())
-    parameters = shipped["tmaze_controller"]["ros__parameters"]
+    parameters = shipped["/**/tmaze_controller"]["ros__parameters"]
     assert parameters["lockstep"] is False and parameters["command_interface"] == "cmd_vel"
 
 
@@ -204,3 +256,16 @@ def test_every_tmaze_command_says_what_it_does_in_one_line():
     assert set(helps) == set(COMMANDS)
     for name, text in helps.items():
         assert text and "\n" not in text and len(text) <= 80, name
+
+
+@pytest.mark.parametrize("robot", ["sim", "real"])
+def test_the_launch_shuts_down_when_any_of_its_nodes_exits(launch_file, robot):
+    """A simulator that exits on a bad argument (max_steps:=-3) must not leave the controller
+    driving on: every node's exit shuts the launch down."""
+    _, nodes = launched(launch_file, robot=robot, record="/tmp/bag")
+    handlers = exit_handlers(launch_file, robot=robot, record="/tmp/bag")
+    assert set(handlers) == set(nodes)
+    for executable, actions in handlers.items():
+        (shutdown,) = actions
+        assert isinstance(shutdown, StubShutdown), executable
+        assert shutdown.kwargs["reason"].startswith("tmaze_sim exited (status 2)"), executable

@@ -235,9 +235,12 @@ class Recorder:
         topics: Iterable[str] = DEFAULT_TOPICS,
         overwrite: bool = False,
         max_duration_s: float | None = MAX_BAG_DURATION_S,
+        sensor_frames: bool = True,
     ) -> None:
         """Open the bag (BagError if it exists and not ``overwrite``) and subscribe; a new .mcap
-        file every ``max_duration_s`` of log time (None: one file)."""
+        file every ``max_duration_s`` of log time (None: one file). Without tf2_msgs,
+        ``sensor_frames`` writes /tf_static from the simulator's sensor poses (a real robot's
+        differ: False leaves /tf_static to its driver)."""
         from rclpy.node import Node
 
         given = list(topics)
@@ -249,10 +252,8 @@ class Recorder:
             self._own_node, self.node = True, Node(NODE_NAME, context=node_or_context)
         # Relative names are the node's namespace's, as `ros2 bag record` resolves them; the bag
         # holds the resolved names (/robot1/odom for a recorder in /robot1).
-        resolved = {
-            "/" + t.lstrip("/"): t if t.startswith("/") else self.node.resolve_topic_name(t)
-            for t in given
-        }
+        # Remaps apply too (-r /clock:=clock gives each robot's bag its own clock).
+        resolved = {"/" + t.lstrip("/"): self.node.resolve_topic_name(t) for t in given}
         self._names = {spec.name: resolved[spec.name] for spec in specs}
         self.clock = SimClock()
         self.log = ThrottledLog(self.node.get_logger())
@@ -277,7 +278,7 @@ class Recorder:
         self._derive_tf = scene.TF_TYPE in {s.msgtype for s in specs} and not _has_type(
             scene.TF_TYPE
         )
-        self._tf_static_due = self._derive_tf and scene.TF_STATIC_TOPIC in names
+        self._tf_static_due = self._derive_tf and sensor_frames and scene.TF_STATIC_TOPIC in names
         self._tf_from_odom = self._derive_tf and {scene.TF_TOPIC, tp.ODOM_TOPIC} <= names
         try:
             for spec in specs:
@@ -335,7 +336,8 @@ class Recorder:
         if self._tf_static_due:
             self._tf_static_due = False
             tf_static = self._names[scene.TF_STATIC_TOPIC]
-            self.bag.write(tf_static, scene.tf_static_cdr(log_time), log_time)
+            prefix = scene.odom_frame_prefix(odom)
+            self.bag.write(tf_static, scene.tf_static_cdr(log_time, prefix), log_time)
         if self._tf_from_odom:
             self.bag.write(self._names[scene.TF_TOPIC], scene.odom_tf_cdr_from_odom(odom), log_time)
 
@@ -430,9 +432,19 @@ class RecorderNode:
                     floats=(0.0, 1e9),
                 )
             )
+            sensor_frames = bool(
+                declare(
+                    "sensor_frames",
+                    True,
+                    "without tf2_msgs, /tf_static from the simulator's sensor poses (false on a "
+                    "real robot, whose driver has its own)",
+                )
+            )
             if not output:
                 raise ValueError("no bag directory: set the parameter output (or --output)")
-            self.recorder = Recorder(self.node, output, topics, overwrite, duration or None)
+            self.recorder = Recorder(
+                self.node, output, topics, overwrite, duration or None, sensor_frames
+            )
         except BagError as exc:
             self.node.destroy_node()
             raise ValueError(str(exc)) from exc

@@ -56,6 +56,7 @@ COMMANDS = (
     "trial",
     "up",
     "replay",
+    "layout",
     "bench",
     "bag",
     "maze",

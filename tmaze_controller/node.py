@@ -11,7 +11,10 @@ Parameters
   genome_file       path to a .npy or .json genome; hot-swappable likewise. At start-up `genome`
                     is applied after `genome_file`; afterwards the last one set wins; an empty
                     value changes nothing. Loading a genome zeroes the state (an old network's
-                    activity means nothing to a new one).
+                    activity means nothing to a new one); the genes already in use are no new
+                    genome. `genome` always shows the genes in use (a genome_file brings its
+                    genes into it), or an empty array before any: rclpy's GetParameters answers
+                    nothing for a request that names a parameter without a value.
   lockstep          (read-only) true: compute once per complete sensor set (8 ranges, imu, image
                     with one header.stamp), as the simulator's lockstep mode expects; false: a timer
                     every 64 ms computes from the latest reading of each sensor, whatever its rate
@@ -47,6 +50,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from tmaze_controller import kernels
 from tmaze_controller.ablation import Ablation, parse_ablation
 from tmaze_controller.controller import (
     WHEEL_DISTANCE,
@@ -72,6 +76,7 @@ from tmaze_ros.guard import ThrottledLog, guarded
 from tmaze_ros.namesakes import watch_namesakes
 from tmaze_ros.params import descriptor
 from tmaze_sim.events import EventError, count_field, parse_event
+from tmaze_sim.jit_cache import compiling
 from tmaze_sim.robot import CONTROL_PERIOD
 
 if TYPE_CHECKING:
@@ -127,6 +132,15 @@ class SensorSet:
             accelerometer_input(self.acceleration)[None],
             camera_input(self.grey)[None],
         )
+
+
+# The compiled kernels a control step calls (the warm-up compiles them on a first start).
+STEP_KERNELS = (
+    kernels.avoidance,
+    kernels.network_output,
+    kernels.recurrent_update,
+    kernels.wheel_command,
+)
 
 
 @cache
@@ -196,7 +210,8 @@ class ControllerNode:
             self.node.destroy_node()  # a refused start-up parameter must not leak a live node
             raise
         self._create_interfaces()
-        _warm_up()
+        with compiling(self.node.get_logger(), *STEP_KERNELS):
+            _warm_up()
         if self._controller is None:
             self._warn_no_genome()
 
@@ -252,8 +267,18 @@ class ControllerNode:
         declare(
             "genome",
             ros.Parameter.Type.DOUBLE_ARRAY,
-            descriptor(f"{GENOME_LENGTH} genes: {LAYOUT_TEXT}"),
+            descriptor(f"{GENOME_LENGTH} genes: {LAYOUT_TEXT} (empty: none)"),
         )
+        # rclpy's GetParameters answers nothing at all when one of the names asked for has no
+        # value (ros2 param dump prints an empty node), so `genome` always holds one: the genes
+        # in use, whichever parameter brought them, or an empty array.
+        genes = [] if self._genome is None else self._genome.tolist()
+        current = self.node.get_parameter_or("genome").value
+        if current is None or list(current) != genes:
+            self.node.set_parameters(
+                [ros.Parameter("genome", ros.Parameter.Type.DOUBLE_ARRAY, genes)]
+            )
+        self.node.add_pre_set_parameters_callback(self._mirror_genome_file)
 
     def _create_interfaces(self) -> None:
         """Publishers, subscriptions, the reset service and (free-running) the control timer."""
@@ -326,6 +351,21 @@ class ControllerNode:
 
     # --- parameters ----------------------------------------------------------------------------
 
+    def _mirror_genome_file(self, parameters: list[Parameter]) -> list[Parameter]:
+        """A new genome_file sets `genome` to its genes in the same request, so that the
+        `genome` parameter always shows the genes in use; a file that cannot be read is left to
+        `_on_set_parameters` to refuse."""
+        names = {p.name for p in parameters}
+        file = next((p.value for p in parameters if p.name == "genome_file"), None)
+        if not file or "genome" in names:
+            return parameters
+        try:
+            genes = load_genome(file).tolist()
+        except Exception:  # refused, with its reason, by _on_set_parameters
+            return parameters
+        ros = interfaces.ros()
+        return [*parameters, ros.Parameter("genome", ros.Parameter.Type.DOUBLE_ARRAY, genes)]
+
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate every parameter of one request; apply all of them or none."""
         genome, ablation, seed = self._genome, self._ablation, self._ablation_seed
@@ -334,7 +374,10 @@ class ControllerNode:
             for parameter in parameters:
                 name, value = parameter.name, parameter.value
                 if name == "genome" and value is not None and len(value) > 0:
-                    genome = validate_genome(value)
+                    candidate = validate_genome(value)
+                    # the genes already in use, mirrored into `genome`, are no new genome
+                    if genome is None or not np.array_equal(candidate, genome):
+                        genome = candidate
                 elif name == "genome_file" and value:
                     genome = load_genome(value)
                 elif name == "ablation":
@@ -380,8 +423,11 @@ class ControllerNode:
         self._fresh = False
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        """~/reset service: zero the state."""
+        """~/reset service: zero the state, and forget the stamps answered: the episode that
+        follows may start from an earlier stamp (a replayed bag, a restarted simulator), and its
+        episode_start, with its trial seed, must not be taken for a late one."""
         self.reset()
+        self._last_stamp_ns = self._episode_stamp_ns = None
         response.success = True
         response.message = "controller state zeroed"
         return response

@@ -54,10 +54,13 @@ from tmaze_ros.entry import node_main
 from tmaze_ros.guard import ThrottledLog, guarded
 from tmaze_ros.namesakes import watch_namesakes
 from tmaze_ros.params import descriptor as _descriptor
+from tmaze_ros.urdf import epuck_urdf
 
+from . import kernels
 from . import robot as epuck
 from .batch import BatchSimulator, Readings
 from .events import TaskEvent
+from .jit_cache import compiling
 from .outcome import TrialOutcome
 from .rollout import trial_outcomes
 
@@ -78,6 +81,31 @@ AUTOSTART_SETTLE_S = 0.5  # matched subscriptions unchanged this long: discovery
 AUTOSTART_WAIT_S = 5.0  # a lone simulator (driven by cmd_vel, watched on odom) starts anyway
 MAX_STEPS_LIMIT = 10_000_000
 REAL_TIME_FACTOR_RANGE = (0.01, 1000.0)
+# The compiled kernels that building the simulator calls, compiled there on a first start (the
+# two a step adds, apply_command and changed_rows, take 0.1 s).
+INIT_KERNELS = (
+    kernels._cast_all,
+    kernels._counter_bits,
+    kernels.box_muller,
+    kernels.cast_rays,
+    kernels.counter_uniforms_of_rows,
+    kernels.move_doors,
+    kernels.readings,
+    kernels.task_flags,
+)
+# The camera's pinhole model, beside its images (image_transport's name for it).
+CAMERA_INFO_TOPIC = "camera/camera_info"
+ROBOT_DESCRIPTION_TOPIC = "robot_description"
+
+
+def camera_intrinsics() -> tuple[float, float, float]:
+    """fx (= fy, square pixels), cx, cy of the camera in pixels, as sensing.py casts its rays:
+    pixel i's centre is i + 0.5 - width / 2 pixels from the optical axis, so in CameraInfo's
+    convention (pixel centres at whole numbers) the axis is at width / 2 - 0.5."""
+    fx = (T.IMAGE_WIDTH / 2) / math.tan(epuck.CAMERA_HFOV / 2)
+    return fx, T.IMAGE_WIDTH / 2 - 0.5, T.IMAGE_HEIGHT / 2 - 0.5
+
+
 # Service requests queued per service: 150 asynchronous calls at once are all answered.
 SERVICE_QUEUE_DEPTH = 256
 
@@ -131,6 +159,7 @@ class SimNode:
         self.pub_ranges = [n.create_publisher(ros.Range, rel(t), depth) for t in T.RANGE_TOPICS]
         self.pub_imu = n.create_publisher(ros.Imu, rel(T.IMU_TOPIC), depth)
         self.pub_image = n.create_publisher(ros.Image, rel(T.CAMERA_TOPIC), depth)
+        self.pub_camera_info = n.create_publisher(ros.CameraInfo, CAMERA_INFO_TOPIC, depth)
         self.pub_odom = n.create_publisher(ros.Odometry, rel(T.ODOM_TOPIC), depth)
         clock_qos = ros.QoSProfile(
             depth=T.CLOCK_QOS.depth, reliability=ros.ReliabilityPolicy.BEST_EFFORT
@@ -157,7 +186,8 @@ class SimNode:
         )
 
         self._message_templates()
-        self.sim = BatchSimulator(1, max_steps=self.max_steps, nthread=1)
+        with compiling(n.get_logger(), *INIT_KERNELS):
+            self.sim = BatchSimulator(1, max_steps=self.max_steps, nthread=1)
         self.time_ns = 0  # sim time, monotonic across episodes
         self.running = False
         self.readings: Readings = self.sim.readings  # refilled in place by reset and step
@@ -243,6 +273,17 @@ class SimNode:
         n.declare_parameter(
             "autostart", True, _descriptor("start an episode at start-up", read_only=True)
         )
+        self.frame_prefix = str(
+            n.declare_parameter(
+                "frame_prefix",
+                scene.frame_prefix(n.get_namespace()),
+                _descriptor(
+                    "before every frame id, so that robots sharing /tf have frames of their "
+                    "own (default: the namespace's, robot1/ in /robot1; none in /)",
+                    read_only=True,
+                ),
+            ).value
+        )
         self.marker_bins = bool(
             n.declare_parameter(
                 "marker_bins",
@@ -263,6 +304,9 @@ class SimNode:
         self.pub_markers = n.create_publisher(
             ros.MarkerArray, T.relative(scene.MARKERS_TOPIC), latched
         )
+        # robot_state_publisher's topic and QoS: RViz's RobotModel and Foxglove read it
+        self.pub_description = n.create_publisher(ros.String, ROBOT_DESCRIPTION_TOPIC, latched)
+        self.pub_description.publish(ros.String(data=epuck_urdf(self.frame_prefix)))
         self._doors_shown: np.ndarray | None = None
         if ros.TFMessage is None:
             self.pub_tf = None
@@ -274,7 +318,7 @@ class SimNode:
         tf_qos = ros.QoSProfile(depth=scene.TF_QOS.depth)
         self.pub_tf = n.create_publisher(ros.TFMessage, scene.TF_TOPIC, tf_qos)
         self.pub_tf_static = n.create_publisher(ros.TFMessage, scene.TF_STATIC_TOPIC, latched)
-        self.pub_tf_static.publish(scene.tf_static_cdr(0))
+        self.pub_tf_static.publish(scene.tf_static_cdr(0, self.frame_prefix))
 
     def _publish_maze(self) -> None:
         """The maze markers, when the doors differ from those last shown."""
@@ -283,7 +327,8 @@ class SimNode:
             return
         self._doors_shown = doors.copy()
         markers = maze_markers(self.sim.maze, doors, bins=self.marker_bins)
-        self.pub_markers.publish(scene.markers_cdr(markers, self.time_ns, T.ODOM_FRAME))
+        frame = self.frame_prefix + T.ODOM_FRAME
+        self.pub_markers.publish(scene.markers_cdr(markers, self.time_ns, frame))
 
     def destroy(self) -> None:
         state = "one running" if self.running else "none running"
@@ -426,10 +471,11 @@ class SimNode:
     def _message_templates(self) -> None:
         """Messages built once; each step only writes the stamp and the readings into them."""
         m = self.ros
+        prefix = self.frame_prefix
         self._ranges = []
         for frame in T.RANGE_FRAMES:
             r = m.Range()
-            r.header.frame_id, r.radiation_type = frame, T.RANGE_RADIATION_TYPE
+            r.header.frame_id, r.radiation_type = prefix + frame, T.RANGE_RADIATION_TYPE
             r.field_of_view, r.min_range, r.max_range = (
                 T.RANGE_FIELD_OF_VIEW,
                 T.RANGE_MIN,
@@ -437,15 +483,25 @@ class SimNode:
             )
             self._ranges.append(r)
         self._imu = m.Imu()
-        self._imu.header.frame_id = T.IMU_FRAME
+        self._imu.header.frame_id = prefix + T.IMU_FRAME
         self._imu.orientation_covariance[0] = -1.0
         self._imu.angular_velocity_covariance[0] = -1.0
         self._image = m.Image()
-        self._image.header.frame_id = T.CAMERA_FRAME
+        self._image.header.frame_id = prefix + T.CAMERA_OPTICAL_FRAME
         self._image.height, self._image.width = T.IMAGE_HEIGHT, T.IMAGE_WIDTH
         self._image.encoding, self._image.step = T.IMAGE_ENCODING, T.IMAGE_WIDTH
+        self._camera_info = m.CameraInfo()
+        info = self._camera_info
+        info.header.frame_id = self._image.header.frame_id
+        info.height, info.width = T.IMAGE_HEIGHT, T.IMAGE_WIDTH
+        info.distortion_model, info.d = "plumb_bob", [0.0] * 5
+        fx, cx, cy = camera_intrinsics()
+        info.k = [fx, 0.0, cx, 0.0, fx, cy, 0.0, 0.0, 1.0]
+        info.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+        info.p = [fx, 0.0, cx, 0.0, 0.0, fx, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
         self._odom = m.Odometry()
-        self._odom.header.frame_id, self._odom.child_frame_id = T.ODOM_FRAME, T.BASE_FRAME
+        self._odom.header.frame_id = prefix + T.ODOM_FRAME
+        self._odom.child_frame_id = prefix + T.BASE_FRAME
         self._clock = m.Clock()
 
     def _publish_readings(self) -> None:
@@ -468,6 +524,8 @@ class SimNode:
         self._image.header.stamp = stamp
         self._image.data = r.image[0].tobytes()
         self.pub_image.publish(self._image)
+        self._camera_info.header.stamp = stamp
+        self.pub_camera_info.publish(self._camera_info)
         odom = self._odom
         odom.header.stamp = stamp
         x, y, yaw = r.pose[0].tolist()
@@ -477,7 +535,8 @@ class SimNode:
         odom.twist.twist.linear.x, odom.twist.twist.angular.z = r.twist[0].tolist()
         self.pub_odom.publish(odom)
         if self.pub_tf is not None:
-            self.pub_tf.publish(scene.odom_tf_cdr(np.array([self.time_ns]), r.pose[:1])[0])
+            stamps = np.array([self.time_ns])
+            self.pub_tf.publish(scene.odom_tf_cdr(stamps, r.pose[:1], self.frame_prefix)[0])
 
 
 def _parser() -> argparse.ArgumentParser:
