@@ -36,18 +36,9 @@ from tmaze_sim.rollout import Policy, run_trials
 from tmaze_sim.task import N_ARMS, time_bonus, trial_fitness
 from tmaze_sim.task_config import TaskConfig
 
-BLIND_SPEEDS = (
-    1.0,
-    1.5,
-    2.0,
-    2.5,
-    3.0,
-    3.5,
-    4.0,
-    4.5,
-    5.0,
-    6.0,
-)  # rad/s; the e-puck top speed is 6.28
+# rad/s, up to the e-puck's 6.28: the blind robot's best lies inside the grid in every task of
+# docs/task-calibration.md
+BLIND_SPEEDS = (1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 6.0)
 TUNING_SEED_START = 1_000_000  # above every demo seed of a --seed below 1000 (seed * 1000 + i)
 OWN_PACE_STREAM = 2  # beside baselines.PERFECT_STREAM and MEMORYLESS_STREAM
 
