@@ -356,8 +356,13 @@ def bundled_task(runs: list[Path]) -> TaskConfig:
     tasks = []
     for run in runs:
         path = run / "config.json"
-        stored = migrate_config(json.loads(path.read_text())) if path.is_file() else {}
-        tasks.append(task_config_from_dict(stored.get("task")))
+        try:
+            stored = json.loads(path.read_text()) if path.is_file() else {}
+            if not isinstance(stored, dict):
+                raise ValueError("not a JSON object")
+            tasks.append(task_config_from_dict(migrate_config(stored).get("task")))
+        except ValueError as exc:  # json.JSONDecodeError is one
+            raise ValueError(f"--agents: {path}: {exc}") from None
     if any(t != tasks[0] for t in tasks):
         raise ValueError("--agents: the runs were evolved in different tasks")
     return tasks[0]
