@@ -322,3 +322,40 @@ def test_a_real_robot_recording_holds_its_images_and_analyses_as_one_trial(ros_c
     assert "per-trial figures only" in result.stderr and "maze's frame" in result.stderr
     figures = sorted(p.name for p in (tmp_path / "report/figures").iterdir())
     assert figures == ["epuck_trial0_activity_heatmaps.png", "epuck_trial0_trajectory.png"]
+
+
+def test_a_lockstep_controller_on_a_real_robot_says_why_it_does_nothing(ros_context, tmp_path):
+    """The parameter file left out (or not reaching the node): a lockstep controller gets the
+    driver's readings, which are never stamped together, and must say so instead of sitting
+    silent."""
+    driver = StandInDriver(ros_context)
+    driver.camera_on = True
+    log = (tmp_path / "controller.log").open("w+")
+    controller = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from tmaze_controller.node import main; sys.exit(main())",
+            "--genome-file",
+            str(REPO / "config/example_genome.json"),
+            "--ros-args",
+            "-r",
+            "camera/image_raw:=image_raw",
+        ],
+        env=os.environ,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        said = lambda: "never a complete set of one stamp" in Path(log.name).read_text()  # noqa: E731
+        assert driver.wait(said), Path(log.name).read_text()
+        assert not driver.commands
+    finally:
+        controller.send_signal(signal.SIGINT)
+        try:
+            controller.wait(timeout=DEADLINE_S)
+        except subprocess.TimeoutExpired:
+            controller.kill()
+            controller.wait()
+        driver.close()
+        log.close()

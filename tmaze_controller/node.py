@@ -472,6 +472,14 @@ class ControllerNode:
             return
         if key not in self._pending and len(self._pending) >= MAX_PENDING_SETS:
             del self._pending[self._least_likely_set()]
+            if self._last_stamp_ns is None:
+                # readings come, yet no set of one stamp ever completes: not the simulator's
+                self._waiting_log.warning(
+                    "unstamped",
+                    "lockstep: readings arrive but never a complete set of one stamp (8 ranges, "
+                    "imu and image), so nothing is computed; a real robot's sensors are not "
+                    "stamped together: run with lockstep:=false (config/epuck_real.yaml)",
+                )
         readings = self._pending.setdefault(key, SensorSet())
         store(readings)
         if readings.complete():
