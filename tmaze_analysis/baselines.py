@@ -25,13 +25,29 @@ import numpy as np
 from scipy import stats
 
 from tmaze_analysis.decoding import Trial
-from tmaze_analysis.memory import N_PERMUTATIONS, arm_frequencies, memory_statistic
+from tmaze_analysis.intervals import bootstrap_ci
+from tmaze_analysis.memory import (
+    N_PERMUTATIONS,
+    arm_frequencies,
+    markov_null_statistic,
+    memory_statistic,
+    paired_memory_test,
+)
+from tmaze_analysis.reactive import (
+    agent_twins,
+    blind_drive,
+    memoryless_chooser,
+    outcome_rows,
+    own_pace_trials,
+    paired_test_power,
+)
 from tmaze_controller.policy import WithReflex
-from tmaze_sim.batch import BatchSimulator
+from tmaze_sim.batch import DEFAULT_TASK, BatchSimulator
 from tmaze_sim.oracle import OraclePolicy, max_laps
 from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.rollout import run_trials
 from tmaze_sim.task import N_ARMS
+from tmaze_sim.task_config import TaskConfig
 
 PERFECT_STREAM, MEMORYLESS_STREAM = 0, 1
 UNIFORM = np.full(N_ARMS, 1 / N_ARMS)
@@ -51,7 +67,11 @@ def memoryless_arms(seed: int, p: np.ndarray, n_laps: int) -> list[int]:
 
 
 def run_oracle(
-    orders: Mapping[str, Sequence[list[int]]], seeds: np.ndarray, max_steps: int, nthread: int = 0
+    orders: Mapping[str, Sequence[list[int]]],
+    seeds: np.ndarray,
+    max_steps: int,
+    nthread: int = 0,
+    task: TaskConfig = DEFAULT_TASK,
 ) -> dict[str, list[TrialOutcome]]:
     """Every named baseline's arm lists (one per seed) on the oracle, all in one batch;
     {name: outcomes in seed order}."""
@@ -60,9 +80,9 @@ def run_oracle(
     rows = [list(o) for name in names for o in orders[name]]
     if len(rows) != len(names) * len(seeds):
         raise ValueError("every baseline needs one arm list per seed")
-    sim = BatchSimulator(len(rows), max_steps=max_steps, nthread=nthread)
+    sim = BatchSimulator(len(rows), max_steps=max_steps, nthread=nthread, task=task)
     # the oracle drives the same robot as the agents, reflex included
-    policy = WithReflex(OraclePolicy(rows), len(rows))
+    policy = WithReflex(OraclePolicy(rows), len(rows), task)
     outcomes = run_trials(sim, policy, np.tile(seeds, len(names)))
     k = len(seeds)
     return {name: outcomes[i * k : (i + 1) * k] for i, name in enumerate(names)}
@@ -74,9 +94,10 @@ def behaviour_summary(
     sequences: Sequence[Sequence[int]],
     reflex: Sequence[float | None] = (),
 ) -> dict[str, Any]:
-    """Mean and sd of fitness and steps over trials, mean distinct rewards and repeats (from the
-    reward sequences), how many trials collected all four rewards, and the mean fraction of
-    steps on which the reflex changed the command (over the trials that report it)."""
+    """Mean, sd and bootstrap 95 % interval of the mean (trials resampled) of fitness and steps,
+    mean distinct rewards and repeats (from the reward sequences), how many trials collected all
+    four rewards, and the mean fraction of steps on which the reflex changed the command (over
+    the trials that report it)."""
     f, s = np.asarray(fitness, float), np.asarray(steps, float)
     r = np.array([x for x in reflex if x is not None], float)
     rewards = np.array([len(set(q)) for q in sequences], float)
@@ -91,8 +112,10 @@ def behaviour_summary(
     return {
         "fitness_mean": mean(f),
         "fitness_sd": sd(f),
+        "fitness_ci95": bootstrap_ci(f),
         "steps_mean": mean(s),
         "steps_sd": sd(s),
+        "steps_ci95": bootstrap_ci(s),
         "rewards_mean": mean(rewards),
         "repeats_mean": mean(repeats),
         "n_all_rewards": int((rewards == N_ARMS).sum()),
@@ -133,13 +156,19 @@ def baselines(
     seeds: Sequence[int] | np.ndarray,
     max_steps: int,
     *,
+    genomes: Mapping[str, np.ndarray] | None = None,
     n_permutations: int = N_PERMUTATIONS,
     seed: int = 0,
     nthread: int = 0,
+    task: TaskConfig = DEFAULT_TASK,
 ) -> dict[str, Any]:
-    """The three baselines on these trial seeds and timeout. ``memoryless_agent`` pools the
+    """The oracle's three baselines and the blind robot on these trial seeds and timeout, and,
+    with each agent's genome, its reactive controls (`tmaze_analysis.reactive`): ``state_reset``
+    and ``memoryless_own_pace`` per agent, and ``paired`` per agent, the paired memory test of
+    the agent against its state-reset twin with the test's power. ``memoryless_agent`` pools the
     agents' own-frequency baselines and keeps each under ``agents``; an agent without a reward
-    entry has no frequencies, and its baseline draws uniformly (``frequencies_from``)."""
+    entry has no frequencies, and its baseline draws uniformly (``frequencies_from``). Every
+    baseline keeps its per-trial outcomes (``trials``)."""
     trial_seeds = np.asarray(seeds, np.int64)
     n_laps = max_laps(max_steps)
     freqs: dict[str, np.ndarray] = {}
@@ -156,13 +185,25 @@ def baselines(
     }
     for agent, p in freqs.items():
         orders[f"agent:{agent}"] = [memoryless_arms(s, p, n_laps) for s in trial_seeds]
-    outcomes = run_oracle(orders, trial_seeds, max_steps, nthread)
+    outcomes = run_oracle(orders, trial_seeds, max_steps, nthread, task)
+    speed, tuning, blind = blind_drive(trial_seeds, max_steps, nthread=nthread, task=task)
+    outcomes["blind_drive"] = blind.outcomes
+    twins = agent_twins(genomes, trial_seeds, max_steps, nthread, task) if genomes else {}
+    for agent, pair in twins.items():
+        outcomes[f"reset:{agent}"] = pair["state_reset"].outcomes
+        p = freqs.get(agent, UNIFORM)
+        own = own_pace_trials(
+            pair["intact"], memoryless_chooser(p), max_steps, time_weight=task.fitness_time_weight
+        )
+        outcomes[f"own_pace:{agent}"] = own
 
     def summary(name: str) -> dict[str, Any]:
         sequences = [o.reward_sequence for o in outcomes[name]]
         return {
             **outcomes_behaviour(outcomes[name]),
             "memory": memory_statistic(sequences, n_permutations, seed),
+            "markov": markov_null_statistic(sequences),
+            "trials": outcome_rows(outcomes[name]),
         }
 
     per_agent = {
@@ -174,14 +215,49 @@ def baselines(
         for agent in freqs
     }
     pooled = [o for agent in freqs for o in outcomes[f"agent:{agent}"]]
-    return {
+    result: dict[str, Any] = {
+        "task": task.to_dict(),
         "seeds": [int(s) for s in trial_seeds],
         "max_steps": int(max_steps),
         "arms_drawn_per_trial": n_laps,
         "perfect_memory": summary("perfect_memory"),
         "memoryless_uniform": summary("memoryless_uniform"),
         "memoryless_agent": {**outcomes_behaviour(pooled), "agents": per_agent},
+        "blind_drive": {
+            **summary("blind_drive"),
+            "speed": speed,
+            "tuning_fitness": tuning,
+            "tuning_seeds": "tmaze_analysis.reactive.tuning_seeds(20)",
+        },
     }
+    if twins:
+        result["state_reset"] = {a: summary(f"reset:{a}") for a in twins}
+        result["memoryless_own_pace"] = {
+            a: {**summary(f"own_pace:{a}"), "agent_arm_frequencies": [float(v) for v in freqs[a]]}
+            for a in twins
+        }
+        result["agent_rerun"] = {
+            a: summary_of(pair["intact"].outcomes) for a, pair in twins.items()
+        }
+        result["paired"] = {
+            a: {
+                **paired_memory_test(
+                    [o.reward_sequence for o in pair["intact"].outcomes],
+                    [o.reward_sequence for o in pair["state_reset"].outcomes],
+                    [o.fitness for o in pair["intact"].outcomes],
+                    [o.fitness for o in pair["state_reset"].outcomes],
+                    seed,
+                ),
+                "power": paired_test_power(pair["intact"], freqs[a], max_steps, seed=seed),
+            }
+            for a, pair in twins.items()
+        }
+    return result
+
+
+def summary_of(outcomes: Sequence[TrialOutcome]) -> dict[str, Any]:
+    """`outcomes_behaviour` with the per-trial outcomes kept."""
+    return {**outcomes_behaviour(outcomes), "trials": outcome_rows(outcomes)}
 
 
 def fitness_comparison(

@@ -47,7 +47,13 @@ from tmaze_analysis.ablation_stats import (
     write_ablation_markdown,
 )
 from tmaze_analysis.baselines import agent_behaviour, baselines, fitness_comparison
-from tmaze_analysis.controls import SensedTrial, control_description, control_sources
+from tmaze_analysis.controls import (
+    ROUTE_CONTROL_SOURCES,
+    SensedTrial,
+    control_description,
+    control_sources,
+    oracle_path_decoding,
+)
 from tmaze_analysis.curves import evolution_curves
 from tmaze_analysis.decoding import (
     Trial,
@@ -63,11 +69,21 @@ from tmaze_analysis.figures import (
     plot_trajectory,
     plot_transition_diagrams,
 )
-from tmaze_analysis.memory import ALPHA, memory_statistic, memory_verdict
+from tmaze_analysis.intervals import holm
+from tmaze_analysis.memory import (
+    ALPHA,
+    markov_null_statistic,
+    memory_statistic,
+    memory_verdict,
+    paired_verdict,
+)
 from tmaze_analysis.order import order_effects
 from tmaze_analysis.trajectory import SEGMENT_ROUTES, SIGNIFICANCE, trajectory_coding
+from tmaze_evolver.provenance import provenance as provenance_of
+from tmaze_sim.batch import DEFAULT_TASK
 from tmaze_sim.maze import DEFAULT_MAZE
 from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.task_config import TaskConfig
 
 N_TRAIN = 15
 
@@ -146,11 +162,18 @@ def jsonable(obj: Any) -> Any:
 
 
 # --- verdicts ------------------------------------------------------------------------------
-def verdict(ours: float | None, paper: float, metric: Metric) -> str:
-    """'similar' within tolerance, else 'better' or 'worse' in the metric's direction."""
+def verdict(
+    ours: float | None, paper: float, metric: Metric, ci: Sequence[float | None] | None = None
+) -> str:
+    """'similar' when the paper's value lies in our 95 % interval (or, without one, within the
+    metric's tolerance), else 'better' or 'worse' in the metric's direction."""
     if ours is None or not math.isfinite(ours):
         return "n/a"
-    if abs(ours - paper) <= metric.tolerance:
+    low, high = ci if ci else (None, None)
+    if low is not None and high is not None and math.isfinite(low) and math.isfinite(high):
+        if low <= paper <= high:
+            return "similar"
+    elif abs(ours - paper) <= metric.tolerance:
         return "similar"
     return "better" if (ours > paper) == metric.higher_is_better else "worse"
 
@@ -181,15 +204,21 @@ def fmt(value: float | None, decimals: int) -> str:
 Row = list[str]
 
 
-def metric_row(section: str, key: str, ours: float | None, paper: float) -> Row:
-    """Section, metric, ours, paper, verdict."""
+def metric_row(
+    section: str,
+    key: str,
+    ours: float | None,
+    paper: float,
+    ci: Sequence[float | None] | None = None,
+) -> Row:
+    """Section, metric, ours (with its 95 % CI where there is one), paper, verdict."""
     m = METRICS[key]
     return [
         section,
         m.label,
-        fmt(ours, m.decimals),
+        fmt(ours, m.decimals) + (f" {interval(ci, m.decimals)}" if ci else ""),
         fmt(paper, m.decimals),
-        verdict(ours, paper, m),
+        verdict(ours, paper, m, ci),
     ]
 
 
@@ -273,23 +302,29 @@ def not_comparable(setting: Mapping[str, Any]) -> str | None:
     )
 
 
-def beyond(p_rnn_beyond: float | None) -> bool:
-    """Whether the paired permutation test finds the evolved network better than a control."""
-    return p_rnn_beyond is not None and p_rnn_beyond < SIGNIFICANCE
+def beyond(control: Mapping[str, Any]) -> bool:
+    """Whether the paired permutation test finds the evolved network better than a control
+    (Holm-adjusted across the family of comparisons where it was)."""
+    p = control.get("p_rnn_beyond_holm", control.get("p_rnn_beyond"))
+    return p is not None and p < SIGNIFICANCE
 
 
 def spatial_verdict(pooled: Mapping[str, Any], controls: Mapping[str, Any]) -> str:
     """The evolved network's % exact against its controls' and the majority baseline's."""
     inputs, unevolved = controls["inputs"], controls["unevolved"]
+    clock = controls.get("lap_clock")
     head = (
         f"RNN {fmt(pooled['percent_exact'], 1)} % vs inputs {fmt(inputs['percent_exact'], 1)} %, "
         f"unevolved {fmt(unevolved['percent_exact'], 1)} %"
+        + (f", lap clock {fmt(clock['percent_exact'], 1)} %" if clock else "")
     )
-    if not beyond(controls["majority"]["p_rnn_beyond"]):
+    if not beyond(controls["majority"]):
         tail = "no place code beyond always guessing the most frequent bin"
-    elif not beyond(inputs["p_rnn_beyond"]):
+    elif not beyond(inputs):
         tail = "no place code beyond the sensors"
-    elif not beyond(unevolved["p_rnn_beyond"]):
+    elif clock and not beyond(clock):
+        tail = "no place code beyond a clock of the lap (its route and time, no sensing)"
+    elif not beyond(unevolved):
         tail = "place code beyond the sensors, but no more than an unevolved network's"
     else:
         tail = "place code beyond the sensors and beyond an unevolved network"
@@ -312,8 +347,8 @@ def route_verdict(seg: Mapping[str, Any]) -> str:
     if few := too_few_laps(seg):
         return few
     head = f"RNN {fmt(seg['balanced_accuracy'], 1)} % (p {fmt(seg['p_permutation'], 4)})"
-    if not seg["coded"]:
-        return f"{head}: no route code"
+    if seg.get("p_permutation_holm", seg["p_permutation"]) >= SIGNIFICANCE:
+        return f"{head}: no route code (Holm-adjusted p {fmt(seg.get('p_permutation_holm'), 4)})"
     controls = seg.get("controls")
     if not controls:
         return f"{head}: route code (no controls)"
@@ -322,9 +357,9 @@ def route_verdict(seg: Mapping[str, Any]) -> str:
         f" vs inputs {fmt(inputs['balanced_accuracy'], 1)} %, "
         f"unevolved {fmt(unevolved['balanced_accuracy'], 1)} %"
     )
-    if not beyond(inputs["p_rnn_beyond"]):
+    if not beyond(inputs):
         return f"{head}: route code, but none beyond the sensors"
-    if not beyond(unevolved["p_rnn_beyond"]):
+    if not beyond(unevolved):
         return f"{head}: route code beyond the sensors, but no more than an unevolved network's"
     return f"{head}: route code beyond the sensors and beyond an unevolved network"
 
@@ -333,7 +368,7 @@ def spatial_rows(spatial: Mapping[str, Any], setting: Mapping[str, Any]) -> list
     """Pooled spatial decoding against the paper's (when comparable) and against the controls."""
     pooled = spatial["pooled"]
     rows = [
-        metric_row("spatial decoding", k, pooled[k], v)
+        metric_row("spatial decoding", k, pooled[k], v, pooled.get(f"{k}_ci95"))
         for k, v in PAPER["spatial_decoding"].items()
     ]
     if reason := not_comparable(setting):
@@ -361,7 +396,8 @@ def trajectory_rows(traj: Mapping[str, Any], setting: Mapping[str, Any]) -> list
         section = f"trajectory {seg} ({ours['kind']})"
         few = too_few_laps(ours)
         metrics = [
-            metric_row(section, k, ours[k], paper[k]) for k in ("correct_percent", "bins_off")
+            metric_row(section, k, ours[k], paper[k], ours.get(f"{k}_ci95"))
+            for k in ("correct_percent", "bins_off")
         ]
         for row in metrics:
             row[-1] = few or reason or row[-1]
@@ -562,9 +598,10 @@ VERDICT_STYLE = {
 }
 
 
-SPATIAL_COLUMNS = (  # header, key, decimals
-    ("% exact", "percent_exact", 1),
-    ("mean error (bins)", "mean_error_bins", 2),
+SPATIAL_COLUMNS = (  # header, key, decimals; a key with a `key`_ci95 shows its interval
+    ("% exact per trial and bin [95 % CI]", "percent_exact", 1),
+    ("% exact per bin, trials averaged [95 % CI]", "percent_exact_bin_average", 1),
+    ("mean error (bins) [95 % CI]", "mean_error_bins", 2),
     ("mean error (m)", "mean_error_m", 3),
     ("chance % exact", "chance_percent_exact", 1),
     ("chance error (bins)", "chance_mean_error_bins", 2),
@@ -573,13 +610,18 @@ SPATIAL_COLUMNS = (  # header, key, decimals
 
 def spatial_row(name: str, summary: Mapping[str, Any]) -> Row:
     """One line of the spatial decoding table."""
-    values = [fmt(summary.get(key), d) for _, key, d in SPATIAL_COLUMNS]
+    values = [
+        fmt(summary.get(key), d)
+        + (f" {interval(summary[f'{key}_ci95'], d)}" if f"{key}_ci95" in summary else "")
+        for _, key, d in SPATIAL_COLUMNS
+    ]
     return [name, *values, str(summary.get("n_predictions", "")), str(summary["n_test_trials"])]
 
 
 CONTROL_NAMES = {  # results key -> row name
     "inputs": "control: the network's 91 inputs",
     "unevolved": "control: unevolved network",
+    "lap_clock": "control: lap clock (route and time, no sensing)",
     "majority": "baseline: most frequent training bin",
 }
 
@@ -600,7 +642,8 @@ def spatial_blocks(spatial: Mapping[str, Any], figures: Mapping[str, Path]) -> l
     for key, name in CONTROL_NAMES.items():
         if key in controls:
             c = controls[key]
-            rows.append([*spatial_row(name, c), fmt(c["p_rnn_beyond"], 4)])
+            p = f"{fmt(c['p_rnn_beyond'], 4)} (Holm {fmt(c.get('p_rnn_beyond_holm'), 4)})"
+            rows.append([*spatial_row(name, c), p])
     rows.append([*spatial_row("paper", {**PAPER["spatial_decoding"], "n_test_trials": 25}), ""])
     text = (
         "Each agent's test bins are decoded against the mean bin-activity matrix of its "
@@ -612,15 +655,46 @@ def spatial_blocks(spatial: Mapping[str, Any], figures: Mapping[str, Path]) -> l
     if controls:
         text += (
             " Controls, decoded by the same rule from the same trials: the 91 inputs the "
-            "network received (rebuilt from the recorded sensors), and an unevolved network "
-            "(a genome of the GA's initial population) run offline on those inputs. p (RNN "
-            "beyond): one-sided paired permutation test, test trials swapped between the "
-            f"evolved network and the control. **{spatial_verdict(pooled, controls)}.**"
+            "network received (rebuilt from the recorded sensors), an unevolved network "
+            "(a genome of the GA's initial population) run offline on those inputs, and a lap "
+            "clock with no sensing at all (the route of the lap and the steps since it began), "
+            "which decodes place as well as the paths repeat. p (RNN beyond): one-sided paired "
+            "permutation test, test trials swapped between the evolved network and the "
+            'control, Holm-adjusted across the controls. The paper\'s "58 % of the bins" '
+            "is read both ways: over every test trial and bin, and per bin averaged over the "
+            "test trials that visited it. Intervals: bootstrap 95 % CIs, test trials "
+            f"resampled. **{spatial_verdict(pooled, controls)}.**"
         )
+    paths: list[Block] = []
+    if oracle := spatial.get("oracle_paths"):
+        named = {
+            "the network's 91 inputs": oracle["inputs"],
+            "unevolved network, open loop": oracle["unevolved"],
+            **{f"{a}'s network, open loop": s for a, s in oracle["agents"].items()},
+        }
+        paths = [
+            Paragraph(
+                "The same decoding on the oracle's centre-line paths (perfect memory, the "
+                f"demo's {oracle['n_trials']} seeds and timeout, the same split), each network "
+                "run open loop on the oracle's inputs: paths that repeat this well are decoded "
+                "from the sensors alone, so a network shows a place code of its own only if it "
+                "decodes beyond its inputs here too."
+            ),
+            Table(
+                [
+                    "source (oracle paths)",
+                    *(h for h, _, _ in SPATIAL_COLUMNS),
+                    "predictions",
+                    "test trials",
+                ],
+                [spatial_row(name, summary) for name, summary in named.items()],
+            ),
+        ]
     return [
         Heading("Spatial decoding"),
         Paragraph(text),
         Table(header, rows),
+        *paths,
         *figure_blocks(figures, ("bin_error_map", "activity_heatmaps")),
     ]
 
@@ -704,7 +778,7 @@ def evolution_blocks(evo: Mapping[str, Any], figures: Mapping[str, Path]) -> lis
     chosen = "; ".join(
         f"generation {a['generation']}: training {fmt(a['training_fitness'], 2)}, "
         f"{a['validation_trials']} fresh seeds {fmt(a['validation_fitness_mean'], 2)} "
-        f"± {fmt(a['validation_fitness_sd'], 2)}"
+        f"± {fmt(a['validation_fitness_sd'], 2)} (sd)"
         for a in agents
     )
     return [
@@ -733,32 +807,50 @@ def ablation_blocks(table: Mapping[str, Any], figures: Mapping[str, Path]) -> li
 
 
 def memory_rows(memory: Mapping[str, Any]) -> list[Row]:
-    """Per agent: does it revisit arms less than a memoryless chooser would (the paper's claim
-    of working memory for visited rewards)?"""
+    """Per agent: does its network carry memory of the visited arms (the paper's claim of
+    working memory)? Decided by the paired test against its state-reset twin where it ran
+    (Holm-adjusted across agents), else by the independent-arms statistic, labelled so."""
     rows = []
     for agent, m in memory.items():
-        if m["n_laps"]:
+        if "paired" in m and m["paired"]["n_pairs"]:
+            shows = m["p_paired_holm"] < ALPHA
+            low, high = m["paired"]["revisit_difference_ci95"]
+            ours = (
+                f"{'yes' if shows else 'no'} (reset twin revisits "
+                f"{fmt(m['paired']['revisit_difference_mean'], 2)} more, 95 % CI {fmt(low, 2)} "
+                f"to {fmt(high, 2)}; Holm p = {fmt(m['p_paired_holm'], 3)})"
+            )
+            label = f"fewer revisits than its state-reset twin, paired (Holm p < {ALPHA})"
+        elif m["n_laps"]:
             shows = m["p_permutation"] < ALPHA
             ours = f"{'yes' if shows else 'no'} ({memory_verdict(m).split(':')[0]})"
-            judged = agreement(shows, True)
+            label = (
+                f"fewer revisits than memoryless with its arm frequencies (p < {ALPHA}; "
+                "no reset twin: body and doors not controlled)"
+            )
         else:
-            ours, judged = "n/a (no lap after a first reward)", "n/a"
-        label = f"fewer revisits than memoryless with its arm frequencies (p < {ALPHA})"
-        rows.append([f"memory: {agent}", label, ours, "yes (working memory)", judged])
+            rows.append([f"memory: {agent}", "revisits", "n/a (no lap after a first reward)",
+                         "yes (working memory)", "n/a"])  # fmt: skip
+            continue
+        rows.append(
+            [f"memory: {agent}", label, ours, "yes (working memory)", agreement(shows, True)]
+        )
     return rows
 
 
 BEHAVIOUR_HEADER = [
     "",
-    "fitness",
-    "steps",
+    "fitness: mean ± sd [95 % CI]",
+    "steps: mean ± sd",
     "rewards",
     "repeats",
     "all four",
     "reflex active",
-    "revisit prob.",
-    "memoryless null",
+    "revisit prob. [95 % CI]",
+    "independent-arms null",
     "p (perm.)",
+    "previous-arm null",
+    "p (Markov)",
     "laps",
     "trials",
 ]
@@ -769,45 +861,124 @@ def percent(fraction: float | None) -> str:
     return "n/a" if fraction is None or not math.isfinite(fraction) else f"{100 * fraction:.1f} %"
 
 
+def interval(ci: Sequence[float | None] | None, decimals: int) -> str:
+    """A 95 % interval as '[low, high]'."""
+    low, high = ci if ci else (None, None)
+    return f"[{fmt(low, decimals)}, {fmt(high, decimals)}]"
+
+
+def exact(summary: Mapping[str, Any]) -> str:
+    """A decoding summary's % exact with its interval, where it has one."""
+    ci = summary.get("percent_exact_ci95")
+    return fmt(summary["percent_exact"], 1) + (f" {interval(ci, 1)}" if ci else "")
+
+
+def with_interval(values: Mapping[str, Any], name: str, decimals: int) -> str:
+    """`name`_mean and its `name`_ci95 as 'mean [low, high]'."""
+    return (
+        f"{fmt(values[f'{name}_mean'], decimals)} {interval(values.get(f'{name}_ci95'), decimals)}"
+    )
+
+
 def behaviour_row(name: str, s: Mapping[str, Any], m: Mapping[str, Any]) -> Row:
-    """One line of the behaviour table: a summary and its memory statistic."""
+    """One line of the behaviour table: a summary and its memory statistics."""
+    markov = m.get("markov") or s.get("markov") or {}
     return [
         name,
-        f"{fmt(s['fitness_mean'], 2)} ± {fmt(s['fitness_sd'], 2)}",
+        f"{fmt(s['fitness_mean'], 2)} ± {fmt(s['fitness_sd'], 2)} "
+        + interval(s.get("fitness_ci95"), 2),
         f"{fmt(s['steps_mean'], 0)} ± {fmt(s['steps_sd'], 0)}",
         fmt(s["rewards_mean"], 2),
         fmt(s["repeats_mean"], 2),
         f"{s['n_all_rewards']} of {s['n_trials']}",
         percent(s.get("reflex_active_fraction_mean")),
-        fmt(m["observed"], 2),
+        f"{fmt(m['observed'], 2)} {interval(m.get('observed_ci95'), 2)}",
         fmt(m["null_mean"], 2),
         fmt(m["p_permutation"], 3),
+        fmt(markov.get("null_mean"), 2),
+        fmt(markov.get("p_markov"), 3),
         str(m["n_laps"]),
         str(s["n_trials"]),
     ]
 
 
+PAIRED_HEADER = [
+    "agent",
+    "fitness: agent / reset twin",
+    "fitness difference [95 % CI]",
+    "p (fitness)",
+    "revisits per lap: agent / reset twin",
+    "revisit difference [95 % CI]",
+    "p (paired)",
+    "Holm p",
+    "pairs",
+    "trials for 80 % power",
+    "the network carries memory",
+]
+
+
+def paired_rows(results: Mapping[str, Any]) -> list[Row]:
+    """One row per agent with a state-reset twin: the paired memory test."""
+    rows = []
+    base = results.get("baselines", {})
+    for agent, m in results["memory"].items():
+        if "paired" not in m:
+            continue
+        t = m["paired"]
+        twin = base["state_reset"][agent]
+        rerun = base["agent_rerun"][agent]
+        n80 = t["power"]["n_for_80_percent"]
+        rows.append(
+            [
+                agent,
+                f"{fmt(rerun['fitness_mean'], 2)} / {fmt(twin['fitness_mean'], 2)}",
+                with_interval(t, "fitness_difference", 2),
+                fmt(t["p_paired_fitness"], 3),
+                f"{fmt(t['revisit_rate_agent'], 2)} / {fmt(t['revisit_rate_twin'], 2)}",
+                with_interval(t, "revisit_difference", 2),
+                fmt(t["p_paired"], 3),
+                fmt(m["p_paired_holm"], 3),
+                str(t["n_pairs"]),
+                "more than tried" if n80 is None else str(n80),
+                "yes" if m["p_paired_holm"] < ALPHA else "no",
+            ]
+        )
+    return rows
+
+
 def behaviour_blocks(results: Mapping[str, Any]) -> list[Block]:
-    """Each agent's fitness, steps and memory beside the oracle baselines, with verdicts."""
+    """Each agent's fitness, steps and memory beside the baselines and reactive controls, the
+    paired memory test, and verdicts."""
     behaviour, memory = results["behaviour"], results["memory"]
     base = results.get("baselines")
     rows = [behaviour_row(f"**{a}**", behaviour[a], memory[a]) for a in memory]
     text = [
         Paragraph(
-            "Revisit probability: the share of reward entries after each trial's first whose "
-            "arm was entered before in the trial. Memoryless null: what a chooser drawing every "
-            "lap's arm from the agent's own arm frequencies would revisit on the same laps. "
-            "p: one-sided, the agent's laps permuted across trials "
-            f"({next(iter(memory.values()))['n_permutations']} permutations; arm frequencies "
-            "and lap counts kept). Permuting within a trial would change nothing: a trial's "
-            "revisits are its laps minus its distinct arms in any order."
+            "Fitness: mean ± sd over trials, then the bootstrap 95 % confidence interval of the "
+            "mean (trials resampled); the paper's ± figures are 95 % CIs. Revisit probability: "
+            "the share of reward entries after each trial's first whose arm was entered before "
+            "in the trial, with its 95 % CI. Independent-arms null: what a chooser drawing every "
+            "lap's arm from the agent's own arm frequencies would revisit on the same laps; p: "
+            "one-sided, the agent's laps permuted across trials "
+            f"({next(iter(memory.values()))['n_permutations']} permutations). Previous-arm "
+            "null: the same chooser conditioned on the arm of the lap before (a robot whose body "
+            "alternates sides is not memory); p from its martingale z. Neither null controls "
+            "for what the body and the doors carry from lap to lap: the paired test below does."
         )
     ]
+    paired: list[Block] = []
     if base:
         own = base["memoryless_agent"]["agents"]
-        named = {f"memoryless, {a}'s arm frequencies": own[a] for a in own}
-        named["memoryless uniform"] = base["memoryless_uniform"]
-        named["perfect memory"] = base["perfect_memory"]
+        named = {f"memoryless (oracle), {a}'s arm frequencies": own[a] for a in own}
+        named["memoryless uniform (oracle)"] = base["memoryless_uniform"]
+        named["perfect memory (oracle)"] = base["perfect_memory"]
+        named[f"blind drive ({base['blind_drive']['speed']:g} rad/s, no network)"] = base[
+            "blind_drive"
+        ]
+        for a, s in base.get("state_reset", {}).items():
+            named[f"{a}, state reset at every lap"] = s
+        for a, s in base.get("memoryless_own_pace", {}).items():
+            named[f"memoryless at {a}'s own pace"] = s
         rows += [behaviour_row(name, s, s["memory"]) for name, s in named.items()]
         perfect = base["perfect_memory"]
         text.append(
@@ -815,7 +986,10 @@ def behaviour_blocks(results: Mapping[str, Any]) -> list[Block]:
                 "Baselines: the oracle navigator (true pose, corridor centre lines) driven by "
                 f"the arm choices named, on the demo's {len(base['seeds'])} trial seeds with its "
                 f"{base['max_steps']}-step timeout; they show what the choice of arms alone is "
-                "worth at the oracle's speed."
+                "worth at the oracle's speed. Reactive controls: the blind robot (no network, "
+                "both wheels at the best constant speed of a small grid, chosen on other seeds, "
+                "through the reflex); each agent with its network state zeroed whenever it leaves "
+                "home; memoryless arm choices at the agent's own lap times."
                 + (
                     ""
                     if perfect["n_all_rewards"] == perfect["n_trials"]
@@ -825,9 +999,24 @@ def behaviour_blocks(results: Mapping[str, Any]) -> list[Block]:
                 )
             )
         )
+        if rows_paired := paired_rows(results):
+            paired = [
+                Heading("Does the network carry memory? The paired test"),
+                Paragraph(
+                    "Each agent against itself with its network state zeroed at every lap start, "
+                    "trial for trial on the same seeds: whatever the body, the reflex and the "
+                    "doors carry from lap to lap, both keep; only the network's memory is gone. "
+                    "Differences: the twin's revisits per lap less the agent's, the agent's "
+                    "fitness less the twin's, with bootstrap 95 % CIs over pairs; p: one-sided "
+                    "sign-flip permutation; Holm: adjusted across agents. Power: the least "
+                    "number of trials (of 5, 10, 20, 40) at which this test detects perfect "
+                    "memory against memoryless choices at the agent's own pace 80 % of the time."
+                ),
+                Table(PAIRED_HEADER, rows_paired),
+            ]
     for agent, m in memory.items():
         mine = behaviour[agent]
-        line = f"**{agent}**: fitness {fmt(mine['fitness_mean'], 2)} ± {fmt(mine['fitness_sd'], 2)}"
+        line = f"**{agent}**: fitness {with_interval(mine, 'fitness', 2)} (95 % CI)"
         if base:
             own = base["memoryless_agent"]["agents"][agent]
             line += (
@@ -835,11 +1024,18 @@ def behaviour_blocks(results: Mapping[str, Any]) -> list[Block]:
                 f"frequencies ({fmt(own['fitness_mean'], 2)}), "
                 f"{fitness_comparison(mine, base['memoryless_uniform'])} memoryless "
                 f"uniform ({fmt(base['memoryless_uniform']['fitness_mean'], 2)}), "
+                f"{fitness_comparison(mine, base['blind_drive'])} the blind robot "
+                f"({fmt(base['blind_drive']['fitness_mean'], 2)}), "
                 f"{fitness_comparison(mine, base['perfect_memory'])} perfect memory "
                 f"({fmt(base['perfect_memory']['fitness_mean'], 2)}) (Welch's t-tests, p < 0.05)"
             )
-        text.append(Paragraph(f"{line}. {memory_verdict(m).capitalize()}."))
-    return [Heading("Behaviour and memory"), Table(BEHAVIOUR_HEADER, rows), *text]
+        verdict = (
+            paired_verdict(m["paired"], m["p_paired_holm"])
+            if "paired" in m
+            else memory_verdict(m) + " (independent-arms null only)"
+        )
+        text.append(Paragraph(f"{line}. {verdict[0].upper()}{verdict[1:]}."))
+    return [Heading("Behaviour and memory"), Table(BEHAVIOUR_HEADER, rows), *text, *paired]
 
 
 def figure_blocks(figures: Mapping[str, Path], names: Sequence[str]) -> list[Block]:
@@ -961,16 +1157,97 @@ def html_page(blocks: Sequence[Block]) -> str:
     )
 
 
+def summary_rows(results: Mapping[str, Any]) -> list[Row]:
+    """The headline of a study, one column per agent: fitness against the reactive controls,
+    the paired memory test beside the other nulls, and place decoding against its controls,
+    every figure with its 95 % interval (what the README's results tables show)."""
+    memory, behaviour = results["memory"], results["behaviour"]
+    base = results.get("baselines", {})
+    spatial = results["spatial_decoding"]
+    agents = list(memory)
+
+    def each(cell: Callable[[str], str]) -> list[str]:
+        return [cell(a) for a in agents]
+
+    def fit(s: Mapping[str, Any]) -> str:
+        return with_interval(s, "fitness", 2)
+
+    rows = [["fitness (demo, mean [95 % CI])", *each(lambda a: fit(behaviour[a]))]]
+    if "state_reset" in base:
+        rows += [
+            ["its state-reset twin", *each(lambda a: fit(base["state_reset"][a]))],
+            ["memoryless at its own pace", *each(lambda a: fit(base["memoryless_own_pace"][a]))],
+        ]
+    if "blind_drive" in base:
+        blind = base["blind_drive"]
+        rows.append(
+            [f"blind robot ({blind['speed']:g} rad/s, no network)", *each(lambda a: fit(blind))]
+        )
+        rows.append(["perfect memory (oracle)", *each(lambda a: fit(base["perfect_memory"]))])
+        rows.append(
+            ["memoryless uniform (oracle)", *each(lambda a: fit(base["memoryless_uniform"]))]
+        )
+    if all("paired" in memory[a] for a in agents):
+        rows += [
+            [
+                "revisits per lap: agent / reset twin, difference [95 % CI]",
+                *each(
+                    lambda a: (
+                        f"{fmt(memory[a]['paired']['revisit_rate_agent'], 2)} / "
+                        f"{fmt(memory[a]['paired']['revisit_rate_twin'], 2)}, "
+                        + with_interval(memory[a]["paired"], "revisit_difference", 2)
+                    )
+                ),
+            ],
+            [
+                "paired test: p (Holm p)",
+                *each(
+                    lambda a: (
+                        f"{fmt(memory[a]['p_paired'], 3)} ({fmt(memory[a]['p_paired_holm'], 3)})"
+                    )
+                ),
+            ],
+            [
+                "the network carries memory",
+                *each(lambda a: "yes" if memory[a]["p_paired_holm"] < ALPHA else "no"),
+            ],
+        ]
+
+    def p_holm(a: str, key: str) -> str:
+        return f"{fmt(memory[a][key], 3)} ({fmt(memory[a].get(f'{key}_holm'), 3)})"
+
+    rows.append(["independent-arms null: p (Holm p)", *each(lambda a: p_holm(a, "p_permutation"))])
+    rows.append(["previous-arm null: p", *each(lambda a: fmt(memory[a]["markov"]["p_markov"], 3))])
+    place = spatial["agents"]
+    rows.append(["place decoding, % exact [95 % CI]", *each(lambda a: exact(place[a]))])
+    for key, name in (("inputs", "its inputs"), ("lap_clock", "the lap clock")):
+        if key in spatial.get("controls", {}):
+            control: Mapping[str, Any] = spatial["controls"][key]["agents"]
+            rows.append([f"place decoding from {name}", *[exact(control[a]) for a in agents]])
+    if oracle := spatial.get("oracle_paths"):
+        inputs = exact(oracle["inputs"])
+        rows.append(
+            [
+                "on the oracle's paths: its network open loop / the inputs",
+                *each(lambda a: f"{exact(oracle['agents'][a])} / {inputs}"),
+            ]
+        )
+    return [["", *agents], *rows]
+
+
 def build_report(
     results: Mapping[str, Any], figures: Mapping[str, Path], out_dir: Path
 ) -> tuple[Path, Path]:
-    """Write report.md and report.html into out_dir; returns their paths."""
+    """Write report.md, report.html and summary.md (`summary_rows`) into out_dir; returns the
+    report's two paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     blocks = report_blocks(results, figures)
     md, page = out_dir / "report.md", out_dir / "report.html"
     md.write_text(markdown(blocks, out_dir), encoding="utf-8")
     page.write_text(html_page(blocks), encoding="utf-8")
+    header, *rows = summary_rows(results)
+    (out_dir / "summary.md").write_text(markdown([Table(header, rows)], out_dir), encoding="utf-8")
     return md, page
 
 
@@ -1003,12 +1280,19 @@ def analyze(
     n_train: int = N_TRAIN,
     baseline_seeds: Sequence[int] | np.ndarray | None = None,
     baseline_steps: int | None = None,
+    genomes: Mapping[str, np.ndarray] | None = None,
+    provenance: Mapping[str, Any] | None = None,
+    task: TaskConfig = DEFAULT_TASK,
 ) -> dict[str, Any]:
     """Run every analysis, write figures, results.json and the report; return the results.
 
     `ablation`: {condition: {"fitness": values, "steps": values}}. With `baseline_seeds` and
-    `baseline_steps` (the demo's trial seeds and timeout) the oracle baselines run too. Returns
-    the JSON-ready results exactly as written to results.json.
+    `baseline_steps` (the demo's trial seeds and timeout) the baselines run too: the oracle's,
+    the blind robot, and with `genomes` ({agent: genome}) each agent's reactive controls and the
+    paired memory test against its state-reset twin (`memory.paired_memory_test`, Holm-adjusted
+    across agents). `provenance` (seeds and per-trial outcomes of the stages before) is written
+    beside the code, libraries and machine. Returns the JSON-ready results exactly as written
+    to results.json.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -1023,9 +1307,14 @@ def analyze(
             "null_means": "undefined: not a number or infinite (e.g. no data)",
             "decoding_setting": decoding_setting(trials_by_agent, n_train),
             "controls": control_description(),
+            "task": task.to_dict(),
         },
         "spatial_decoding": spatial_decoding_by_agent(trials_by_agent, n_train, controls=sources),
-        "trajectory_coding": trajectory_coding(trials_by_agent, n_train, controls=sources),
+        "trajectory_coding": trajectory_coding(
+            trials_by_agent,
+            n_train,
+            controls={k: v for k, v in sources.items() if k in ROUTE_CONTROL_SOURCES},
+        ),
         "order_effects": order_effects(trials_by_agent),
         "behaviour": {a: agent_behaviour(t) for a, t in trials_by_agent.items()},
         "memory": {
@@ -1033,8 +1322,37 @@ def analyze(
             for a, t in trials_by_agent.items()
         },
     }
+    for a, t in trials_by_agent.items():
+        results["memory"][a]["markov"] = markov_null_statistic([x.reward_sequence for x in t])
+    adjust(results["memory"], "p_permutation")
     if baseline_seeds is not None and baseline_steps is not None:
-        results["baselines"] = baselines(trials_by_agent, baseline_seeds, baseline_steps)
+        base = baselines(
+            trials_by_agent, baseline_seeds, baseline_steps, genomes=genomes, task=task
+        )
+        results["baselines"] = base
+        for a, test in base.get("paired", {}).items():
+            results["memory"][a].update(paired=test, p_paired=test["p_paired"])
+        adjust(results["memory"], "p_paired")
+        if genomes and len(baseline_seeds) > n_train:
+            results["spatial_decoding"]["oracle_paths"] = oracle_path_decoding(
+                genomes, baseline_seeds, baseline_steps, n_train, task
+            )
+    results["provenance"] = {
+        **provenance_of(),
+        **(provenance or {}),
+        "demo_trials": {
+            a: [
+                {
+                    "seed": x.seed,
+                    "fitness": x.fitness,
+                    "steps": len(x.pose),
+                    "reward_sequence": list(x.reward_sequence),
+                }
+                for x in t
+            ]
+            for a, t in trials_by_agent.items()
+        },
+    }
     top = max(trials_by_agent, key=lambda a: mean_fitness(trials_by_agent[a]))
     reference = reference_matrix(trial_matrices(trials_by_agent[top][:n_train], n_bins))
     agent, trial = best_trial(trials_by_agent)
@@ -1079,6 +1397,13 @@ def analyze(
     return clean
 
 
+def adjust(per_agent: Mapping[str, dict[str, Any]], key: str) -> None:
+    """Holm-adjust `key`'s p-values across agents, written beside it as `key`_holm."""
+    agents = [a for a, m in per_agent.items() if key in m]
+    for a, p in zip(agents, holm([per_agent[a][key] for a in agents]), strict=True):
+        per_agent[a][f"{key}_holm"] = p
+
+
 def print_summary(results: dict[str, Any], out: Path) -> None:
     """The headline numbers and where everything went."""
     meta = results["meta"]
@@ -1096,11 +1421,15 @@ def print_summary(results: dict[str, Any], out: Path) -> None:
         )
     for agent, m in results["memory"].items():
         b = results["behaviour"][agent]
-        print(f"{agent}: fitness {fmt(b['fitness_mean'], 2)}; {memory_verdict(m)}")
-    for name in ("perfect_memory", "memoryless_uniform", "memoryless_agent"):
+        says = (
+            paired_verdict(m["paired"], m["p_paired_holm"]) if "paired" in m else memory_verdict(m)
+        )
+        print(f"{agent}: fitness {fmt(b['fitness_mean'], 2)}; {says}")
+    for name in ("perfect_memory", "memoryless_uniform", "memoryless_agent", "blind_drive"):
         if base := results.get("baselines", {}).get(name):
             print(
-                f"baseline {name}: fitness {fmt(base['fitness_mean'], 2)}, "
-                f"steps {fmt(base['steps_mean'], 0)} ({base['n_trials']} oracle trials)"
+                f"baseline {name}: fitness {fmt(base['fitness_mean'], 2)} "
+                f"{interval(base.get('fitness_ci95'), 2)} (95 % CI), "
+                f"steps {fmt(base['steps_mean'], 0)} ({base['n_trials']} trials)"
             )
     print(f"results.json, report.html, report.md and {len(results['figures'])} figures in {out}")

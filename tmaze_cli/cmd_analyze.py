@@ -46,7 +46,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tmaze_analysis.agents import load_agents, too_few, trial_figures
+    from tmaze_analysis.agents import (
+        load_agents,
+        recorded_genomes,
+        recorded_task,
+        too_few,
+        trial_figures,
+    )
     from tmaze_analysis.bag import BagError
     from tmaze_analysis.baselines import demo_settings
     from tmaze_analysis.report import analyze, print_summary
@@ -58,6 +64,9 @@ def run(args: argparse.Namespace) -> int:
     for r in runs:
         if not (r / "generations.csv").is_file():
             raise FileNotFoundError(f"{r}: no generations.csv (is it a run directory of evolve?)")
+    from tmaze_cli.runs import check_run_dirs
+
+    check_run_dirs(runs, "--runs")
     ablation = values_by_condition(read_ablation_trials(args.ablation)) if args.ablation else None
     try:
         agents = load_agents(
@@ -102,6 +111,8 @@ def run(args: argparse.Namespace) -> int:
         n_train=args.train,
         baseline_seeds=seeds,
         baseline_steps=steps,
+        genomes=recorded_genomes(agents) if settings else None,
+        task=recorded_task(agents),
     )
     print_summary(results, out)
     return 0

@@ -25,11 +25,23 @@ from tmaze_evolver.checkpoint import config_differences
 from tmaze_evolver.config import PRESETS, EvolutionConfig, evolution_config, migrate_config
 from tmaze_evolver.run import estimate_duration, format_duration
 from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.task_config import TASK_PRESETS, TaskConfig, task_config_from_dict
 
 STAGES = ("evolution", "agents", "demo", "ablation", "report")
 DEMO_TRIALS = 20  # docs/design.md §10: the first 15 build the references, the last 5 are tested
 DEMO_STEPS_PER_S = 4_000  # recorded control steps per second (simulation + bag writing)
 ABLATION_STEPS_PER_S = 8_000  # weight ablations reshuffle a matrix at every step
+CONTROL_STEPS_PER_S = 30_000  # the baselines' and reactive controls' batches, at most this many
+POWER_SECONDS_PER_AGENT = 20.0  # the paired test's power, 200 sets at four sizes
+
+
+def reactive_control_steps(agents: int, trials: int) -> int:
+    """Trials the report's baselines and controls run (each at most the demo's steps): the blind
+    robot's speed grid on 20 tuning seeds and its trials, the oracle's baselines and paths, each
+    agent's own-frequency baseline, rerun and state-reset twin."""
+    from tmaze_analysis.reactive import BLIND_SPEEDS
+
+    return len(BLIND_SPEEDS) * 20 + trials + 3 * trials + agents * 3 * trials
 
 
 @dataclass(frozen=True)
@@ -111,7 +123,10 @@ def estimate(study: StudyConfig) -> dict[str, float]:
         * study.ablation_trials
         * study.ablation_steps
         / ABLATION_STEPS_PER_S,
-        "report": 10.0 + 2.0 * agents * study.demo_trials * study.demo_steps / 100_000,
+        "report": 10.0
+        + 2.0 * agents * study.demo_trials * study.demo_steps / 100_000
+        + reactive_control_steps(agents, study.demo_trials) * study.demo_steps / CONTROL_STEPS_PER_S
+        + POWER_SECONDS_PER_AGENT * agents,
     }
 
 
@@ -210,7 +225,7 @@ class Study:
         summaries = run_evolution(
             self.study.evolution,
             self.out / "evolution",
-            FastEvaluator(),
+            FastEvaluator(task=self.study.evolution.task),
             resume=True,
             progress=self.progress,
         )
@@ -240,6 +255,7 @@ class Study:
                 agent=path.stem,
                 overwrite=True,
                 progress=self.progress,
+                task=self.study.evolution.task,
             )
             (out / "demo.done").write_text("")
 
@@ -257,12 +273,16 @@ class Study:
             self.study.ablation_steps,
             self.study.seed,
             progress=self.progress,
+            task=self.study.evolution.task,
         )
         write_ablation_results(result, self.out / "ablation", self.agent_files)
 
     def _stage_report(self) -> None:
         from tmaze_analysis.agents import load_agents
+        from tmaze_analysis.reactive import tuning_seeds
         from tmaze_analysis.report import analyze, print_summary
+        from tmaze_controller.genome import load_genome
+        from tmaze_evolver.run import derive_run_seed
         from tmaze_study.ablation_run import read_ablation_trials, values_by_condition
         from tmaze_study.demo import demo_trial_seeds
 
@@ -272,25 +292,72 @@ class Study:
             progress=self.progress,
         )
         runs = self.run_dirs
-        ablation = values_by_condition(read_ablation_trials(self.out / "ablation"))
+        ablation_trials = read_ablation_trials(self.out / "ablation")
+        demo_seeds = demo_trial_seeds(self.study.seed, self.study.demo_trials)
+        genomes = {p.stem: load_genome(p) for p in self.agent_files}
+        evo = self.study.evolution
         results = analyze(
             agents,
             self.out / "report",
             run_dirs=runs,
-            ablation=ablation,
-            baseline_seeds=demo_trial_seeds(self.study.seed, self.study.demo_trials),
+            ablation=values_by_condition(ablation_trials),
+            baseline_seeds=demo_seeds,
             baseline_steps=self.study.demo_steps,
+            genomes={a: genomes[a] for a in agents},
+            task=self.study.evolution.task,
+            provenance={
+                "study": self.study.to_dict(),
+                "seeds": {
+                    "evolution_runs": [derive_run_seed(evo.seed, k) for k in range(evo.runs)]
+                    if not self.study.agents
+                    else "bundled runs: each run's config.json",
+                    "demo": [int(x) for x in demo_seeds],
+                    "baselines": [int(x) for x in demo_seeds],
+                    "blind_drive_tuning": [int(x) for x in tuning_seeds(20)],
+                    "ablation": sorted({int(r["seed"]) for r in ablation_trials}),
+                },
+                "ablation_trials": ablation_trials,
+            },
         )
         print_summary(results, self.out / "report")
 
 
-def study_for(preset: str, agents: str | None = None, **overrides: int | None) -> StudyConfig:
-    """A study preset with evolution overrides (runs, generations, ...) applied; with `agents`,
-    a directory of bundled runs, the study starts from their agents (one per run)."""
+def study_for(
+    preset: str, agents: str | None = None, task: str | None = None, **overrides: int | None
+) -> StudyConfig:
+    """A study preset with evolution overrides (runs, generations, ...) applied, in the task
+    preset named (default paper); with `agents`, a directory of bundled runs, the study starts
+    from their agents (one per run), in the task they were evolved in."""
     study = STUDY_PRESETS[preset]
     evo = {k: v for k, v in overrides.items() if v is not None}
+    chosen = None if task is None else TASK_PRESETS[task]
     if agents is not None:
         root = str(Path(agents).resolve())
-        evo["runs"] = len(bundled_runs(root))
+        runs = bundled_runs(root)
+        evo["runs"] = len(runs)
         study = replace(study, agents=root)
-    return replace(study, evolution=evolution_config(study.evolution, evo)) if evo else study
+        evolved_in = bundled_task(runs)
+        if chosen is not None and chosen != evolved_in:
+            raise ValueError(
+                f"--task {task}: the agents in {agents} were evolved in the task "
+                f"{evolved_in.changed() or 'paper'}"
+            )
+        chosen = evolved_in
+    if evo:
+        study = replace(study, evolution=evolution_config(study.evolution, evo))
+    if chosen is not None:
+        study = replace(study, evolution=replace(study.evolution, task=chosen))
+    return study
+
+
+def bundled_task(runs: list[Path]) -> TaskConfig:
+    """The task bundled runs were evolved in (their config.json; one from before the task was
+    recorded: the default); a ValueError where the runs disagree."""
+    tasks = []
+    for run in runs:
+        path = run / "config.json"
+        stored = migrate_config(json.loads(path.read_text())) if path.is_file() else {}
+        tasks.append(task_config_from_dict(stored.get("task")))
+    if any(t != tasks[0] for t in tasks):
+        raise ValueError("--agents: the runs were evolved in different tasks")
+    return tasks[0]
