@@ -197,11 +197,25 @@ def test_corrupt_bag_is_named(
     assert "trial_007_0.mcap" in err
 
 
-def test_too_few_trials(inputs: dict[str, Path], tmp_path: Path, capsys) -> None:
-    err = run_error(
-        ["analyze", str(inputs["demo"] / "trial_000"), "--out", str(tmp_path), "--quiet"], capsys
-    )
-    assert "needs more than --train 15" in err
+def test_too_few_trials_get_the_per_trial_figures(
+    inputs: dict[str, Path], tmp_path: Path, capsys
+) -> None:
+    """One trial (a real robot's recording) is no train/test split, but still has its path and
+    its neurons on the maze: those figures, its outcome, and why the rest were left out."""
+    out = tmp_path / "one"
+    argv = ["analyze", str(inputs["demo"] / "trial_000"), "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    assert "need more than --train 15" in captured.err and "per-trial figures only" in captured.err
+    assert "trial 0:" in captured.out
+    results = json.loads((out / "results.json").read_text())
+    assert "per-trial figures only" in results["meta"]["per_trial_only"]
+    ((name, (trial,)),) = results["trials"].items()
+    assert trial["steps"] > 0 and trial["complete"]
+    assert sorted(p.name for p in (out / "figures").iterdir()) == [
+        f"{name}_trial0_activity_heatmaps.png",
+        f"{name}_trial0_trajectory.png",
+    ]
 
 
 def test_missing_ablation_and_run_dirs(inputs: dict[str, Path], tmp_path: Path, capsys) -> None:
