@@ -120,11 +120,11 @@ def run(args: argparse.Namespace) -> int:
         "autostart": not args.episodes,
     }
     ctl_params = {"genome_file": str(genome_file), "lockstep": lockstep}
-    signals = _Signals()
     rclpy.init(signal_handler_options=ros().SignalHandlerOptions.NO)
     children: list[subprocess.Popen] = []
     graph = None
     probe = ros().Node("tmaze_up")
+    signals = _Signals()  # from here on, a signal closes what is up
     try:
         roles = ROLES if args.record else ROLES[:2]  # another recorder changes no result
         _refuse_namesakes(probe, roles, wait_s=NAMESAKE_WAIT_S)
