@@ -695,3 +695,36 @@ def test_a_full_disk_stops_the_recorder_in_one_line_not_a_traceback(ros_context,
     failures = [line for line in stderr.splitlines() if line.startswith("recorder_node: ")]
     assert failures and all("No space left on device" in line for line in failures), stderr
     assert f"tmaze bag recover {bag}" in failures[0]
+
+
+# ------------------------------------------------------------------------- foreign /clock
+
+
+def test_a_foreign_clock_far_from_the_readings_is_not_recorded():
+    """A /clock publisher of the graph's own stamps is recorded; one 2^31 s away is refused
+    (the recorder drops it with a warning): it stretched a bag to 2^31 s."""
+    from tmaze_analysis.recorder_node import LogTime, SimClock
+
+    types_ = typestore().types
+
+    def stamped(msgtype: str, sec: int) -> bytes:
+        stamp = types_["builtin_interfaces/msg/Time"](sec=sec, nanosec=0)
+        if msgtype == "rosgraph_msgs/msg/Clock":
+            msg = types_[msgtype](clock=stamp)
+        else:
+            header = types_["std_msgs/msg/Header"](stamp=stamp, frame_id="")
+            empty = np.zeros(0)
+            msg = types_[msgtype](
+                header=header, name=[], position=empty, velocity=empty, effort=empty
+            )
+        return bytes(typestore().serialize_cdr(msg, msgtype))
+
+    clock = SimClock()
+    clock_msg = "rosgraph_msgs/msg/Clock"
+    assert clock.log_time(LogTime.STAMP, stamped(clock_msg, 2), clock=True) == 2 * 10**9
+    readings = stamped("sensor_msgs/msg/JointState", 3)
+    assert clock.log_time(LogTime.STAMP, readings) == 3 * 10**9
+    assert clock.log_time(LogTime.STAMP, stamped(clock_msg, 4), clock=True) == 4 * 10**9
+    with pytest.raises(ValueError, match="another /clock publisher"):
+        clock.log_time(LogTime.STAMP, stamped(clock_msg, 2**31 - 1), clock=True)
+    assert clock.latest_ns == 4 * 10**9  # the refused one moved nothing

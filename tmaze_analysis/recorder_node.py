@@ -37,7 +37,8 @@ receive the topics in:
 - anything else (/cmd_vel, an event without a step): the latest simulation time received.
 
 A message whose log time cannot be read (cut short, a negative stamp, an event that is not a
-tmaze event: see tmaze_sim.events) is dropped with a warning, at most one a second per topic with
+tmaze event: see tmaze_sim.events, a /clock more than an hour from the other topics' stamps:
+another /clock publisher's) is dropped with a warning, at most one a second per topic with
 a count; a failure of the bag itself (a full disk) still ends the recorder, in one line (exit
 status 2), not a traceback.
 
@@ -105,6 +106,9 @@ SUBSCRIPTION_DEPTH = 1000
 _STAMP_TYPES = frozenset({"std_msgs/msg/Header", "builtin_interfaces/msg/Time"})
 MAX_BAG_DURATION_S = 300.0
 MAX_LOG_TIME_NS = 2**63  # MCAP log times are unsigned 64-bit; keep clear of the top bit
+# A /clock this far from the graph's other stamps is not the simulator's (which publishes /clock
+# with the stamp of its readings): recorded, it stretched a bag to 2^31 s.
+CLOCK_JUMP_NS = 3600 * 10**9
 
 
 class LogTime(Enum):
@@ -144,11 +148,21 @@ class SimClock:
         self.control_period_ns = control_period_ns
         self.latest_ns = 0
         self.episode_start_ns: int | None = None
+        self.last_stamp_ns: int | None = None  # of the last stamped message other than /clock
 
-    def log_time(self, kind: LogTime, data: bytes | memoryview) -> int:
-        """Log time of one message of a topic of this kind; advances the latest time seen."""
+    def log_time(self, kind: LogTime, data: bytes | memoryview, clock: bool = False) -> int:
+        """Log time of one message of a topic of this kind; advances the latest time seen.
+        ``clock``: a /clock message, refused (ValueError) more than CLOCK_JUMP_NS from the
+        last other stamp (another /clock publisher)."""
         if kind is LogTime.STAMP:
             t = cdr_stamp_ns(data)
+            if not clock:
+                self.last_stamp_ns = t
+            elif self.last_stamp_ns is not None and abs(t - self.last_stamp_ns) > CLOCK_JUMP_NS:
+                raise ValueError(
+                    f"a /clock at {t / 1e9:.0f} s where the graph's readings are at "
+                    f"{self.last_stamp_ns / 1e9:.0f} s: another /clock publisher?"
+                )
         elif kind is LogTime.EVENT:
             t = self._event_time(data)
         else:
@@ -318,7 +332,7 @@ class Recorder:
     def _on_message(self, topic: str, kind: LogTime, data: bytes) -> None:
         self.messages_received += 1
         try:
-            log_time = self.clock.log_time(kind, data)
+            log_time = self.clock.log_time(kind, data, clock=topic == tp.CLOCK_TOPIC)
         except Exception as exc:  # bad data: this message is not recorded, the recorder goes on
             self.log.warning(topic, f"{topic}: message not recorded ({exc})")
             return
