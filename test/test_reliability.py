@@ -341,16 +341,24 @@ def test_recover_refuses_a_bomb_too(zstd_bomb, tmp_path):
 
 @pytest.mark.slow
 def test_reading_a_bomb_stays_under_500_mb(zstd_bomb):
-    """The process's peak memory, imports included: before, it inflated the chunk whole (3.3
-    GB here)."""
+    """The process's peak memory while it reads the bomb, imports included: before, it inflated
+    the chunk whole (3.3 GB here). The bag is read twice and the peak of the second read is
+    measured (Linux's peak resident size, reset in between through /proc/self/clear_refs), so a
+    first use's one-off costs, such as compiling a kernel whose cache is cold, do not count."""
     code = (
-        "import resource, sys\n"
+        "import re, sys\n"
         "from tmaze_analysis.bag import BagError, read_bag\n"
-        "try:\n"
-        f"    read_bag({str(zstd_bomb)!r})\n"
-        "except BagError as exc:\n"
-        "    print('refused:', exc)\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+        "def read():\n"
+        "    try:\n"
+        f"        read_bag({str(zstd_bomb)!r})\n"
+        "    except BagError as exc:\n"
+        "        return f'refused: {exc}'\n"
+        "    return 'read'\n"
+        "read()\n"
+        "open('/proc/self/clear_refs', 'w').write('5')\n"
+        "print(read())\n"
+        "status = open('/proc/self/status').read()\n"
+        "print(re.search(r'VmHWM:\\s+(\\d+) kB', status).group(1))\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
