@@ -1180,9 +1180,8 @@ def summary_rows(results: Mapping[str, Any]) -> list[Row]:
         ]
     if "blind_drive" in base:
         blind = base["blind_drive"]
-        rows.append(
-            [f"blind robot ({blind['speed']:g} rad/s, no network)", *each(lambda a: fit(blind))]
-        )
+        blind_cell = f"{fit(blind)} at {blind['speed']:g} rad/s"
+        rows.append(["blind robot (no network, its best speed)", *each(lambda a: blind_cell)])
         rows.append(["perfect memory (oracle)", *each(lambda a: fit(base["perfect_memory"]))])
         rows.append(
             ["memoryless uniform (oracle)", *each(lambda a: fit(base["memoryless_uniform"]))]
