@@ -506,8 +506,9 @@ def test_decoding_intervals_and_both_readings_of_percent_exact(route_coded):
     pooled = res["pooled"]
     low, high = pooled["percent_exact_ci95"]
     assert low <= pooled["percent_exact"] <= high
-    low, high = pooled["mean_error_bins_ci95"]
-    assert low <= pooled["mean_error_bins"] <= high
+    for key in ("mean_error_bins", "mean_error_m"):
+        low, high = pooled[f"{key}_ci95"]
+        assert low <= pooled[key] <= high, key
     assert 0 <= pooled["percent_exact_bin_average"] <= 100
     for name in ("inputs", "unevolved", "lap_clock", "majority"):
         c = res["controls"][name]
@@ -560,5 +561,6 @@ def test_route_p_values_are_holm_adjusted_across_segments_and_sources(route_code
         assert r["p_permutation"] <= r["p_permutation_holm"] <= 1
     smallest = min(family, key=lambda r: r["p_permutation"])
     assert smallest["p_permutation_holm"] == pytest.approx(min(1.0, 15 * smallest["p_permutation"]))
-    low, high = res["seg1"]["balanced_accuracy_ci95"]
-    assert low <= res["seg1"]["balanced_accuracy"] <= high
+    for key in ("balanced_accuracy", "correct_percent", "bins_off"):
+        low, high = res["seg1"][f"{key}_ci95"]
+        assert low <= res["seg1"][key] <= high, key

@@ -256,6 +256,7 @@ def summarise_decoding(outcome: DecodingOutcome, maze: Maze = DEFAULT_MAZE) -> d
         "mean_error_bins": mean_or_nan(error),
         "mean_error_bins_ci95": bootstrap_ci(per_trial(error), count),
         "mean_error_m": mean_or_nan(error_m),
+        "mean_error_m_ci95": bootstrap_ci(per_trial(error_m), count),
         "chance_percent_exact": 100 * mean_or_nan(outcome.chance_exact),
         "chance_mean_error_bins": mean_or_nan(outcome.chance_error),
         "n_predictions": len(outcome.true),

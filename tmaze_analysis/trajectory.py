@@ -305,6 +305,17 @@ def unit_route_hits(
     return hits, n
 
 
+def unit_mean_ci(preds: Sequence[LapPrediction], values: Sequence[float]) -> list[float]:
+    """Bootstrap 95 % interval of the mean of per-lap values, test trials resampled."""
+    units = sorted({(p.agent, p.trial) for p in preds})
+    row = {u: i for i, u in enumerate(units)}
+    sums, counts = np.zeros(len(units)), np.zeros(len(units))
+    for p, v in zip(preds, values, strict=True):
+        sums[row[p.agent, p.trial]] += v
+        counts[row[p.agent, p.trial]] += 1
+    return bootstrap_ci(sums, counts)
+
+
 def summarise_segment(preds: Sequence[LapPrediction], routes: Sequence[int]) -> dict[str, Any]:
     """Correctness, balanced accuracy, baselines and tests over a set of lap predictions."""
     true = np.array([p.route for p in preds], np.int64)
@@ -323,6 +334,7 @@ def summarise_segment(preds: Sequence[LapPrediction], routes: Sequence[int]) -> 
         "balanced_accuracy": 100 * float(balanced_accuracy(true, predicted, routes)),
         "balanced_accuracy_ci95": [100 * v for v in class_rate_ci(hits, n)],
         "bins_off": mean_or_nan(np.array([p.bins_off for p in preds])),
+        "bins_off_ci95": unit_mean_ci(preds, [p.bins_off for p in preds]),
         "chance_percent": 100 * chance,
         "majority_percent": 100 * mean_or_nan(np.array([q.majority == q.route for q in preds])),
         "n_laps": len(preds),
