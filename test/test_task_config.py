@@ -148,6 +148,22 @@ def test_a_sweep_resumes_to_the_same_table(tmp_path: Path):
         run_sweep(replace(tiny_sweep(), trials=3), part, progress=False)
 
 
+def test_an_evolving_sweep_cell_has_its_agent_twin_and_paired_test(tmp_path: Path):
+    sweep = Sweep({"door_set": ["paper"]}, seeds=(0,), trials=2, preset="smoke", evolve=True)
+    (row,) = run_sweep(sweep, tmp_path, progress=False)
+    assert row["agent"] is not None and row["state_reset"] is not None
+    assert 0 < row["p_paired"] <= 1
+    cell = json.loads((tmp_path / "cells" / "door_set=paper_seed=0.json").read_text())
+    assert cell["evolved"]["paired"]["n_pairs"] == 2
+    config = json.loads(
+        (
+            tmp_path / "cells" / "door_set=paper_seed=0" / "evolution" / "run_0" / "config.json"
+        ).read_text()
+    )
+    assert config["task"]["door_set"] == "paper"  # evolved in the cell's task
+    assert "agent" in (tmp_path / "table.md").read_text()
+
+
 @pytest.mark.slow
 def test_tmaze_sweep_killed_then_rerun_gives_the_same_table(tmp_path: Path):
     argv = ["--grid", "door_set=full,paper", "--trials", "2", "--preset", "smoke", "--quiet"]
