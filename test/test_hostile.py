@@ -14,6 +14,7 @@ import json
 import math
 import threading
 import time
+from functools import partial
 from types import SimpleNamespace
 from typing import ClassVar
 
@@ -38,6 +39,7 @@ from tmaze_analysis.bag import read_bag  # noqa: E402
 from tmaze_analysis.recorder_node import Recorder  # noqa: E402
 from tmaze_controller.node import ControllerNode  # noqa: E402
 from tmaze_evolver.ga import initial_population  # noqa: E402
+from tmaze_ros import topics as T  # noqa: E402, N812
 from tmaze_sim.node import SimNode  # noqa: E402
 
 GENOME = initial_population(1, 7150, np.random.default_rng(8), scale=0.5)[0]
@@ -301,6 +303,10 @@ def run_episode(g, max_steps=120, timeout=60.0):
     return g.sim.last_outcome
 
 
+def all_done(futures: list) -> bool:
+    return all(f.done() for f in futures)
+
+
 def test_fuzz_every_subscribed_topic(graph):
     """Hostile messages on every topic, then floods, in the middle of a lockstep episode: no
     callback escapes, the episode ends, the next one runs normally, outputs stay finite, and
@@ -330,15 +336,15 @@ def test_fuzz_every_subscribed_topic(graph):
     assert spin_until(g.ex, lambda: not g.sim.running, timeout=60), "the episode hung"
     # A burst of 150 asynchronous resets: every one answered (the client's queue must hold all
     # the answers too: rclpy's default keeps 10).
-    client = g.hostile.node.create_client(
-        Trigger,
-        "/tmaze_sim/reset_episode",
-        qos_profile=QoSProfile(depth=sim_module.SERVICE_QUEUE_DEPTH),
-    )
-    assert client.wait_for_service(timeout_sec=5)
-    futures = [client.call_async(Trigger.Request()) for _ in range(150)]
-    assert spin_until(g.ex, lambda: all(f.done() for f in futures), timeout=30)
-    assert all(f.result().success for f in futures)
+    # The controller's reset the same (it kept rclpy's 10 and dropped part of a burst).
+    for service in ("/tmaze_sim/reset_episode", "/tmaze_controller/reset"):
+        client = g.hostile.node.create_client(
+            Trigger, service, qos_profile=QoSProfile(depth=T.SERVICE_QUEUE_DEPTH)
+        )
+        assert client.wait_for_service(timeout_sec=5)
+        futures = [client.call_async(Trigger.Request()) for _ in range(150)]
+        assert spin_until(g.ex, partial(all_done, futures), timeout=30), service
+        assert all(f.result().success for f in futures)
     tried += 1
     print(f"hostile inputs tried: {tried}")
 

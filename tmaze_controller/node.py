@@ -323,7 +323,12 @@ class ControllerNode:
         self._topic_names = {
             s: sub.topic_name for s, sub in zip(SOURCES, subscriptions, strict=True)
         }
-        self.node.create_service(ros.Trigger, "~/reset", guard("reset", self._on_reset))
+        self.node.create_service(
+            ros.Trigger,
+            "~/reset",
+            guard("reset", self._on_reset),
+            qos_profile=ros.QoSProfile(depth=T.SERVICE_QUEUE_DEPTH),
+        )
         if not self.lockstep:
             self.node.create_timer(CONTROL_PERIOD, guard("step", self._on_timer))
 

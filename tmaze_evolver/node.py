@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING, Any
 from tmaze_ros import interfaces
 from tmaze_ros.entry import node_main
 from tmaze_ros.params import descriptor
+from tmaze_ros.topics import SERVICE_QUEUE_DEPTH
 
 from .config import (
     OVERRIDES,
@@ -132,8 +133,9 @@ class EvolverNode:
             ).value
         )
         self._progress = n.create_publisher(ros.String, "~/progress", PROGRESS_DEPTH)
-        n.create_service(ros.Trigger, "~/start", self._on_start)
-        n.create_service(ros.Trigger, "~/stop", self._on_stop)
+        services = ros.QoSProfile(depth=SERVICE_QUEUE_DEPTH)
+        n.create_service(ros.Trigger, "~/start", self._on_start, qos_profile=services)
+        n.create_service(ros.Trigger, "~/stop", self._on_stop, qos_profile=services)
         self._lock = threading.Lock()  # start/stop arrive on executor threads, destroy on another
         self._worker: threading.Thread | None = None
         self._stop = threading.Event()

@@ -75,6 +75,9 @@ class QosProfile:
 
 DEFAULT_QOS = QosProfile()
 CLOCK_QOS = QosProfile(reliability="best_effort", depth=1)
+# Requests queued per service of every node (rclpy keeps 10): a burst of 150 asynchronous calls
+# at once is answered whole.
+SERVICE_QUEUE_DEPTH = 256
 
 
 @dataclass(frozen=True)

@@ -106,10 +106,6 @@ def camera_intrinsics() -> tuple[float, float, float]:
     return fx, T.IMAGE_WIDTH / 2 - 0.5, T.IMAGE_HEIGHT / 2 - 0.5
 
 
-# Service requests queued per service: 150 asynchronous calls at once are all answered.
-SERVICE_QUEUE_DEPTH = 256
-
-
 def command_problem(names: Sequence[str], velocity: Sequence[float]) -> str | None:
     """Why a JointState wheel command is unusable, or None."""
     if len(velocity) != 2:
@@ -171,7 +167,7 @@ class SimNode:
             ros.JointState, rel(T.WHEEL_TOPIC), guard("wheel_velocities", self._on_wheels), depth
         )
         n.create_subscription(ros.Twist, "cmd_vel", guard("cmd_vel", self._on_cmd_vel), depth)
-        services = ros.QoSProfile(depth=SERVICE_QUEUE_DEPTH)
+        services = ros.QoSProfile(depth=T.SERVICE_QUEUE_DEPTH)
         n.create_service(
             ros.Trigger,
             "~/reset_episode",
