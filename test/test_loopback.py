@@ -4,10 +4,8 @@ own DDS participant) is bound to 127.0.0.0/8, read from the sockets' own address
 
 from __future__ import annotations
 
-import ipaddress
 import os
 import socket
-import struct
 import subprocess
 import sys
 import time
@@ -16,45 +14,12 @@ from pathlib import Path
 import pytest
 
 from tmaze_ros import env as ros_env
+from tmaze_ros.sockets import beyond_loopback, bound_addresses
 
 rclpy = pytest.importorskip("rclpy")
 
 REPO = Path(__file__).resolve().parents[1]
 SIM = "import sys; from tmaze_sim.node import main; sys.exit(main())"
-
-
-def bound_addresses(pid: int) -> list[tuple[str, str, int]]:
-    """(protocol, local address, port) of every IPv4/IPv6 UDP and TCP socket of a process."""
-    inodes = set()
-    for fd in os.listdir(f"/proc/{pid}/fd"):
-        try:
-            target = os.readlink(f"/proc/{pid}/fd/{fd}")
-        except OSError:
-            continue
-        if target.startswith("socket:["):
-            inodes.add(target[8:-1])
-    found = []
-    for proto in ("udp", "udp6", "tcp", "tcp6"):
-        table = Path(f"/proc/{pid}/net/{proto}")
-        if not table.exists():
-            continue
-        for line in table.read_text().splitlines()[1:]:
-            fields = line.split()
-            if fields[9] not in inodes:
-                continue
-            address, port = fields[1].split(":")
-            raw = bytes.fromhex(address)
-            if len(raw) == 4:
-                ip = socket.inet_ntop(socket.AF_INET, struct.pack("<I", int(address, 16)))
-            else:  # four little-endian 32-bit words
-                words = struct.unpack("<4I", raw)
-                ip = socket.inet_ntop(socket.AF_INET6, struct.pack(">4I", *words))
-            found.append((proto, ip, int(port, 16)))
-    return found
-
-
-def beyond_loopback(addresses):
-    return [a for a in addresses if not ipaddress.ip_address(a[1]).is_loopback]
 
 
 def test_the_parser_reads_a_known_socket():
