@@ -154,16 +154,14 @@ def recorded_genomes(trials_by_agent: Mapping[str, Sequence[Any]]) -> dict[str, 
     """Each agent's genome where its bags name one (`tmaze demo` records the file and its
     SHA-256) that still exists with that hash; an agent without one is named on stderr (its
     reactive controls that need the network, the state-reset twin, are left out)."""
-    import hashlib
-
-    from tmaze_controller.genome import load_genome
+    from tmaze_controller.genome import file_sha256, load_genome
 
     out: dict[str, np.ndarray] = {}
     for agent, trials in trials_by_agent.items():
         named = {(t.metadata.get("genome"), t.metadata.get("genome_sha256")) for t in trials}
         path, sha = next(iter(named)) if len(named) == 1 else (None, None)
         found = bool(path and sha) and Path(str(path)).is_file()
-        if found and hashlib.sha256(Path(str(path)).read_bytes()).hexdigest() == sha:
+        if found and file_sha256(str(path)) == sha:
             out[agent] = load_genome(str(path))
             continue
         print(

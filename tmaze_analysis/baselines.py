@@ -200,10 +200,9 @@ def baselines(
     def summary(name: str) -> dict[str, Any]:
         sequences = [o.reward_sequence for o in outcomes[name]]
         return {
-            **outcomes_behaviour(outcomes[name]),
+            **summary_of(outcomes[name]),
             "memory": memory_statistic(sequences, n_permutations, seed),
             "markov": markov_null_statistic(sequences),
-            "trials": outcome_rows(outcomes[name]),
         }
 
     per_agent = {

@@ -63,12 +63,25 @@ def revisit_terms(laps: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarr
     """For lap matrices (..., trials, entries) of arms 0..3 (-1: none): revisit indicator r, the
     memoryless chooser's revisit probability q (sum of p over the arms visited before) and which
     entries are laps (entries after a trial's first)."""
-    onehot = laps[..., None] == np.arange(N_ARMS)
-    before = (np.cumsum(onehot, axis=-2) - onehot) > 0
-    r = (before & onehot).any(axis=-1)
+    r, before = revisits(laps)
     q = before @ np.asarray(p, float)
     is_lap = (laps >= 0) & (np.arange(laps.shape[-1]) >= 1)
     return r, q, is_lap
+
+
+def revisits(laps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For lap matrices (..., trials, entries) of arms 0..3 (-1: none): whether each entry
+    revisits an arm, and (..., trials, entries, 4) which arms were visited before it."""
+    onehot = laps[..., None] == np.arange(N_ARMS)
+    before = (np.cumsum(onehot, axis=-2) - onehot) > 0
+    return (before & onehot).any(axis=-1), before
+
+
+def excess_interval(r: np.ndarray, q: np.ndarray, is_lap: np.ndarray, seed: int = 0) -> list[float]:
+    """Bootstrap 95 % interval of the excess (revisits less null) per lap, trials resampled with
+    their revisits, null terms and laps together."""
+    trial_excess = (r & is_lap).sum(axis=1) - np.where(is_lap, q, 0.0).sum(axis=1)
+    return bootstrap_ci(trial_excess, is_lap.sum(axis=1), seed=seed)
 
 
 def revisit_probability(sequences: Sequence[Sequence[int]]) -> float:
@@ -118,18 +131,14 @@ def memory_statistic(
     excess_perm = r_perm[:, is_lap].mean(axis=1) - q_perm[:, is_lap].mean(axis=1)
     # a tolerance for permutations whose excess equals the observed one up to rounding
     at_most = int((excess_perm <= excess + 1e-12).sum())
-    # intervals over trials: each trial's revisits, null terms and laps resampled together
-    trial_laps = is_lap.sum(axis=1)
-    trial_r = (r & is_lap).sum(axis=1)
-    trial_q = np.where(is_lap, q, 0.0).sum(axis=1)
     out.update(
         observed=observed,
         null_mean=null_mean,
         excess=excess,
         p_permutation=(1 + at_most) / (1 + n_permutations),
         arm_frequencies=[float(v) for v in p],
-        observed_ci95=bootstrap_ci(trial_r, trial_laps, seed=seed),
-        excess_ci95=bootstrap_ci(trial_r - trial_q, trial_laps, seed=seed),
+        observed_ci95=bootstrap_ci((r & is_lap).sum(axis=1), is_lap.sum(axis=1), seed=seed),
+        excess_ci95=excess_interval(r, q, is_lap, seed),
     )
     return out
 
@@ -252,9 +261,7 @@ def markov_null_statistic(sequences: Sequence[Sequence[int]]) -> dict[str, Any]:
     if laps.size == 0 or not (laps[:, 1:] >= 0).any():
         return out
     p = transition_frequencies(sequences)
-    onehot = laps[..., None] == np.arange(N_ARMS)
-    before = (np.cumsum(onehot, axis=-2) - onehot) > 0
-    r = (before & onehot).any(axis=-1)
+    r, before = revisits(laps)
     previous = np.concatenate([np.full((len(laps), 1), -1), laps[:, :-1]], axis=1)
     is_lap = (laps >= 0) & (previous >= 0)
     q = np.where(is_lap, (before * p[np.maximum(previous, 0)]).sum(axis=-1), 0.0)
@@ -265,13 +272,11 @@ def markov_null_statistic(sequences: Sequence[Sequence[int]]) -> dict[str, Any]:
         if var > 0
         else float("nan")
     )
-    trial_laps = is_lap.sum(axis=1)
-    trial_excess = (r & is_lap).sum(axis=1) - np.where(is_lap, q, 0.0).sum(axis=1)
     out.update(
         observed=observed,
         null_mean=null_mean,
         excess=observed - null_mean,
-        excess_ci95=bootstrap_ci(trial_excess, trial_laps),
+        excess_ci95=excess_interval(r, q, is_lap),
         z=float(z),
         p_markov=float(norm.cdf(z)) if np.isfinite(z) else float("nan"),
         n_laps=int(is_lap.sum()),

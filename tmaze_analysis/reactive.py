@@ -29,7 +29,7 @@ import numpy as np
 from tmaze_analysis.intervals import sign_flip_p
 from tmaze_analysis.memory import revisit_rate
 from tmaze_controller.policy import ConstantDrive, RNNPolicy, WithReflex
-from tmaze_sim.batch import DEFAULT_TASK, BatchSimulator, Readings
+from tmaze_sim.batch import DEFAULT_TASK, BatchSimulator
 from tmaze_sim.events import RowEvents, TaskEvent
 from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.rollout import Policy, run_trials
@@ -67,9 +67,7 @@ def run_with_events(
     step's readings."""
     events: list[list[TaskEvent]] = [[] for _ in range(sim.n)]
 
-    def on_step(
-        step: int, ids: np.ndarray, readings: Readings, wheels: np.ndarray, step_events: RowEvents
-    ) -> None:
+    def on_events(step_events: RowEvents) -> None:
         lap_rows = []
         for row, event in step_events:
             events[row].append(event)
@@ -78,7 +76,7 @@ def run_with_events(
         if lap_rows and on_lap_start is not None:
             on_lap_start(np.asarray(lap_rows, np.int64))
 
-    outcomes = run_trials(sim, policy, np.asarray(seeds, np.int64), on_step)
+    outcomes = run_trials(sim, policy, np.asarray(seeds, np.int64), on_events=on_events)
     return Run(outcomes, events)
 
 
@@ -270,6 +268,27 @@ def own_pace_trial(
     )
 
 
+@dataclass(frozen=True)
+class AgentPace:
+    """An agent's run as `own_pace_trial` reads it: each trial's laps, the pool of whole laps,
+    the median dwell at home and whether each trial ended at home with all four arms."""
+
+    laps: list[list[LapTimes]]
+    pool: list[LapTimes]
+    dwell: int
+    ended_home: list[bool]
+
+    @classmethod
+    def of(cls, run: Run, max_steps: int) -> AgentPace:
+        laps = [lap_times(e) for e in run.events]
+        return cls(
+            laps,
+            [lap for trial in laps for lap in trial if lap.length is not None],
+            home_dwell(laps),
+            [o.rewards == N_ARMS and o.steps < max_steps for o in run.outcomes],
+        )
+
+
 def own_pace_trials(
     run: Run,
     choose: Chooser,
@@ -279,16 +298,21 @@ def own_pace_trials(
 ) -> list[TrialOutcome]:
     """`own_pace_trial` for every trial of an agent's run, each with a generator seeded by
     (stream, the trial seed)."""
-    laps = [lap_times(e) for e in run.events]
-    pool = [lap for trial in laps for lap in trial if lap.length is not None]
-    dwell = home_dwell(laps)
+    pace = AgentPace.of(run, max_steps)
     out = []
-    for trial, outcome in zip(laps, run.outcomes, strict=True):
+    for trial, ended, outcome in zip(pace.laps, pace.ended_home, run.outcomes, strict=True):
         rng = np.random.default_rng([stream, int(outcome.seed or 0)])
-        ended_home = outcome.rewards == N_ARMS and outcome.steps < max_steps
         out.append(
             own_pace_trial(
-                trial, pool, choose, rng, max_steps, dwell, ended_home, outcome.seed, time_weight
+                trial,
+                pace.pool,
+                choose,
+                rng,
+                max_steps,
+                pace.dwell,
+                ended,
+                outcome.seed,
+                time_weight,
             )
         )
     return out
@@ -321,10 +345,7 @@ def paired_test_power(
     per size n, `n_sets` sets of n trials drawn from the agent's (their laps kept), each trial
     run by both choosers, the share of sets with p < alpha; ``n_for_80_percent`` is the least
     size tried that reaches 0.8 (None if none does)."""
-    laps = [lap_times(e) for e in run.events]
-    pool = [lap for trial in laps for lap in trial if lap.length is not None]
-    dwell = home_dwell(laps)
-    ended = [o.rewards == N_ARMS and o.steps < max_steps for o in run.outcomes]
+    pace = AgentPace.of(run, max_steps)
     memoryless = memoryless_chooser(p)
     rng = np.random.default_rng([OWN_PACE_STREAM, seed])
     power = {}
@@ -332,9 +353,17 @@ def paired_test_power(
         hits = 0
         for _ in range(n_sets):
             d = []
-            for i in rng.integers(len(laps), size=n):
+            for i in rng.integers(len(pace.laps), size=n):
                 good, bad = (
-                    own_pace_trial(laps[i], pool, choose, rng, max_steps, dwell, ended[i])
+                    own_pace_trial(
+                        pace.laps[i],
+                        pace.pool,
+                        choose,
+                        rng,
+                        max_steps,
+                        pace.dwell,
+                        pace.ended_home[i],
+                    )
                     for choose in (perfect_chooser, memoryless)
                 )
                 d.append(revisit_rate(bad.reward_sequence) - revisit_rate(good.reward_sequence))

@@ -4,6 +4,7 @@ A genome is 7150 float64 values: W_xr (91 x 50, row-major), then W_rr (50 x 50, 
 diagonal is carried but unused), then W_ry (50 x 2). Files are `.npy` (no pickle) or `.json`.
 """
 
+import hashlib
 import io
 import json
 import os
@@ -207,3 +208,8 @@ def load_genome(path: str | os.PathLike) -> np.ndarray:
         return validate_genome(values)
     except GenomeError as error:
         raise GenomeError(f"genome file {path}: {error}") from None
+
+
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """Hex SHA-256 of a file, to tie a bag to the exact genome that produced it."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

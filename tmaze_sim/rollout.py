@@ -53,16 +53,24 @@ def trial_outcomes(
 
 
 def run_trials(
-    sim: BatchSimulator, policy: Policy, seeds: np.ndarray, on_step: StepHook | None = None
+    sim: BatchSimulator,
+    policy: Policy,
+    seeds: np.ndarray,
+    on_step: StepHook | None = None,
+    on_events: Callable[[RowEvents], None] | None = None,
 ) -> list[TrialOutcome]:
-    """Reset every row of `sim` with `seeds`, run until each trial ends, return outcomes."""
+    """Reset every row of `sim` with `seeds`, run until each trial ends, return outcomes.
+    `on_events(events)`, for a caller that needs only the task events, is called after every
+    step without the copy of the readings that `on_step` gets."""
     readings = sim.reset(seeds)
     policy.reset(np.arange(sim.n))
     wheels = np.zeros((sim.n, 2))
     while (ids := sim.active).size:
         wheels[ids] = policy(readings, ids)
         if on_step is None:
-            readings, _ = sim.step(wheels, ids)
+            readings, events = sim.step(wheels, ids)
+            if on_events is not None:
+                on_events(events)
         else:
             step = int(sim.task.steps[ids[0]])
             snapshot = _copy_rows(readings, ids)

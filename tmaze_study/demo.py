@@ -21,7 +21,6 @@ seed, ablation and its seed, and the step limit. ``tmaze analyze`` names agents 
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import os
 import time
@@ -36,7 +35,7 @@ from tqdm import tqdm
 from tmaze_analysis.bag import BagError, write_trial_bag
 from tmaze_analysis.records import TrialRecord
 from tmaze_controller.ablation import Ablation, parse_ablation
-from tmaze_controller.genome import N_NEURONS, load_genome
+from tmaze_controller.genome import N_NEURONS, file_sha256, load_genome
 from tmaze_controller.policy import RNNPolicy
 from tmaze_ros.topics import IMAGE_HEIGHT, IMAGE_WIDTH
 from tmaze_sim import robot as epuck
@@ -80,11 +79,6 @@ def bag_names(n_trials: int) -> list[str]:
     """``trial_000`` ...: zero-padded, so that name order (how bags are read) is trial order."""
     width = max(3, len(str(n_trials - 1)))
     return [f"{BAG_PREFIX}{i:0{width}d}" for i in range(n_trials)]
-
-
-def file_sha256(path: str | os.PathLike[str]) -> str:
-    """Hex SHA-256 of a file, to tie a bag to the exact genome that produced it."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 @dataclass
