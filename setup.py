@@ -12,7 +12,7 @@ setup(
     version="0.1.0",
     description="Evolving recurrent-network e-puck controllers in a triple T-maze (MuJoCo + ROS 2)",
     packages=find_packages(include=["tmaze_*"]),
-    package_data={"tmaze_ros": ["fastdds_loopback.xml"]},
+    package_data={"tmaze_contract": ["fastdds_loopback.xml"]},
     python_requires=">=3.11,<3.13",
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
@@ -56,10 +56,10 @@ setup(
     entry_points={
         "console_scripts": [
             "tmaze = tmaze_cli.main:main",
-            "sim_node = tmaze_sim.node:main",
-            "controller_node = tmaze_controller.node:main",
-            "evolver_node = tmaze_evolver.node:main",
-            "recorder_node = tmaze_analysis.recorder_node:main",
+            "sim_node = tmaze_ros.nodes.sim_node:main",
+            "controller_node = tmaze_ros.nodes.controller_node:main",
+            "evolver_node = tmaze_ros.nodes.evolver_node:main",
+            "recorder_node = tmaze_ros.nodes.recorder_node:main",
         ],
     },
 )

@@ -1,5 +1,5 @@
 """Test isolation: every test session gets its own ROS_DOMAIN_ID and loopback-only DDS (the
-tmaze default, tmaze_ros.env: every socket on 127.0.0.1).
+tmaze default, tmaze_contract.env: every socket on 127.0.0.1).
 
 Set at import time, before any test imports rclpy, and inherited by every subprocess a test starts.
 The domain is held with a lock file for the whole session, so test sessions running side by side
@@ -16,7 +16,7 @@ from typing import IO, TYPE_CHECKING
 
 import pytest
 
-from tmaze_ros.env import apply_defaults
+from tmaze_contract.env import apply_defaults
 
 if TYPE_CHECKING:
     from rclpy.context import Context

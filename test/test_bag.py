@@ -24,8 +24,8 @@ from rosbags.rosbag2 import Reader
 
 from tmaze_analysis.bag import BagError, BagWriter, read_bag, read_bags, typestore, write_trial_bag
 from tmaze_analysis.records import TrialRecord
-from tmaze_ros import scene
-from tmaze_ros import topics as tp
+from tmaze_contract import scene
+from tmaze_contract import topics as tp
 from tmaze_sim.offline import replay_task
 
 REPO = Path(__file__).resolve().parents[1]
@@ -468,7 +468,7 @@ RECORDER = textwrap.dedent(
     """
     import sys, time
     import numpy as np
-    from tmaze_ros import topics as tp
+    from tmaze_contract import topics as tp
     from tmaze_analysis.bag import BagWriter, typestore
 
     t = typestore().types

@@ -26,7 +26,7 @@ def start_sim_node(env: dict, log: Path) -> float:
             [
                 sys.executable,
                 "-c",
-                "import sys; from tmaze_sim.node import main; sys.exit(main())",
+                "import sys; from tmaze_ros.nodes.sim_node import main; sys.exit(main())",
                 "--ros-args",
                 "-p",
                 "autostart:=false",

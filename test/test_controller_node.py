@@ -7,16 +7,16 @@ import time
 import numpy as np
 import pytest
 
+from tmaze_contract import topics as tp
 from tmaze_controller.controller import Controller, twist_from_wheel_speeds
 from tmaze_controller.genome import GENOME_LENGTH
-from tmaze_controller.node import ControllerNode, main
 from tmaze_controller.sensors import (
     accelerometer_input,
     camera_input,
     image_to_grey,
     proximity_input,
 )
-from tmaze_ros import topics as tp
+from tmaze_ros.nodes.controller_node import ControllerNode, main
 
 DISTANCES = [0.004, 0.012, 0.03, 0.07, 0.2, 0.05, 0.02, 0.008]
 ACCELERATION = (0.3, -0.2, 9.7)

@@ -16,13 +16,13 @@ from rosbags.rosbag2 import Reader
 
 from tmaze_analysis.bag import read_bags, typestore
 from tmaze_cli.main import main
+from tmaze_contract import scene
+from tmaze_contract import topics as tp
 from tmaze_controller.controller import Controller
 from tmaze_controller.genome import save_genome
 from tmaze_controller.sensors import accelerometer_input, camera_input, proximity_input
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.ga import initial_population
-from tmaze_ros import scene
-from tmaze_ros import topics as tp
 from tmaze_study.demo import agent_names, demo_trial_seeds
 
 TRIALS, STEPS, SEED = 2, 150, 4

@@ -32,7 +32,7 @@ SIZES = {
     robot.GRAVITY,
     robot.IR_MAX_RANGE,
 } - {3}  # 3 is also every pose's (x, y, yaw) and every vector's length: not checked
-QUEUE_LENGTH = 8  # tmaze_controller.node.MAX_PENDING_SETS, not a sensor count
+QUEUE_LENGTH = 8  # tmaze_ros.nodes.controller_node.MAX_PENDING_SETS, not a sensor count
 PAPER_POPULATION = 50  # the GA's and the bench's population, not the neuron count
 FIELD_COUNT = 8  # kernel argument tuples unpacked by position, and a flag bit
 CHILD_EXIT_S = 10  # how long `tmaze up` waits for a node process to end
@@ -40,24 +40,25 @@ CHILD_EXIT_S = 10  # how long `tmaze up` waits for a node process to end
 # Modules whose dimensions all come from their owners: none of these literals in their code.
 # (topics.py's 10 is also its QoS depth, so its camera size is checked by name below.)
 CONVERTED = {
-    "tmaze_ros/topics.py": {robot.N_IR, genome.N_NEURONS, robot.IR_MAX_RANGE},
+    "tmaze_contract/topics.py": {robot.N_IR, genome.N_NEURONS, robot.IR_MAX_RANGE},
     "tmaze_analysis/records.py": SIZES,
     "tmaze_sim/batch.py": SIZES,
     "tmaze_sim/sensing.py": SIZES,
     "tmaze_sim/kernels.py": SIZES - {FIELD_COUNT},
-    "tmaze_sim/node.py": SIZES,
+    "tmaze_ros/nodes/sim_node.py": SIZES,
     "tmaze_controller/sensors.py": SIZES,
     "tmaze_controller/kernels.py": SIZES,
     "tmaze_controller/ablation.py": SIZES,
     "tmaze_controller/controller.py": SIZES,
-    "tmaze_controller/node.py": SIZES - {QUEUE_LENGTH},
+    "tmaze_ros/nodes/controller_node.py": SIZES - {QUEUE_LENGTH},
     "tmaze_evolver/fast.py": SIZES,
     "tmaze_evolver/bench.py": SIZES - {PAPER_POPULATION},
     "tmaze_evolver/ga.py": SIZES - {PAPER_POPULATION},
     "tmaze_cli/cmd_ablate.py": SIZES,
     "tmaze_cli/cmd_demo.py": SIZES,
     "tmaze_cli/cmd_trial.py": SIZES,
-    "tmaze_cli/cmd_up.py": SIZES - {CHILD_EXIT_S},
+    "tmaze_cli/cmd_up.py": SIZES,
+    "tmaze_ros/graph.py": SIZES - {CHILD_EXIT_S},
 }
 
 
@@ -109,7 +110,7 @@ def test_converted_modules_write_no_dimension(module):
 
 
 def test_the_topic_contract_names_its_sizes_by_their_owners():
-    tree = ast.parse((REPO / "tmaze_ros/topics.py").read_text(encoding="utf-8"))
+    tree = ast.parse((REPO / "tmaze_contract/topics.py").read_text(encoding="utf-8"))
     assigned = {
         n.targets[0].id: n.value
         for n in tree.body

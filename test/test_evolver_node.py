@@ -14,16 +14,16 @@ from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from tmaze_controller.node import ControllerNode  # noqa: E402
 from tmaze_evolver.checkpoint import has_checkpoint, load_checkpoint  # noqa: E402
 from tmaze_evolver.config import evolution_config  # noqa: E402
 from tmaze_evolver.fast import FastEvaluator  # noqa: E402
 from tmaze_evolver.ga import initial_population  # noqa: E402
-from tmaze_evolver.node import EvolverNode  # noqa: E402
-from tmaze_evolver.ros_backend import RosBackendError, RosEvaluator  # noqa: E402
-from tmaze_evolver.ros_bench import measure_ros_lockstep_rtf  # noqa: E402
 from tmaze_evolver.run import CSV_NAME, TIMING_COLUMNS, run_config  # noqa: E402
-from tmaze_sim.node import SimNode  # noqa: E402
+from tmaze_ros.nodes.controller_node import ControllerNode  # noqa: E402
+from tmaze_ros.nodes.evolver_node import EvolverNode  # noqa: E402
+from tmaze_ros.nodes.sim_node import SimNode  # noqa: E402
+from tmaze_ros.ros_backend import RosBackendError, RosEvaluator  # noqa: E402
+from tmaze_ros.ros_bench import measure_ros_lockstep_rtf  # noqa: E402
 
 
 @pytest.fixture

@@ -26,11 +26,11 @@ from bag_progress import recorded_counts
 
 from tmaze_analysis.bag import BagWriter, read_bag, recover_bag, typestore, write_trial_bag
 from tmaze_cli.main import main as tmaze
+from tmaze_contract import scene
+from tmaze_contract import topics as tp
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.ga import initial_population
 from tmaze_evolver.run import CSV_NAME, TIMING_COLUMNS, run_evolution
-from tmaze_ros import scene
-from tmaze_ros import topics as tp
 from tmaze_study.demo import run_demo_trials
 
 REPO = Path(__file__).resolve().parents[1]
@@ -191,7 +191,7 @@ def start_recorder(output: Path, *params: str) -> subprocess.Popen:
     args = [
         sys.executable,
         "-c",
-        "import sys; from tmaze_analysis.recorder_node import main; sys.exit(main())",
+        "import sys; from tmaze_ros.nodes.recorder_node import main; sys.exit(main())",
         "--ros-args",
         "-p",
         f"output:={output}",
@@ -287,7 +287,7 @@ def start_evolver(out: Path, resume: bool, log: Path) -> subprocess.Popen:
     args = [
         sys.executable,
         "-c",
-        "import sys; from tmaze_evolver.node import main; sys.exit(main())",
+        "import sys; from tmaze_ros.nodes.evolver_node import main; sys.exit(main())",
         "--ros-args",
         "-p",
         "preset:=smoke",
@@ -312,9 +312,9 @@ def test_ros_evaluator_killed_at_random_moments_resumes_bit_identical(ros_contex
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from tmaze_controller.node import ControllerNode
     from tmaze_evolver.config import evolution_config
-    from tmaze_sim.node import SimNode
+    from tmaze_ros.nodes.controller_node import ControllerNode
+    from tmaze_ros.nodes.sim_node import SimNode
 
     rng = fault_rng("ros evaluator")
     sim = SimNode(context=ros_context, parameter_overrides=[Parameter("autostart", value=False)])
@@ -414,8 +414,8 @@ def test_a_recorder_started_before_the_simulator_keeps_the_first_episode(ros_con
     from rclpy.parameter import Parameter
     from std_msgs.msg import String
 
-    from tmaze_controller.node import ControllerNode
-    from tmaze_sim.node import SimNode
+    from tmaze_ros.nodes.controller_node import ControllerNode
+    from tmaze_ros.nodes.sim_node import SimNode
 
     recorder = start_recorder(tmp_path / "bag")
     try:

@@ -9,8 +9,8 @@ import pytest
 
 from tmaze_ros.entry import settle
 from tmaze_ros.guard import ThrottledLog, guarded
+from tmaze_ros.nodes.sim_node import twist_command
 from tmaze_sim.events import MAX_EVENT_CHARS, EventError, count_field, parse_event
-from tmaze_sim.node import twist_command
 
 
 class Logger:

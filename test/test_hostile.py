@@ -34,13 +34,13 @@ from sensor_msgs.msg import Image, Imu, JointState, Range  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-import tmaze_sim.node as sim_module  # noqa: E402
+import tmaze_ros.nodes.sim_node as sim_module  # noqa: E402
 from tmaze_analysis.bag import read_bag  # noqa: E402
-from tmaze_analysis.recorder_node import Recorder  # noqa: E402
-from tmaze_controller.node import ControllerNode  # noqa: E402
+from tmaze_contract import topics as T  # noqa: E402, N812
 from tmaze_evolver.ga import initial_population  # noqa: E402
-from tmaze_ros import topics as T  # noqa: E402, N812
-from tmaze_sim.node import SimNode  # noqa: E402
+from tmaze_ros.nodes.controller_node import ControllerNode  # noqa: E402
+from tmaze_ros.nodes.recorder_node import Recorder  # noqa: E402
+from tmaze_ros.nodes.sim_node import SimNode  # noqa: E402
 
 GENOME = initial_population(1, 7150, np.random.default_rng(8), scale=0.5)[0]
 SEED = 7

@@ -1,41 +1,35 @@
 """Layers import downward only (docs/design.md §2.1).
 
-tmaze_sim (0) < tmaze_controller (1) < tmaze_ros (2) < the core's nodes (3) < tmaze_evolver (4) <
-tmaze_analysis (5) < tmaze_study (6) < tmaze_cli (7): a module may import its own layer and the
-layers below it. The ROS floor, tmaze_ros, holds what every node shares (entry point and
-environment defaults, the callback guard, parameter descriptors, the ROS types, the topic contract
-and the scene messages' CDR); it sits on the ROS-free core, whose robot and network own the sizes
-in the contract, and below every node, so the two nodes of the core packages (tmaze_sim.node,
-tmaze_controller.node) count in a layer above it. The test reads every import statement of the
-project with `ast`, those inside functions included, and fails on one that runs upward.
+tmaze_sim (0) < tmaze_controller (1) < tmaze_contract (2) < tmaze_evolver (3) < tmaze_analysis (4)
+< tmaze_study (5) < tmaze_ros (6) < tmaze_cli (7): a module may import its own package and the
+packages below it. The ROS-free core and the message contract come first; every rclpy line lives
+in tmaze_ros, above all of them; the command line is on top. The test reads every import
+statement of the project with `ast`, those inside functions included, and fails on one that runs
+upward, or on an rclpy import outside tmaze_ros.
 """
 
 import ast
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-# A module's layer is that of the longest of these names that it is, or lies under.
-LAYERS = {
-    "tmaze_sim": 0,
-    "tmaze_controller": 1,
-    "tmaze_ros": 2,
-    "tmaze_sim.node": 3,
-    "tmaze_controller.node": 3,
-    "tmaze_evolver": 4,
-    "tmaze_analysis": 5,
-    "tmaze_study": 6,
-    "tmaze_cli": 7,
-}
-PACKAGES = sorted({name.split(".")[0] for name in LAYERS})
+# The packages, lowest first: a package's layer is its place here.
+ORDER = (
+    "tmaze_sim",
+    "tmaze_controller",
+    "tmaze_contract",
+    "tmaze_evolver",
+    "tmaze_analysis",
+    "tmaze_study",
+    "tmaze_ros",
+    "tmaze_cli",
+)
+ROS_LAYER = "tmaze_ros"
+PACKAGES = sorted(ORDER)
 
 
 def layer(module: str) -> int:
-    """The layer of a project module (see LAYERS)."""
-    parts = module.split(".")
-    for n in range(len(parts), 0, -1):
-        if ".".join(parts[:n]) in LAYERS:
-            return LAYERS[".".join(parts[:n])]
-    raise KeyError(module)
+    """The layer of a project module: its package's place in ORDER."""
+    return ORDER.index(module.split(".")[0])
 
 
 def module_name(path: Path) -> str:
@@ -95,40 +89,82 @@ def test_every_package_has_a_layer():
     assert packages == set(PACKAGES)
 
 
-def test_the_core_nodes_sit_above_the_floor_and_the_core_below_it():
-    assert layer("tmaze_sim.node") > layer("tmaze_ros.topics") > layer("tmaze_controller.genome")
-    assert layer("tmaze_sim.robot") == layer("tmaze_sim") < layer("tmaze_ros")
+def ros_imports(path: Path) -> set[str]:
+    """The ROS client modules `path` imports: rclpy and the interface packages whose Python
+    code rosidl generates for it (std_msgs, sensor_msgs, std_srvs, rcl_interfaces, ...)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), filename=str(path))):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and not node.level:
+            names = [node.module or ""]
+        else:
+            continue
+        for name in names:
+            root = name.split(".")[0]
+            if root == "rclpy" or root.endswith(("_msgs", "_srvs", "_interfaces")):
+                found.add(name)
+    return found
+
+
+def ros_outside_its_layer() -> dict[str, set[str]]:
+    """Modules outside tmaze_ros that import a ROS client module, with what they import."""
+    return {
+        module_name(path): found
+        for package in PACKAGES
+        if package != ROS_LAYER
+        for path in sorted((REPO / package).rglob("*.py"))
+        if (found := ros_imports(path))
+    }
+
+
+def test_every_rclpy_line_is_in_the_ros_layer():
+    found = ros_outside_its_layer()
+    assert not found, f"ROS client imports outside {ROS_LAYER} (docs/design.md §2.1): " + ", ".join(
+        f"{m}: {', '.join(sorted(n))}" for m, n in sorted(found.items())
+    )
+
+
+def test_the_ros_layer_sits_above_the_core_and_the_contract_between():
+    assert layer("tmaze_ros.nodes.sim_node") > layer("tmaze_study.demo")
+    assert layer("tmaze_analysis.bag.reader") > layer("tmaze_contract.topics")
+    assert layer("tmaze_contract.topics") > layer("tmaze_controller.genome")
+    assert layer("tmaze_cli.main") > layer("tmaze_ros")
 
 
 def test_the_walk_sees_relative_lazy_and_from_imports(tmp_path, monkeypatch):
     """The import reader itself: a relative import, one inside a function and `from a import b`
-    of a module all resolve to the module imported; a core node may import the floor, the rest
-    of its package may not import the node."""
+    of a module all resolve to the module imported; an upward one is found wherever it is, and
+    so is an rclpy import outside the ROS layer."""
     monkeypatch.setattr(f"{__name__}.REPO", tmp_path)
-    for package in ("tmaze_sim", "tmaze_ros", "tmaze_cli"):
+    for package in ("tmaze_sim", "tmaze_contract", "tmaze_ros", "tmaze_ros/nodes", "tmaze_cli"):
         (tmp_path / package).mkdir()
         (tmp_path / package / "__init__.py").write_text("")
-    (tmp_path / "tmaze_cli" / "guard.py").write_text("")
-    (tmp_path / "tmaze_ros" / "topics.py").write_text("")
-    (tmp_path / "tmaze_sim" / "robot.py").write_text("")
-    (tmp_path / "tmaze_sim" / "batch.py").write_text("from . import node\n")
-    node = tmp_path / "tmaze_sim" / "node.py"
+    (tmp_path / "tmaze_cli" / "app.py").write_text("")
+    (tmp_path / "tmaze_contract" / "topics.py").write_text("")
+    (tmp_path / "tmaze_ros" / "guard.py").write_text("import rclpy\n")
+    (tmp_path / "tmaze_sim" / "robot.py").write_text("from std_msgs.msg import String\n")
+    (tmp_path / "tmaze_sim" / "batch.py").write_text("from tmaze_ros.nodes import sim_node\n")
+    node = tmp_path / "tmaze_ros" / "nodes" / "sim_node.py"
     node.write_text(
-        "from . import robot\n"
-        "from .robot import BODY_RADIUS\n"
-        "from tmaze_ros import topics\n"
+        "from tmaze_sim import robot\n"
+        "from tmaze_sim.robot import BODY_RADIUS\n"
+        "from .. import guard\n"
+        "from tmaze_contract import topics\n"
         "def main():\n"
-        "    from tmaze_cli import guard\n"
+        "    from tmaze_cli import app\n"
         "    import tmaze_cli\n"
     )
     assert imported_modules(node) == {
         "tmaze_sim.robot",
-        "tmaze_ros.topics",
-        "tmaze_cli.guard",
+        "tmaze_ros.guard",
+        "tmaze_contract.topics",
+        "tmaze_cli.app",
         "tmaze_cli",
     }
     assert upward_imports() == {
-        ("tmaze_sim.node", "tmaze_cli.guard"),
-        ("tmaze_sim.node", "tmaze_cli"),
-        ("tmaze_sim.batch", "tmaze_sim.node"),
+        ("tmaze_ros.nodes.sim_node", "tmaze_cli.app"),
+        ("tmaze_ros.nodes.sim_node", "tmaze_cli"),
+        ("tmaze_sim.batch", "tmaze_ros.nodes.sim_node"),
     }
+    assert ros_outside_its_layer() == {"tmaze_sim.robot": {"std_msgs.msg"}}

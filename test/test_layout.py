@@ -11,9 +11,9 @@ import pytest
 from tmaze_analysis.bag import BagWriter
 from tmaze_analysis.foxglove import foxglove_layout
 from tmaze_cli.main import main
-from tmaze_ros import scene
-from tmaze_ros import topics as tp
-from tmaze_ros.topics import TopicSpec
+from tmaze_contract import scene
+from tmaze_contract import topics as tp
+from tmaze_contract.topics import TopicSpec
 
 REPO = Path(__file__).resolve().parents[1]
 

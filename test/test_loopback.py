@@ -13,13 +13,13 @@ from pathlib import Path
 
 import pytest
 
-from tmaze_ros import env as ros_env
-from tmaze_ros.sockets import beyond_loopback, bound_addresses
+from tmaze_contract import env as ros_env
+from tmaze_contract.sockets import beyond_loopback, bound_addresses
 
 rclpy = pytest.importorskip("rclpy")
 
 REPO = Path(__file__).resolve().parents[1]
-SIM = "import sys; from tmaze_sim.node import main; sys.exit(main())"
+SIM = "import sys; from tmaze_ros.nodes.sim_node import main; sys.exit(main())"
 
 
 def test_the_parser_reads_a_known_socket():

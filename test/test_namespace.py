@@ -15,10 +15,10 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
 
 from tmaze_analysis.bag import read_bag  # noqa: E402
-from tmaze_analysis.recorder_node import Recorder  # noqa: E402
 from tmaze_controller.genome import load_genome  # noqa: E402
-from tmaze_controller.node import ControllerNode  # noqa: E402
-from tmaze_sim.node import SimNode  # noqa: E402
+from tmaze_ros.nodes.controller_node import ControllerNode  # noqa: E402
+from tmaze_ros.nodes.recorder_node import Recorder  # noqa: E402
+from tmaze_ros.nodes.sim_node import SimNode  # noqa: E402
 
 GENOME = load_genome(Path(__file__).resolve().parents[1] / "config/example_genome.json")
 STEPS = 40

@@ -34,15 +34,15 @@ TRIAL_PATH = [
     "tmaze_sim/rollout.py",
     "tmaze_sim/events.py",
     "tmaze_sim/outcome.py",
-    "tmaze_sim/node.py",
-    "tmaze_ros/scene.py",
+    "tmaze_ros/nodes/sim_node.py",
+    "tmaze_contract/scene.py",
     "tmaze_controller/network.py",
     "tmaze_controller/kernels.py",
     "tmaze_controller/avoidance.py",
     "tmaze_controller/controller.py",
     "tmaze_controller/policy.py",
     "tmaze_controller/ablation.py",
-    "tmaze_controller/node.py",
+    "tmaze_ros/nodes/controller_node.py",
     "tmaze_evolver/fast.py",
 ]
 CPU_DEPENDENT = re.compile(

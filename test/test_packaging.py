@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from tmaze_cli import doctor
+from tmaze_ros import doctor
 
 REPO = Path(__file__).resolve().parents[1]
 PYTHON_DIR = f"python{sys.version_info.major}.{sys.version_info.minor}"

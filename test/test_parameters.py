@@ -21,11 +21,11 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter, parameter_value_to_python  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 
-from tmaze_analysis.recorder_node import RecorderNode  # noqa: E402
-from tmaze_controller.node import ControllerNode  # noqa: E402
 from tmaze_evolver.config import OVERRIDES  # noqa: E402
-from tmaze_evolver.node import EvolverNode  # noqa: E402
-from tmaze_sim.node import SimNode  # noqa: E402
+from tmaze_ros.nodes.controller_node import ControllerNode  # noqa: E402
+from tmaze_ros.nodes.evolver_node import EvolverNode  # noqa: E402
+from tmaze_ros.nodes.recorder_node import RecorderNode  # noqa: E402
+from tmaze_ros.nodes.sim_node import SimNode  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 RCLPY_OWN = {"use_sim_time", "start_type_description_service"}  # declared by rclpy, undescribed
@@ -112,8 +112,8 @@ def test_every_parameter_is_dumped_with_the_genome_a_file_brought(ros_context, t
     np.save(other, load_genome(file) * 0.5)
     log = (tmp_path / "nodes.log").open("w+")
     nodes = [
-        _node_process("tmaze_controller.node", "--genome-file", str(file), log=log),
-        _node_process("tmaze_evolver.node", log=log),
+        _node_process("tmaze_ros.nodes.controller_node", "--genome-file", str(file), log=log),
+        _node_process("tmaze_ros.nodes.evolver_node", log=log),
     ]
     asker = rclpy.create_node("asker", context=ros_context)
     ex = SingleThreadedExecutor(context=ros_context)

@@ -136,7 +136,7 @@ def test_the_controller_drives_a_stand_in_epuck_and_stops_it(ros_context, tmp_pa
         [
             sys.executable,
             "-c",
-            "import sys; from tmaze_controller.node import main; sys.exit(main())",
+            "import sys; from tmaze_ros.nodes.controller_node import main; sys.exit(main())",
             "--ros-args",
             "--params-file",
             str(REPO / "config/epuck_real.yaml"),
@@ -202,7 +202,7 @@ def test_a_namespaced_controller_from_the_shipped_file_drives_a_namespaced_epuck
         [
             sys.executable,
             "-c",
-            "import sys; from tmaze_controller.node import main; sys.exit(main())",
+            "import sys; from tmaze_ros.nodes.controller_node import main; sys.exit(main())",
             "--ros-args",
             "-r",
             "__ns:=/epuck",
@@ -255,7 +255,7 @@ def test_a_real_robot_recording_holds_its_images_and_analyses_as_one_trial(ros_c
             [
                 sys.executable,
                 "-c",
-                "import sys; from tmaze_analysis.recorder_node import main; sys.exit(main())",
+                "import sys; from tmaze_ros.nodes.recorder_node import main; sys.exit(main())",
                 "--output",
                 str(bag),
                 *ros,
@@ -270,7 +270,7 @@ def test_a_real_robot_recording_holds_its_images_and_analyses_as_one_trial(ros_c
             [
                 sys.executable,
                 "-c",
-                "import sys; from tmaze_controller.node import main; sys.exit(main())",
+                "import sys; from tmaze_ros.nodes.controller_node import main; sys.exit(main())",
                 *ros,
                 "--params-file",
                 str(REPO / "config/epuck_real.yaml"),
@@ -335,7 +335,7 @@ def test_a_lockstep_controller_on_a_real_robot_says_why_it_does_nothing(ros_cont
         [
             sys.executable,
             "-c",
-            "import sys; from tmaze_controller.node import main; sys.exit(main())",
+            "import sys; from tmaze_ros.nodes.controller_node import main; sys.exit(main())",
             "--genome-file",
             str(REPO / "config/example_genome.json"),
             "--ros-args",

@@ -32,7 +32,11 @@ from tmaze_analysis.bag import (  # noqa: E402
     typestore,
     write_trial_bag,
 )
-from tmaze_analysis.recorder_node import (  # noqa: E402
+from tmaze_contract import scene  # noqa: E402
+from tmaze_contract import topics as tp  # noqa: E402
+from tmaze_evolver.ga import initial_population  # noqa: E402
+from tmaze_ros.nodes.controller_node import ControllerNode  # noqa: E402
+from tmaze_ros.nodes.recorder_node import (  # noqa: E402
     DEFAULT_TOPICS,
     LogTime,
     Recorder,
@@ -40,16 +44,12 @@ from tmaze_analysis.recorder_node import (  # noqa: E402
     log_time_kind,
     topic_specs,
 )
-from tmaze_controller.node import ControllerNode  # noqa: E402
-from tmaze_evolver.ga import initial_population  # noqa: E402
-from tmaze_ros import scene  # noqa: E402
-from tmaze_ros import topics as tp  # noqa: E402
-from tmaze_sim.node import SimNode  # noqa: E402
+from tmaze_ros.nodes.sim_node import SimNode  # noqa: E402
 from tmaze_study.demo import run_demo_trials  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 DT_NS = 64_000_000
-RECORDER = "import sys; from tmaze_analysis.recorder_node import main; sys.exit(main())"
+RECORDER = "import sys; from tmaze_ros.nodes.recorder_node import main; sys.exit(main())"
 
 
 def spin_until(executor, predicate, timeout=10.0):
@@ -369,7 +369,7 @@ def test_an_existing_bag_is_kept_unless_overwrite(ros_context, tmp_path):
 
 def test_help_needs_no_ros():
     code = (
-        "import sys\nfrom tmaze_analysis.recorder_node import main\n"
+        "import sys\nfrom tmaze_ros.nodes.recorder_node import main\n"
         "try:\n    main(['--help'])\nexcept SystemExit as e:\n    assert e.code == 0\n"
         "assert 'rclpy' not in sys.modules"
     )

@@ -25,7 +25,7 @@ import zstandard
 
 from tmaze_analysis.bag import BagError, BagWriter, read_bag, recover_bag, typestore
 from tmaze_cli.main import EXIT_USER, main
-from tmaze_ros import topics as tp
+from tmaze_contract import topics as tp
 
 
 def one_line_error(capsys: pytest.CaptureFixture[str], *fragments: str) -> str:
@@ -573,7 +573,7 @@ def test_a_bad_run_directory_for_analyze_is_refused_before_reading_bags(tmp_path
 
 @pytest.mark.parametrize("kind", ["missing", "directory", "not-xml", "not-profiles", "good"])
 def test_a_profile_file_that_fast_dds_cannot_use_is_a_problem(tmp_path, kind):
-    from tmaze_ros.env import LOOPBACK_PROFILE, PROFILES, profile_problem
+    from tmaze_contract.env import LOOPBACK_PROFILE, PROFILES, profile_problem
 
     path = {
         "missing": tmp_path / "missing.xml",
@@ -607,7 +607,7 @@ def test_nan_values_and_a_missing_topic_are_warned_in_one_line(tmp_path, caplog)
     from test_bag import make_trial
 
     from tmaze_analysis.bag import write_trial_bag
-    from tmaze_ros import scene
+    from tmaze_contract import scene
 
     trial = make_trial(n=60, seed=4)
     trial.pose[[5, 9, 11]] = np.nan
@@ -654,7 +654,7 @@ def finish(self):
 
 writer.BagWriter._append = full
 writer.BagWriter._finish_file = finish
-from tmaze_analysis.recorder_node import main
+from tmaze_ros.nodes.recorder_node import main
 sys.exit(main())
 """
 
@@ -711,7 +711,7 @@ def test_a_full_disk_stops_the_recorder_in_one_line_not_a_traceback(ros_context,
 def test_a_foreign_clock_far_from_the_readings_is_not_recorded():
     """A /clock publisher of the graph's own stamps is recorded; one 2^31 s away is refused
     (the recorder drops it with a warning): it stretched a bag to 2^31 s."""
-    from tmaze_analysis.recorder_node import LogTime, SimClock
+    from tmaze_ros.nodes.recorder_node import LogTime, SimClock
 
     types_ = typestore().types
 

@@ -18,9 +18,9 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from tmaze_analysis.bag import read_bag, write_trial_bag  # noqa: E402
-from tmaze_analysis.replay import Player  # noqa: E402
 from tmaze_controller.genome import load_genome  # noqa: E402
-from tmaze_controller.node import ControllerNode  # noqa: E402
+from tmaze_ros.nodes.controller_node import ControllerNode  # noqa: E402
+from tmaze_ros.replay import Player  # noqa: E402
 from tmaze_study.demo import run_demo_trials  # noqa: E402
 
 GENOME = load_genome(Path(__file__).resolve().parents[1] / "config/example_genome.json")

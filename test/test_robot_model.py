@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tmaze_ros import topics as tp
-from tmaze_ros.cdr import typestore
-from tmaze_ros.urdf import epuck_urdf, rpy
+from tmaze_contract import topics as tp
+from tmaze_contract.cdr import typestore
+from tmaze_contract.urdf import epuck_urdf, rpy
 from tmaze_sim.scene import sensor_transforms
 
 REPO = Path(__file__).resolve().parents[1]
@@ -125,7 +125,11 @@ def test_sim_node_publishes_its_robot_description_and_camera_info(ros_context, t
 
     log = (tmp_path / "sim.log").open("w+")
     sim = subprocess.Popen(
-        [sys.executable, "-c", "import sys; from tmaze_sim.node import main; sys.exit(main())"],
+        [
+            sys.executable,
+            "-c",
+            "import sys; from tmaze_ros.nodes.sim_node import main; sys.exit(main())",
+        ],
         env=os.environ,
         stdout=log,
         stderr=subprocess.STDOUT,

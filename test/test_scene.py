@@ -15,9 +15,9 @@ import pytest
 from rosbags.rosbag2 import Reader
 
 from tmaze_analysis.bag import BagWriter, read_bag, typestore, write_trial_bag
+from tmaze_contract import scene
+from tmaze_contract import topics as tp
 from tmaze_controller.genome import load_genome
-from tmaze_ros import scene
-from tmaze_ros import topics as tp
 from tmaze_sim import robot
 from tmaze_sim.maze import DEFAULT_MAZE
 from tmaze_sim.offline import replay_task
@@ -125,7 +125,7 @@ def test_the_live_sim_latches_the_maze_for_a_late_subscriber(ros_context):
     from rclpy.qos import DurabilityPolicy, QoSProfile
     from visualization_msgs.msg import MarkerArray
 
-    from tmaze_sim.node import SimNode
+    from tmaze_ros.nodes.sim_node import SimNode
 
     sim = SimNode(context=ros_context, parameter_overrides=[Parameter("autostart", value=False)])
     sim.start_episode(0)

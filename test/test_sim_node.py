@@ -17,10 +17,10 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import Image, Imu, JointState, Range  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
-from tmaze_controller.node import ControllerNode  # noqa: E402
 from tmaze_evolver.fast import FastEvaluator  # noqa: E402
 from tmaze_evolver.ga import initial_population  # noqa: E402
-from tmaze_sim.node import SimNode  # noqa: E402
+from tmaze_ros.nodes.controller_node import ControllerNode  # noqa: E402
+from tmaze_ros.nodes.sim_node import SimNode  # noqa: E402
 
 
 def stamp_ns(msg):

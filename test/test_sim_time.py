@@ -18,8 +18,8 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from tmaze_controller.genome import load_genome  # noqa: E402
-from tmaze_controller.node import ControllerNode  # noqa: E402
-from tmaze_sim.node import CONTROL_PERIOD_NS, SimNode  # noqa: E402
+from tmaze_ros.nodes.controller_node import ControllerNode  # noqa: E402
+from tmaze_ros.nodes.sim_node import CONTROL_PERIOD_NS, SimNode  # noqa: E402
 
 GENOME = load_genome(Path(__file__).resolve().parents[1] / "config/example_genome.json")
 
@@ -93,7 +93,7 @@ def test_sim_node_logs_its_start_its_episodes_and_its_end():
         [
             sys.executable,
             "-c",
-            "import sys; from tmaze_sim.node import main; sys.exit(main())",
+            "import sys; from tmaze_ros.nodes.sim_node import main; sys.exit(main())",
             "--free-running",
             "--real-time-factor",
             "10",

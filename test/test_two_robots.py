@@ -25,7 +25,7 @@ from rosbags.typesys import Stores, get_typestore  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
 from tmaze_controller.genome import load_genome  # noqa: E402
-from tmaze_controller.node import ControllerNode  # noqa: E402
+from tmaze_ros.nodes.controller_node import ControllerNode  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 GENOME = load_genome(REPO / "config/example_genome.json")
@@ -65,12 +65,14 @@ def test_two_robots_have_a_clock_and_frames_each(robot1, tmp_path):
     for ns in ROBOTS:
         processes.append(
             node_process(
-                "tmaze_analysis.recorder_node",
+                "tmaze_ros.nodes.recorder_node",
                 ["--output", str(tmp_path / ns.strip("/")), *ros_args(ns)],
                 log,
             )
         )
-        processes.append(node_process("tmaze_sim.node", ["--free-running", *ros_args(ns)], log))
+        processes.append(
+            node_process("tmaze_ros.nodes.sim_node", ["--free-running", *ros_args(ns)], log)
+        )
     controller = ControllerNode(
         context=robot1,
         parameter_overrides=[

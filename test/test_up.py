@@ -149,8 +149,8 @@ def test_a_node_warns_when_another_of_its_name_joins(ros_context, role):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from tmaze_controller.node import ControllerNode
-    from tmaze_sim.node import SimNode
+    from tmaze_ros.nodes.controller_node import ControllerNode
+    from tmaze_ros.nodes.sim_node import SimNode
 
     genome = [Parameter("genome_file", value=str(default_genome_path()))]
     node = (

@@ -13,9 +13,9 @@ from pathlib import Path
 from typing import Any
 
 from tmaze_analysis.bag.reader import DRIVER_CAMERA_TOPIC
+from tmaze_contract import scene
+from tmaze_contract import topics as tp
 from tmaze_controller.genome import N_NEURONS
-from tmaze_ros import scene
-from tmaze_ros import topics as tp
 
 N_ACTIVITY_PLOTTED = 8  # neurons in the activity plot
 

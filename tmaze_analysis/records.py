@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from tmaze_contract.topics import IMAGE_HEIGHT, IMAGE_WIDTH
 from tmaze_controller.genome import N_NEURONS
-from tmaze_ros.topics import IMAGE_HEIGHT, IMAGE_WIDTH
 from tmaze_sim.robot import CONTROL_PERIOD, N_IR
 
 

@@ -14,7 +14,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from tmaze_evolver.bench import run_bench
 
-    result = run_bench(ros=not args.no_ros)
+    if args.no_ros:
+        result = run_bench()
+    else:
+        from tmaze_ros.ros_bench import lockstep_figures
+
+        result = run_bench(lockstep_figures)
     if args.json:
         print(json.dumps(result, indent=2))
     else:

@@ -9,6 +9,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .doctor import run_doctor
+    from tmaze_ros.doctor import run_doctor
 
     return run_doctor()

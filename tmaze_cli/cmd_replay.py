@@ -1,11 +1,11 @@
-"""`tmaze replay BAG`: a bag's topics and /clock into a live graph (tmaze_analysis.replay)."""
+"""`tmaze replay BAG`: a bag's topics and /clock into a live graph (tmaze_ros.replay)."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-CONTROLLER_NODE = "tmaze_controller"  # tmaze_controller.node's NODE_NAME
+CONTROLLER_NODE = "tmaze_controller"  # tmaze_ros.nodes.controller_node's NODE_NAME
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -46,10 +46,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import sys
-    import threading
-    import time
-
     for bag in args.bags:
         if not Path(bag).exists():
             raise FileNotFoundError(2, "No such file or directory", bag)
@@ -58,53 +54,14 @@ def run(args: argparse.Namespace) -> int:
     if args.wait < 0 or args.delay < 0:
         raise ValueError("--wait and --delay must not be negative")
 
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from tmaze_ros.replay import replay_bags
 
-    from tmaze_analysis.replay import Player, reset_controller
-
-    rclpy.init()
-    node = rclpy.create_node("tmaze_replay")
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    stop = threading.Event()
-
-    def spin() -> None:  # serves discovery and the latched topics while the replay publishes
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-
-    spinner = threading.Thread(target=spin, daemon=True)
-    spinner.start()
-    try:
-        time.sleep(args.delay)  # as ros2 bag play's --delay
-        for bag in args.bags:
-            player = Player(node, bag, skip=args.skip)
-            unheard = player.wait_for_subscribers(args.wait)
-            if len(unheard) == len(player.publishers):
-                print(
-                    f"{bag}: nothing subscribes to its topics yet; playing anyway", file=sys.stderr
-                )
-            if not args.no_reset:
-                service = _reset_service(args.controller, player.namespace)
-                problem = reset_controller(node, service, args.wait)
-                if problem:
-                    print(f"{bag}: controller not reset ({problem})", file=sys.stderr)
-            counts = player.play(rate=args.rate, clock=not args.no_clock, stop=stop)
-            player.wait_for_delivery(args.wait)
-            player.close()
-            print(f"replayed {sum(counts.values())} messages on {len(counts)} topics from {bag}")
-    finally:
-        stop.set()
-        spinner.join()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
-def _reset_service(controller: str, namespace: str) -> str:
-    """The controller's ~/reset: /<namespace>/<node>/reset, or <node>/reset for an absolute
-    node name."""
-    if controller.startswith("/"):
-        return f"{controller.rstrip('/')}/reset"
-    return f"{namespace}/{controller}/reset"
+    return replay_bags(
+        args.bags,
+        rate=args.rate,
+        clock=not args.no_clock,
+        skip=args.skip,
+        wait_s=args.wait,
+        delay_s=args.delay,
+        controller=None if args.no_reset else args.controller,
+    )

@@ -18,7 +18,7 @@ import errno
 import importlib
 import sys
 
-from tmaze_ros.env import apply_defaults
+from tmaze_contract.env import apply_defaults
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USER, EXIT_INTERRUPTED = 0, 1, 2, 130
 EXIT_STATUSES = {
@@ -32,7 +32,7 @@ EXIT_STATUSES = {
 _USER_ERRORS = (
     ("tmaze_evolver.checkpoint", "CheckpointError"),
     ("tmaze_analysis.bag", "BagError"),
-    ("tmaze_evolver.ros_backend", "RosBackendError"),
+    ("tmaze_ros.ros_backend", "RosBackendError"),
 )
 # What to do about an OSError, by errno.
 _OS_FIXES = {

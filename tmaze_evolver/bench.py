@@ -17,7 +17,7 @@
   largest deviation from the 1 ms reference (tmaze_sim.accuracy);
 - camera_conversion_ms: a real e-puck camera frame (640 x 480 rgb8) -> the 10 x 8 input;
 - ros_lockstep_rtf: real-time factor of the ROS closed loop in lockstep, the simulator and
-  controller nodes in separate processes, and ros_step_ms with its parts (ros_bench.py).
+  controller nodes in separate processes, and ros_step_ms with its parts (tmaze_ros.ros_bench).
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ import platform
 import time
 from collections.abc import Callable
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 from mujoco.batch import Batch
@@ -47,7 +48,6 @@ from .provenance import cpu_model
 from .run import estimate_duration
 
 POPULATION, TRIALS, STEPS = 50, 5, 400
-ROS_STEPS = 2000  # one lockstep episode this long, timed whole
 TARGETS = {
     "evaluator_over_physics": "<= 1.5",
     "ros_lockstep_rtf": ">= 30",
@@ -197,16 +197,12 @@ def bench_camera_conversion() -> float:
     return _best_time(lambda: image_to_grey(frame, 640, 480, "rgb8", 1920)) * 1e3
 
 
-def run_bench(ros: bool = True) -> dict:
-    """Every figure; `ros=False` skips the ROS closed loop."""
+def run_bench(ros_figures: Callable[[], dict[str, Any]] | None = None) -> dict:
+    """Every figure of the core; ``ros_figures`` adds the ROS closed loop's (tmaze_ros.ros_bench,
+    a layer above this one; None skips it)."""
     out = {"machine": machine(), **bench_evaluator(), **bench_physics_accuracy()}
     out["camera_conversion_ms"] = round(bench_camera_conversion(), 3)
-    if ros:
-        from .ros_bench import measure_ros_lockstep_rtf
-
-        r = measure_ros_lockstep_rtf(steps=ROS_STEPS)
-        out["ros_lockstep_rtf"] = round(r["rtf"], 2)
-        out["ros_lockstep_steps"] = r["steps"]
-        out["ros_step_ms"] = round(r["wall_s"] / r["steps"] * 1e3, 3)
+    if ros_figures is not None:
+        out.update(ros_figures())
     out["targets"] = TARGETS
     return out

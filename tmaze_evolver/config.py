@@ -203,7 +203,7 @@ BACKENDS: dict[str, str] = {
     "fast": "the fast evaluator in this process (tmaze_evolver.fast), all cores",
     "ray": "chunks of each generation on Ray workers (tmaze_evolver.ray_backend)",
     "ros": "each trial an episode of the running tmaze_sim and tmaze_controller nodes "
-    "(tmaze_evolver.ros_backend)",
+    "(tmaze_ros.ros_backend)",
 }
 # Old names still accepted, with a deprecation message: `tmaze evolve --backend local` was the
 # fast evaluator.

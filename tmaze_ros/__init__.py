@@ -1,6 +1,8 @@
-"""The ROS floor: what every tmaze node shares. The console entry point and the environment
-defaults applied before rclpy loads, the callback guard, parameter descriptors, rclpy and the
-interface types (imported on first use), the topic contract and the scene messages' CDR.
+"""The ROS layer: every line that imports rclpy. The nodes (`nodes/`: simulator, controller,
+evolver, recorder), the evolver's ROS back-end and its benchmark, the in-process graph of
+`tmaze up`, bag replay and the doctor's DDS checks, with what the nodes share: the console entry
+point, the callback guard, parameter descriptors, namesake detection and rclpy and the interface
+types (imported on first use).
 
-It sits on the ROS-free core (tmaze_sim, tmaze_controller: the robot and the network own the
-contract's sizes) and below every node (docs/design.md §2.1)."""
+It sits above every ROS-free package, whose algorithms the nodes only wrap, and below the
+command line (docs/design.md §2.1)."""

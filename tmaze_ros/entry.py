@@ -10,7 +10,8 @@ import time
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any, Protocol
 
-from .env import PROFILE_FIX, apply_defaults, profile_problem
+from tmaze_contract.env import PROFILE_FIX, apply_defaults, profile_problem
+
 from .interfaces import ros
 
 if TYPE_CHECKING:

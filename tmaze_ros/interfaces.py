@@ -1,7 +1,7 @@
 """rclpy and the ROS interfaces (message and service types) the tmaze nodes use, in one place.
 
 `ros()` imports them on its first call, not when this module is imported: every entry point
-applies the environment defaults (tmaze_ros.env) before rclpy loads, and `--help` needs no ROS.
+applies the environment defaults (tmaze_contract.env) before rclpy loads, and `--help` needs no ROS.
 """
 
 from __future__ import annotations

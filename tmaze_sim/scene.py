@@ -9,7 +9,7 @@ measures it. The frame ids are the ones the sensor messages carry.
 
 The maze (`maze_markers`): walls, doors (opaque when closed, faint when open), landmark panels
 in their grey, home and the reward sites as discs with their numbers, and on request the
-analysis bins, all in the odom frame. `tmaze_ros.scene` serialises both.
+analysis bins, all in the odom frame. `tmaze_contract.scene` serialises both.
 """
 
 from __future__ import annotations

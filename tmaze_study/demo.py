@@ -34,10 +34,10 @@ from tqdm import tqdm
 
 from tmaze_analysis.bag import BagError, write_trial_bag
 from tmaze_analysis.records import TrialRecord
+from tmaze_contract.topics import IMAGE_HEIGHT, IMAGE_WIDTH
 from tmaze_controller.ablation import Ablation, parse_ablation
 from tmaze_controller.genome import N_NEURONS, file_sha256, load_genome
 from tmaze_controller.policy import RNNPolicy
-from tmaze_ros.topics import IMAGE_HEIGHT, IMAGE_WIDTH
 from tmaze_sim import robot as epuck
 from tmaze_sim.batch import DEFAULT_TASK, BatchSimulator, Readings
 from tmaze_sim.events import RowEvents, TaskEvent

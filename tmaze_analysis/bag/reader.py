@@ -23,10 +23,10 @@ from rosbags.rosbag2 import Reader, ReaderError
 from tmaze_analysis.bag.chunks import check_chunks
 from tmaze_analysis.bag.writer import METADATA_FILE, BagError
 from tmaze_analysis.records import TrialArrays
+from tmaze_contract import topics as tp
+from tmaze_contract.cdr import typestore
+from tmaze_contract.topics import TOPICS
 from tmaze_controller.sensors import CAMERA_HEIGHT, CAMERA_WIDTH, image_to_grey
-from tmaze_ros import topics as tp
-from tmaze_ros.cdr import typestore
-from tmaze_ros.topics import TOPICS
 from tmaze_sim.events import EventError, count_field, parse_event
 
 _log = logging.getLogger(__name__)

@@ -36,9 +36,9 @@ import numpy as np
 
 from tmaze_analysis.bag.writer import BagWriter
 from tmaze_analysis.records import TrialRecord
-from tmaze_ros import topics as tp
-from tmaze_ros.cdr import Layout, layout, typestore
-from tmaze_ros.topics import TOPICS
+from tmaze_contract import topics as tp
+from tmaze_contract.cdr import Layout, layout, typestore
+from tmaze_contract.topics import TOPICS
 from tmaze_sim import libm
 
 if TYPE_CHECKING:
@@ -179,7 +179,7 @@ def write_trial_bag(
     path: str | os.PathLike[str], trial: TrialRecord, overwrite: bool = False
 ) -> Path:
     """Write one trial to a bag with every topic of ``TOPICS`` and the scene (/tf, /tf_static,
-    /maze/markers: tmaze_ros.scene), all on the simulation clock.
+    /maze/markers: tmaze_contract.scene), all on the simulation clock.
 
     Step k's messages carry header stamp and log time ``t0_ns + k * dt``, in the order the live
     graph publishes them: /clock, an ``episode_start`` event of that step, the sensors, /odom, the
@@ -226,7 +226,7 @@ def write_trial_bag(
     custom = {
         str(k): json.dumps(v, default=_json_default) for k, v in (trial.metadata or {}).items()
     }
-    from tmaze_ros import scene  # it loads the maze: only when a trial is written
+    from tmaze_contract import scene  # it loads the maze: only when a trial is written
 
     stamps_ns = trial.t0_ns + dt_ns * np.arange(n, dtype=np.int64)
     frames = scene.trial_scene(stamps_ns, trial.pose, trial.seed)

@@ -30,8 +30,8 @@ from typing import TYPE_CHECKING, Any, Self
 import yaml
 from mcap.writer import CompressionType, Writer
 
-from tmaze_ros.cdr import typestore
-from tmaze_ros.topics import TOPICS, TopicSpec
+from tmaze_contract.cdr import typestore
+from tmaze_contract.topics import TOPICS, TopicSpec
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Msg

@@ -48,21 +48,21 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tmaze_ros import interfaces, scene
-from tmaze_ros import topics as T  # noqa: N812
+from tmaze_contract import scene
+from tmaze_contract import topics as T  # noqa: N812
+from tmaze_contract.urdf import epuck_urdf
+from tmaze_ros import interfaces
 from tmaze_ros.entry import node_main
 from tmaze_ros.guard import ThrottledLog, guarded
 from tmaze_ros.namesakes import watch_namesakes
 from tmaze_ros.params import descriptor as _descriptor
-from tmaze_ros.urdf import epuck_urdf
-
-from . import kernels
-from . import robot as epuck
-from .batch import BatchSimulator, Readings
-from .events import TaskEvent
-from .jit_cache import compiling
-from .outcome import TrialOutcome
-from .rollout import trial_outcomes
+from tmaze_sim import kernels
+from tmaze_sim import robot as epuck
+from tmaze_sim.batch import BatchSimulator, Readings
+from tmaze_sim.events import TaskEvent
+from tmaze_sim.jit_cache import compiling
+from tmaze_sim.outcome import TrialOutcome
+from tmaze_sim.rollout import trial_outcomes
 
 if TYPE_CHECKING:
     from geometry_msgs.msg import Twist
@@ -70,8 +70,8 @@ if TYPE_CHECKING:
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
-from .scene import maze_markers
-from .task import TIMEOUT_STEPS
+from tmaze_sim.scene import maze_markers
+from tmaze_sim.task import TIMEOUT_STEPS
 
 CONTROL_PERIOD_NS = round(epuck.CONTROL_PERIOD * 1e9)
 LOCKSTEP_RESEND_S = 0.5  # wall time without an answer before the readings are sent again
@@ -291,7 +291,7 @@ class SimNode:
     def _create_scene_publishers(self) -> None:
         """The maze as latched markers (relative `maze/markers`, odom frame), and with tf2_msgs
         (a ROS 2 install; it has no wheel on the package index) /tf and a latched /tf_static.
-        All are published as CDR built from the message definitions (tmaze_ros.scene),
+        All are published as CDR built from the message definitions (tmaze_contract.scene),
         the same bytes the bags hold."""
         ros, n = self.ros, self.node
         latched = ros.QoSProfile(

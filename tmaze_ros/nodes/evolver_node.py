@@ -35,12 +35,8 @@ import threading
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
-from tmaze_ros import interfaces
-from tmaze_ros.entry import node_main
-from tmaze_ros.params import descriptor
-from tmaze_ros.topics import SERVICE_QUEUE_DEPTH
-
-from .config import (
+from tmaze_contract.topics import SERVICE_QUEUE_DEPTH
+from tmaze_evolver.config import (
     OVERRIDES,
     PRESETS,
     EvolutionConfig,
@@ -48,9 +44,12 @@ from .config import (
     backend_name,
     evolution_config,
 )
-from .evaluation import Evaluator
-from .fast import FastEvaluator
-from .run import GenerationRecord, RunSummary, run_evolution
+from tmaze_evolver.evaluation import Evaluator
+from tmaze_evolver.fast import FastEvaluator
+from tmaze_evolver.run import GenerationRecord, RunSummary, run_evolution
+from tmaze_ros import interfaces
+from tmaze_ros.entry import node_main
+from tmaze_ros.params import descriptor
 
 if TYPE_CHECKING:
     from rclpy.context import Context
@@ -233,7 +232,7 @@ class EvolverNode:
 
     def _evaluator(self, backend: str) -> Evaluator:
         if backend == "ros":
-            from .ros_backend import RosEvaluator
+            from tmaze_ros.ros_backend import RosEvaluator
 
             return RosEvaluator(self.node.context, node_name=f"{NODE_NAME}_episodes")
         return FastEvaluator()

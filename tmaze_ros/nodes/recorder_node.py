@@ -65,13 +65,13 @@ from typing import TYPE_CHECKING, Self, TypeVar
 from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__String as CdrString
 
 from tmaze_analysis.bag import BagError, BagWriter, typestore
-from tmaze_ros import scene
-from tmaze_ros import topics as tp
-from tmaze_ros.cdr import deserialize
+from tmaze_contract import scene
+from tmaze_contract import topics as tp
+from tmaze_contract.cdr import deserialize
+from tmaze_contract.topics import TOPICS, TopicSpec
 from tmaze_ros.entry import NodeFailureError, node_main
 from tmaze_ros.guard import ThrottledLog
 from tmaze_ros.params import descriptor
-from tmaze_ros.topics import TOPICS, TopicSpec
 from tmaze_sim.events import count_field, parse_event
 from tmaze_sim.robot import CONTROL_PERIOD
 
@@ -203,7 +203,7 @@ def topic_specs(topics: Iterable[str]) -> list[TopicSpec]:
     return sorted((RECORDABLE[t] for t in names), key=lambda s: s.name != tp.EVENTS_TOPIC)
 
 
-def _message_class(msgtype: str) -> type:
+def message_class(msgtype: str) -> type:
     package, _, name = msgtype.split("/")
     return getattr(importlib.import_module(f"{package}.msg"), name)
 
@@ -211,13 +211,13 @@ def _message_class(msgtype: str) -> type:
 def _has_type(msgtype: str) -> bool:
     """Whether rclpy can have this message type (its Python package is installed)."""
     try:
-        _message_class(msgtype)
+        message_class(msgtype)
     except ImportError:
         return False
     return True
 
 
-def _qos(spec: TopicSpec) -> QoSProfile:
+def qos_profile(spec: TopicSpec) -> QoSProfile:
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(
@@ -300,10 +300,10 @@ class Recorder:
                     continue
                 self._subscriptions.append(
                     self.node.create_subscription(
-                        _message_class(spec.msgtype),
+                        message_class(spec.msgtype),
                         self._names[spec.name],
                         partial(self._on_message, self._names[spec.name], log_time_kind(spec)),
-                        _qos(spec),
+                        qos_profile(spec),
                         raw=True,
                     )
                 )

@@ -50,6 +50,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from tmaze_contract import topics as T  # noqa: N812
 from tmaze_controller import kernels
 from tmaze_controller.ablation import Ablation, parse_ablation
 from tmaze_controller.controller import (
@@ -70,7 +71,6 @@ from tmaze_controller.sensors import (
     proximity_input,
 )
 from tmaze_ros import interfaces
-from tmaze_ros import topics as T  # noqa: N812
 from tmaze_ros.entry import node_main
 from tmaze_ros.guard import ThrottledLog, guarded
 from tmaze_ros.namesakes import watch_namesakes

@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from rosbags.typesys.stores.ros2_jazzy import nav_msgs__msg__Odometry as Odometry
 
-from tmaze_ros.cdr import Layout, deserialize, layout, typestore
-from tmaze_ros.topics import TOPICS, QosProfile, TopicSpec
+from tmaze_contract.cdr import Layout, deserialize, layout, typestore
+from tmaze_contract.topics import TOPICS, QosProfile, TopicSpec
 from tmaze_sim import libm
 from tmaze_sim.maze import DEFAULT_MAZE
 from tmaze_sim.offline import replay_task

@@ -9,8 +9,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from tmaze_ros import env as ros_env
-from tmaze_ros.sockets import beyond_loopback, bound_addresses
+from tmaze_contract import env as ros_env
+from tmaze_contract.sockets import beyond_loopback, bound_addresses
 
 MIN_FREE_DISK = 2 * 1024**3  # a paper-preset study writes about a GiB of bags
 DDS_TIMEOUT = 10.0  # s for discovery, one message and one service call

@@ -19,15 +19,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from tmaze_contract import topics
 from tmaze_controller.genome import validate_genomes
-from tmaze_ros import interfaces, topics
+from tmaze_evolver.evaluation import EvaluationResult
+from tmaze_evolver.fast import result_from_outcomes
+from tmaze_ros import interfaces
 from tmaze_ros.guard import ThrottledLog
 from tmaze_sim.events import EventError, TaskEvent, parse_event
 from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.robot import CONTROL_PERIOD
-
-from .evaluation import EvaluationResult
-from .fast import result_from_outcomes
 
 if TYPE_CHECKING:
     from rclpy.context import Context

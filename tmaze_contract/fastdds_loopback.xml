@@ -4,7 +4,7 @@
   socket bound to 127.0.0.1. It does what ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST does (no
   multicast; 127.0.0.1 as initial peer, participant ids 0..31; shared memory for data), except
   that rmw_fastrtps's LOCALHOST mode adds a UDP transport on every interface, and this one
-  listens and sends on loopback alone. tmaze_ros.env applies it (with the range
+  listens and sends on loopback alone. tmaze_contract.env applies it (with the range
   SYSTEM_DEFAULT, so that rmw_fastrtps leaves it as it is) unless discovery was widened.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">

@@ -20,15 +20,16 @@ from __future__ import annotations
 import os
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rosbags.rosbag2 import Reader
 
-from tmaze_analysis.recorder_node import CMD_VEL_TOPIC, RECORDABLE, _message_class, _qos
-from tmaze_ros import topics as tp
-from tmaze_ros.topics import TopicSpec
+from tmaze_contract import topics as tp
+from tmaze_contract.topics import TopicSpec
+from tmaze_ros.interfaces import ros
+from tmaze_ros.nodes.recorder_node import CMD_VEL_TOPIC, RECORDABLE, message_class, qos_profile
 
 if TYPE_CHECKING:
     from rclpy.node import Node
@@ -68,14 +69,16 @@ class Player:
                 if c.topic.endswith(left_out) or c.topic in self.publishers:
                     continue
                 try:
-                    kind = _message_class(c.msgtype)
+                    kind = message_class(c.msgtype)
                 except ImportError:
                     node.get_logger().warning(f"{c.topic}: no Python type {c.msgtype}; skipped")
                     continue
                 self.publishers[c.topic] = node.create_publisher(
-                    kind, c.topic, _qos(_spec(c.topic, c.msgtype))
+                    kind, c.topic, qos_profile(_spec(c.topic, c.msgtype))
                 )
-        self._clock = node.create_publisher(Clock, clock_topic, _qos(tp.TOPICS[tp.CLOCK_TOPIC]))
+        self._clock = node.create_publisher(
+            Clock, clock_topic, qos_profile(tp.TOPICS[tp.CLOCK_TOPIC])
+        )
 
     @property
     def namespace(self) -> str:
@@ -173,3 +176,65 @@ def reset_controller(node: Node, service: str, timeout: float) -> str | None:
         return None
     finally:
         node.destroy_client(client)
+
+
+def replay_bags(
+    bags: Sequence[str],
+    *,
+    rate: float,
+    clock: bool,
+    skip: Sequence[str],
+    wait_s: float,
+    delay_s: float,
+    controller: str | None,
+) -> int:
+    """Play ``bags`` one after another into the live graph (`tmaze replay`), resetting the
+    ``controller`` node (None: none) through its ~/reset before each; 0 when all are played."""
+    import sys
+
+    rclpy = ros().rclpy
+    rclpy.init()
+    node = rclpy.create_node("tmaze_replay")
+    executor = ros().SingleThreadedExecutor()
+    executor.add_node(node)
+    stop = threading.Event()
+
+    def spin() -> None:  # serves discovery and the latched topics while the replay publishes
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
+    try:
+        time.sleep(delay_s)  # as ros2 bag play's --delay
+        for bag in bags:
+            player = Player(node, bag, skip=skip)
+            unheard = player.wait_for_subscribers(wait_s)
+            if len(unheard) == len(player.publishers):
+                print(
+                    f"{bag}: nothing subscribes to its topics yet; playing anyway", file=sys.stderr
+                )
+            if controller is not None:
+                service = _reset_service(controller, player.namespace)
+                problem = reset_controller(node, service, wait_s)
+                if problem:
+                    print(f"{bag}: controller not reset ({problem})", file=sys.stderr)
+            counts = player.play(rate=rate, clock=clock, stop=stop)
+            player.wait_for_delivery(wait_s)
+            player.close()
+            print(f"replayed {sum(counts.values())} messages on {len(counts)} topics from {bag}")
+    finally:
+        stop.set()
+        spinner.join()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _reset_service(controller: str, namespace: str) -> str:
+    """The controller's ~/reset: /<namespace>/<node>/reset, or <node>/reset for an absolute
+    node name."""
+    if controller.startswith("/"):
+        return f"{controller.rstrip('/')}/reset"
+    return f"{namespace}/{controller}/reset"

@@ -19,13 +19,13 @@ from typing import Any
 
 import numpy as np
 
+from tmaze_contract.env import apply_defaults
 from tmaze_controller.genome import GENOME_LENGTH, save_genome
-from tmaze_ros.env import apply_defaults
+from tmaze_evolver.ga import initial_population
+from tmaze_ros.ros_backend import RosBackendError, RosEvaluator
 from tmaze_sim.robot import CONTROL_PERIOD
 
-from .ga import initial_population
-from .ros_backend import RosBackendError, RosEvaluator
-
+BENCH_STEPS = 2000  # `tmaze bench`'s lockstep episode, timed whole
 WARMUP_STEPS = 10  # first steps pay for discovery and first-call costs; not what is measured
 STOP_GRACE_S = 5.0  # after SIGINT, before a child is killed
 LOG_TAIL_CHARS = 2000
@@ -64,8 +64,14 @@ def measure_ros_lockstep_rtf(
     with tempfile.TemporaryDirectory(prefix="tmaze_ros_bench_") as tmp:
         genome_file = save_genome(Path(tmp) / "genome.npy", genome)
         commands = {
-            "sim_node": ("tmaze_sim.node", ["-p", "autostart:=false", "-p", "lockstep:=true"]),
-            "controller_node": ("tmaze_controller.node", ["-p", f"genome_file:={genome_file}"]),
+            "sim_node": (
+                "tmaze_ros.nodes.sim_node",
+                ["-p", "autostart:=false", "-p", "lockstep:=true"],
+            ),
+            "controller_node": (
+                "tmaze_ros.nodes.controller_node",
+                ["-p", f"genome_file:={genome_file}"],
+            ),
         }
         logs = {name: Path(tmp) / f"{name}.log" for name in commands}
         children: dict[str, subprocess.Popen] = {}
@@ -143,3 +149,14 @@ def _log_tails(children: dict[str, subprocess.Popen], logs: dict[str, Path]) -> 
         text = logs[name].read_text(errors="replace")[-LOG_TAIL_CHARS:]
         parts.append(f"--- {name} ({status}) ---\n{text}")
     return "\n".join(parts)
+
+
+def lockstep_figures() -> dict[str, Any]:
+    """`tmaze bench`'s ROS figures: the lockstep real-time factor of one episode, its steps and
+    the wall time per step."""
+    r = measure_ros_lockstep_rtf(steps=BENCH_STEPS)
+    return {
+        "ros_lockstep_rtf": round(r["rtf"], 2),
+        "ros_lockstep_steps": r["steps"],
+        "ros_step_ms": round(r["wall_s"] / r["steps"] * 1e3, 3),
+    }
