@@ -1,6 +1,6 @@
-"""One source for every dimension (issue 16): a module that needs the trial timeout, a sensor
-count, the camera size, the control period or the network's size imports it from the module that
-owns it (tmaze_sim.task, tmaze_sim.robot, tmaze_controller.genome) instead of writing the number.
+"""One source for every dimension: a module that needs the trial timeout, a sensor count, the
+camera size, the control period or the network's size imports it from the module that owns it
+(tmaze_sim.task_config, tmaze_sim.robot, tmaze_controller.genome) instead of writing the number.
 
 The checks read the code's literals with `ast`, so comments and docstrings may still say 5000.
 """
@@ -11,12 +11,12 @@ from pathlib import Path
 import pytest
 
 from tmaze_controller import genome
-from tmaze_sim import robot, task
+from tmaze_sim import robot, task_config
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = sorted(p.name for p in REPO.glob("tmaze_*") if (p / "__init__.py").is_file())
 
-TIMEOUT_OWNER = "tmaze_sim/task.py"
+TIMEOUT_OWNER = "tmaze_sim/task_config.py"
 
 # The sizes: sensor counts, camera size, network size, control period, gravity, IR range.
 SIZES = {
@@ -92,10 +92,10 @@ def test_the_trial_timeout_is_written_once():
     writers = {
         m
         for m in modules()
-        if any(value == task.TIMEOUT_STEPS for _, value in numeric_literals(REPO / m))
+        if any(value == task_config.TIMEOUT_STEPS for _, value in numeric_literals(REPO / m))
     }
     assert writers == {TIMEOUT_OWNER}, (
-        "import tmaze_sim.task.TIMEOUT_STEPS instead of writing the timeout"
+        "import tmaze_sim.task_config.TIMEOUT_STEPS instead of writing the timeout"
     )
 
 

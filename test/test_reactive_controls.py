@@ -33,7 +33,7 @@ from tmaze_evolver.ga import GAConfig, GeneticAlgorithm
 from tmaze_sim.batch import BatchSimulator
 from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.rollout import run_trials
-from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.task_config import TIMEOUT_STEPS
 
 DEMO_TRIALS = 20  # the demo's seed-set size
 UNIFORM = np.full(4, 0.25)

@@ -192,8 +192,7 @@ def test_the_memory_task_is_one_a_robot_without_memory_cannot_do_well():
     from tmaze_analysis.baselines import UNIFORM, memoryless_arms
     from tmaze_analysis.reactive import blind_drive
     from tmaze_sim.oracle import max_laps
-    from tmaze_sim.task import TIMEOUT_STEPS
-    from tmaze_sim.task_config import TASK_PRESETS
+    from tmaze_sim.task_config import TASK_PRESETS, TIMEOUT_STEPS
 
     task, seeds = TASK_PRESETS["memory"], np.arange(20)
     out = run_oracle(

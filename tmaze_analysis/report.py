@@ -82,8 +82,7 @@ from tmaze_analysis.trajectory import SEGMENT_ROUTES, SIGNIFICANCE, trajectory_c
 from tmaze_evolver.provenance import provenance as provenance_of
 from tmaze_sim.batch import DEFAULT_TASK
 from tmaze_sim.maze import DEFAULT_MAZE
-from tmaze_sim.task import TIMEOUT_STEPS
-from tmaze_sim.task_config import TaskConfig
+from tmaze_sim.task_config import TIMEOUT_STEPS, TaskConfig
 
 N_TRAIN = 15
 

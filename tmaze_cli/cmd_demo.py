@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from tmaze_controller.ablation import Ablation
-from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.task_config import TIMEOUT_STEPS
 
 
 def register(sub: argparse._SubParsersAction) -> None:

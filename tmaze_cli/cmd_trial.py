@@ -4,20 +4,21 @@ from __future__ import annotations
 
 import argparse
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from tmaze_sim.batch import BatchSimulator
-from tmaze_sim.oracle import OraclePolicy
-from tmaze_sim.rollout import Policy, run_trials
-from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.task_config import TIMEOUT_STEPS
+
+if TYPE_CHECKING:  # the simulator compiles kernels: not on `tmaze --help`'s import path
+    from tmaze_sim.rollout import Policy
 
 
 def make_policy(route: list[int] | None, genome: str | None, n: int = 1) -> Policy:
     """The oracle on `route` (with the robot's reflex), or the RNN controller with the genome in
     file `genome`."""
     from tmaze_controller.policy import RNNPolicy, WithReflex
+    from tmaze_sim.oracle import OraclePolicy
 
     if route is not None:
         return WithReflex(OraclePolicy([route] * n), n)
@@ -37,6 +38,9 @@ def run_trial(
     """Outcome of one trial (`TrialOutcome.to_dict`) with the policy named first."""
     if steps < 1:
         raise ValueError(f"--steps must be at least 1, got {steps}")
+    from tmaze_sim.batch import BatchSimulator
+    from tmaze_sim.rollout import run_trials
+
     sim = BatchSimulator(1, max_steps=steps, nthread=1)
     outcome = run_trials(sim, make_policy(policy, genome), np.array([seed]))[0]
     name = f"route:{','.join(map(str, policy))}" if policy is not None else f"genome:{genome}"

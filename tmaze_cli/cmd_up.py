@@ -14,7 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.task_config import TIMEOUT_STEPS
 
 DEFAULT_GENOME = "example_genome.json"  # an agent evolved with `tmaze evolve --preset quick`
 

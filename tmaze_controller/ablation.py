@@ -8,14 +8,19 @@ shuffles never depend on which other rows share the batch: the evaluator's row n
 the same trial draw the same permutations.
 """
 
+from __future__ import annotations
+
 from collections.abc import Sequence
 from enum import StrEnum
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from tmaze_controller.genome import N_INPUTS, N_NEURONS
-from tmaze_controller.network import RNNWeights
-from tmaze_controller.sensors import N_ACCELEROMETER, N_PROXIMITY
+from tmaze_sim.robot import N_ACCEL, N_IR
+
+if TYPE_CHECKING:  # the network compiles kernels: the command line's parser reads Ablation
+    from tmaze_controller.network import RNNWeights
 
 
 class Ablation(StrEnum):
@@ -33,8 +38,8 @@ class Ablation(StrEnum):
 
 
 # Columns of the 91-value input x (in the order of docs/design.md §6.1).
-_PROXIMITY = slice(0, N_PROXIMITY)
-_ACCELEROMETER = slice(N_PROXIMITY, N_PROXIMITY + N_ACCELEROMETER)
+_PROXIMITY = slice(0, N_IR)
+_ACCELEROMETER = slice(N_IR, N_IR + N_ACCEL)
 SENSOR_GROUPS = {
     Ablation.PROXIMITY: _PROXIMITY,
     Ablation.PROXIMITY_REFLEX: _PROXIMITY,
@@ -119,4 +124,4 @@ def apply_weight_ablation(
         _shuffle_rows(w_rr, rngs, _OFF_DIAGONAL)
     else:
         _shuffle_rows(w_ry, rngs)
-    return RNNWeights(w_xr, w_rr, w_ry)
+    return type(weights)(w_xr, w_rr, w_ry)

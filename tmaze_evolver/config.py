@@ -25,8 +25,7 @@ from typing import Any
 
 from tmaze_controller.genome import GENOME_LENGTH
 from tmaze_evolver.ga import GAConfig
-from tmaze_sim.task import TIMEOUT_STEPS
-from tmaze_sim.task_config import TaskConfig
+from tmaze_sim.task_config import TIMEOUT_STEPS, TaskConfig
 
 
 @dataclass(frozen=True)

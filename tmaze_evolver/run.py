@@ -39,7 +39,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from tmaze_controller.genome import (
     GENOME_LENGTH,
@@ -306,6 +305,8 @@ def run_one(
     on_generation: Callable[[GenerationRecord], None] | None,
 ) -> RunSummary:
     """One run from its start or last checkpoint until done or asked to stop."""
+    from tqdm import tqdm  # not on `tmaze --help`'s import path
+
     this_run = run_config(config, run_index)
     run_seed = this_run["run_seed"]
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -425,6 +426,8 @@ def _validate(
     progress: bool,
 ) -> None:
     """Choose the run's agent among its candidates on fresh validation seeds."""
+    from tqdm import tqdm
+
     if progress:
         tqdm.write(
             f"validating {len(candidates.generations)} candidates on "
@@ -556,6 +559,8 @@ def stop_on_signals() -> Iterator[threading.Event]:
     Signal handlers can only be installed from the main thread; elsewhere (e.g. a ROS executor
     thread) the event simply never fires and the caller's stop event is the way to stop.
     """
+    from tqdm import tqdm
+
     requested = threading.Event()
     if threading.current_thread() is not threading.main_thread():
         yield requested

@@ -37,8 +37,8 @@ from .sensing import (
     counter_uniform,
     sensor_noise_of_rows,
 )
-from .task import TIMEOUT_STEPS, DoorLogic, Phase, TaskState
-from .task_config import TaskConfig
+from .task import DoorLogic, Phase, TaskState
+from .task_config import TIMEOUT_STEPS, TaskConfig
 
 DEFAULT_TASK = TaskConfig()
 

@@ -15,7 +15,8 @@ import numpy as np
 from .events import TaskEvent
 from .maze import DEFAULT_MAZE, Maze
 from .outcome import TrialOutcome, task_outcomes
-from .task import TIMEOUT_STEPS, DoorLogic, TaskState
+from .task import DoorLogic, TaskState
+from .task_config import TIMEOUT_STEPS
 
 
 @dataclass

@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import libm
-
 BODY_RADIUS = 0.037
 BODY_MASS = 0.15
 WHEEL_RADIUS = 0.02
@@ -98,6 +96,8 @@ def driver_wheel_speeds(linear: float, angular: float) -> np.ndarray:
 
 def ir_ray_directions() -> np.ndarray:
     """(8, 3) unit directions of the IR sensors in the body frame (horizontal)."""
+    from . import libm  # numba: not on the import path of the sizes
+
     yaw = np.deg2rad(IR_YAW_DEG)
     return np.stack([libm.cos(yaw), libm.sin(yaw), np.zeros(N_IR)], axis=1)
 
@@ -105,6 +105,8 @@ def ir_ray_directions() -> np.ndarray:
 def ir_contact_distances() -> np.ndarray:
     """(8,) what each IR sensor reads when a wall square to its axis touches the body: the body
     radius less the sensor's offset along its axis (the sensors sit inside the shell)."""
+    from . import libm
+
     yaw = np.deg2rad(IR_YAW_DEG)
     along = IR_POSITIONS[:, 0] * libm.cos(yaw) + IR_POSITIONS[:, 1] * libm.sin(yaw)
     return BODY_RADIUS - along

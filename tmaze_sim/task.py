@@ -21,7 +21,6 @@ from .events import RowEvents
 from .kernels import move_doors, task_flags
 from .maze import DIRECTIONS, Maze
 
-TIMEOUT_STEPS = 5000  # control steps (320 s): the paper's trial timeout
 REWARD_RADIUS = 0.06  # m: a visit is the robot's centre within this of a reward site
 HOME_RADIUS = 0.06  # m: reaching home, likewise
 N_ARMS = 4

@@ -15,6 +15,9 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
+# The paper's trial timeout, the same in every task: what no knob changes (every preset's and
+# command's max_steps default).
+TIMEOUT_STEPS = 5000  # control steps (320 s)
 DOOR_SETS = ("full", "paper")
 HOME_RULES = ("drive_on", "redraw")
 

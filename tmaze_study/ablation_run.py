@@ -42,8 +42,7 @@ from tmaze_controller.ablation import Ablation
 from tmaze_controller.genome import file_sha256
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_sim.batch import DEFAULT_TASK
-from tmaze_sim.task import TIMEOUT_STEPS
-from tmaze_sim.task_config import TaskConfig
+from tmaze_sim.task_config import TIMEOUT_STEPS, TaskConfig
 from tmaze_study.demo import demo_trial_seeds
 
 CONDITIONS: tuple[Ablation, ...] = tuple(Ablation)  # "none" first: the control

@@ -43,8 +43,7 @@ from tmaze_sim.batch import DEFAULT_TASK, BatchSimulator, Readings
 from tmaze_sim.events import RowEvents, TaskEvent
 from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.rollout import run_trials
-from tmaze_sim.task import TIMEOUT_STEPS
-from tmaze_sim.task_config import TaskConfig
+from tmaze_sim.task_config import TIMEOUT_STEPS, TaskConfig
 
 _log = logging.getLogger(__name__)
 

@@ -24,8 +24,7 @@ from tmaze_controller.ablation import Ablation
 from tmaze_evolver.checkpoint import config_differences
 from tmaze_evolver.config import PRESETS, EvolutionConfig, evolution_config, migrate_config
 from tmaze_evolver.run import estimate_duration, format_duration
-from tmaze_sim.task import TIMEOUT_STEPS
-from tmaze_sim.task_config import TASK_PRESETS, TaskConfig, task_config_from_dict
+from tmaze_sim.task_config import TASK_PRESETS, TIMEOUT_STEPS, TaskConfig, task_config_from_dict
 
 STAGES = ("evolution", "agents", "demo", "ablation", "report")
 DEMO_TRIALS = 20  # docs/design.md §10: the first 15 build the references, the last 5 are tested

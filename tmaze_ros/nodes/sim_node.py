@@ -71,7 +71,7 @@ if TYPE_CHECKING:
     from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
 from tmaze_sim.scene import maze_markers
-from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.task_config import TIMEOUT_STEPS
 
 CONTROL_PERIOD_NS = round(epuck.CONTROL_PERIOD * 1e9)
 LOCKSTEP_RESEND_S = 0.5  # wall time without an answer before the readings are sent again
