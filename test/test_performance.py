@@ -24,6 +24,7 @@ from tmaze_controller.sensors import (
 )
 from tmaze_evolver.fast import FastEvaluator, result_from_outcomes
 from tmaze_evolver.ga import initial_population
+from tmaze_sim import reference
 from tmaze_sim import robot as epuck
 from tmaze_sim.accuracy import (
     MAX_LAP_ERROR_M,
@@ -34,7 +35,14 @@ from tmaze_sim.accuracy import (
     wall_contact,
 )
 from tmaze_sim.batch import BatchSimulator
-from tmaze_sim.kernels import task_flags
+from tmaze_sim.kernels import (
+    ENTERING_REWARD,
+    HOME_REACHED,
+    LAP_STARTED,
+    PASSED_TURN,
+    TOP_REACHED,
+    task_flags,
+)
 from tmaze_sim.maze import DEFAULT_MAZE as MAZE
 from tmaze_sim.mjcf import OPEN_DOOR_GROUP, PHYSICS, SENSED_GROUP
 from tmaze_sim.sensing import (
@@ -46,7 +54,7 @@ from tmaze_sim.sensing import (
     ir_distances,
     sensor_noise,
 )
-from tmaze_sim.task import DOOR_CLEARANCE, HOME_RADIUS, REWARD_RADIUS, DoorLogic, TaskState
+from tmaze_sim.task import DOOR_CLEARANCE, DoorLogic, TaskState
 
 
 def test_camera_frame_block_means_equal_the_plain_mean():
@@ -207,35 +215,18 @@ def test_physics_settings_are_the_cheapest_accurate_ones():
     assert route_errors(fewer)[0] > MAX_LAP_ERROR_M
 
 
-def _splitmix64(x):
-    x = x + np.uint64(0x9E3779B97F4A7C15)
-    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    return x ^ (x >> np.uint64(31))
-
-
-def test_noise_kernels_equal_the_numpy_hash_and_box_muller():
+def test_noise_kernels_equal_their_numpy_reference():
     """counter_normal: splitmix64 keys per (seed, step, channel), one mix per pair, Box-Muller
-    on the two 32-bit halves; the kernels give exactly what numpy gives."""
+    on the two 32-bit halves; the kernels give exactly what reference.counter_normal gives."""
     rng = np.random.default_rng(13)
     seed, step = rng.integers(-(2**40), 2**40, 3000), rng.integers(-1, 6000, 3000)
-    with np.errstate(over="ignore"):
-        key = _splitmix64(seed.astype(np.uint64) * np.uint64(0x632BE59BD9B4E019))
-        key = _splitmix64(key ^ (step.astype(np.uint64) + np.uint64(1)))
-        key = _splitmix64(key ^ np.uint64(1 << 32))
-        bits = _splitmix64(
-            key[:, None] + np.arange(46, dtype=np.uint64) * np.uint64(0xD1B54A32D192ED03)
-        )
-    scale = 1.0 / 4294967296.0
-    u1 = ((bits >> np.uint64(32)).astype(np.float64) + 0.5) * scale
-    u2 = ((bits & np.uint64(0xFFFFFFFF)).astype(np.float64) + 0.5) * scale
-    r, theta = np.sqrt(-2.0 * np.log(u1)), 2.0 * np.pi * u2
-    want = np.concatenate([r * np.cos(theta), r * np.sin(theta)], axis=1)[:, :91]
+    want = reference.counter_normal(seed, step, 1 << 32, 91)
     assert np.array_equal(counter_normal(seed, step, 1, 91), want)
 
 
-def test_task_kernel_equals_the_numpy_tests():
-    """kernels.task_flags: the rule tests of TaskState.update, as numpy states them."""
+def test_task_flags_kernel_equals_its_numpy_reference():
+    """kernels.task_flags: the rule tests of TaskState.update, as reference.task_flags states
+    them."""
     rng = np.random.default_rng(17)
     n = 4000
     logic = DoorLogic(MAZE)
@@ -245,26 +236,17 @@ def test_task_kernel_equals_the_numpy_tests():
     ids = np.arange(n)
     flags, arm = np.empty((n, 3), bool), np.empty(n, np.int64)
     passed, entering = np.empty((n, len(logic.behind_door)), bool), np.empty((n, 4), bool)
-    task_flags(ids, xy, phase, visited_lap, logic.rules, flags, passed, entering, arm)
-    x, y = xy[:, 0], xy[:, 1]
-    lap = (phase == 0) & (np.abs(x - logic.stem_x) < logic.half_width)
-    lap &= y > logic.home[1] + logic.pass_distance
-    p = np.where(lap, 1, phase)
-    rel = xy[:, None, :] - logic.behind_center[None]
-    along = (rel * logic.behind_direction[None]).sum(axis=2)
-    across = np.abs(
-        rel[..., 0] * logic.behind_direction[:, 1] - rel[..., 1] * logic.behind_direction[:, 0]
+    found = task_flags(ids, xy, phase, visited_lap, logic.rules, flags, passed, entering, arm)
+    want_flags, want_passed, want_entering, want_arm = reference.task_flags(
+        logic, xy, phase, visited_lap
     )
-    want_passed = (p != 0)[:, None] & (along > logic.pass_distance) & (across < logic.half_width)
-    d = np.linalg.norm(xy[:, None, :] - MAZE.reward_sites[None], axis=2)
-    want_entering = (d < REWARD_RADIUS) & ~(visited_lap & ~lap[:, None])
-    top = (p == 1) & (y > logic.top_y - logic.half_width)
-    p = np.where(top, 2, p)
-    home = (p == 2) & (np.linalg.norm(xy - logic.home[None], axis=1) < HOME_RADIUS)
-    assert np.array_equal(flags, np.column_stack([lap, top, home]))
+    assert np.array_equal(flags, want_flags) and np.array_equal(arm, want_arm)
     assert np.array_equal(passed, want_passed) and np.array_equal(entering, want_entering)
-    assert np.array_equal(arm, np.abs(x[:, None] - logic.t3_x[None]).argmin(axis=1))
-    assert min(lap.sum(), top.sum(), want_passed.sum(), want_entering.sum()) > 0
+    lap, top, home = want_flags.T
+    assert min(lap.sum(), top.sum(), want_passed.sum(), want_entering.sum(), home.sum()) > 0
+    held = [lap.any(), want_passed.any(), want_entering.any(), top.any(), home.any()]
+    bits = (LAP_STARTED, PASSED_TURN, ENTERING_REWARD, TOP_REACHED, HOME_REACHED)
+    assert found == sum(bit for bit, h in zip(bits, held, strict=True) if h)
 
 
 def test_collisions_without_the_midphase_are_the_same():
@@ -284,19 +266,7 @@ def test_collisions_without_the_midphase_are_the_same():
     assert np.array_equal(states[0], states[1])
 
 
-def numpy_move_doors(task: TaskState, ids: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
-    """The doors' rule stated with numpy, as TaskState applied it before kernels.move_doors: open
-    at once; close once the robot is DOOR_CLEARANCE clear of the door."""
-    wanted = task.door_wanted[ids]
-    closed = task.door_closed[ids]
-    pending = wanted & ~closed
-    for d in np.flatnonzero(pending.any(axis=0)):
-        clear = ~task.logic.boxes[d].contains_disk(x, y, DOOR_CLEARANCE)
-        closed[:, d] |= pending[:, d] & clear
-    task.door_closed[ids] = closed & wanted
-
-
-def test_glue_kernels_equal_the_numpy_steps_they_replace():
+def test_glue_kernels_equal_their_numpy_statements():
     """kernels.apply_command, move_doors, changed_rows, counter_uniforms_of_rows and the
     controller's recurrent_update give exactly what the numpy statements give."""
     from tmaze_controller.network import rnn_step, rnn_step_joined, unpack_genomes
@@ -334,8 +304,7 @@ def test_glue_kernels_equal_the_numpy_steps_they_replace():
     want = TaskState(n, logic, max_steps=50)
     for a in ("door_wanted", "door_closed", "steps", "done"):
         getattr(want, a)[:] = getattr(task, a)
-    want.done[rows] |= want.steps[rows] >= want.max_steps
-    numpy_move_doors(want, rows, xy[:, 0], xy[:, 1])
+    reference.move_doors(want, rows, xy[:, 0], xy[:, 1])
     move_doors(
         rows, xy, logic.door_boxes, DOOR_CLEARANCE * DOOR_CLEARANCE,
         task.door_wanted, task.door_closed, task.steps, task.max_steps, task.done,

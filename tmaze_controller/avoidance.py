@@ -56,7 +56,9 @@ def contact_strength(clearance: np.ndarray) -> np.ndarray:
     return np.clip(1.0 - clearance / AVOID_ONSET_CLEARANCE, 0.0, 1.0)
 
 
-def avoidance_wheel_speeds(proximity_input: np.ndarray, tables: tuple | None = None) -> np.ndarray:
+def avoidance_wheel_speeds(
+    proximity_input: np.ndarray, tables: kernels.ReflexTables | None = None
+) -> np.ndarray:
     """(N, 8) proximity inputs (raw / 4095) -> (N, 2) left, right wheel speeds (rad/s) to add:
     away from the closest point of contact, zero unless it is within AVOID_ONSET_CLEARANCE.
 
@@ -87,10 +89,10 @@ def reflex_tables(
     onset: float = AVOID_ONSET_CLEARANCE,
     drive_gain: float = AVOID_DRIVE_GAIN,
     turn_gain: float = AVOID_TURN_GAIN,
-) -> tuple:
+) -> kernels.ReflexTables:
     """What kernels.avoidance reads: the IR tables, the sensors' contact readings and headings,
     and the reflex's onset clearance and gains (a task's knobs, tmaze_sim.task_config)."""
-    return (
+    return kernels.ReflexTables(
         np.ascontiguousarray(IR_TABLE_RAW[::-1]),
         np.ascontiguousarray(IR_TABLE_DISTANCE[::-1]),
         IR_RAW_MAX,
@@ -103,7 +105,7 @@ def reflex_tables(
     )
 
 
-def task_reflex_tables(task: TaskConfig) -> tuple:
+def task_reflex_tables(task: TaskConfig) -> kernels.ReflexTables:
     """`reflex_tables` of a task's reflex knobs."""
     return reflex_tables(task.reflex_onset_clearance, task.reflex_drive_gain, task.reflex_turn_gain)
 

@@ -8,6 +8,7 @@ compute, in one pass over the batch instead of a dozen numpy calls.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -20,12 +21,45 @@ FLOAT_MAX = float(np.finfo(np.float64).max)
 ACCEL_INPUT, CAMERA_INPUT = N_IR, N_IR + N_ACCEL
 
 
+class InputTables(NamedTuple):
+    """What network_inputs reads (sensors.py's numbers): the IR table distance -> raw value and
+    the raw maximum, gravity, the accelerometer's reading at rest (g) and its limit (g), and the
+    grey maximum."""
+
+    table_distance: np.ndarray
+    table_raw: np.ndarray
+    raw_max: float
+    gravity: float
+    accel_rest: np.ndarray
+    accel_limit: float
+    grey_max: float
+
+
+class ReflexTables(NamedTuple):
+    """What avoidance reads (avoidance.reflex_tables): the inverse IR table and the raw maximum,
+    each sensor's reading at contact, the cosine and sign of its heading, and the reflex's onset
+    clearance (m) and drive and turn gains (rad/s)."""
+
+    raw_reversed: np.ndarray
+    distance_reversed: np.ndarray
+    raw_max: float
+    contact: np.ndarray
+    cos_yaw: np.ndarray
+    sign_yaw: np.ndarray
+    onset: float
+    drive_gain: float
+    turn_gain: float
+
+
 # _nrt is a private numba option, absent from numba's type stubs
 @nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
 def network_inputs(ranges, accel, image, tables, x):
     """x (N, 91) = [proximity_input, accelerometer_input, camera_input] of raw readings: IR
-    distances (N, 8), accelerations (N, 3) m/s^2, grey images (N, 8, 10)."""
-    table_d, table_raw, raw_max, gravity, rest, limit, grey_max = tables
+    distances (N, 8), accelerations (N, 3) m/s^2, grey images (N, 8, 10); tables:
+    InputTables."""
+    table_d, table_raw, raw_max = tables.table_distance, tables.table_raw, tables.raw_max
+    gravity, rest, limit = tables.gravity, tables.accel_rest, tables.accel_limit
+    grey_max = tables.grey_max
     for r in range(x.shape[0]):
         for k in range(N_IR):
             d = np.float64(ranges[r, k])
@@ -43,8 +77,11 @@ def network_inputs(ranges, accel, image, tables, x):
 # _nrt is a private numba option, absent from numba's type stubs
 @nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
 def avoidance(p, reflex, out):
-    """avoidance_wheel_speeds of proximity inputs p (N, 8), into out (N, 2)."""
-    raw_rev, d_rev, raw_max, contact, cos_yaw, sign_yaw, onset, k_drive, k_turn = reflex
+    """avoidance_wheel_speeds of proximity inputs p (N, 8), into out (N, 2); reflex:
+    ReflexTables."""
+    raw_rev, d_rev, raw_max = reflex.raw_reversed, reflex.distance_reversed, reflex.raw_max
+    contact, cos_yaw, sign_yaw = reflex.contact, reflex.cos_yaw, reflex.sign_yaw
+    onset, k_drive, k_turn = reflex.onset, reflex.drive_gain, reflex.turn_gain
     for r in range(p.shape[0]):
         closest, least = 0, math.inf
         for k in range(N_IR):

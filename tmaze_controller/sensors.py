@@ -228,7 +228,7 @@ def controller_inputs(proximity: object, accelerometer: object, camera: object) 
     return np.concatenate(parts, axis=-1)
 
 
-_INPUT_TABLES = (
+_INPUT_TABLES = kernels.InputTables(
     np.ascontiguousarray(IR_TABLE_DISTANCE),
     np.ascontiguousarray(IR_TABLE_RAW),
     IR_RAW_MAX,

@@ -24,7 +24,15 @@ from mujoco.batch import Batch
 from . import libm
 from . import robot as epuck
 from .events import RowEvents
-from .kernels import RayGrid, apply_command, changed_rows, readings
+from .kernels import (
+    AccelModel,
+    CameraShading,
+    IrModel,
+    RayGrid,
+    apply_command,
+    changed_rows,
+    readings,
+)
 from .maze import DEFAULT_MAZE, Maze
 from .mjcf import PHYSICS, SENSED_GROUP, PhysicsSettings, build_model, door_state
 from .sensing import (
@@ -89,30 +97,30 @@ class BatchSimulator:
         self._door_geoms = np.array([self.model.geom(d).id for d in maze.door_names])
         self.ray_grid = self._ray_grid()
         ir_noise = epuck.IR_TABLE_NOISE * task.ir_noise_scale
-        tables = (epuck.IR_TABLE_DISTANCE, epuck.IR_TABLE_RAW, ir_noise)
-        reversed_tables = (epuck.IR_TABLE_RAW[::-1], epuck.IR_TABLE_DISTANCE[::-1])
-        self._ir_model = (
-            *(np.ascontiguousarray(t) for t in tables + reversed_tables),
-            epuck.IR_MAX_RANGE,
+        self._ir_model = IrModel(
+            table_distance=np.ascontiguousarray(epuck.IR_TABLE_DISTANCE),
+            table_raw=np.ascontiguousarray(epuck.IR_TABLE_RAW),
+            table_noise=np.ascontiguousarray(ir_noise),
+            raw_reversed=np.ascontiguousarray(epuck.IR_TABLE_RAW[::-1]),
+            distance_reversed=np.ascontiguousarray(epuck.IR_TABLE_DISTANCE[::-1]),
+            max_range=epuck.IR_MAX_RANGE,
         )
         cam = self.camera
-        self._cam = (
-            np.ascontiguousarray(cam.tan_elevation[0]),
-            cam.cos_elevation,
-            np.ascontiguousarray(cam.floor_reach[0]),
-            cam.geom_grey,
-            cam.geom_zrange,
-            float(cam.backing_grey),
-            float(cam.floor_grey),
-            float(cam.wall_height),
-            float(epuck.CAMERA_POSITION[2]),
-            BACKGROUND_GREY,
-            SHADING_LENGTH,
-            float(task.pixel_noise),
-            float(task.accel_noise),
-            epuck.CONTROL_PERIOD,
-            epuck.GRAVITY,
+        self._cam = CameraShading(
+            tan_elevation=np.ascontiguousarray(cam.tan_elevation[0]),
+            cos_elevation=cam.cos_elevation,
+            floor_reach=np.ascontiguousarray(cam.floor_reach[0]),
+            geom_grey=cam.geom_grey,
+            geom_zrange=cam.geom_zrange,
+            backing_grey=float(cam.backing_grey),
+            floor_grey=float(cam.floor_grey),
+            wall_height=float(cam.wall_height),
+            camera_z=float(epuck.CAMERA_POSITION[2]),
+            background_grey=BACKGROUND_GREY,
+            shading_length=SHADING_LENGTH,
+            pixel_noise=float(task.pixel_noise),
         )
+        self._accel = AccelModel(float(task.accel_noise), epuck.CONTROL_PERIOD, epuck.GRAVITY)
         # IR rays look no further than the sensors' range: beyond it they read +inf
         self._ray_cutoffs = np.r_[
             np.full(self.rays.n_ir, epuck.IR_MAX_RANGE),
@@ -302,4 +310,5 @@ class BatchSimulator:
         r = self.readings
         out = (r.ranges, r.accel, r.image, r.pose, r.twist)
         qpos, qvel, prev = self._qpos, self._qvel, self._prev_velocity
-        readings(ids, dist, geom, noise, qpos, qvel, prev, c, s, self._ir_model, self._cam, out)
+        models = (self._ir_model, self._cam, self._accel)
+        readings(ids, dist, geom, noise, qpos, qvel, prev, c, s, *models, out)

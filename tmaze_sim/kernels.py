@@ -20,6 +20,7 @@ the GIL, so that a lane's kernels run beside another lane's Python (tmaze_evolve
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -33,6 +34,106 @@ PREFILTER_MARGIN = 1e-9  # m, far above the rounding error of either test
 # A step's rays: the IR sensors', then one per camera column; its noise: IR, accelerometer, pixels.
 CAMERA_RAYS = N_IR
 ACCEL_NOISE_COL, PIXEL_NOISE_COL = N_IR, N_IR + N_ACCEL
+
+
+# The kernels' structured arguments: named tuples, which numba passes as plain tuples (one field
+# read is one load), built once per simulator by the code that owns the numbers.
+class RayBoxes(NamedTuple):
+    """The sensed boxes, in geom-id order: centres (B, 3), orientations (B, 9), half sizes
+    (B, 3), door index or -1 for a box always sensed, geom ids, and the prefilter's corners."""
+
+    pos: np.ndarray
+    mat: np.ndarray
+    half: np.ndarray
+    door: np.ndarray
+    geom: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+class GridShape(NamedTuple):
+    """The ray grid: its south-west corner, cell side (m) and cells along x and y."""
+
+    x0: float
+    y0: float
+    cell: float
+    nx: int
+    ny: int
+
+
+class GridCells(NamedTuple):
+    """Which boxes each cell files: cell c's are items[start[c]:start[c + 1]]."""
+
+    start: np.ndarray
+    items: np.ndarray
+
+
+class IrModel(NamedTuple):
+    """The IR sensor's tables (sensing.ir_distances): distance -> raw value and its noise, the
+    inverse table, and the range beyond which a sensor reads +inf."""
+
+    table_distance: np.ndarray
+    table_raw: np.ndarray
+    table_noise: np.ndarray
+    raw_reversed: np.ndarray
+    distance_reversed: np.ndarray
+    max_range: float
+
+
+class CameraShading(NamedTuple):
+    """CameraModel.image's numbers: per pixel the ray's elevation tangent and cosine and the
+    distance at which it meets the floor; per geom its grey and z range; the greys of the
+    landmark backing, the floor and the background; wall height, camera height, the shading
+    length and the pixel noise (grey levels)."""
+
+    tan_elevation: np.ndarray
+    cos_elevation: np.ndarray
+    floor_reach: np.ndarray
+    geom_grey: np.ndarray
+    geom_zrange: np.ndarray
+    backing_grey: float
+    floor_grey: float
+    wall_height: float
+    camera_z: float
+    background_grey: float
+    shading_length: float
+    pixel_noise: float
+
+
+class AccelModel(NamedTuple):
+    """sensing.accelerometer's numbers: noise (m/s^2), control period (s), gravity (m/s^2)."""
+
+    noise: float
+    period: float
+    gravity: float
+
+
+class TaskRules(NamedTuple):
+    """The numbers task_flags tests against (DoorLogic builds them): the stem's x and the
+    corridors' half width, the y past which a lap starts, how far past a turn a robot has
+    passed it, the y of the top corridor's test, the reward radius, home and its radius, the
+    doors-behind turns' centres and directions, the reward sites, the top junctions' x, and
+    the codes of task.Phase."""
+
+    stem_x: float
+    half_width: float
+    lap_y: float
+    pass_distance: float
+    top_y: float
+    reward_radius: float
+    home: np.ndarray
+    home_radius: float
+    behind_centers: np.ndarray
+    behind_directions: np.ndarray
+    reward_sites: np.ndarray
+    t3_x: np.ndarray
+    home_phase: int
+    outbound_phase: int
+    return_phase: int
+
+
+# task_flags' return value: which of its tests held for any row, one bit each.
+LAP_STARTED, PASSED_TURN, ENTERING_REWARD, TOP_REACHED, HOME_REACHED = 1, 2, 4, 8, 16
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -148,7 +249,7 @@ def _cast(
     items,
 ):
     """Nearest box hit of one ray: (distance, box index), (-1, -1) for none within cutoff."""
-    x0, y0, h, nx, ny = grid[0], grid[1], grid[2], int(grid[3]), int(grid[4])
+    x0, y0, h, nx, ny = grid.x0, grid.y0, grid.cell, grid.nx, grid.ny
     best, best_box = -1.0, -1
     fx, fy = (p0 - x0) / h, (p1 - y0) / h
     if not (0 <= fx < nx and 0 <= fy < ny):  # outside the grid: test every box
@@ -204,10 +305,13 @@ def cast_rays(
     out_g,
 ):
     """Ray distances (len(rows), R) and geom ids of robots at pose (n, 3), with their yaw's
-    cosine and sine, rays given in the body frame (R, 3); -1 for no hit. boxes: (pos, mat,
-    size, door index or -1, geom id); closed: (N, doors) door state by row."""
-    box_pos, box_mat, box_size, box_door, box_geom, lo, hi = boxes
-    start, items = cells
+    cosine and sine, rays given in the body frame (R, 3); -1 for no hit. boxes: RayBoxes,
+    grid: GridShape, cells: GridCells; closed: (N, doors) door state by row."""
+    box_pos, box_mat, box_size, box_door, box_geom = (
+        boxes.pos, boxes.mat, boxes.half, boxes.door, boxes.geom,
+    )  # fmt: skip
+    lo, hi = boxes.lo, boxes.hi
+    start, items = cells.start, cells.items
     n, nray = len(rows), len(origins)
     for r in range(n):
         x, y, c, s = pose[r, 0], pose[r, 1], cos_yaw[r], sin_yaw[r]
@@ -247,12 +351,12 @@ class RayGrid:
             raise ValueError("RayGrid files axis-aligned boxes only")
         doors = np.asarray(door_of)[order].astype(np.int64)
         lo, hi = pos - half - PREFILTER_MARGIN, pos + half + PREFILTER_MARGIN
-        self.boxes = (pos, mat, half, doors, g, lo, hi)
+        self.boxes = RayBoxes(pos, mat, half, doors, g, lo, hi)
         lo = (pos - half)[:, :2] - GRID_MARGIN
         hi = (pos + half)[:, :2] + GRID_MARGIN
         origin = lo.min(axis=0)
         counts = np.ceil((hi.max(axis=0) - origin) / GRID_CELL).astype(int)
-        self.grid = np.array([*origin, GRID_CELL, *counts], np.float64)
+        self.grid = GridShape(float(origin[0]), float(origin[1]), GRID_CELL, *map(int, counts))
         first = np.floor((lo - origin) / GRID_CELL).astype(int)
         last = np.minimum(np.floor((hi - origin) / GRID_CELL).astype(int), counts - 1)
         filed: list[list[int]] = [[] for _ in range(counts[0] * counts[1])]
@@ -261,7 +365,9 @@ class RayGrid:
                 for ix in range(first[b, 0], last[b, 0] + 1):
                     filed[iy * counts[0] + ix].append(b)
         start = np.cumsum([0] + [len(c) for c in filed])
-        self.cells = (start.astype(np.int64), np.array([b for c in filed for b in c], np.int64))
+        self.cells = GridCells(
+            start.astype(np.int64), np.array([b for c in filed for b in c], np.int64)
+        )
 
     def cast(
         self,
@@ -371,15 +477,26 @@ def interp_scalar(x, xp, fp):
 
 # _nrt is a private numba option, absent from numba's type stubs
 @nb.njit(cache=True, error_model="numpy", _nrt=False, nogil=True)  # type: ignore[call-overload]
-def readings(rows, dist, geom, noise, qpos, qvel, prev_velocity, cos_yaw, sin_yaw, ir, cam, out):
+def readings(
+    rows, dist, geom, noise, qpos, qvel, prev_velocity, cos_yaw, sin_yaw, ir, cam, acc, out
+):
     """One step's readings of robots `rows`, as sensing.ir_distances, CameraModel.image and
     sensing.accelerometer compute them, written into out = (ranges, accel, image, pose, twist)
     at those rows. dist, geom (len(rows), 18): the rays' hits (8 IR, then 10 camera columns);
-    noise (len(rows), 91); qpos, qvel, prev_velocity: by row; ir, cam: the models' tables."""
+    noise (len(rows), 91); qpos, qvel, prev_velocity: by row; ir: IrModel, cam: CameraShading,
+    acc: AccelModel."""
     ranges, accel, image, pose, twist = out
-    table_d, table_raw, table_sd, raw_rev, d_rev, max_range = ir
-    tan_e, cos_e, floor_reach, geom_grey, geom_zrange, backing, floor_grey, wall_height = cam[:8]
-    cam_z, background, shading_length, pixel_noise, accel_noise, period, gravity = cam[8:]
+    table_d, table_raw, table_sd = ir.table_distance, ir.table_raw, ir.table_noise
+    raw_rev, d_rev, max_range = ir.raw_reversed, ir.distance_reversed, ir.max_range
+    tan_e, cos_e, floor_reach = cam.tan_elevation, cam.cos_elevation, cam.floor_reach
+    geom_grey, geom_zrange, backing = cam.geom_grey, cam.geom_zrange, cam.backing_grey
+    floor_grey, wall_height, cam_z = cam.floor_grey, cam.wall_height, cam.camera_z
+    background, shading_length, pixel_noise = (
+        cam.background_grey,
+        cam.shading_length,
+        cam.pixel_noise,
+    )
+    accel_noise, period, gravity = acc.noise, acc.period, acc.gravity
     for r in range(len(rows)):
         i = rows[r]
         for k in range(N_IR):  # IR: noise on the raw value, published as the distance
@@ -426,33 +543,37 @@ def task_flags(ids, xy, phase, visited_lap, rules, flags, passed, entering, arm)
     TaskState.update applies them (a lap start makes the trial outbound for the later tests, a
     lap start forgets the lap's visits, reaching the top makes it return): per row, flags[r] =
     (lap start, top reached, home reached); passed (len(ids), doors behind), entering
-    (len(ids), 4) and the nearest top junction `arm`. Returns which of lap, passed, entering,
-    top, home hold for any row, as bits 1, 2, 4, 8, 16."""
-    stem_x, half_width, lap_y, pass_distance, top_y, reward_radius, home, home_radius = rules[:8]
-    centers, directions, sites, t3_x = rules[8:]
-    out, ret = 1, 2  # Phase.OUTBOUND, Phase.RETURN
+    (len(ids), 4) and the nearest top junction `arm`. rules: TaskRules. Returns which of the
+    tests held for any row: LAP_STARTED | PASSED_TURN | ENTERING_REWARD | TOP_REACHED |
+    HOME_REACHED."""
+    stem_x, half_width, lap_y = rules.stem_x, rules.half_width, rules.lap_y
+    pass_distance, top_y, reward_radius = rules.pass_distance, rules.top_y, rules.reward_radius
+    home, home_radius = rules.home, rules.home_radius
+    centers, directions = rules.behind_centers, rules.behind_directions
+    sites, t3_x = rules.reward_sites, rules.t3_x
+    at, out, ret = rules.home_phase, rules.outbound_phase, rules.return_phase
     any_flags = 0
     for r in range(len(ids)):
         i = ids[r]
         x, y = xy[r, 0], xy[r, 1]
         p = phase[i]
-        lap = p == 0 and abs(x - stem_x) < half_width and y > lap_y
+        lap = p == at and abs(x - stem_x) < half_width and y > lap_y
         if lap:
             p = out
-            any_flags |= 1
+            any_flags |= LAP_STARTED
         for b in range(len(centers)):
             rel0, rel1 = x - centers[b, 0], y - centers[b, 1]
             along = rel0 * directions[b, 0] + rel1 * directions[b, 1]
             across = abs(rel0 * directions[b, 1] - rel1 * directions[b, 0])
-            passed[r, b] = p != 0 and along > pass_distance and across < half_width
+            passed[r, b] = p != at and along > pass_distance and across < half_width
             if passed[r, b]:
-                any_flags |= 2
+                any_flags |= PASSED_TURN
         for a in range(len(sites)):
             dx, dy = x - sites[a, 0], y - sites[a, 1]
             inside = math.sqrt(dx * dx + dy * dy) < reward_radius
             entering[r, a] = inside and (lap or not visited_lap[i, a])
             if entering[r, a]:
-                any_flags |= 4
+                any_flags |= ENTERING_REWARD
         top = p == out and y > top_y
         nearest, gap = 0, abs(x - t3_x[0])
         for k in range(1, len(t3_x)):
@@ -461,11 +582,11 @@ def task_flags(ids, xy, phase, visited_lap, rules, flags, passed, entering, arm)
         arm[r] = nearest
         if top:
             p = ret
-            any_flags |= 8
+            any_flags |= TOP_REACHED
         dx, dy = x - home[0], y - home[1]
         at_home = p == ret and math.sqrt(dx * dx + dy * dy) < home_radius
         if at_home:
-            any_flags |= 16
+            any_flags |= HOME_REACHED
         flags[r, 0], flags[r, 1], flags[r, 2] = lap, top, at_home
     return any_flags
 

@@ -18,7 +18,16 @@ import numpy as np
 
 from . import robot as epuck
 from .events import RowEvents
-from .kernels import move_doors, task_flags
+from .kernels import (
+    ENTERING_REWARD,
+    HOME_REACHED,
+    LAP_STARTED,
+    PASSED_TURN,
+    TOP_REACHED,
+    TaskRules,
+    move_doors,
+    task_flags,
+)
 from .maze import DIRECTIONS, Maze
 
 REWARD_RADIUS = 0.06  # m: a visit is the robot's centre within this of a reward site
@@ -124,20 +133,23 @@ class DoorLogic:
         self.door_boxes = np.array(
             [(b.center[0], b.center[1], b.half[0], b.half[1]) for b in self.boxes], np.float64
         ).reshape(-1, 4)
-        # the numbers kernels.task_flags tests against, in its order
-        self.rules = (
-            float(self.stem_x),
-            float(self.half_width),
-            float(self.home[1] + self.pass_distance),
-            float(self.pass_distance),
-            float(self.top_y - self.half_width),
-            REWARD_RADIUS,
-            self.home,
-            HOME_RADIUS,
-            np.ascontiguousarray(self.behind_center),
-            np.ascontiguousarray(self.behind_direction),
-            np.ascontiguousarray(m.reward_sites, dtype=np.float64),
-            np.ascontiguousarray(self.t3_x, dtype=np.float64),
+        # the numbers kernels.task_flags tests against
+        self.rules = TaskRules(
+            stem_x=float(self.stem_x),
+            half_width=float(self.half_width),
+            lap_y=float(self.home[1] + self.pass_distance),
+            pass_distance=float(self.pass_distance),
+            top_y=float(self.top_y - self.half_width),
+            reward_radius=REWARD_RADIUS,
+            home=self.home,
+            home_radius=HOME_RADIUS,
+            behind_centers=np.ascontiguousarray(self.behind_center),
+            behind_directions=np.ascontiguousarray(self.behind_direction),
+            reward_sites=np.ascontiguousarray(m.reward_sites, dtype=np.float64),
+            t3_x=np.ascontiguousarray(self.t3_x, dtype=np.float64),
+            home_phase=int(Phase.HOME),
+            outbound_phase=int(Phase.OUTBOUND),
+            return_phase=int(Phase.RETURN),
         )
 
 
@@ -207,7 +219,7 @@ class TaskState:
         )
 
         # leaving home northward starts a lap: every outbound door opens again
-        for i in ids[flags[:, 0]] if found & 1 else ():
+        for i in ids[flags[:, 0]] if found & LAP_STARTED else ():
             self.phase[i] = Phase.OUTBOUND
             self.lap_arm[i] = -1
             self.visited_lap[i] = False
@@ -216,13 +228,15 @@ class TaskState:
             events.append((int(i), {"event": "lap_start", "step": int(self.steps[i])}))
 
         # a door closes behind a robot that got past a turn into the door's branch
-        if found & 2:
+        if found & PASSED_TURN:
             wanted = self.door_wanted[ids]
             wanted[:, L.behind_door] |= passed
             self.door_wanted[ids] = wanted
 
         # reward visits: entering a site's radius, once per lap
-        for row, visit in zip(*np.nonzero(entering), strict=True) if found & 4 else ():
+        for row, visit in (
+            zip(*np.nonzero(entering), strict=True) if found & ENTERING_REWARD else ()
+        ):
             i = ids[row]
             repeat = bool(self.visited[i, visit])
             self.visited_lap[i, visit] = True
@@ -237,7 +251,7 @@ class TaskState:
 
         # into T3_k's square: tops of all reward verticals and the far side close (before the
         # robot can reach the far door), home's door on the return side opens
-        for row in np.flatnonzero(flags[:, 1]) if found & 8 else ():
+        for row in np.flatnonzero(flags[:, 1]) if found & TOP_REACHED else ():
             i, k = ids[row], arm[row]
             self.phase[i] = Phase.RETURN
             self.door_wanted[i, L.top_doors] = True
@@ -245,7 +259,7 @@ class TaskState:
             self.door_wanted[i, L.home_door_for_arm[k]] = False
 
         # home again: a route is complete if the lap had a visit; home's doors close
-        for i in ids[flags[:, 2]] if found & 16 else ():
+        for i in ids[flags[:, 2]] if found & HOME_REACHED else ():
             self.phase[i] = Phase.HOME
             self.door_wanted[i, L.home_doors] = True
             if self.lap_arm[i] >= 0:
