@@ -7,6 +7,7 @@ diagonal is carried but unused), then W_ry (50 x 2). Files are `.npy` (no pickle
 import hashlib
 import io
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -51,7 +52,7 @@ def _as_float_array(values: object) -> np.ndarray:
         raise GenomeError("not a real-valued genome: it holds complex numbers")
     try:
         return np.array(values, dtype=np.float64)
-    except (TypeError, ValueError) as error:
+    except (TypeError, ValueError, OverflowError) as error:  # OverflowError: an int past 1e308
         raise GenomeError(f"genome must be numbers, got {type(values).__name__}: {error}") from None
 
 
@@ -138,6 +139,8 @@ def _genome_from_json(path: Path) -> object:
         document = json.loads(path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as error:
         raise GenomeError(f"genome file {path} is not valid JSON: {error}") from None
+    except RecursionError:  # arrays or objects nested thousands deep: no genome is
+        raise GenomeError(f"genome file {path} is nested too deep to be a genome") from None
     if not isinstance(document, dict) or document.get("format") != JSON_FORMAT:
         raise GenomeError(
             f'genome file {path} must be a JSON object with "format": "{JSON_FORMAT}"'
@@ -150,7 +153,13 @@ def _genome_from_json(path: Path) -> object:
         raise GenomeError(f"genome file {path} declares a layout other than {LAYOUT_TEXT}")
     if "genome" not in document:
         raise GenomeError(f'genome file {path} has no "genome" list')
-    return document["genome"]
+    genome = document["genome"]
+    # numpy would read "0.1" as a number; a genome file holds numbers (as a .npy one must)
+    if isinstance(genome, list) and not all(
+        isinstance(v, int | float) and not isinstance(v, bool) for v in genome
+    ):
+        raise GenomeError(f'genome file {path}: its "genome" list must hold numbers only')
+    return genome
 
 
 # dtype kinds of a real-valued genome: floating point, signed and unsigned integers
@@ -174,7 +183,12 @@ def _genome_from_npy(path: Path) -> object:
                 if version == (1, 0)
                 else np.lib.format.read_array_header_2_0
             )
-            _, _, dtype = read_header(stream)
+            shape, _, dtype = read_header(stream)
+        if math.prod(shape) != GENOME_LENGTH:  # before numpy allocates what the header declares
+            raise GenomeError(
+                f"genome file {path}: genome must have {GENOME_LENGTH} values ({LAYOUT_TEXT}), "
+                f"its header declares an array of shape {shape}"
+            )
         if dtype.kind not in _REAL_KINDS or dtype.hasobject:
             raise GenomeError(
                 f"genome file {path} is not a real-valued genome: its values are {dtype} "
