@@ -18,7 +18,6 @@ The curves are comparable with the paper's only for runs with its budget (PAPER_
 from __future__ import annotations
 
 import csv
-import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from tmaze_evolver.checkpoint import read_json
 from tmaze_evolver.config import PRESETS, migrate_config, override_value
 from tmaze_evolver.run import CONFIG_NAME
 from tmaze_evolver.run import CSV_COLUMNS as COLUMNS
@@ -82,7 +82,7 @@ def run_budget(run_dir: Path) -> dict[str, int] | None:
     path = Path(run_dir) / CONFIG_NAME
     if not path.is_file():
         return None
-    config = migrate_config(json.loads(path.read_text()))  # any version's config.json
+    config = migrate_config(read_json(path))  # any version's config.json
     budget = {k: override_value(config, k) for k in BUDGET_KEYS}
     return {k: int(v) for k, v in budget.items() if v is not None}
 

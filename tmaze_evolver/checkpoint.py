@@ -101,6 +101,16 @@ def json_bytes(obj: Any) -> bytes:
     return (json.dumps(obj, indent=2, allow_nan=False) + "\n").encode()
 
 
+def read_json(path: Path) -> Any:
+    """A JSON file's content; a ValueError where it is not JSON, nested too deep for the parser
+    included (json raises RecursionError for that, and any file may hold it)."""
+    text = Path(path).read_text()
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise ValueError(f"{path}: JSON nested too deep (not a file tmaze writes)") from None
+
+
 def config_differences(stored: Mapping[str, Any], expected: Mapping[str, Any]) -> list[str]:
     """Keys whose values differ between two configurations (missing keys count), sorted; the
     keys of nested sections are dotted ("ga.population")."""
@@ -269,10 +279,10 @@ def _load(
 
 def _read_meta(meta_path: Path) -> dict[str, Any]:
     try:
-        meta = json.loads(meta_path.read_text())
+        meta = read_json(meta_path)
     except FileNotFoundError as exc:
         raise CheckpointError(f"no checkpoint: {meta_path} does not exist") from exc
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # not UTF-8, not JSON, nested too deep
         raise CheckpointError(f"corrupt checkpoint file {meta_path}: {exc}") from exc
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise CheckpointError(f"{meta_path} is not a {FORMAT} file")

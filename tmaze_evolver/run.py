@@ -58,6 +58,7 @@ from tmaze_evolver.checkpoint import (
     has_checkpoint,
     json_bytes,
     load_checkpoint,
+    read_json,
     remove_temporaries,
     save_checkpoint,
 )
@@ -392,8 +393,17 @@ def _resumed(config: EvolutionConfig, checkpoint: Checkpoint) -> tuple[GeneticAl
     state is malformed (load_checkpoint then takes it for corrupt)."""
     ga = GeneticAlgorithm.from_state(config.ga, checkpoint.arrays, checkpoint.state["ga"])
     elapsed = float(checkpoint.state["elapsed_s"])
-    if ga.generation < 0 or not math.isfinite(elapsed):
-        raise ValueError(f"generation {ga.generation}, elapsed {elapsed} s")
+    if not 0 <= ga.generation <= config.generations or not math.isfinite(elapsed):
+        raise ValueError(
+            f"generation {ga.generation} of a run of {config.generations}, elapsed {elapsed} s"
+        )
+    if ga.best_fitness is not None and not (
+        math.isfinite(ga.best_fitness) and 0 <= (ga.best_generation or 0) < ga.generation
+    ):
+        raise ValueError(
+            f"best fitness {ga.best_fitness} of generation {ga.best_generation}, "
+            f"{ga.generation} done"
+        )
     return ga, elapsed
 
 
@@ -512,7 +522,7 @@ def _check_config_file(path: Path, this_run: dict[str, Any]) -> None:
     if not path.is_file():
         return
     try:
-        stored = migrate_config(json.loads(path.read_text()))
+        stored = migrate_config(read_json(path))
     except (OSError, ValueError) as exc:
         raise ValueError(f"cannot read {path}: {exc}") from exc
     if config_differences(stored, this_run):

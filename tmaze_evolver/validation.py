@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from tmaze_controller.genome import JSON_FORMAT, JSON_LAYOUT, JSON_VERSION
-from tmaze_evolver.checkpoint import atomic_write_bytes, json_bytes
+from tmaze_evolver.checkpoint import atomic_write_bytes, json_bytes, read_json
 from tmaze_evolver.evaluation import Evaluator
 
 CANDIDATES_NAME = "candidates.npz"
@@ -141,4 +141,4 @@ def write_agent(run_dir: Path, candidates: Candidates, record: dict[str, Any]) -
 def read_validation(run_dir: Path) -> dict[str, Any] | None:
     """A run's validation record, or None before its validation."""
     path = Path(run_dir) / VALIDATION_NAME
-    return json.loads(path.read_text()) if path.is_file() else None
+    return read_json(path) if path.is_file() else None

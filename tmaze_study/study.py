@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from tmaze_controller.ablation import Ablation
-from tmaze_evolver.checkpoint import config_differences
+from tmaze_evolver.checkpoint import atomic_write_bytes, config_differences, read_json
 from tmaze_evolver.config import PRESETS, EvolutionConfig, evolution_config, migrate_config
 from tmaze_evolver.run import estimate_duration, format_duration
 from tmaze_sim.task import TIMEOUT_STEPS
@@ -141,7 +141,9 @@ class Study:
         path = self.out / "study.json"
         mine = json.loads(json.dumps(self.study.to_dict()))
         if path.exists():
-            theirs = json.loads(path.read_text())
+            theirs = read_json(path)
+            if not isinstance(theirs, dict):
+                raise ValueError(f"{path}: not a study's record (a JSON {type(theirs).__name__})")
             if isinstance(theirs.get("evolution"), dict):  # written by an earlier version?
                 theirs["evolution"] = migrate_config(theirs["evolution"])
             diff = config_differences(theirs, mine)
@@ -152,7 +154,7 @@ class Study:
                 )
         else:
             self.out.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(mine, indent=2))
+            atomic_write_bytes(path, json.dumps(mine, indent=2).encode())
 
     def done(self, stage: str) -> bool:
         return (self.out / "stages" / f"{stage}.done").exists()
@@ -160,7 +162,7 @@ class Study:
     def _mark(self, stage: str, seconds: float) -> None:
         d = self.out / "stages"
         d.mkdir(exist_ok=True)
-        (d / f"{stage}.done").write_text(json.dumps({"seconds": round(seconds, 1)}))
+        atomic_write_bytes(d / f"{stage}.done", json.dumps({"seconds": round(seconds, 1)}).encode())
 
     @property
     def run_dirs(self) -> list[Path]:
@@ -357,7 +359,7 @@ def bundled_task(runs: list[Path]) -> TaskConfig:
     for run in runs:
         path = run / "config.json"
         try:
-            stored = json.loads(path.read_text()) if path.is_file() else {}
+            stored = read_json(path) if path.is_file() else {}
             if not isinstance(stored, dict):
                 raise ValueError("not a JSON object")
             tasks.append(task_config_from_dict(migrate_config(stored).get("task")))

@@ -40,7 +40,7 @@ from tmaze_analysis.baselines import (
 )
 from tmaze_analysis.memory import paired_memory_test
 from tmaze_analysis.reactive import agent_twins, blind_drive
-from tmaze_evolver.checkpoint import atomic_write_bytes, json_bytes
+from tmaze_evolver.checkpoint import atomic_write_bytes, json_bytes, read_json
 from tmaze_evolver.config import PRESETS, EvolutionConfig
 from tmaze_sim.oracle import max_laps
 from tmaze_sim.task_config import TaskConfig
@@ -217,7 +217,7 @@ def run_sweep(sweep: Sweep, out: str | Path, progress: bool = True) -> list[dict
     out = Path(out)
     definition = out / "sweep.json"
     if definition.is_file():
-        theirs = json.loads(definition.read_text())
+        theirs = read_json(definition)
         if theirs != json.loads(json.dumps(sweep.to_dict())):
             raise ValueError(
                 f"{out} holds a different sweep; choose another --out or the same grid"
@@ -246,28 +246,39 @@ def table_rows(sweep: Sweep, out: Path) -> list[dict[str, Any]]:
     """One row per cell, from the cells' files."""
     rows = []
     for name, task, seed in sweep.cells():
-        cell = json.loads((out / "cells" / f"{name}.json").read_text())
-        evolved = cell.get("evolved", {})
-        rows.append(
-            {
-                "cell": name,
-                "seed": seed,
-                "knobs": {n: getattr(task, n) for n in sweep.grid},
-                "perfect": cell["perfect"]["fitness_mean"],
-                "perfect_ci95": cell["perfect"]["fitness_ci95"],
-                "memoryless": cell["memoryless"]["fitness_mean"],
-                "memoryless_ci95": cell["memoryless"]["fitness_ci95"],
-                "blind": cell["blind"]["fitness_mean"],
-                "blind_ci95": cell["blind"]["fitness_ci95"],
-                "blind_speed": cell["blind"]["speed"],
-                "memory_worth": cell["memory_worth"],
-                "perfect_reflex_fraction": cell["perfect"]["reflex_active_fraction"],
-                "agent": evolved.get("agent", {}).get("fitness_mean"),
-                "state_reset": evolved.get("state_reset", {}).get("fitness_mean"),
-                "p_paired": evolved.get("paired", {}).get("p_paired"),
-            }
-        )
+        path = out / "cells" / f"{name}.json"
+        try:
+            rows.append(_table_row(read_json(path), name, task, seed, sweep))
+        except (ValueError, KeyError, TypeError, AttributeError, IndexError) as exc:
+            raise ValueError(
+                f"{path}: not a cell this sweep wrote ({type(exc).__name__}: {exc}); remove it "
+                "and rerun to run the cell again"
+            ) from None
     return rows
+
+
+def _table_row(
+    cell: dict[str, Any], name: str, task: TaskConfig, seed: int, sweep: Sweep
+) -> dict[str, Any]:
+    """A cell's row of the table, from its file's content."""
+    evolved = cell.get("evolved", {})
+    return {
+        "cell": name,
+        "seed": seed,
+        "knobs": {n: getattr(task, n) for n in sweep.grid},
+        "perfect": cell["perfect"]["fitness_mean"],
+        "perfect_ci95": cell["perfect"]["fitness_ci95"],
+        "memoryless": cell["memoryless"]["fitness_mean"],
+        "memoryless_ci95": cell["memoryless"]["fitness_ci95"],
+        "blind": cell["blind"]["fitness_mean"],
+        "blind_ci95": cell["blind"]["fitness_ci95"],
+        "blind_speed": cell["blind"]["speed"],
+        "memory_worth": cell["memory_worth"],
+        "perfect_reflex_fraction": cell["perfect"]["reflex_active_fraction"],
+        "agent": evolved.get("agent", {}).get("fitness_mean"),
+        "state_reset": evolved.get("state_reset", {}).get("fitness_mean"),
+        "p_paired": evolved.get("paired", {}).get("p_paired"),
+    }
 
 
 def write_table(rows: Sequence[Mapping[str, Any]], out: Path) -> None:
