@@ -116,8 +116,13 @@ def bag_layout(bag: str | os.PathLike[str]) -> dict[str, Any]:
     """The layout for a bag: its namespace (where its odometry is) and its camera topic."""
     from rosbags.rosbag2 import Reader
 
-    with Reader(Path(bag)) as reader:
-        topics = {c.topic for c in reader.connections}
+    try:
+        with Reader(Path(bag)) as reader:
+            topics = {c.topic for c in reader.connections}
+    except Exception as exc:  # ReaderError, OSError, and what rosbags' parsers meet in a bad file
+        raise ValueError(
+            f"{bag}: not a bag rosbags can read: {type(exc).__name__}: {exc}"
+        ) from None
     odom = sorted(t for t in topics if t.endswith(tp.ODOM_TOPIC))
     if not odom:
         raise ValueError(f"{bag}: no odometry topic (...{tp.ODOM_TOPIC}) to find its robot by")

@@ -58,8 +58,18 @@ def run(args: argparse.Namespace) -> int:
     if args.wait < 0 or args.delay < 0:
         raise ValueError("--wait and --delay must not be negative")
 
+    from tmaze_analysis.bag import BagError
+    from tmaze_analysis.bag.reader import check_playable
+
+    try:
+        for bag in args.bags:  # before anything inflates a chunk, and before rclpy starts
+            check_playable(bag)
+    except BagError as exc:  # main reports ValueErrors as one-line errors
+        raise ValueError(str(exc)) from None
+
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rosbags.rosbag2 import ReaderError
 
     from tmaze_analysis.replay import Player, reset_controller
 
@@ -78,18 +88,22 @@ def run(args: argparse.Namespace) -> int:
     try:
         time.sleep(args.delay)  # as ros2 bag play's --delay
         for bag in args.bags:
-            player = Player(node, bag, skip=args.skip)
-            unheard = player.wait_for_subscribers(args.wait)
-            if len(unheard) == len(player.publishers):
-                print(
-                    f"{bag}: nothing subscribes to its topics yet; playing anyway", file=sys.stderr
-                )
-            if not args.no_reset:
-                service = _reset_service(args.controller, player.namespace)
-                problem = reset_controller(node, service, args.wait)
-                if problem:
-                    print(f"{bag}: controller not reset ({problem})", file=sys.stderr)
-            counts = player.play(rate=args.rate, clock=not args.no_clock, stop=stop)
+            try:
+                player = Player(node, bag, skip=args.skip)
+                unheard = player.wait_for_subscribers(args.wait)
+                if len(unheard) == len(player.publishers):
+                    print(
+                        f"{bag}: nothing subscribes to its topics yet; playing anyway",
+                        file=sys.stderr,
+                    )
+                if not args.no_reset:
+                    service = _reset_service(args.controller, player.namespace)
+                    problem = reset_controller(node, service, args.wait)
+                    if problem:
+                        print(f"{bag}: controller not reset ({problem})", file=sys.stderr)
+                counts = player.play(rate=args.rate, clock=not args.no_clock, stop=stop)
+            except ReaderError as exc:  # a chunk corrupt in a way the check does not see
+                raise ValueError(f"{bag}: unreadable while playing it: {exc}") from None
             player.wait_for_delivery(args.wait)
             player.close()
             print(f"replayed {sum(counts.values())} messages on {len(counts)} topics from {bag}")

@@ -59,7 +59,7 @@ def _has_driver_camera(file: Path, prefix: str) -> bool:
     try:
         reader = Reader(file)
         reader.open()
-    except (ReaderError, OSError):
+    except Exception:  # ReaderError, OSError, and what rosbags' parsers meet in a corrupt file
         return False
     try:
         topics = {c.topic for c in reader.connections}
@@ -90,7 +90,7 @@ class _RawMessages:
         try:
             reader = Reader(self.file)
             reader.open()
-        except (ReaderError, OSError) as exc:
+        except Exception as exc:  # ReaderError, OSError, or a parser's error on a corrupt file
             _log.debug("%s: rosbags cannot open it (%s); streaming it instead", self.file, exc)
             yield from self._stream(str(exc))
             return
@@ -435,7 +435,7 @@ def _decode_custom_data(custom: Mapping[str, Any] | None) -> dict[str, Any]:
     for key, value in (custom or {}).items():
         try:
             decoded[str(key)] = json.loads(value)
-        except (TypeError, json.JSONDecodeError):
+        except (TypeError, json.JSONDecodeError, RecursionError):
             decoded[str(key)] = value
     return decoded
 
@@ -494,6 +494,24 @@ def bag_files(path: Path) -> tuple[list[Path], dict[str, Any]]:
     if not files:
         raise BagError(f"{path}: no .mcap file in this bag directory")
     return files, custom
+
+
+def check_playable(path: str | os.PathLike[str]) -> None:
+    """BagError unless rosbags, as a player reads it, opens the bag at ``path`` (a rosbag2
+    directory or a .mcap file) and each of its files' chunks is within the decompression bound
+    (`check_chunks`): what `tmaze replay` checks before it plays a message, since rosbags
+    inflates chunks whole and refuses a bag in its own error types."""
+    path = Path(path)
+    files, _ = bag_files(path)
+    for file in files:
+        check_chunks(file)
+    try:
+        with Reader(path) as reader:
+            reader.connections  # noqa: B018  (opened: its metadata and summary read)
+    except (ReaderError, OSError) as exc:
+        raise BagError(f"{path}: not a bag rosbags can play: {exc}") from None
+    except Exception as exc:  # rosbags' parsers raise what they meet (KeyError, TypeError...)
+        raise BagError(f"{path}: not a bag rosbags can play: {type(exc).__name__}: {exc}") from None
 
 
 def read_bag(
