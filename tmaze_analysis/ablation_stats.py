@@ -10,6 +10,7 @@ the control): 0.01 / 6 for the paper's six, 0.01 / 8 with this project's two ref
 from __future__ import annotations
 
 import csv
+import io
 import json
 from collections.abc import Mapping
 from pathlib import Path
@@ -18,6 +19,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy import stats
+
+from tmaze_evolver.checkpoint import atomic_write_bytes
 
 CONTROL = "none"
 ALPHA = 0.01
@@ -118,17 +121,18 @@ def table_cell(row: Mapping[str, Any]) -> str:
 def write_ablation_csv(table: Mapping[str, Any], path: Path) -> Path:
     """One line per condition and metric."""
     path = Path(path)
-    with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=CSV_FIELDS)
-        writer.writeheader()
-        writer.writerows(table["rows"])
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=CSV_FIELDS)
+    writer.writeheader()
+    writer.writerows(table["rows"])
+    atomic_write_bytes(path, text.getvalue().encode())
     return path
 
 
 def write_ablation_json(table: Mapping[str, Any], path: Path) -> Path:
     """The table as JSON."""
     path = Path(path)
-    path.write_text(json.dumps(table, indent=2, allow_nan=False))
+    atomic_write_bytes(path, json.dumps(table, indent=2, allow_nan=False).encode())
     return path
 
 
@@ -163,5 +167,5 @@ def ablation_markdown(table: Mapping[str, Any]) -> str:
 def write_ablation_markdown(table: Mapping[str, Any], path: Path) -> Path:
     """The paper-style table as a markdown file."""
     path = Path(path)
-    path.write_text(ablation_markdown(table))
+    atomic_write_bytes(path, ablation_markdown(table).encode())
     return path

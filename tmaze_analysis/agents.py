@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from tmaze_evolver.checkpoint import atomic_write_bytes
 from tmaze_sim.task_config import TaskConfig, task_config_from_dict
 
 if TYPE_CHECKING:
@@ -146,7 +147,9 @@ def trial_figures(
                 ),
             }
             results["figures"][stem] = {k: str(v.relative_to(out_dir)) for k, v in figures.items()}
-    (out_dir / "results.json").write_text(json.dumps(results, indent=2, allow_nan=False) + "\n")
+    atomic_write_bytes(
+        out_dir / "results.json", (json.dumps(results, indent=2, allow_nan=False) + "\n").encode()
+    )
     return results
 
 

@@ -6,6 +6,7 @@ are safe to make from any thread or process and never open a window.
 
 from __future__ import annotations
 
+import io
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,7 @@ from matplotlib.patches import Circle, FancyArrowPatch, Patch, Rectangle
 from tmaze_analysis.ablation_stats import LABELS, METRIC_LABELS, METRICS
 from tmaze_analysis.decoding import Trial
 from tmaze_analysis.order import STRONG_TRANSITION
+from tmaze_evolver.checkpoint import atomic_write_bytes
 from tmaze_sim.maze import DEFAULT_MAZE, DIRECTIONS, Box, Maze
 from tmaze_sim.task import REWARD_RADIUS  # drawn as the visit circle (docs/design.md §5)
 
@@ -49,10 +51,12 @@ ARM_POSITIONS = {1: (0.0, 1.0), 2: (1.0, 1.0), 3: (1.0, 0.0), 4: (0.0, 0.0)}
 
 
 def save(fig: Figure, path: Path) -> Path:
-    """Write a figure as PNG, creating the folder."""
+    """Write a figure as PNG, creating the folder; whole or not at all (atomic_write_bytes)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI, bbox_inches="tight")
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=DPI, bbox_inches="tight")
+    atomic_write_bytes(path, png.getvalue())
     return path
 
 

@@ -79,6 +79,7 @@ from tmaze_analysis.memory import (
 )
 from tmaze_analysis.order import order_effects
 from tmaze_analysis.trajectory import SEGMENT_ROUTES, SIGNIFICANCE, trajectory_coding
+from tmaze_evolver.checkpoint import atomic_write_bytes
 from tmaze_evolver.provenance import provenance as provenance_of
 from tmaze_sim.batch import DEFAULT_TASK
 from tmaze_sim.maze import DEFAULT_MAZE
@@ -1243,10 +1244,11 @@ def build_report(
     out_dir.mkdir(parents=True, exist_ok=True)
     blocks = report_blocks(results, figures)
     md, page = out_dir / "report.md", out_dir / "report.html"
-    md.write_text(markdown(blocks, out_dir), encoding="utf-8")
-    page.write_text(html_page(blocks), encoding="utf-8")
+    # each written whole or not at all: a signal or a full disk leaves the earlier file
+    atomic_write_bytes(md, markdown(blocks, out_dir).encode())
+    atomic_write_bytes(page, html_page(blocks).encode())
     header, *rows = summary_rows(results)
-    (out_dir / "summary.md").write_text(markdown([Table(header, rows)], out_dir), encoding="utf-8")
+    atomic_write_bytes(out_dir / "summary.md", markdown([Table(header, rows)], out_dir).encode())
     return md, page
 
 
@@ -1391,7 +1393,9 @@ def analyze(
         k: Path(os.path.relpath(p, out_dir)).as_posix() for k, p in figures.items()
     }
     clean = jsonable(results)
-    (out_dir / "results.json").write_text(json.dumps(clean, indent=2, allow_nan=False))
+    atomic_write_bytes(
+        out_dir / "results.json", json.dumps(clean, indent=2, allow_nan=False).encode()
+    )
     build_report(clean, figures, out_dir)
     return clean
 

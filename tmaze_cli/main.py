@@ -9,6 +9,12 @@ or cannot be created, read or written; a corrupt or mismatching checkpoint, bag 
 graph that is not up) ends in one line, ``tmaze COMMAND: error: ...``, that names the cause and
 the fix. Tracebacks only with ``tmaze --debug``. Exit statuses (EXIT_STATUSES): 0 done, 1 an
 internal error (a bug), 2 a user error, 130 interrupted (or stopped at a checkpoint).
+
+SIGTERM stops a command as SIGINT (Ctrl-C) does, with exit status 130: `tmaze evolve` and
+`tmaze up` catch both themselves (a checkpoint; the graph closed), every other command is
+interrupted where it is. Their output files are written whole or not at all (a temporary file
+moved into place, or a half-written trial bag removed), so an interrupted command leaves the files
+it had finished and none that is cut short.
 """
 
 from __future__ import annotations
@@ -16,7 +22,10 @@ from __future__ import annotations
 import argparse
 import errno
 import importlib
+import signal
 import sys
+import threading
+from collections.abc import Callable
 
 from tmaze_ros.env import apply_defaults
 
@@ -99,13 +108,37 @@ def error_line(exc: BaseException) -> str:
     return " ".join(text.split())
 
 
+def _sigterm_interrupts(received: list[str]) -> Callable[[], None]:
+    """Make SIGTERM raise KeyboardInterrupt in the main thread, as SIGINT does, the first one only
+    (what follows is the interrupted command's bounded cleanup); returns what restores the
+    handler before. A command that catches the signals itself (evolve, up) installs its own
+    handler over this one for as long as it runs."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def handle(signum: int, frame: object) -> None:
+        if not received:
+            received.append(signal.Signals(signum).name)
+            raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handle)
+
+    def restore() -> None:
+        signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
+
+    return restore
+
+
 def main(argv: list[str] | None = None) -> int:
     apply_defaults()
     args = build_parser().parse_args(argv)
+    received: list[str] = []
+    restore = _sigterm_interrupts(received)
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
-        print(f"tmaze {args.command}: interrupted", file=sys.stderr)
+        by = f" by {received[0]}" if received else ""
+        print(f"tmaze {args.command}: interrupted{by}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:
         if args.debug:
@@ -119,6 +152,8 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return EXIT_INTERNAL
+    finally:
+        restore()
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ Output directory:
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 import time
@@ -40,6 +41,7 @@ from tmaze_analysis.ablation_stats import (
 )
 from tmaze_controller.ablation import Ablation
 from tmaze_controller.genome import file_sha256
+from tmaze_evolver.checkpoint import atomic_write_bytes
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_sim.batch import DEFAULT_TASK
 from tmaze_sim.task import TIMEOUT_STEPS
@@ -160,10 +162,11 @@ def run_ablations(
 
 def write_trials_csv(trials: Sequence[Mapping[str, Any]], path: Path) -> Path:
     """The per-trial values, one line per agent, condition and trial."""
-    with Path(path).open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=TRIAL_FIELDS)
-        writer.writeheader()
-        writer.writerows(trials)
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=TRIAL_FIELDS)
+    writer.writeheader()
+    writer.writerows(trials)
+    atomic_write_bytes(Path(path), text.getvalue().encode())
     return Path(path)
 
 
@@ -193,7 +196,7 @@ def write_ablation_results(
             {"path": str(Path(g).resolve()), "sha256": file_sha256(g)} for g in genome_files
         ],
     }
-    (out / "config.json").write_text(json.dumps(config, indent=2, allow_nan=False))
+    atomic_write_bytes(out / "config.json", json.dumps(config, indent=2, allow_nan=False).encode())
     return [*written, out / "config.json"]
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import logging
 import os
+import shutil
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -299,14 +300,22 @@ def record_demo(
         "recorded_by": "tmaze demo",
     }
     out_dir.mkdir(parents=True, exist_ok=True)
-    bags = [
-        write_trial_bag(
-            out_dir / name,
-            recording.trial(i, {**common, "trial": i, "trial_seed": int(seeds[i])}),
-            overwrite=overwrite,
-        )
-        for i, name in enumerate(tqdm(names, desc="writing bags", unit="bag", disable=not progress))
-    ]
+    bags = []
+    for i, name in enumerate(tqdm(names, desc="writing bags", unit="bag", disable=not progress)):
+        ours = overwrite or not (out_dir / name).exists()
+        try:
+            bags.append(
+                write_trial_bag(
+                    out_dir / name,
+                    recording.trial(i, {**common, "trial": i, "trial_seed": int(seeds[i])}),
+                    overwrite=overwrite,
+                )
+            )
+        except BaseException:
+            # a signal or a full disk mid-bag: no half-written trial for tmaze analyze to read
+            if ours:
+                shutil.rmtree(out_dir / name, ignore_errors=True)
+            raise
     written = time.perf_counter()
     return DemoSummary(
         out_dir=out_dir,
