@@ -85,8 +85,7 @@ def serve() -> None:
         "matplotlib.pyplot",
         "rclpy",
         "rclpy.executors",
-        "tmaze_ros.replay",  # tmaze replay's player, where it lives now
-        "tmaze_analysis.replay",  # and where it lived
+        "tmaze_ros.replay",  # tmaze replay's player
     ):
         with contextlib.suppress(ImportError):
             importlib.import_module(heavy)

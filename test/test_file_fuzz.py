@@ -432,7 +432,7 @@ def mcap_file(path: Path, messages: list[tuple[str, str, bytes]], compression: s
 
 
 def string_cdr(text: str) -> bytes:
-    from tmaze_ros.cdr import typestore
+    from tmaze_contract.cdr import typestore
 
     ts = typestore()
     String = ts.types["std_msgs/msg/String"]
