@@ -13,10 +13,10 @@ Each case runs `tmaze_cli.main.main` in a child forked from a server that import
 line once (test/fuzz_worker.py), under a time limit; a few run the real ``tmaze`` entry point as
 a subprocess. A case that is refused must end in exactly one ``tmaze CMD: error:`` line and exit
 status 2: never a traceback, a hang, exit 1 or a signal; a case whose input may still be
-readable (a random mutation of a good file) may also end 0. Memory stays bounded: a forked case
-may add at most GROWTH_MB to the server's resident memory, a subprocess stays below
-SUBPROCESS_MB; a loader must refuse what would take more (an .npy header declaring 2**40 values
-is refused before anything is allocated).
+readable (a random mutation of a good file) may also end 0. Memory stays bounded: every case's
+peak resident memory is below MAX_RSS_MB (a forked child's counts the pages it touches, the
+server's it shares included; a subprocess's is all of it); a loader must refuse what would take
+more (an .npy header declaring 2**40 values is refused before anything is allocated).
 """
 
 from __future__ import annotations
@@ -42,8 +42,7 @@ import pytest
 
 SEED = int(os.environ.get("TMAZE_FUZZ_SEED", "25"))
 LIMIT_S = 30.0  # per case: a case past it hangs
-GROWTH_MB = 300  # what a forked case may add to the server's resident memory
-SUBPROCESS_MB = 500  # the whole of a `tmaze` process
+MAX_RSS_MB = 500
 GENOME_LENGTH = 7150
 WORKER = Path(__file__).with_name("fuzz_worker.py")
 REPO = Path(__file__).resolve().parents[1]
@@ -75,11 +74,8 @@ class Case:
             return f"{len(errors)} error lines: {lines[-3:]}"
         if r["seconds"] > LIMIT_S:
             return f"took {r['seconds']:.1f} s"
-        if self.subprocess:
-            if r["max_rss_mb"] > SUBPROCESS_MB:
-                return f"{r['max_rss_mb']:.0f} MB resident"
-        elif r["max_rss_mb"] - r["base_rss_mb"] > GROWTH_MB:
-            return f"{r['max_rss_mb'] - r['base_rss_mb']:.0f} MB more resident memory"
+        if r["max_rss_mb"] > MAX_RSS_MB:
+            return f"{r['max_rss_mb']:.0f} MB resident"
         return None
 
 
