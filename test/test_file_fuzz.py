@@ -42,6 +42,7 @@ import pytest
 
 SEED = int(os.environ.get("TMAZE_FUZZ_SEED", "25"))
 LIMIT_S = 30.0  # per case: a case past it hangs
+SETUP_LIMIT_S = 600.0  # the valid inputs the cases mutate, made by real runs: not cases
 MAX_RSS_MB = 500
 GENOME_LENGTH = 7150
 WORKER = Path(__file__).with_name("fuzz_worker.py")
@@ -825,7 +826,7 @@ def build_bases(worker: Worker, root: Path) -> Bases:
          "--out", str(ablation)],
         [*sweep_argv, "--out", str(sweep)],
     ):  # fmt: skip
-        result = worker.run(argv, root / "setup")
+        result = worker.run(argv, root / "setup", limit_s=SETUP_LIMIT_S)
         assert result["rc"] == 0, result["stderr"][-2000:]
     agents = root / "agents"
     shutil.copytree(REPO / "config" / "agents" / "paper", agents)

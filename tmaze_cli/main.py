@@ -26,6 +26,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable
+from typing import Any, TextIO
 
 from tmaze_contract.env import apply_defaults
 
@@ -129,30 +130,56 @@ def _sigterm_interrupts(received: list[str]) -> Callable[[], None]:
     return restore
 
 
+class _LineEnds:
+    """sys.stderr, noting whether its last write ended a line, so that the command's last line
+    (its error or interruption) never lands on the end of a progress bar, whichever way the bar
+    was left (a signal can arrive while a bar is drawn or closed)."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+        self.at_line_start = True
+
+    def write(self, text: str) -> int:
+        if text:
+            self.at_line_start = text.endswith("\n")
+        return self.stream.write(text)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.stream, name)
+
+
+def _last_line(stderr: _LineEnds, text: str) -> None:
+    """Print `text` on a line of its own."""
+    print(("" if stderr.at_line_start else "\n") + text, file=stderr, flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     apply_defaults()
     args = build_parser().parse_args(argv)
     received: list[str] = []
     restore = _sigterm_interrupts(received)
+    stderr = _LineEnds(sys.stderr)
+    sys.stderr = stderr
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         by = f" by {received[0]}" if received else ""
-        print(f"tmaze {args.command}: interrupted{by}", file=sys.stderr)
+        _last_line(stderr, f"tmaze {args.command}: interrupted{by}")
         return EXIT_INTERRUPTED
     except Exception as exc:
         if args.debug:
             raise
         if _is_user_error(exc):
-            print(f"tmaze {args.command}: error: {error_line(exc)}", file=sys.stderr)
+            _last_line(stderr, f"tmaze {args.command}: error: {error_line(exc)}")
             return EXIT_USER
-        print(
+        _last_line(
+            stderr,
             f"tmaze {args.command}: internal error: {type(exc).__name__}: {error_line(exc)} "
             "(a bug: rerun with --debug for the traceback and report it)",
-            file=sys.stderr,
         )
         return EXIT_INTERNAL
     finally:
+        sys.stderr = stderr.stream
         restore()
 
 
