@@ -1160,7 +1160,7 @@ def html_page(blocks: Sequence[Block]) -> str:
 def summary_rows(results: Mapping[str, Any]) -> list[Row]:
     """The headline of a study, one column per agent: fitness against the reactive controls,
     the paired memory test beside the other nulls, and place decoding against its controls,
-    every figure with its 95 % interval (what the README's results tables show)."""
+    every figure with its 95 % interval (what docs/results/ shows: `results_page`)."""
     memory, behaviour = results["memory"], results["behaviour"]
     base = results.get("baselines", {})
     spatial = results["spatial_decoding"]

@@ -1,0 +1,107 @@
+"""The results tables of the documentation, generated from the studies' `results.json`.
+
+A page marks each generated table with two comment lines:
+
+    <!-- results: paper-run_0 paper-2956b1d -->
+    (the table)
+    <!-- end results -->
+
+naming folders of `docs/results/` whose `results.json` `report.summary_rows` turns into columns
+(one per agent, named after its folder when the table joins several), and optionally
+`| short` after the names for the few rows of `SHORT_ROWS`. `refresh` rewrites every such table
+of a page, and each folder's `summary.md` (what `tmaze reproduce` writes beside its report);
+`python -m tmaze_analysis.results_page` refreshes README.md and docs/results/README.md, and a
+test checks that they are fresh.
+"""
+
+import json
+import re
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from tmaze_analysis.report import Row, Table, markdown, summary_rows
+
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
+PAGES = ("README.md", "docs/results/README.md")  # relative to the repository root
+
+# The front page's rows: the agent, its reactive controls, and the memory verdict.
+SHORT_ROWS = (
+    "fitness (demo, mean [95 % CI])",
+    "its state-reset twin",
+    "blind robot (no network, its best speed)",
+    "perfect memory (oracle)",
+    "memoryless uniform (oracle)",
+    "paired test: p (Holm p)",
+    "the network carries memory",
+)
+
+BLOCK = re.compile(
+    r"^<!-- results: (?P<studies>[^|>]+?)(?: \| (?P<rows>short))? -->\n"
+    r"(?P<table>.*?)"
+    r"^<!-- end results -->$",
+    re.MULTILINE | re.DOTALL,
+)
+
+
+def study_rows(study: str, root: Path = RESULTS) -> list[Row]:
+    """`summary_rows` of one folder's results.json: the header row, then one row per figure."""
+    with (root / study / "results.json").open(encoding="utf-8") as f:
+        return summary_rows(json.load(f))
+
+
+def joined_table(studies: Sequence[str], short: bool = False, root: Path = RESULTS) -> Table:
+    """The studies' summaries side by side, rows matched by label."""
+    header: Row = [""]
+    labels: list[str] = []
+    cells: dict[str, Row] = {}
+    for study in studies:
+        head, *rows = study_rows(study, root)
+        width = len(head) - 1
+        header += [f"{study} {a}" if len(studies) > 1 else a for a in head[1:]]
+        for label, *values in rows:
+            if label not in cells:
+                labels.append(label)
+                cells[label] = [""] * (len(header) - 1 - width)
+            cells[label] += values
+        for label in labels:
+            cells[label] += [""] * (len(header) - 1 - len(cells[label]))
+    if short:
+        labels = [label for label in labels if label in SHORT_ROWS]
+    return Table(header, [[label, *cells[label]] for label in labels])
+
+
+def table_text(table: Table) -> str:
+    return markdown([table], RESULTS)
+
+
+def refresh(text: str, root: Path = RESULTS) -> str:
+    """The page with every marked table generated afresh from results.json."""
+
+    def generate(match: re.Match[str]) -> str:
+        studies = match["studies"].split()
+        table = joined_table(studies, short=match["rows"] == "short", root=root)
+        opening = match.group(0).split("\n", 1)[0]
+        return f"{opening}\n{table_text(table)}<!-- end results -->"
+
+    return BLOCK.sub(generate, text)
+
+
+def summary_text(study: str, root: Path = RESULTS) -> str:
+    """The folder's summary.md as `report.build_report` writes it."""
+    header, *rows = study_rows(study, root)
+    return markdown([Table(header, rows)], root / study)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    repo = RESULTS.parents[1]
+    for page in PAGES:
+        path = repo / page
+        path.write_text(refresh(path.read_text(encoding="utf-8")), encoding="utf-8")
+    for folder in sorted(p for p in RESULTS.iterdir() if (p / "results.json").is_file()):
+        (folder / "summary.md").write_text(summary_text(folder.name), encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
