@@ -17,7 +17,8 @@ def cited_files() -> list[Path]:
     return [
         *files,
         REPO / "README.md",
-        *sorted((REPO / "docs").glob("*.md")),
+        REPO / "CONTRIBUTING.md",
+        *sorted((REPO / "docs").rglob("*.md")),
         *(REPO / "launch").glob("*.py"),
     ]
 

@@ -29,6 +29,9 @@ WIDTH, HEIGHT = 640, 480
 DEADLINE_S = 30.0
 
 
+pytestmark = pytest.mark.slow  # a stand-in e-puck driver process
+
+
 class StandInDriver:
     """epuck_ros2's driver and camera: ps0..ps7 (Range, INFRARED, 0.009..0.025 m) and imu every
     64 ms, image_raw (rgb8 640x480) at 10 Hz while subscribed; depth-1 reliable publishers and a
@@ -189,7 +192,7 @@ def test_the_controller_drives_a_stand_in_epuck_and_stops_it(ros_context, tmp_pa
 def test_a_namespaced_controller_from_the_shipped_file_drives_a_namespaced_epuck(
     ros_context, tmp_path
 ):
-    """The README's namespaced line: the driver under /epuck, the controller started from the
+    """docs/ros.md's namespaced line: the driver under /epuck, the controller started from the
     shipped file under `__ns:=/epuck`. The file's parameters must reach /epuck/tmaze_controller
     (`ros2 param get /epuck/tmaze_controller lockstep` is false) and the robot must drive."""
     from rclpy.parameter import parameter_value_to_python

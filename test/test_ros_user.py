@@ -41,7 +41,7 @@ ROS_PACKAGES = {
     "tf2_msgs",
     "visualization_msgs",
 }
-# No rosdep key: the README's pip line, import name -> distribution.
+# No rosdep key: docs/ros.md's pip line, import name -> distribution.
 PIP_ONLY = {"mujoco": "mujoco", "numba": "numba", "mcap": "mcap", "rosbags": "rosbags"}
 OPTIONAL = {"ray"}  # an extra (tmaze evolve --backend ray), imported only there
 
@@ -96,10 +96,10 @@ def test_package_xml_names_the_rosdep_keys_it_does_not_use():
     assert "have none" not in comment and "mcap itself has no key" in comment
 
 
-def test_the_readme_pip_line_installs_every_pip_only_dependency_as_setup_py_pins_it():
+def test_the_ros_page_pip_line_installs_every_pip_only_dependency_as_setup_py_pins_it():
     lines = [
         line
-        for line in (REPO / "README.md").read_text().splitlines()
+        for line in (REPO / "docs" / "ros.md").read_text().splitlines()
         if line.startswith("python3 -m pip install")
     ]
     assert len(lines) == 1, lines

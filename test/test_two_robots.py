@@ -1,4 +1,4 @@
-"""Two simulated robots side by side, as the README starts them: each simulator and recorder a
+"""Two simulated robots side by side, as docs/ros.md starts them: each simulator and recorder a
 process of its own under `-r __ns:=/robotN -r /clock:=clock`. Each robot must have a clock of
 its own (each bag holds its robot's clock only, and a sim-time controller sees no jump back in
 time) and frames of its own on the shared /tf (prefixed with the namespace)."""
@@ -36,7 +36,7 @@ pytestmark = pytest.mark.slow
 
 
 def ros_args(namespace: str) -> list[str]:
-    """The README's arguments for one robot of many."""
+    """docs/ros.md's arguments for one robot of many."""
     return ["--ros-args", "-r", f"__ns:={namespace}", "-r", "/clock:=clock"]
 
 

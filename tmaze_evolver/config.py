@@ -96,7 +96,7 @@ PRESETS: dict[str, EvolutionConfig] = {
     # 1 x 30 x 30 x 3 x 5000 = 13.5 M steps at most. The paper's 5000-step trials (a perfect
     # four-lap trial takes about 2350 steps, so memory can pay), at 30 % of its generations and
     # 60 % of its population: a first look at learning in about 10 minutes on 2 cores, not the
-    # paper's result (see the README).
+    # paper's result (docs/usage.md).
     "quick": EvolutionConfig(
         runs=1, generations=30, trials=3, max_steps=TIMEOUT_STEPS, ga=GAConfig(population=30)
     ),
