@@ -69,25 +69,15 @@ def ros_context() -> Iterator["Context"]:
         context.try_shutdown()
 
 
-# Test tiers (README, "Tests"): `pytest -m "not slow"` is the quick tier, plain `pytest` (CI) runs
-# both. Slow: building with colcon, a ROS graph (every test that takes `ros_context`), node or
-# CLI processes, Ray, or a whole pipeline end to end. Modules of such tests are listed here; a
-# single slow test elsewhere carries @pytest.mark.slow.
-SLOW_MODULES = {
-    "test_packaging.py": "colcon build, ros2 run, tmaze doctor",
-    "test_ray_backend.py": "Ray",
-    "test_up.py": "tmaze up: ROS graphs in processes",
-    "test_hostile.py": "ROS graphs under hostile messages",
-    "test_faults.py": "processes killed at random moments",
-    "test_recorder.py": "recorder processes and ROS graphs",
-    "test_loopback.py": "node processes and their sockets",
-    "test_real_robot.py": "a stand-in e-puck driver process",
-    "test_analyze.py": "tmaze analyze end to end on recorded demos",
-}
+# Test tiers (CONTRIBUTING.md, "Tests"): `pytest -m "not slow"` is the quick tier, plain `pytest`
+# (CI) runs both. Slow: building with colcon, a ROS graph (every test that takes `ros_context`,
+# marked here), node or CLI processes, Ray, or a whole pipeline end to end; a module of such
+# tests says so itself (`pytestmark = pytest.mark.slow  # why`), a single slow test elsewhere
+# carries @pytest.mark.slow.
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Mark the slow tier (see SLOW_MODULES)."""
+    """Mark every test that takes a ROS graph (`ros_context`) as slow."""
     for item in items:
-        if item.path.name in SLOW_MODULES or "ros_context" in item.fixturenames:
+        if "ros_context" in item.fixturenames:
             item.add_marker(pytest.mark.slow)

@@ -28,6 +28,9 @@ FIGURES = (
 )
 
 
+pytestmark = pytest.mark.slow  # tmaze analyze end to end on recorded demos
+
+
 def no_nan(text: str) -> dict:
     """json.loads that refuses NaN and infinities, which plain JSON has no words for."""
 

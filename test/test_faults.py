@@ -39,6 +39,9 @@ GENOME = initial_population(1, 7150, np.random.default_rng(8), scale=0.5)[0]
 DT_NS = 64_000_000
 
 
+pytestmark = pytest.mark.slow  # processes killed at random moments
+
+
 def fault_rng(name: str) -> random.Random:
     seed = int(os.environ.get("FAULT_SEED") or random.SystemRandom().randrange(2**32))
     print(f"{name}: FAULT_SEED={seed}")

@@ -49,6 +49,9 @@ F32_MAX = 3.4028234e38
 HUGE_TEXT = "x" * 200_000
 
 
+pytestmark = pytest.mark.slow  # ROS graphs under hostile messages
+
+
 def spin_until(executor, predicate, timeout=10.0):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and not predicate():

@@ -22,6 +22,9 @@ REPO = Path(__file__).resolve().parents[1]
 SIM = "import sys; from tmaze_sim.node import main; sys.exit(main())"
 
 
+pytestmark = pytest.mark.slow  # node processes and their sockets
+
+
 def test_the_parser_reads_a_known_socket():
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))

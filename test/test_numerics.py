@@ -4,6 +4,7 @@ instead (tmaze_sim/libm.py), checked by running a trial with other kernels force
 
 from __future__ import annotations
 
+import ast
 import ctypes
 import ctypes.util
 import json
@@ -20,31 +21,69 @@ import pytest
 from tmaze_sim import libm
 
 REPO = Path(__file__).resolve().parents[1]
-# The modules a trial runs, in the fast evaluator and in the ROS nodes. Not here: sensors.py,
-# whose matmuls weigh pixel means that are integers for the simulator's image (exact in any
-# order; fractions only for real cameras' images of sizes not a multiple of 10 x 8), and
-# maze.py, whose norms place analysis bins, not the robot.
-TRIAL_PATH = [
-    "tmaze_sim/batch.py",
-    "tmaze_sim/sensing.py",
-    "tmaze_sim/robot.py",
-    "tmaze_sim/kernels.py",
-    "tmaze_sim/task.py",
-    "tmaze_sim/mjcf.py",
-    "tmaze_sim/rollout.py",
-    "tmaze_sim/events.py",
-    "tmaze_sim/outcome.py",
-    "tmaze_sim/node.py",
-    "tmaze_ros/scene.py",
-    "tmaze_controller/network.py",
-    "tmaze_controller/kernels.py",
-    "tmaze_controller/avoidance.py",
-    "tmaze_controller/controller.py",
-    "tmaze_controller/policy.py",
-    "tmaze_controller/ablation.py",
-    "tmaze_controller/node.py",
-    "tmaze_evolver/fast.py",
-]
+# The modules a trial runs, in the fast evaluator and in the ROS nodes: everything the fast
+# evaluator and the simulator's and controller's node executables (setup.py's console scripts)
+# import from the project, found by following the imports. Left out: sensors.py, whose matmuls
+# weigh pixel means that are integers for the simulator's image (exact in any order; fractions
+# only for real cameras' images of sizes not a multiple of 10 x 8), and maze.py, whose norms
+# place analysis bins, not the robot.
+TRIAL_ROOTS = ("tmaze_evolver.fast",)
+TRIAL_NODES = ("sim_node", "controller_node")
+NOT_ON_THE_TRIAL_PATH = {"tmaze_controller/sensors.py", "tmaze_sim/maze.py"}
+
+
+def console_scripts() -> dict[str, str]:
+    """setup.py's console scripts, name -> module."""
+    for node in ast.walk(ast.parse((REPO / "setup.py").read_text())):
+        if isinstance(node, ast.Dict) and any(
+            isinstance(k, ast.Constant) and k.value == "console_scripts" for k in node.keys
+        ):
+            scripts = ast.literal_eval(node.values[0])
+            return dict(
+                (name.strip(), target.split(":")[0].strip())
+                for name, target in (s.split("=") for s in scripts)
+            )
+    raise AssertionError("setup.py has no console_scripts")
+
+
+def module_file(name: str) -> Path | None:
+    path = REPO / Path(*name.split("."))
+    for candidate in (path.with_suffix(".py"), path / "__init__.py"):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def project_imports(path: Path) -> set[str]:
+    """The project modules (and names that may be modules) a file imports, absolute."""
+    package = path.relative_to(REPO).with_suffix("").parts
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = ".".join([*package[: len(package) - node.level], *[base] * bool(base)])
+            found |= {base, *(f"{base}.{a.name}" for a in node.names)}
+    return {m for m in found if m.startswith("tmaze_")}
+
+
+def trial_path() -> list[str]:
+    scripts = console_scripts()
+    todo = [module_file(m) for m in (*TRIAL_ROOTS, *(scripts[n] for n in TRIAL_NODES))]
+    assert all(todo), todo
+    seen: set[Path] = set()
+    while todo:
+        path = todo.pop()
+        if path is None or path in seen:
+            continue
+        seen.add(path)
+        todo += [module_file(m) for m in project_imports(path)]
+    return sorted({p.relative_to(REPO).as_posix() for p in seen} - NOT_ON_THE_TRIAL_PATH)
+
+
+TRIAL_PATH = trial_path()
 CPU_DEPENDENT = re.compile(
     r"\bnp\.(tanh|log|log1p|log2|log10|exp|exp2|expm1|sin|cos|tan|arcsin|arccos|arctan|arctan2"
     r"|sinh|cosh|arcsinh|arccosh|arctanh|hypot|cbrt|power|matmul|dot|vdot|inner|tensordot|einsum"
@@ -138,3 +177,8 @@ def test_a_trial_is_the_same_with_other_cpu_kernels(tmp_path):
     }
     differ = [name for name, env in variants.items() if _trial_digest(**env) != baseline]
     assert not differ, f"trials changed with {differ}"
+
+
+def test_the_trial_path_is_found_from_its_roots():
+    for module in ("tmaze_sim/batch.py", "tmaze_controller/network.py", "tmaze_sim/kernels.py"):
+        assert module in TRIAL_PATH, module

@@ -21,6 +21,9 @@ PYTHON_DIR = f"python{sys.version_info.major}.{sys.version_info.minor}"
 LOOKUP = "from ament_index_python.packages import get_package_prefix as g; print(g('tmaze'))"
 
 
+pytestmark = pytest.mark.slow  # colcon build, ros2 run, tmaze doctor
+
+
 def console_scripts() -> list[str]:
     """The names of setup.py's console_scripts entry points."""
     for node in ast.walk(ast.parse((REPO / "setup.py").read_text())):

@@ -42,6 +42,9 @@ CLI_SIZE = [
 ]  # SMALL, as flags
 
 
+pytestmark = pytest.mark.slow  # Ray
+
+
 @pytest.fixture(scope="module")
 def ray_evaluator():
     # chunk_size 4 splits 6 genomes unevenly (4 + 2): reassembly across unequal chunks.

@@ -52,6 +52,9 @@ DT_NS = 64_000_000
 RECORDER = "import sys; from tmaze_analysis.recorder_node import main; sys.exit(main())"
 
 
+pytestmark = pytest.mark.slow  # recorder processes and ROS graphs
+
+
 def spin_until(executor, predicate, timeout=10.0):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and not predicate():

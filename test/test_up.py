@@ -16,6 +16,8 @@ from tmaze_cli.cmd_up import DEFAULT_GENOME, default_genome_path
 from tmaze_controller.genome import load_genome, save_genome
 from tmaze_evolver.ga import initial_population
 
+pytestmark = pytest.mark.slow  # tmaze up: ROS graphs in processes
+
 
 def _up(*args: str) -> subprocess.CompletedProcess:
     cmd = [sys.executable, "-m", "tmaze_cli.main", "up", *args]
