@@ -1,6 +1,6 @@
 """The bundled paper-preset agents (config/agents/paper/run_<k>/): each loads, and its best genome
-scores its recorded best fitness again on the trials of the generation that found it. The runs of
-2956b1d (config/agents/paper-2956b1d/, CPU-dependent numerics, docs/design.md §2.2) load."""
+scores its recorded best fitness again on the trials of the generation that found it. The earlier
+runs (config/agents/paper-2956b1d/, CPU-dependent numerics, docs/design.md §2.2) load."""
 
 import json
 from pathlib import Path

@@ -71,7 +71,7 @@ def test_the_ga_fields_are_the_ga_configs_and_written_once():
 
 
 def test_presets_keep_the_values_of_the_flat_form():
-    """study_presets.json: every study preset (and so every evolution preset) as commit 2489cb3
+    """study_presets.json: every study preset (and so every evolution preset) as the flat form
     wrote it; migrated, each equals today's."""
     old = json.loads((FIXTURES / "study_presets.json").read_text())
     assert set(old) == set(STUDY_PRESETS) == set(PRESETS)

@@ -1,4 +1,4 @@
-"""One source for every dimension (issue 16): a module that needs the trial timeout, a sensor
+"""One source for every dimension: a module that needs the trial timeout, a sensor
 count, the camera size, the control period or the network's size imports it from the module that
 owns it (tmaze_sim.task, tmaze_sim.robot, tmaze_controller.genome) instead of writing the number.
 

@@ -44,7 +44,8 @@ def graph(ros_context):
 
 
 def test_ros_backend_equals_the_fast_evaluator(ros_context, graph):
-    """Issue 5 acceptance: two random genomes, one trial seed, the same fitness and steps."""
+    """The ROS back-end against the fast one: two random genomes, one trial seed, the same
+    fitness and steps."""
     genomes = initial_population(2, 7150, np.random.default_rng(5), scale=0.5)
     seeds, steps = np.array([7]), 150
     fast_evaluator = FastEvaluator(nthread=1)

@@ -1,4 +1,4 @@
-"""Runs and bags that survive: the fault test of issue 15 (SIGKILL to evolution, the recorder and
+"""Runs and bags that survive: the fault test (SIGKILL to evolution, the recorder and
 the ROS evaluator at random moments, several times), split recordings and `tmaze bag recover`,
 and a recorder started before the simulator keeping the first episode.
 

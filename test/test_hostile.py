@@ -1,4 +1,4 @@
-"""No message ends a node: the regression tests of issue 15's failures 1 to 3 and the fuzz test.
+"""No message ends a node: regression tests of the failures that once did, and a fuzz test.
 
 Simulator, controller and recorder run in lockstep on one private context, spun in this
 thread, so an exception escaping any callback would escape `spin_once` here and fail the test

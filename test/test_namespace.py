@@ -1,4 +1,4 @@
-"""One robot of many (issue 14): under `__ns:=/robot1` the simulator, the controller and the
+"""One robot of many: under `__ns:=/robot1` the simulator, the controller and the
 recorder all follow, and the bag reads back under that namespace."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Parameters as `ros2 param` shows them (issue 14): every parameter of every node described
+"""Parameters as `ros2 param` shows them: every parameter of every node described
 under its own name and type, with a description, and read-only where a change would be ignored.
 Asked over the nodes' parameter services, as `ros2 param describe` asks."""
 

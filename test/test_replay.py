@@ -1,4 +1,4 @@
-"""`tmaze replay` (issue 14): a demo bag played into a live lockstep controller of the same genome
+"""`tmaze replay`: a demo bag played into a live lockstep controller of the same genome
 gives back the bag's network activity bit for bit."""
 
 from __future__ import annotations

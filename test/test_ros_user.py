@@ -1,4 +1,4 @@
-"""The ROS user's path (issue 14): a rosdep-clean package.xml, the launch file, the real-robot
+"""The ROS user's path: a rosdep-clean package.xml, the launch file, the real-robot
 configuration, frames, parameters and namespaces."""
 
 from __future__ import annotations

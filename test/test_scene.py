@@ -1,4 +1,4 @@
-"""Frames, the maze as markers, and the task replayed offline (issue 14): what RViz and Foxglove
+"""Frames, the maze as markers, and the task replayed offline: what RViz and Foxglove
 are given, in bags and live, and the laps a bag without task events still has."""
 
 from __future__ import annotations

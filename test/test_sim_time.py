@@ -1,4 +1,4 @@
-"""Sim time (issue 14): sim_node publishes /clock and never runs on it; in lockstep a controller
+"""Sim time: sim_node publishes /clock and never runs on it; in lockstep a controller
 that joins late, or restarts, picks the loop up."""
 
 from __future__ import annotations

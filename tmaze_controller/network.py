@@ -7,10 +7,11 @@ y(t)       = W_ry^T R(t)
 Row n of every result depends on row n's inputs and weights only, bit for bit, whatever the batch
 size and whatever the other rows hold: the fast evaluator (hundreds of rows) and the ROS node (one
 row) must agree exactly. Nor may a result depend on the CPU's instruction set (docs/design.md
-§2.2): no BLAS, whose kernels are chosen for the CPU and sum in their own orders (the paper run 0
-of 2956b1d scores 2.85 instead of its recorded 4.36 here), and no numpy tanh, whose SIMD code
-differs from the C library's in the last bit for about a third of inputs. Each synaptic input is
-summed term by term in the order of [x, R(t-1)], and tanh is the C library's (tmaze_sim/libm.py).
+§2.2): no BLAS, whose kernels are chosen for the CPU and sum in their own orders (run 0 of
+config/agents/paper-2956b1d scores 2.85 instead of its recorded 4.36 here), and no numpy tanh,
+whose SIMD code differs from the C library's in the last bit for about a third of inputs. Each
+synaptic input is summed term by term in the order of [x, R(t-1)], and tanh is the C library's
+(tmaze_sim/libm.py).
 """
 
 from dataclasses import dataclass, field

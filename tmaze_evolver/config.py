@@ -12,7 +12,7 @@
   study.json's "evolution") read from the form of any earlier version.
 
 Stored form (`EvolutionConfig.to_dict`): the run's fields at the top level and the GA's under
-"ga". Files written before composed configuration (up to commit 2489cb3) hold the GA's fields,
+"ga". Files written in the older flat form hold the GA's fields,
 less genome_length, at the top level beside the run's; `migrate_config` moves them under "ga".
 """
 
