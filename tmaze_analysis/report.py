@@ -78,46 +78,15 @@ from tmaze_analysis.memory import (
     paired_verdict,
 )
 from tmaze_analysis.order import order_effects
+from tmaze_analysis.paper import DECODING_SETTING as PAPER_DECODING_SETTING
+from tmaze_analysis.paper import PAPER
 from tmaze_analysis.trajectory import SEGMENT_ROUTES, SIGNIFICANCE, trajectory_coding
 from tmaze_evolver.provenance import provenance as provenance_of
 from tmaze_sim.batch import DEFAULT_TASK
 from tmaze_sim.maze import DEFAULT_MAZE
-from tmaze_sim.task import TIMEOUT_STEPS
 from tmaze_sim.task_config import TaskConfig
 
 N_TRAIN = 15
-
-# The paper's numbers (docs/design.md §13). Ablation: (mean, 95 % CI) over 5 agents x 20 trials,
-# and the metrics the paper marks significant.
-PAPER: dict[str, Any] = {
-    "evolution": {"final_fitness": 5.0, "final_steps": 3500.0},
-    "ablation": {
-        "none": {"fitness": (3.65, 0.14), "steps": (4644, 169), "significant": ()},
-        "proximity": {"fitness": (3.29, 0.16), "steps": (4774, 128), "significant": ()},
-        "accelerometer": {"fitness": (3.49, 0.16), "steps": (4640, 131), "significant": ()},
-        "vision": {"fitness": (3.21, 0.17), "steps": (4785, 67), "significant": ()},
-        "input_weights": {"fitness": (2.93, 0.085), "steps": (4981, 16), "significant": ("steps",)},
-        "recurrent_weights": {
-            "fitness": (2.95, 0.11),
-            "steps": (4946, 43),
-            "significant": ("fitness", "steps"),
-        },
-        "output_weights": {
-            "fitness": (2.84, 0.10),
-            "steps": (4978, 22),
-            "significant": ("fitness", "steps"),
-        },
-    },
-    "spatial_decoding": {"percent_exact": 58.0, "mean_error_bins": 3.1, "mean_error_m": 0.25},
-    "trajectory_coding": {
-        "seg1": {"correct_percent": 41.0, "bins_off": 0.9, "above_chance": True},
-        "seg3-1": {"correct_percent": 77.0, "bins_off": 0.2, "above_chance": True},
-        "seg3-2": {"correct_percent": 69.0, "bins_off": 0.2, "above_chance": True},
-        "seg8-1": {"correct_percent": 47.0, "bins_off": 2.0, "above_chance": False},
-        "seg8-2": {"correct_percent": 55.0, "bins_off": 2.0, "above_chance": False},
-    },
-    "order_effects": {"one_order_per_agent": True, "perfect_trial_order": (1, 4, 3, 2)},
-}
 
 
 @dataclass(frozen=True)
@@ -257,10 +226,6 @@ def evolution_rows(evo: Mapping[str, Any]) -> list[Row]:
         for row in rows:
             row[-1] = reason
     return rows
-
-
-# The paper's decoding setting: 5 agents x 20 trials of at most 5000 steps, 15 building references.
-PAPER_DECODING_SETTING = {"trials_per_agent": 20, "n_train": 15, "max_steps": TIMEOUT_STEPS}
 
 
 def decoding_setting(
@@ -644,7 +609,11 @@ def spatial_blocks(spatial: Mapping[str, Any], figures: Mapping[str, Path]) -> l
             c = controls[key]
             p = f"{fmt(c['p_rnn_beyond'], 4)} (Holm {fmt(c.get('p_rnn_beyond_holm'), 4)})"
             rows.append([*spatial_row(name, c), p])
-    rows.append([*spatial_row("paper", {**PAPER["spatial_decoding"], "n_test_trials": 25}), ""])
+    paper_decoding = {
+        **PAPER["spatial_decoding"],
+        "n_test_trials": PAPER_DECODING_SETTING["n_test_trials"],
+    }
+    rows.append([*spatial_row("paper", paper_decoding), ""])
     text = (
         "Each agent's test bins are decoded against the mean bin-activity matrix of its "
         f"first {pooled['n_train_trials_per_agent']} trials (nearest row, Euclidean). "
