@@ -37,27 +37,35 @@ PAPER_POPULATION = 50  # the GA's and the bench's population, not the neuron cou
 FIELD_COUNT = 8  # kernel argument tuples unpacked by position, and a flag bit
 CHILD_EXIT_S = 10  # how long `tmaze up` waits for a node process to end
 
-# Modules whose dimensions all come from their owners: none of these literals in their code.
-# (topics.py's 10 is also its QoS depth, so its camera size is checked by name below.)
-CONVERTED = {
-    "tmaze_ros/topics.py": {robot.N_IR, genome.N_NEURONS, robot.IR_MAX_RANGE},
-    "tmaze_analysis/records.py": SIZES,
-    "tmaze_sim/batch.py": SIZES,
-    "tmaze_sim/sensing.py": SIZES,
-    "tmaze_sim/kernels.py": SIZES - {FIELD_COUNT},
-    "tmaze_sim/node.py": SIZES,
-    "tmaze_controller/sensors.py": SIZES,
-    "tmaze_controller/kernels.py": SIZES,
-    "tmaze_controller/ablation.py": SIZES,
-    "tmaze_controller/controller.py": SIZES,
-    "tmaze_controller/node.py": SIZES - {QUEUE_LENGTH},
-    "tmaze_evolver/fast.py": SIZES,
-    "tmaze_evolver/bench.py": SIZES - {PAPER_POPULATION},
-    "tmaze_evolver/ga.py": SIZES - {PAPER_POPULATION},
-    "tmaze_cli/cmd_ablate.py": SIZES,
-    "tmaze_cli/cmd_demo.py": SIZES,
-    "tmaze_cli/cmd_trial.py": SIZES,
-    "tmaze_cli/cmd_up.py": SIZES - {CHILD_EXIT_S},
+# Every module writes its dimensions by name, imported from their owners; these modules write
+# some of the same numbers meaning something else (module: the values, what they are there).
+# Any other module, a new one too, may write none of SIZES.
+OTHER_MEANINGS: dict[str, tuple[set[float], str]] = {
+    "tmaze_sim/robot.py": (SIZES, "the owner of the robot's dimensions"),
+    "tmaze_controller/genome.py": (SIZES, "the owner of the network's size"),
+    "tmaze_sim/kernels.py": ({FIELD_COUNT}, "argument tuples unpacked by position, a flag bit"),
+    "tmaze_sim/task.py": ({FIELD_COUNT}, "a flag bit"),
+    "tmaze_sim/maze.py": ({80}, "a landmark's grey level"),
+    "tmaze_sim/mjcf.py": ({PAPER_POPULATION}, "MuJoCo's line-search iterations"),
+    "tmaze_sim/accuracy.py": ({10}, "the samples a speed is measured over"),
+    "tmaze_controller/network.py": ({8}, "lanes of the pairwise sum"),
+    "tmaze_controller/node.py": ({QUEUE_LENGTH}, "reading sets queued"),
+    "tmaze_ros/topics.py": ({10}, "the QoS depth (the camera size is checked by name below)"),
+    "tmaze_ros/sockets.py": ({8}, "an offset into a /proc link's text"),
+    "tmaze_evolver/bench.py": ({PAPER_POPULATION}, "the bench's population"),
+    "tmaze_evolver/ga.py": ({PAPER_POPULATION}, "the population, the halving generation"),
+    "tmaze_evolver/config.py": ({10}, "validation candidates"),
+    "tmaze_evolver/provenance.py": ({10}, "a timeout in seconds"),
+    "tmaze_evolver/ros_backend.py": ({10}, "a service timeout in seconds"),
+    "tmaze_evolver/ros_bench.py": ({10}, "warm-up steps"),
+    "tmaze_analysis/bag/chunks.py": ({8}, "the byte length of an MCAP length field"),
+    "tmaze_analysis/figures.py": ({8, 10, 0.07}, "font sizes, widths, z-orders, label offsets"),
+    "tmaze_analysis/foxglove.py": ({8, PAPER_POPULATION}, "a layout's angles and splits, plots"),
+    "tmaze_analysis/reactive.py": ({10}, "trial counts of a power estimate"),
+    "tmaze_study/study.py": ({10}, "ablation trials, a stage's share of the time"),
+    "tmaze_study/sweep.py": ({8}, "a font size"),
+    "tmaze_cli/cmd_up.py": ({CHILD_EXIT_S}, "seconds a node process is given to end"),
+    "tmaze_cli/doctor.py": ({10}, "a QoS depth and a timeout in seconds"),
 }
 
 
@@ -98,14 +106,23 @@ def test_the_trial_timeout_is_written_once():
     )
 
 
-@pytest.mark.parametrize("module", sorted(CONVERTED))
-def test_converted_modules_write_no_dimension(module):
+@pytest.mark.parametrize("module", modules())
+def test_no_module_writes_a_dimension(module):
+    allowed = OTHER_MEANINGS.get(module, (set(), ""))[0]
     found = [
         (line, value)
         for line, value in numeric_literals(REPO / module)
-        if value in CONVERTED[module]
+        if value in SIZES and value not in allowed
     ]
     assert not found, f"{module} writes dimensions (line, value) {found}; import them"
+
+
+def test_every_other_meaning_is_still_there():
+    """An entry of OTHER_MEANINGS names a module that exists and writes one of its values."""
+    for module, (values, _) in OTHER_MEANINGS.items():
+        assert (REPO / module).is_file(), f"{module} is gone: move or drop its entry"
+        written = {value for _, value in numeric_literals(REPO / module)}
+        assert written & values, f"{module} no longer writes {values}: drop its entry"
 
 
 def test_the_topic_contract_names_its_sizes_by_their_owners():
