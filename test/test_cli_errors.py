@@ -12,6 +12,7 @@ import pytest
 import tmaze_cli.cmd_maze
 from tmaze_cli.main import EXIT_INTERNAL, EXIT_USER, main
 from tmaze_controller.genome import GenomeError, load_genome
+from tmaze_sim.errors import UserError
 
 EVOLVE = ["evolve", "--preset", "smoke", "--generations", "1"]
 
@@ -66,6 +67,31 @@ def test_a_bug_is_one_line_with_exit_1_and_a_traceback_only_with_debug(monkeypat
     assert err.count("\n") == 1 and "internal error: TypeError" in err and "--debug" in err
     with pytest.raises(TypeError):
         main(["--debug", "maze"])
+
+
+@pytest.mark.parametrize(
+    ("error", "status", "words"),
+    [
+        (
+            ValueError("shapes differ"),
+            EXIT_INTERNAL,
+            "internal error: ValueError",
+        ),
+        (UserError("--steps must be at least 1, got 0"), EXIT_USER, "error: --steps must be"),
+    ],
+    ids=["value-error-is-a-bug", "user-error"],
+)
+def test_a_bare_value_error_is_a_bug_and_a_user_error_is_the_users(
+    monkeypatch, capsys, error, status, words
+):
+    def failing(args):
+        raise error
+
+    monkeypatch.setattr(tmaze_cli.cmd_maze, "run", failing)
+    assert main(["maze"]) == status
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"tmaze maze: {words}" in err
+    assert ("--debug" in err) == (status == EXIT_INTERNAL)
 
 
 def test_the_exit_statuses_are_documented(capsys):

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from tmaze_sim.errors import UserError
 from tmaze_sim.task_config import TaskConfig, task_config_from_dict
 
 if TYPE_CHECKING:
@@ -72,13 +73,13 @@ def load_agents(
     if len(named) < len(found) or len(set(named)) < len(named):
         named = [p.resolve().name for p, _ in loaded]
     if len(set(named)) < len(named):
-        raise ValueError(f"agents need distinct directory names, got {named}")
+        raise UserError(f"agents need distinct directory names, got {named}")
     agents = {}
     for name, (path, trials) in zip(named, loaded, strict=True):
         if not trials:
-            raise ValueError(f"{path}: no trials (no episode in its bags)")
+            raise UserError(f"{path}: no trials (no episode in its bags)")
         if len(trials) <= n_train and not few_ok:
-            raise ValueError(
+            raise UserError(
                 f"{path}: {len(trials)} trials; agent {name!r} needs more than --train "
                 f"{n_train} (those build the references, the rest are tested)"
             )
@@ -181,5 +182,5 @@ def recorded_task(trials_by_agent: Mapping[str, Sequence[Any]]) -> TaskConfig:
         for t in trials
     }
     if len(tasks) > 1:
-        raise ValueError("the bags were recorded in different tasks; analyse them apart")
+        raise UserError("the bags were recorded in different tasks; analyse them apart")
     return task_config_from_dict(json.loads(tasks.pop()) if tasks else None)

@@ -30,6 +30,7 @@ from tmaze_evolver.config import PRESETS, migrate_config, override_value
 from tmaze_evolver.run import CONFIG_NAME
 from tmaze_evolver.run import CSV_COLUMNS as COLUMNS
 from tmaze_evolver.validation import read_validation
+from tmaze_sim.errors import UserError
 
 BAND_LEVEL = 0.70
 BUDGET_KEYS = ("generations", "population", "trials", "max_steps")
@@ -42,7 +43,7 @@ def read_generations(run_dir: Path) -> dict[str, np.ndarray]:
         rows = list(csv.DictReader(f))
     missing = set(COLUMNS) - set(rows[0] if rows else ())
     if missing:
-        raise ValueError(f"{run_dir}/generations.csv lacks columns {sorted(missing)}")
+        raise UserError(f"{run_dir}/generations.csv lacks columns {sorted(missing)}")
     return {c: np.array([float(r[c]) for r in rows]) for c in COLUMNS}
 
 
@@ -100,7 +101,7 @@ def evolution_curves(run_dirs: Sequence[Path], level: float = BAND_LEVEL) -> dic
     """Mean best-so-far fitness and steps per generation over runs, with bands and final values,
     each run's validated agent, and whether the runs had the paper's budget."""
     if not run_dirs:
-        raise ValueError("no run directories")
+        raise UserError("no run directories")
     runs = [read_generations(d) for d in run_dirs]
     budgets = [run_budget(d) for d in run_dirs]
     agents = [chosen_agent(d) for d in run_dirs]

@@ -16,6 +16,7 @@ from tmaze_analysis.bag.reader import DRIVER_CAMERA_TOPIC
 from tmaze_controller.genome import N_NEURONS
 from tmaze_ros import scene
 from tmaze_ros import topics as tp
+from tmaze_sim.errors import UserError
 
 N_ACTIVITY_PLOTTED = 8  # neurons in the activity plot
 
@@ -120,7 +121,7 @@ def bag_layout(bag: str | os.PathLike[str]) -> dict[str, Any]:
         topics = {c.topic for c in reader.connections}
     odom = sorted(t for t in topics if t.endswith(tp.ODOM_TOPIC))
     if not odom:
-        raise ValueError(f"{bag}: no odometry topic (...{tp.ODOM_TOPIC}) to find its robot by")
+        raise UserError(f"{bag}: no odometry topic (...{tp.ODOM_TOPIC}) to find its robot by")
     ns = odom[0].removesuffix(tp.ODOM_TOPIC)
     camera = tp.CAMERA_TOPIC
     if ns + camera not in topics and ns + DRIVER_CAMERA_TOPIC in topics:

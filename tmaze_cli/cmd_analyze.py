@@ -18,6 +18,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from tmaze_sim.errors import UserError
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -59,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from tmaze_study.ablation_run import read_ablation_trials, values_by_condition
 
     if args.train < 1:
-        raise ValueError(f"--train must be at least 1, got {args.train}")
+        raise UserError(f"--train must be at least 1, got {args.train}")
     runs = [Path(r) for r in args.runs]
     for r in runs:
         if not (r / "generations.csv").is_file():
@@ -74,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         )
     except BagError as exc:
         # main reports ValueErrors as one-line errors; a BagError already names the file
-        raise ValueError(str(exc)) from exc
+        raise UserError(str(exc)) from exc
     out = Path(args.out)
     if few := too_few(agents, args.train):
         # one recorded trial (a real robot's) still has its path and its neurons on the maze

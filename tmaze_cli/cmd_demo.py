@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from tmaze_controller.ablation import Ablation
+from tmaze_sim.errors import UserError
 from tmaze_sim.task import TIMEOUT_STEPS
 
 
@@ -56,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         )
     except BagError as exc:
         # main reports ValueErrors as one-line errors; a BagError already names the file
-        raise ValueError(str(exc)) from exc
+        raise UserError(str(exc)) from exc
     for i, (bag, o) in enumerate(zip(summary.bags, summary.outcomes, strict=True)):
         seq = ",".join(map(str, o.reward_sequence)) or "-"
         print(

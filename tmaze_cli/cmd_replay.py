@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from tmaze_sim.errors import UserError
+
 CONTROLLER_NODE = "tmaze_controller"  # tmaze_controller.node's NODE_NAME
 
 
@@ -54,9 +56,9 @@ def run(args: argparse.Namespace) -> int:
         if not Path(bag).exists():
             raise FileNotFoundError(2, "No such file or directory", bag)
     if not args.rate > 0:
-        raise ValueError(f"--rate must be positive, got {args.rate}")
+        raise UserError(f"--rate must be positive, got {args.rate}")
     if args.wait < 0 or args.delay < 0:
-        raise ValueError("--wait and --delay must not be negative")
+        raise UserError("--wait and --delay must not be negative")
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor

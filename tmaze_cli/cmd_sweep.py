@@ -3,6 +3,8 @@ task's free choices (tmaze_study.sweep), resumable."""
 
 import argparse
 
+from tmaze_sim.errors import UserError
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -51,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         seeds = tuple(int(s) for s in args.seeds.split(","))
     except ValueError:
-        raise ValueError(f"--seeds {args.seeds!r}: expected integers, e.g. 0,1,2") from None
+        raise UserError(f"--seeds {args.seeds!r}: expected integers, e.g. 0,1,2") from None
     sweep = Sweep(parse_grid(args.grid), seeds, args.trials, args.preset, args.evolve)
     rows = run_sweep(sweep, args.out, progress=not args.quiet)
     for r in rows:

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from tmaze_sim.batch import BatchSimulator
+from tmaze_sim.errors import UserError
 from tmaze_sim.oracle import OraclePolicy
 from tmaze_sim.rollout import Policy, run_trials
 from tmaze_sim.task import TIMEOUT_STEPS
@@ -24,7 +25,7 @@ def make_policy(route: list[int] | None, genome: str | None, n: int = 1) -> Poli
     from tmaze_controller.genome import load_genome
 
     if genome is None:
-        raise ValueError("a trial needs an oracle route or a genome file")
+        raise UserError("a trial needs an oracle route or a genome file")
     return RNNPolicy(np.repeat(load_genome(genome)[None], n, axis=0))
 
 
@@ -36,7 +37,7 @@ def run_trial(
 ) -> dict[str, Any]:
     """Outcome of one trial (`TrialOutcome.to_dict`) with the policy named first."""
     if steps < 1:
-        raise ValueError(f"--steps must be at least 1, got {steps}")
+        raise UserError(f"--steps must be at least 1, got {steps}")
     sim = BatchSimulator(1, max_steps=steps, nthread=1)
     outcome = run_trials(sim, make_policy(policy, genome), np.array([seed]))[0]
     name = f"route:{','.join(map(str, policy))}" if policy is not None else f"genome:{genome}"

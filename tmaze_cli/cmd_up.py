@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from tmaze_ros.entry import settle
+from tmaze_sim.errors import UserError
 from tmaze_sim.task import TIMEOUT_STEPS
 
 EXIT_INTERRUPTED = 130  # tmaze_cli.main's status for an interrupted command
@@ -95,12 +96,12 @@ def run(args: argparse.Namespace) -> int:
     genome_file = Path(args.genome) if args.genome else default_genome_path()
     load_genome(genome_file)  # a clear error now rather than inside a node
     if args.episodes is not None and args.episodes < 1:
-        raise ValueError(f"--episodes must be at least 1, got {args.episodes}")
+        raise UserError(f"--episodes must be at least 1, got {args.episodes}")
     lockstep = args.realtime is None
     if args.episodes and not lockstep:
-        raise ValueError("--episodes drives episodes in lockstep; drop --realtime")
+        raise UserError("--episodes drives episodes in lockstep; drop --realtime")
     if args.realtime is not None and args.realtime <= 0:
-        raise ValueError(f"--realtime must be positive, got {args.realtime}")
+        raise UserError(f"--realtime must be positive, got {args.realtime}")
 
     import os
 
@@ -108,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     from tmaze_ros.interfaces import ros
 
     if problem := profile_problem():
-        raise ValueError(f"{problem}; {PROFILE_FIX}")
+        raise UserError(f"{problem}; {PROFILE_FIX}")
 
     rclpy = ros().rclpy
 
@@ -187,7 +188,7 @@ def _refuse_namesakes(probe: Node, names: Sequence[str], wait_s: float = 0.0, ow
         found = find_namesakes(probe, names, wait_s)
         when = "already running"
     if found:
-        raise ValueError(
+        raise UserError(
             f"{', '.join(found)} {when} on ROS_DOMAIN_ID={domain()}: a second one mixes its "
             "messages into this graph's; stop it (one killed just now leaves the graph within "
             "about 20 s) or set another ROS_DOMAIN_ID"

@@ -19,6 +19,7 @@ import importlib
 import sys
 
 from tmaze_ros.env import apply_defaults
+from tmaze_sim.errors import UserError
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USER, EXIT_INTERRUPTED = 0, 1, 2, 130
 EXIT_STATUSES = {
@@ -28,7 +29,9 @@ EXIT_STATUSES = {
     "or a ROS graph that is not up (the message says which, and how to fix it)",
     EXIT_INTERRUPTED: "interrupted (evolution stops at a checkpoint; rerun with --resume)",
 }
-# Error types of modules a command may have imported; looked up only if it did (see _is_user_error).
+# A user error: UserError (GenomeError and the task's and configuration's checks among them), an
+# OSError, and the error types of modules a command may have imported, looked up only if it did.
+# Any other exception, a bare ValueError too, is a bug.
 _USER_ERRORS = (
     ("tmaze_evolver.checkpoint", "CheckpointError"),
     ("tmaze_analysis.bag", "BagError"),
@@ -82,7 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _is_user_error(exc: BaseException) -> bool:
-    types: list[type] = [ValueError, OSError]
+    types: list[type] = [UserError, OSError]
     for module, name in _USER_ERRORS:
         if module in sys.modules:
             types.append(getattr(sys.modules[module], name))

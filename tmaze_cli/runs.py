@@ -10,6 +10,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+from tmaze_sim.errors import UserError
+
 
 def check_run_dirs(runs: Sequence[Path], option: str) -> None:
     """ValueError naming the first run directory whose files the evolution curves cannot read."""
@@ -19,7 +21,7 @@ def check_run_dirs(runs: Sequence[Path], option: str) -> None:
         try:
             evolution_curves([run])
         except (OSError, ValueError, KeyError, IndexError, TypeError, AttributeError) as exc:
-            raise ValueError(
+            raise UserError(
                 f"{option} {run}: not a usable run directory (its generations.csv, config.json "
                 f"or validation.json: {type(exc).__name__}: {exc})"
             ) from None

@@ -16,6 +16,7 @@ import numpy as np
 from tmaze_controller.genome import N_INPUTS, N_NEURONS
 from tmaze_controller.network import RNNWeights
 from tmaze_controller.sensors import N_ACCELEROMETER, N_PROXIMITY
+from tmaze_sim.errors import UserError
 
 
 class Ablation(StrEnum):
@@ -51,14 +52,14 @@ def parse_ablation(value: str | Ablation) -> Ablation:
         return Ablation(value)
     except ValueError:
         names = ", ".join(a.value for a in Ablation)
-        raise ValueError(f"unknown ablation {value!r}; expected one of {names}") from None
+        raise UserError(f"unknown ablation {value!r}; expected one of {names}") from None
 
 
 def ablation_rngs(ablation_seed: int, trial_seeds: Sequence[int]) -> list[np.random.Generator]:
     """One Generator per batch row, seeded from (ablation_seed, that row's trial seed)."""
     seeds = [int(ablation_seed), *(int(s) for s in trial_seeds)]
     if min(seeds) < 0:
-        raise ValueError(f"ablation and trial seeds must be non-negative, got {seeds}")
+        raise UserError(f"ablation and trial seeds must be non-negative, got {seeds}")
     return [np.random.default_rng([seeds[0], s]) for s in seeds[1:]]
 
 

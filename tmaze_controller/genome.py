@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tmaze_sim.errors import UserError
 from tmaze_sim.robot import CAMERA_HEIGHT, CAMERA_WIDTH, N_ACCEL, N_IR
 
 N_INPUTS = N_IR + N_ACCEL + CAMERA_WIDTH * CAMERA_HEIGHT  # 91: the sensors' values
@@ -39,7 +40,7 @@ JSON_LAYOUT = {
 SUFFIXES = (".npy", ".json")
 
 
-class GenomeError(ValueError):
+class GenomeError(UserError):
     """A genome (or genome file) that does not match the layout of docs/design.md §6.3."""
 
 

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from tmaze_controller.genome import GENOME_LENGTH
+from tmaze_sim.errors import UserError
 
 # Paper eq. 2: mutation_std = 0.3 * 50 / (50 + m); the 50 is the generation at which it has halved.
 MUTATION_STD_HALVING_GENERATION = 50.0
@@ -131,20 +132,18 @@ class GAConfig:
 
     def __post_init__(self) -> None:
         if self.population < 2:
-            raise ValueError(f"population must be >= 2, got {self.population}")
+            raise UserError(f"population must be >= 2, got {self.population}")
         if self.genome_length < 3:
-            raise ValueError(f"genome_length must be >= 3 (crossover), got {self.genome_length}")
+            raise UserError(f"genome_length must be >= 3 (crossover), got {self.genome_length}")
         if not 0.0 <= self.elite_fraction < 1.0:
-            raise ValueError(f"elite_fraction must lie in [0, 1), got {self.elite_fraction}")
+            raise UserError(f"elite_fraction must lie in [0, 1), got {self.elite_fraction}")
         for name in ("mutation_rate", "crossover_rate"):
             if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)}")
+                raise UserError(f"{name} must lie in [0, 1], got {getattr(self, name)}")
         if not 1.0 <= self.selection_pressure <= 2.0:
-            raise ValueError(
-                f"selection_pressure must lie in [1, 2], got {self.selection_pressure}"
-            )
+            raise UserError(f"selection_pressure must lie in [1, 2], got {self.selection_pressure}")
         if self.mutation_std0 < 0.0 or self.init_scale < 0.0:
-            raise ValueError("mutation_std0 and init_scale must be >= 0")
+            raise UserError("mutation_std0 and init_scale must be >= 0")
 
     @property
     def n_elites(self) -> int:
@@ -166,7 +165,7 @@ class GeneticAlgorithm:
 
     def __init__(self, config: GAConfig, seed: int) -> None:
         if seed < 0:
-            raise ValueError(f"seed must be >= 0, got {seed}")
+            raise UserError(f"seed must be >= 0, got {seed}")
         self.config = config
         self._rng = np.random.Generator(
             np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(_GA_SPAWN_KEY,)))

@@ -71,6 +71,7 @@ from tmaze_evolver.validation import (
     validation_seeds,
     write_agent,
 )
+from tmaze_sim.errors import UserError
 from tmaze_sim.task_config import TaskConfig
 
 # The fast evaluator's throughput while evolving on the 2-core machine, as an upper bound of
@@ -223,7 +224,7 @@ def run_evolution(
     Returns one summary per run started, in run order.
     """
     if parallel_runs < 1:
-        raise ValueError(f"parallel_runs must be >= 1, got {parallel_runs}")
+        raise UserError(f"parallel_runs must be >= 1, got {parallel_runs}")
     runs_task = getattr(evaluator, "task", TaskConfig())
     if runs_task != config.task:
         raise ValueError(
@@ -486,7 +487,7 @@ def _truncate_csv(path: Path, generations_done: int) -> None:
     """Drop rows the checkpoint does not cover (written just before a kill), keeping the header."""
     lines = path.read_text().splitlines(keepends=True) if path.is_file() else []
     if not lines or lines[0].rstrip("\n").split(",") != list(CSV_COLUMNS):
-        raise ValueError(f"{path} is missing or has an unexpected header; cannot resume into it")
+        raise UserError(f"{path} is missing or has an unexpected header; cannot resume into it")
     kept = [lines[0]]
     for line in lines[1:]:
         # Rows before the checkpoint's generation were complete when it was written.
@@ -514,7 +515,7 @@ def _check_config_file(path: Path, this_run: dict[str, Any]) -> None:
     try:
         stored = migrate_config(json.loads(path.read_text()))
     except (OSError, ValueError) as exc:
-        raise ValueError(f"cannot read {path}: {exc}") from exc
+        raise UserError(f"cannot read {path}: {exc}") from exc
     if config_differences(stored, this_run):
         raise ConfigMismatchError(
             f"{path} belongs to a different configuration; differing keys: "

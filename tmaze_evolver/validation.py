@@ -23,6 +23,7 @@ import numpy as np
 from tmaze_controller.genome import JSON_FORMAT, JSON_LAYOUT, JSON_VERSION
 from tmaze_evolver.checkpoint import atomic_write_bytes, json_bytes
 from tmaze_evolver.evaluation import Evaluator
+from tmaze_sim.errors import UserError
 
 CANDIDATES_NAME = "candidates.npz"
 VALIDATION_NAME = "validation.json"
@@ -94,7 +95,7 @@ def choose_agent(
     """Evaluate every candidate on `seeds`; the choice is the highest validation mean (the
     later generation on a tie). Returns the validation record (JSON-ready)."""
     if len(candidates.generations) == 0:
-        raise ValueError("no candidates to validate: the run has no finished generation")
+        raise UserError("no candidates to validate: the run has no finished generation")
     result = evaluator.evaluate(candidates.genomes, seeds, max_steps)
     means = result.fitness.mean(axis=1)
     order = np.lexsort((candidates.generations, means))

@@ -11,6 +11,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from tmaze_sim.errors import UserError
+
 # One task event: {"event": name, "step": control step, ...the event's own fields}, as it is
 # written to task/events (one JSON object) and to bags. The events stay dicts: every reader
 # parses them from JSON, and each kind of event has its own fields.
@@ -22,7 +24,7 @@ RowEvents = list[tuple[int, TaskEvent]]
 MAX_EVENT_CHARS = 64 * 1024
 
 
-class EventError(ValueError):
+class EventError(UserError):
     """A task/events message that is not a tmaze event; the message says why."""
 
 

@@ -12,6 +12,7 @@ import numpy as np
 
 from . import robot as epuck
 from .batch import Readings
+from .errors import UserError
 from .maze import DEFAULT_MAZE, Maze
 
 WAYPOINT_TOLERANCE = 0.02  # m
@@ -45,7 +46,7 @@ class OraclePolicy:
     def __init__(self, orders: list[list[int]], maze: Maze = DEFAULT_MAZE) -> None:
         for order in orders:
             if not order or any(a not in (1, 2, 3, 4) for a in order):
-                raise ValueError(f"a route is a list of reward arms 1..4, got {order}")
+                raise UserError(f"a route is a list of reward arms 1..4, got {order}")
         self.paths = [np.array([p for a in o for p in lap_waypoints(maze, a)]) for o in orders]
         self.index = np.zeros(len(orders), np.int64)
 

@@ -15,6 +15,8 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
+from tmaze_sim.errors import UserError
+
 DOOR_SETS = ("full", "paper")
 HOME_RULES = ("drive_on", "redraw")
 
@@ -57,28 +59,28 @@ class TaskConfig:
                 and not isinstance(value, bool)
                 and math.isfinite(value)
             ):
-                raise ValueError(f"task.{f.name} must be a finite number, got {value!r}")
+                raise UserError(f"task.{f.name} must be a finite number, got {value!r}")
         if self.door_set not in DOOR_SETS:
-            raise ValueError(
+            raise UserError(
                 f"task.door_set must be one of {', '.join(DOOR_SETS)}, got {self.door_set!r}"
             )
         if self.home_rule not in HOME_RULES:
-            raise ValueError(
+            raise UserError(
                 f"task.home_rule must be one of {', '.join(HOME_RULES)}, got {self.home_rule!r}"
             )
         if not 0 < self.reflex_onset_clearance <= 0.05:
-            raise ValueError(
+            raise UserError(
                 "task.reflex_onset_clearance must be in (0, 0.05] m, got "
                 f"{self.reflex_onset_clearance}"
             )
         for name in ("reflex_drive_gain", "reflex_turn_gain", "ir_noise_scale", "accel_noise",
                      "pixel_noise", "fitness_time_weight", "home_jitter"):  # fmt: skip
             if getattr(self, name) < 0:
-                raise ValueError(f"task.{name} must be >= 0, got {getattr(self, name)}")
+                raise UserError(f"task.{name} must be >= 0, got {getattr(self, name)}")
         if self.home_jitter > 0.02:
-            raise ValueError(f"task.home_jitter must be at most 0.02 m, got {self.home_jitter}")
+            raise UserError(f"task.home_jitter must be at most 0.02 m, got {self.home_jitter}")
         if not 0 <= self.home_heading_deg <= 90:
-            raise ValueError(
+            raise UserError(
                 f"task.home_heading_deg must be in [0, 90], got {self.home_heading_deg}"
             )
 
@@ -101,10 +103,10 @@ def task_config_from_dict(data: Any) -> TaskConfig:
     if data is None:
         return TaskConfig()
     if not isinstance(data, dict):
-        raise ValueError(f"task must be a JSON object, got {type(data).__name__}")
+        raise UserError(f"task must be a JSON object, got {type(data).__name__}")
     known = {f.name for f in fields(TaskConfig)}
     if unknown := sorted(set(data) - known):
-        raise ValueError(f"task: unknown fields {unknown}")
+        raise UserError(f"task: unknown fields {unknown}")
     return replace(TaskConfig(), **data)
 
 

@@ -42,6 +42,7 @@ from tmaze_controller.ablation import Ablation
 from tmaze_controller.genome import file_sha256
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_sim.batch import DEFAULT_TASK
+from tmaze_sim.errors import UserError
 from tmaze_sim.task import TIMEOUT_STEPS
 from tmaze_sim.task_config import TaskConfig
 from tmaze_study.demo import demo_trial_seeds
@@ -108,9 +109,9 @@ def run_ablations(
     """Run every agent on the same n_trials trials under each of the seven conditions."""
     genomes = np.atleast_2d(np.asarray(genomes, np.float64))
     if len(agents) != len(genomes) or len(set(agents)) != len(agents):
-        raise ValueError(f"need one distinct agent name per genome, got {list(agents)}")
+        raise UserError(f"need one distinct agent name per genome, got {list(agents)}")
     if max_steps < 1:
-        raise ValueError(f"--steps must be at least 1, got {max_steps}")
+        raise UserError(f"--steps must be at least 1, got {max_steps}")
     seeds = demo_trial_seeds(seed, n_trials)
     trials: list[dict[str, Any]] = []
     timing: dict[str, float] = {}
@@ -205,7 +206,7 @@ def read_ablation_trials(ablation_dir: str | os.PathLike[str]) -> list[dict[str,
     with path.open(newline="") as f:
         reader = csv.DictReader(f)
         if reader.fieldnames is None or set(TRIAL_FIELDS) - set(reader.fieldnames):
-            raise ValueError(f"{path}: expected the columns {', '.join(TRIAL_FIELDS)}")
+            raise UserError(f"{path}: expected the columns {', '.join(TRIAL_FIELDS)}")
         try:
             rows = [
                 {
@@ -216,10 +217,10 @@ def read_ablation_trials(ablation_dir: str | os.PathLike[str]) -> list[dict[str,
                 for row in reader
             ]
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"{path}, line {reader.line_num}: {exc}") from None
+            raise UserError(f"{path}, line {reader.line_num}: {exc}") from None
     known = {c.value for c in CONDITIONS}
     if unknown := sorted({r["condition"] for r in rows} - known):
-        raise ValueError(f"{path}: unknown conditions {unknown}")
+        raise UserError(f"{path}: unknown conditions {unknown}")
     if not any(r["condition"] == Ablation.NONE for r in rows):
-        raise ValueError(f"{path}: no trials of the control condition 'none'")
+        raise UserError(f"{path}: no trials of the control condition 'none'")
     return rows

@@ -40,6 +40,7 @@ from tmaze_controller.policy import RNNPolicy
 from tmaze_ros.topics import IMAGE_HEIGHT, IMAGE_WIDTH
 from tmaze_sim import robot as epuck
 from tmaze_sim.batch import DEFAULT_TASK, BatchSimulator, Readings
+from tmaze_sim.errors import UserError
 from tmaze_sim.events import RowEvents, TaskEvent
 from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.rollout import run_trials
@@ -55,9 +56,9 @@ BAG_PREFIX = "trial_"
 def demo_trial_seeds(seed: int, n_trials: int) -> np.ndarray:
     """(n_trials,) int64 trial seeds ``seed * 1000 + i`` (see the module docstring)."""
     if seed < 0:
-        raise ValueError(f"--seed must be >= 0, got {seed}")
+        raise UserError(f"--seed must be >= 0, got {seed}")
     if not 1 <= n_trials <= SEED_STRIDE:
-        raise ValueError(f"--trials must be between 1 and {SEED_STRIDE}, got {n_trials}")
+        raise UserError(f"--trials must be between 1 and {SEED_STRIDE}, got {n_trials}")
     return seed * SEED_STRIDE + np.arange(n_trials, dtype=np.int64)
 
 
@@ -68,7 +69,7 @@ def agent_names(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
     ``run_1-best_genome``. Names are safe as file names."""
     parts = [Path(p).resolve().with_suffix("").parts for p in paths]
     if len(set(parts)) != len(parts):
-        raise ValueError(f"the same genome file is given twice: {[str(p) for p in paths]}")
+        raise UserError(f"the same genome file is given twice: {[str(p) for p in paths]}")
     depth = 1
     while len({q[-depth:] for q in parts}) < len(parts):
         depth += 1
@@ -191,7 +192,7 @@ def run_demo_trials(
     ``run`` creates its policy where a hook cannot reach it.
     """
     if max_steps < 1:
-        raise ValueError(f"--steps must be at least 1, got {max_steps}")
+        raise UserError(f"--steps must be at least 1, got {max_steps}")
     seeds = np.asarray(seeds, np.int64).reshape(-1)
     n = len(seeds)
     sim = BatchSimulator(n, max_steps=max_steps, nthread=nthread, task=task)

@@ -24,6 +24,7 @@ from tmaze_controller.ablation import Ablation
 from tmaze_evolver.checkpoint import config_differences
 from tmaze_evolver.config import PRESETS, EvolutionConfig, evolution_config, migrate_config
 from tmaze_evolver.run import estimate_duration, format_duration
+from tmaze_sim.errors import UserError
 from tmaze_sim.task import TIMEOUT_STEPS
 from tmaze_sim.task_config import TASK_PRESETS, TaskConfig, task_config_from_dict
 
@@ -85,7 +86,7 @@ def agent_genome_file(run_dir: Path) -> Path:
     for name in AGENT_GENOMES:
         if (run_dir / name).is_file():
             return run_dir / name
-    raise ValueError(f"{run_dir} holds no agent ({' or '.join(AGENT_GENOMES)})")
+    raise UserError(f"{run_dir} holds no agent ({' or '.join(AGENT_GENOMES)})")
 
 
 def bundled_runs(agents_dir: str | Path) -> list[Path]:
@@ -96,19 +97,19 @@ def bundled_runs(agents_dir: str | Path) -> list[Path]:
 
     root = Path(agents_dir)
     if not root.is_dir():
-        raise ValueError(f"--agents {root}: not a directory")
+        raise UserError(f"--agents {root}: not a directory")
     runs = sorted(
         (d for d in root.iterdir() if d.is_dir() and d.name.startswith("run_")),
         key=lambda d: d.name,
     )
     if not runs:
-        raise ValueError(f"--agents {root}: no run_<k>/ directories")
+        raise UserError(f"--agents {root}: no run_<k>/ directories")
     for run in runs:
         try:
             load_genome(agent_genome_file(run))
             read_generations(run)
         except (OSError, ValueError, KeyError, IndexError) as exc:
-            raise ValueError(f"--agents: {run} is not a bundled run: {exc}") from None
+            raise UserError(f"--agents: {run} is not a bundled run: {exc}") from None
     return runs
 
 
@@ -146,7 +147,7 @@ class Study:
                 theirs["evolution"] = migrate_config(theirs["evolution"])
             diff = config_differences(theirs, mine)
             if diff:
-                raise ValueError(
+                raise UserError(
                     f"{self.out} holds a different study ({', '.join(diff)} differ); "
                     "choose another --out or the same preset and options"
                 )
@@ -338,7 +339,7 @@ def study_for(
         study = replace(study, agents=root)
         evolved_in = bundled_task(runs)
         if chosen is not None and chosen != evolved_in:
-            raise ValueError(
+            raise UserError(
                 f"--task {task}: the agents in {agents} were evolved in the task "
                 f"{evolved_in.changed() or 'paper'}"
             )
@@ -359,10 +360,10 @@ def bundled_task(runs: list[Path]) -> TaskConfig:
         try:
             stored = json.loads(path.read_text()) if path.is_file() else {}
             if not isinstance(stored, dict):
-                raise ValueError("not a JSON object")
+                raise UserError("not a JSON object")
             tasks.append(task_config_from_dict(migrate_config(stored).get("task")))
         except ValueError as exc:  # json.JSONDecodeError is one
-            raise ValueError(f"--agents: {path}: {exc}") from None
+            raise UserError(f"--agents: {path}: {exc}") from None
     if any(t != tasks[0] for t in tasks):
-        raise ValueError("--agents: the runs were evolved in different tasks")
+        raise UserError("--agents: the runs were evolved in different tasks")
     return tasks[0]

@@ -42,6 +42,7 @@ from tmaze_analysis.memory import paired_memory_test
 from tmaze_analysis.reactive import agent_twins, blind_drive
 from tmaze_evolver.checkpoint import atomic_write_bytes, json_bytes
 from tmaze_evolver.config import PRESETS, EvolutionConfig
+from tmaze_sim.errors import UserError
 from tmaze_sim.oracle import max_laps
 from tmaze_sim.task_config import TaskConfig
 from tmaze_study.demo import demo_trial_seeds
@@ -76,17 +77,17 @@ class Sweep:
     def __post_init__(self) -> None:
         for name, values in self.grid.items():
             if name not in KNOBS:
-                raise ValueError(
+                raise UserError(
                     f"--grid {name}: no such task knob; the knobs are {', '.join(KNOBS)}"
                 )
             if not values:
-                raise ValueError(f"--grid {name}: no values")
+                raise UserError(f"--grid {name}: no values")
         if not self.seeds or min(self.seeds) < 0:
-            raise ValueError(f"--seeds must be >= 0, got {list(self.seeds)}")
+            raise UserError(f"--seeds must be >= 0, got {list(self.seeds)}")
         if not 1 <= self.trials <= 1000:
-            raise ValueError(f"--trials must be between 1 and 1000, got {self.trials}")
+            raise UserError(f"--trials must be between 1 and 1000, got {self.trials}")
         if self.preset not in PRESETS:
-            raise ValueError(f"--preset must be one of {', '.join(PRESETS)}, got {self.preset}")
+            raise UserError(f"--preset must be one of {', '.join(PRESETS)}, got {self.preset}")
         self.tasks()  # every cell's task is checked before any cell runs
 
     @property
@@ -127,16 +128,16 @@ def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
     for item in items:
         name, sep, values = item.partition("=")
         if not sep or not values:
-            raise ValueError(f"--grid {item!r}: expected NAME=V1,V2,...")
+            raise UserError(f"--grid {item!r}: expected NAME=V1,V2,...")
         if name not in KNOBS:
-            raise ValueError(f"--grid {name}: no such task knob; the knobs are {', '.join(KNOBS)}")
+            raise UserError(f"--grid {name}: no such task knob; the knobs are {', '.join(KNOBS)}")
         if name in grid:
-            raise ValueError(f"--grid {name} given twice")
+            raise UserError(f"--grid {name} given twice")
         kind = KNOBS[name]
         try:
             grid[name] = [float(v) if kind == "float" else v for v in values.split(",")]
         except ValueError:
-            raise ValueError(f"--grid {name}: {values!r} are not numbers") from None
+            raise UserError(f"--grid {name}: {values!r} are not numbers") from None
     return grid
 
 
@@ -219,9 +220,7 @@ def run_sweep(sweep: Sweep, out: str | Path, progress: bool = True) -> list[dict
     if definition.is_file():
         theirs = json.loads(definition.read_text())
         if theirs != json.loads(json.dumps(sweep.to_dict())):
-            raise ValueError(
-                f"{out} holds a different sweep; choose another --out or the same grid"
-            )
+            raise UserError(f"{out} holds a different sweep; choose another --out or the same grid")
     else:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(definition, json_bytes(sweep.to_dict()))
