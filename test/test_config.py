@@ -31,6 +31,7 @@ from tmaze_evolver.config import (
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.ga import GAConfig
 from tmaze_evolver.run import TIMING_COLUMNS, run_config, run_evolution
+from tmaze_sim.errors import UserError
 from tmaze_study.study import STUDY_PRESETS, Study, study_for
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures" / "flat_config"
@@ -111,21 +112,19 @@ def test_the_override_table_serves_the_command_line_the_node_and_the_study():
         evolution_config("huge", {})
 
 
-def test_one_name_per_back_end_and_the_old_one_deprecated():
-    assert backend_name("fast", ("fast", "ray")) == ("fast", None)
-    name, message = backend_name("local", ("fast", "ray"))
-    assert name == "fast" and "deprecated" in message and "'fast'" in message
-    with pytest.raises(ValueError, match="backend must be one of fast, ros"):
-        backend_name("gpu", ("fast", "ros"))
+def test_one_name_per_back_end():
+    assert backend_name("fast", ("fast", "ray")) == "fast"
+    for name in ("gpu", "local"):
+        with pytest.raises(UserError, match="backend must be one of fast, ros"):
+            backend_name(name, ("fast", "ros"))
 
 
-def test_cli_backend_local_still_runs_the_fast_evaluator_with_a_warning(tmp_path, capsys):
-    argv = ["evolve", "--preset", "smoke", "--generations", "1", "--steps", "5", "--out"]
-    assert main([*argv, str(tmp_path / "old"), "--backend", "local"]) == 0
-    err = capsys.readouterr().err
-    assert "'local' is deprecated" in err and "backend fast" in err
-    assert main([*argv, str(tmp_path / "new")]) == 0
-    assert rows(tmp_path / "old" / "run_0") == rows(tmp_path / "new" / "run_0")
+def test_cli_refuses_a_back_end_it_does_not_have(tmp_path, capsys):
+    argv = ["evolve", "--preset", "smoke", "--out", str(tmp_path / "run"), "--backend", "local"]
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    assert "invalid choice: 'local'" in capsys.readouterr().err
 
 
 # --- stored forms of earlier versions ----------------------------------------------------------

@@ -10,7 +10,6 @@ from dataclasses import replace
 from tmaze_evolver.config import (
     BACKENDS,
     PRESETS,
-    RENAMED_BACKENDS,
     EvolutionConfig,
     add_override_arguments,
     backend_name,
@@ -18,6 +17,7 @@ from tmaze_evolver.config import (
     overrides_given,
 )
 from tmaze_evolver.run import RunSummary
+from tmaze_sim.errors import UserError
 from tmaze_sim.task_config import TASK_PRESETS, TaskConfig
 
 _BACKENDS = ("fast", "ray")  # of tmaze_evolver.config.BACKENDS, the ones this command offers
@@ -42,16 +42,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_override_arguments(e)
     e.add_argument("--out", required=True, help="output directory")
     e.add_argument("--resume", action="store_true", help="continue from the last checkpoints")
-    old = [n for n, new in RENAMED_BACKENDS.items() if new in _BACKENDS]
     e.add_argument(
         "--backend",
-        choices=(*_BACKENDS, *old),
-        metavar="{" + ",".join(_BACKENDS) + "}",
+        choices=_BACKENDS,
         default=_BACKENDS[0],
-        help="; ".join(f"{n}: {BACKENDS[n]}" for n in _BACKENDS)
-        + f" (default {_BACKENDS[0]}; "
-        + ", ".join(f"{n}, the old name of {RENAMED_BACKENDS[n]}, is deprecated" for n in old)
-        + ")",
+        help="; ".join(f"{n}: {BACKENDS[n]}" for n in _BACKENDS) + f" (default {_BACKENDS[0]})",
     )
     e.add_argument(
         "--ray-address",
@@ -90,13 +85,11 @@ def _settings(config: EvolutionConfig) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    backend, deprecated = backend_name(args.backend, _BACKENDS)
-    if deprecated:
-        print(f"tmaze evolve: warning: {deprecated}", file=sys.stderr)
+    backend = backend_name(args.backend, _BACKENDS)
     if backend != "ray":
         given = [f"--{n.replace('_', '-')}" for n in _RAY_ONLY if getattr(args, n) is not None]
         if given:
-            raise ValueError(f"{', '.join(given)} only apply to --backend ray")
+            raise UserError(f"{', '.join(given)} only apply to --backend ray")
     config = configuration(args)
     print(
         f"Configuration (preset {args.preset}, backend {backend}): {_settings(config)}",
@@ -113,9 +106,9 @@ def run(args: argparse.Namespace) -> int:
         summaries = run_evolution(config, args.out, evaluator, resume=args.resume)
     else:
         if config.task != TaskConfig():
-            raise ValueError("--backend ray runs the paper task only; use --backend fast")
+            raise UserError("--backend ray runs the paper task only; use --backend fast")
         if importlib.util.find_spec("ray") is None:
-            raise ValueError("--backend ray needs Ray, an optional extra: pip install '.[ray]'")
+            raise UserError("--backend ray needs Ray, an optional extra: pip install '.[ray]'")
         from tmaze_evolver.ray_backend import RayEvaluator
 
         with RayEvaluator(

@@ -25,6 +25,7 @@ from typing import Any
 
 from tmaze_controller.genome import GENOME_LENGTH
 from tmaze_evolver.ga import GAConfig
+from tmaze_sim.errors import UserError
 from tmaze_sim.task import TIMEOUT_STEPS
 from tmaze_sim.task_config import TaskConfig
 
@@ -57,15 +58,15 @@ class EvolutionConfig:
             "validation_trials",
         ):
             if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+                raise UserError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.seed < 0:
-            raise ValueError(f"seed must be >= 0, got {self.seed}")
+            raise UserError(f"seed must be >= 0, got {self.seed}")
         if not isinstance(self.ga, GAConfig):
             raise TypeError(f"ga must be a GAConfig, got {type(self.ga).__name__}")
         if not isinstance(self.task, TaskConfig):
             raise TypeError(f"task must be a TaskConfig, got {type(self.task).__name__}")
         if self.ga.genome_length != GENOME_LENGTH:
-            raise ValueError(
+            raise UserError(
                 f"ga.genome_length must be the controller genome's {GENOME_LENGTH}, "
                 f"got {self.ga.genome_length}"
             )
@@ -148,7 +149,7 @@ def override(name: str) -> Override:
     try:
         return _BY_NAME[name]
     except KeyError:
-        raise ValueError(f"no override {name!r}; the overrides are {', '.join(_BY_NAME)}") from None
+        raise UserError(f"no override {name!r}; the overrides are {', '.join(_BY_NAME)}") from None
 
 
 def evolution_config(
@@ -158,7 +159,7 @@ def evolution_config(
     ValueError for an unknown preset, an unknown override or a bad value."""
     if isinstance(preset, str):
         if preset not in PRESETS:
-            raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
+            raise UserError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
         preset = PRESETS[preset]
     run: dict[str, Any] = {}
     ga: dict[str, int] = {}
@@ -205,23 +206,13 @@ BACKENDS: dict[str, str] = {
     "ros": "each trial an episode of the running tmaze_sim and tmaze_controller nodes "
     "(tmaze_evolver.ros_backend)",
 }
-# Old names still accepted, with a deprecation message: `tmaze evolve --backend local` was the
-# fast evaluator.
-RENAMED_BACKENDS: dict[str, str] = {"local": "fast"}
 
 
-def backend_name(name: str, accepted: Collection[str]) -> tuple[str, str | None]:
-    """(the back-end's name, a deprecation message if it was given by an old name);
-    ValueError if it is none of accepted."""
-    new = RENAMED_BACKENDS.get(name)
-    if new is not None and new in accepted:
-        return new, (
-            f"back-end {name!r} is deprecated: it is called {new!r} now, in tmaze evolve and "
-            f"evolver_node alike; use {new!r}"
-        )
+def backend_name(name: str, accepted: Collection[str]) -> str:
+    """The back-end's name; a UserError if it is none of accepted."""
     if name not in accepted:
-        raise ValueError(f"backend must be one of {', '.join(accepted)}, got {name!r}")
-    return name, None
+        raise UserError(f"backend must be one of {', '.join(accepted)}, got {name!r}")
+    return name
 
 
 # --- stored forms ------------------------------------------------------------------------------

@@ -224,9 +224,7 @@ class EvolverNode:
         out_dir = str(get("out_dir").value)
         if not out_dir:
             raise ValueError("parameter out_dir is empty: set it to the output directory")
-        backend, deprecated = backend_name(str(get("backend").value), BACKENDS)
-        if deprecated:
-            self.node.get_logger().warning(deprecated)
+        backend = backend_name(str(get("backend").value), BACKENDS)
         return config, out_dir, bool(get("resume").value), backend
 
     # --- worker --------------------------------------------------------------------------------
