@@ -33,6 +33,7 @@ from tmaze_controller.genome import (
     validate_genomes,
 )
 from tmaze_controller.network import LEAK, rnn_step, unpack_genomes
+from tmaze_controller.policy import RNNPolicy
 from tmaze_controller.sensors import (
     IR_TABLE_DISTANCE,
     IR_TABLE_RAW,
@@ -485,6 +486,44 @@ def test_controller_rows_are_independent_of_the_batch(ablation):
         wheels_1, activity_1 = single.step(proximity[[3]], accel[[3]], camera[[3]])
         assert np.array_equal(wheels_1[0], wheels[3]) and np.array_equal(activity_1[0], activity[3])
         assert np.all(wheels >= WHEEL_SPEED_MIN) and np.all(wheels <= WHEEL_SPEED_MAX)
+
+
+@pytest.mark.parametrize("ablation", ["none", "vision", "recurrent_weights"])
+def test_resetting_some_rows_restarts_only_their_trials(ablation):
+    """reset_rows([1]) with a new trial seed: row 1 runs as a controller started afresh with
+    that seed would, rows 0 and 2 as if nothing had happened."""
+    rng = np.random.default_rng(12)
+    genomes = random_genomes(rng, 3)
+    inputs = list(sensor_stream(rng, 3, 6))
+    batch = Controller(genomes, ablation=ablation, ablation_seed=2, trial_seeds=[4, 5, 6])
+    untouched = Controller(genomes, ablation=ablation, ablation_seed=2, trial_seeds=[4, 5, 6])
+    fresh = Controller(genomes, ablation=ablation, ablation_seed=2, trial_seeds=[4, 9, 6])
+    for step in inputs[:3]:
+        batch.step(*step)
+        untouched.step(*step)
+    batch.reset_rows(np.array([1]), trial_seeds=[9])
+    assert np.array_equal(batch.activities[1], np.zeros(50))
+    for step in inputs[3:]:
+        wheels, activity = batch.step(*step)
+        wheels_u, activity_u = untouched.step(*step)
+        wheels_f, activity_f = fresh.step(*step)
+        assert np.array_equal(wheels[[0, 2]], wheels_u[[0, 2]])
+        assert np.array_equal(activity[[0, 2]], activity_u[[0, 2]])
+        assert np.array_equal(wheels[1], wheels_f[1]) and np.array_equal(activity[1], activity_f[1])
+
+
+def test_the_policy_resets_only_the_rows_it_is_given():
+    rng = np.random.default_rng(13)
+    policy = RNNPolicy(random_genomes(rng, 2))
+    for step in sensor_stream(rng, 2, 3):
+        policy.controller.step(*step)
+    policy.reflex_steps[:] = 7
+    before = policy.controller.activities
+    policy.reset(np.array([1]))
+    after = policy.controller.activities
+    assert np.array_equal(after[0], before[0]) and np.abs(before[0]).max() > 0
+    assert np.array_equal(after[1], np.zeros(50))
+    assert policy.reflex_steps.tolist() == [7, 0]
 
 
 def test_controller_reset_repeats_a_trial():

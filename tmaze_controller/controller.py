@@ -93,6 +93,25 @@ class Controller:
             else ablation_rngs(self.ablation_seed, self._trial_seeds)
         )
 
+    def reset_rows(self, rows: np.ndarray, trial_seeds: Sequence[int] | None = None) -> None:
+        """`reset` for these rows only, as when new trials start in them: R = 0 and their
+        ablation generators restarted (from their new trial seeds, one per row given, else their
+        previous ones); the other rows run on."""
+        rows = np.asarray(rows, np.int64).reshape(-1)
+        if trial_seeds is not None:
+            seeds = [int(s) for s in trial_seeds]
+            if len(seeds) != len(rows):
+                raise ValueError(f"need one trial seed per row reset ({len(rows)}), got {seeds}")
+            for row, seed in zip(rows.tolist(), seeds, strict=True):
+                self._trial_seeds[row] = seed
+        self._r[rows] = 0.0
+        self._u[rows] = 0.0
+        self.reflex_active[rows] = False
+        if self.ablation is not Ablation.NONE:
+            fresh = ablation_rngs(self.ablation_seed, [self._trial_seeds[r] for r in rows.tolist()])
+            for row, rng in zip(rows.tolist(), fresh, strict=True):
+                self._rngs[row] = rng
+
     def zero_state(self, rows: np.ndarray) -> None:
         """R = 0 in these rows only, as at a trial's start; the others and every ablation
         generator run on (the state-reset control, tmaze_analysis.reactive)."""

@@ -41,8 +41,11 @@ class RNNPolicy:
         self.trial_seeds: np.ndarray | None = None
 
     def reset(self, ids: np.ndarray) -> None:
-        seeds = None if self.trial_seeds is None else [int(s) for s in self.trial_seeds]
-        self.controller.reset(seeds)
+        """New trials start in rows `ids` (the rollout protocol): only those rows' network
+        state, ablation generators (from `trial_seeds`, where set) and reflex counts restart."""
+        ids = np.asarray(ids, np.int64).reshape(-1)
+        seeds = None if self.trial_seeds is None else [int(self.trial_seeds[i]) for i in ids]
+        self.controller.reset_rows(ids, seeds)
         self.reflex_steps[ids] = 0
 
     def __call__(self, readings: Readings, ids: np.ndarray) -> np.ndarray:
