@@ -32,7 +32,7 @@ SIZES = {
     robot.GRAVITY,
     robot.IR_MAX_RANGE,
 } - {3}  # 3 is also every pose's (x, y, yaw) and every vector's length: not checked
-QUEUE_LENGTH = 8  # tmaze_controller.node.MAX_PENDING_SETS, not a sensor count
+QUEUE_LENGTH = 8  # tmaze_ros.nodes.controller_node.MAX_PENDING_SETS, not a sensor count
 PAPER_POPULATION = 50  # the GA's and the bench's population, not the neuron count
 FIELD_COUNT = 8  # kernel argument tuples unpacked by position, and a flag bit
 CHILD_EXIT_S = 10  # how long `tmaze up` waits for a node process to end
@@ -49,23 +49,23 @@ OTHER_MEANINGS: dict[str, tuple[set[float], str]] = {
     "tmaze_sim/mjcf.py": ({PAPER_POPULATION}, "MuJoCo's line-search iterations"),
     "tmaze_sim/accuracy.py": ({10}, "the samples a speed is measured over"),
     "tmaze_controller/network.py": ({8}, "lanes of the pairwise sum"),
-    "tmaze_controller/node.py": ({QUEUE_LENGTH}, "reading sets queued"),
-    "tmaze_ros/topics.py": ({10}, "the QoS depth (the camera size is checked by name below)"),
-    "tmaze_ros/sockets.py": ({8}, "an offset into a /proc link's text"),
+    "tmaze_ros/nodes/controller_node.py": ({QUEUE_LENGTH}, "reading sets queued"),
+    "tmaze_contract/topics.py": ({10}, "the QoS depth (the camera size is checked by name below)"),
+    "tmaze_contract/sockets.py": ({8}, "an offset into a /proc link's text"),
     "tmaze_evolver/bench.py": ({PAPER_POPULATION}, "the bench's population"),
     "tmaze_evolver/ga.py": ({PAPER_POPULATION}, "the population, the halving generation"),
     "tmaze_evolver/config.py": ({10}, "validation candidates"),
     "tmaze_evolver/provenance.py": ({10}, "a timeout in seconds"),
-    "tmaze_evolver/ros_backend.py": ({10}, "a service timeout in seconds"),
-    "tmaze_evolver/ros_bench.py": ({10}, "warm-up steps"),
+    "tmaze_ros/ros_backend.py": ({10}, "a service timeout in seconds"),
+    "tmaze_ros/ros_bench.py": ({10}, "warm-up steps"),
     "tmaze_analysis/bag/chunks.py": ({8}, "the byte length of an MCAP length field"),
     "tmaze_analysis/figures.py": ({8, 10, 0.07}, "font sizes, widths, z-orders, label offsets"),
     "tmaze_analysis/foxglove.py": ({8, PAPER_POPULATION}, "a layout's angles and splits, plots"),
     "tmaze_analysis/reactive.py": ({10}, "trial counts of a power estimate"),
     "tmaze_study/study.py": ({10}, "ablation trials, a stage's share of the time"),
     "tmaze_study/sweep.py": ({8}, "a font size"),
-    "tmaze_cli/cmd_up.py": ({CHILD_EXIT_S}, "seconds a node process is given to end"),
-    "tmaze_cli/doctor.py": ({10}, "a QoS depth and a timeout in seconds"),
+    "tmaze_ros/graph.py": ({CHILD_EXIT_S}, "seconds a node process is given to end"),
+    "tmaze_ros/doctor.py": ({10}, "a QoS depth and a timeout in seconds"),
 }
 
 
@@ -126,7 +126,7 @@ def test_every_other_meaning_is_still_there():
 
 
 def test_the_topic_contract_names_its_sizes_by_their_owners():
-    tree = ast.parse((REPO / "tmaze_ros/topics.py").read_text(encoding="utf-8"))
+    tree = ast.parse((REPO / "tmaze_contract/topics.py").read_text(encoding="utf-8"))
     assigned = {
         n.targets[0].id: n.value
         for n in tree.body
