@@ -132,5 +132,6 @@ def test_the_topic_contract_names_its_sizes_by_their_owners():
         for n in tree.body
         if isinstance(n, ast.Assign) and isinstance(n.targets[0], ast.Name)
     }
-    for name in ("IMAGE_WIDTH", "IMAGE_HEIGHT", "RANGE_MAX"):
-        assert not isinstance(assigned[name], ast.Constant), f"topics.{name} is written as a number"
+    assert not isinstance(assigned["RANGE_MAX"], ast.Constant), "topics.RANGE_MAX is a number"
+    # the camera's size has one name, the owner's: the contract gives it no second one
+    assert not {"IMAGE_WIDTH", "IMAGE_HEIGHT"} & set(assigned)

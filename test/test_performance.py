@@ -24,7 +24,7 @@ from tmaze_controller.sensors import (
 )
 from tmaze_evolver.fast import FastEvaluator, result_from_outcomes
 from tmaze_evolver.ga import initial_population
-from tmaze_sim import robot as epuck
+from tmaze_sim import robot
 from tmaze_sim.accuracy import (
     MAX_LAP_ERROR_M,
     MAX_LAP_ERROR_RAD,
@@ -107,12 +107,12 @@ def test_ray_kernel_equals_mj_ray():
     assert np.array_equal(got_d, want_d) and np.array_equal(got_g, want_g)
     assert (want_g >= 0).mean() > 0.8 and len(np.unique(want_g)) > 30
     # with the IR cut-off, every hit within the sensors' range is still found exactly
-    cutoff[: layout.n_ir] = epuck.IR_MAX_RANGE
+    cutoff[: layout.n_ir] = robot.IR_MAX_RANGE
     cut_d, _ = sim.ray_grid.cast(pose, *rays, cutoff, sim.task.door_closed)
-    in_range = (want_d[:, : layout.n_ir] >= 0) & (want_d[:, : layout.n_ir] <= epuck.IR_MAX_RANGE)
+    in_range = (want_d[:, : layout.n_ir] >= 0) & (want_d[:, : layout.n_ir] <= robot.IR_MAX_RANGE)
     assert in_range.sum() > 500
     assert np.array_equal(cut_d[:, : layout.n_ir][in_range], want_d[:, : layout.n_ir][in_range])
-    beyond = (cut_d[:, : layout.n_ir] < 0) | (cut_d[:, : layout.n_ir] > epuck.IR_MAX_RANGE)
+    beyond = (cut_d[:, : layout.n_ir] < 0) | (cut_d[:, : layout.n_ir] > robot.IR_MAX_RANGE)
     assert np.array_equal(beyond, ~in_range)
 
 
@@ -310,12 +310,12 @@ def test_glue_kernels_equal_the_numpy_steps_they_replace():
     wheels = rng.uniform(-8.0, 8.0, (n, 2))
     ctrl, qvel, prev = rng.random((n, 3)), rng.random((n, 3)), rng.random((n, 2))
     want_ctrl, want_prev = ctrl.copy(), prev.copy()
-    w = np.clip(wheels[rows], epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX)
-    linear, angular = epuck.twist_from_wheel_speeds(w)
+    w = np.clip(wheels[rows], robot.WHEEL_SPEED_MIN, robot.WHEEL_SPEED_MAX)
+    linear, angular = robot.twist_from_wheel_speeds(w)
     want_ctrl[rows, 0], want_ctrl[rows, 1], want_ctrl[rows, 2] = linear, 0.0, angular
     want_prev[rows] = qvel[rows, :2]
-    low, high = epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX
-    args = (low, high, epuck.WHEEL_RADIUS, epuck.AXLE_LENGTH, ctrl, qvel, prev)
+    low, high = robot.WHEEL_SPEED_MIN, robot.WHEEL_SPEED_MAX
+    args = (low, high, robot.WHEEL_RADIUS, robot.AXLE_LENGTH, ctrl, qvel, prev)
     assert apply_command(rows, wheels, *args)
     assert np.array_equal(ctrl, want_ctrl) and np.array_equal(prev, want_prev)
     wheels[rows[3], 1] = np.nan

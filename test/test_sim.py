@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from tmaze_sim import robot as epuck
+from tmaze_sim import robot
 from tmaze_sim.batch import BatchSimulator
 from tmaze_sim.maze import DEFAULT_MAZE as MAZE
 from tmaze_sim.oracle import OraclePolicy
@@ -19,12 +19,12 @@ from tmaze_sim.task import trial_fitness
 
 # --- geometry ------------------------------------------------------------------------------
 def test_corridors_leave_room_for_the_robot():
-    assert MAZE.spec.corridor_width > 2 * epuck.BODY_RADIUS + 0.02
+    assert MAZE.spec.corridor_width > 2 * robot.BODY_RADIUS + 0.02
     # every corridor centre line is free with the robot's radius to spare
     for c in MAZE.spec.corridors:
         t = np.linspace(0, 1, 50)[:, None]
         pts = np.asarray(c.start) * (1 - t) + np.asarray(c.end) * t
-        assert MAZE.in_free_space(pts[:, 0], pts[:, 1], clearance=epuck.BODY_RADIUS).all(), c.name
+        assert MAZE.in_free_space(pts[:, 0], pts[:, 1], clearance=robot.BODY_RADIUS).all(), c.name
 
 
 def test_walls_do_not_intrude_into_corridors():
@@ -152,7 +152,7 @@ def test_a_closed_door_stops_the_robot():
     for _ in range(150):
         r, _ = sim.step(np.array([[6.0, 6.0]]))
     door = MAZE.door("H_W")
-    assert r.pose[0, 0] > door.center[0] + door.half[0] + epuck.BODY_RADIUS - 0.003
+    assert r.pose[0, 0] > door.center[0] + door.half[0] + robot.BODY_RADIUS - 0.003
 
 
 def test_turning_back_after_t1_cannot_reach_the_other_arm():
@@ -276,7 +276,7 @@ def test_leaving_a_reward_arm_the_far_side_is_closed_at_once():
         r, _ = sim.step(np.array([[6.28, 6.28]]))
     door = MAZE.door("T3_2_E")
     assert sim.task.door_closed[0, MAZE.door_names.index("T3_2_E")]
-    assert r.pose[0, 0] < door.center[0] - door.half[0] - epuck.BODY_RADIUS + 0.003
+    assert r.pose[0, 0] < door.center[0] - door.half[0] - robot.BODY_RADIUS + 0.003
 
 
 def test_a_robot_cannot_go_back_up_the_return():

@@ -7,9 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from tmaze_contract.topics import IMAGE_HEIGHT, IMAGE_WIDTH
 from tmaze_controller.genome import N_NEURONS
-from tmaze_sim.robot import CONTROL_PERIOD, N_IR
+from tmaze_sim.robot import CAMERA_HEIGHT, CAMERA_WIDTH, CONTROL_PERIOD, N_IR
 
 
 @dataclass
@@ -26,7 +25,7 @@ class TrialRecord:
     twist: np.ndarray  # (T, 2) forward speed v [m/s], yaw rate w [rad/s]
     ranges: np.ndarray  # (T, N_IR) proximity distance [m], inf when nothing within range
     accel: np.ndarray  # (T, 3) linear acceleration [m/s^2], gravity included
-    images: np.ndarray  # (T, IMAGE_HEIGHT, IMAGE_WIDTH) uint8 grey camera, rows top to bottom
+    images: np.ndarray  # (T, CAMERA_HEIGHT, CAMERA_WIDTH) uint8 grey camera, rows top to bottom
     wheel: np.ndarray  # (T, 2) left, right wheel velocity [rad/s]
     activity: np.ndarray  # (T, N_NEURONS) neuron activities
     events: list[dict[str, Any]]
@@ -42,7 +41,7 @@ class TrialRecord:
             "twist": (n, 2),
             "ranges": (n, N_IR),
             "accel": (n, 3),
-            "images": (n, IMAGE_HEIGHT, IMAGE_WIDTH),
+            "images": (n, CAMERA_HEIGHT, CAMERA_WIDTH),
             "wheel": (n, 2),
             "activity": (n, N_NEURONS),
         }
@@ -84,7 +83,7 @@ class TrialArrays:
     wheel: np.ndarray  # (T, 2)
     ranges: np.ndarray  # (T, N_IR) proximity distances [m] as published, inf when nothing in range
     accel: np.ndarray  # (T, 3) linear acceleration [m/s^2]
-    grey: np.ndarray  # (T, IMAGE_HEIGHT, IMAGE_WIDTH) grey 0..255, as the controller reduces it
+    grey: np.ndarray  # (T, CAMERA_HEIGHT, CAMERA_WIDTH) grey 0..255, as the controller reduces it
     events: list[dict[str, Any]]
     reward_sequence: list[int]
     fitness: float | None = None

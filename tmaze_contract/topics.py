@@ -25,7 +25,7 @@ from typing import Any, Literal
 import yaml
 
 from tmaze_controller.genome import N_NEURONS
-from tmaze_sim.robot import CAMERA_HEIGHT, CAMERA_WIDTH, IR_MAX_RANGE, N_IR
+from tmaze_sim.robot import IR_MAX_RANGE, N_IR
 from tmaze_sim.scene import (  # noqa: F401 (re-exported: the messages' frame ids)
     BASE_FRAME,
     CAMERA_FRAME,
@@ -124,8 +124,6 @@ RANGE_RADIATION_TYPE = 1  # sensor_msgs/Range INFRARED
 RANGE_FIELD_OF_VIEW = 0.26  # rad
 RANGE_MIN = 0.0  # m
 RANGE_MAX = IR_MAX_RANGE  # m
-IMAGE_WIDTH = CAMERA_WIDTH
-IMAGE_HEIGHT = CAMERA_HEIGHT
 IMAGE_ENCODING = "mono8"
 WHEEL_JOINTS: tuple[str, str] = ("left_wheel_joint", "right_wheel_joint")
 NEURON_NAMES: tuple[str, ...] = tuple(f"n{i:02d}" for i in range(N_NEURONS))

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from xml.sax.saxutils import quoteattr
 
-from tmaze_sim import robot as epuck
+from tmaze_sim import robot
 from tmaze_sim.scene import BASE_FRAME, Transform, sensor_transforms
 
 BODY_HEIGHT = 0.05  # m: the e-puck's shell, drawn from the floor up
@@ -46,12 +46,12 @@ def _joint(tf: Transform, prefix: str) -> str:
 
 def epuck_urdf(prefix: str = "") -> str:
     """The URDF text of the e-puck, its frames after ``prefix``."""
-    wheel_z = epuck.WHEEL_RADIUS
+    wheel_z = robot.WHEEL_RADIUS
     wheels = "".join(
         "    <visual>\n"
-        f'      <origin xyz="0 {side * epuck.AXLE_LENGTH / 2:.9g} {wheel_z:.9g}" '
+        f'      <origin xyz="0 {side * robot.AXLE_LENGTH / 2:.9g} {wheel_z:.9g}" '
         f'rpy="{math.pi / 2:.9g} 0 0"/>\n'
-        f'      <geometry><cylinder radius="{epuck.WHEEL_RADIUS:.9g}" length="0.003"/></geometry>\n'
+        f'      <geometry><cylinder radius="{robot.WHEEL_RADIUS:.9g}" length="0.003"/></geometry>\n'
         '      <material name="wheel"><color rgba="0.1 0.1 0.1 1"/></material>\n'
         "    </visual>\n"
         for side in (1, -1)
@@ -60,7 +60,7 @@ def epuck_urdf(prefix: str = "") -> str:
         f'  <link name="{prefix}{BASE_FRAME}">\n'
         "    <visual>\n"
         f'      <origin xyz="0 0 {BODY_HEIGHT / 2:.9g}"/>\n'
-        f'      <geometry><cylinder radius="{epuck.BODY_RADIUS:.9g}" '
+        f'      <geometry><cylinder radius="{robot.BODY_RADIUS:.9g}" '
         f'length="{BODY_HEIGHT:.9g}"/></geometry>\n'
         '      <material name="shell"><color rgba="0.6 0.8 0.6 0.8"/></material>\n'
         "    </visual>\n"

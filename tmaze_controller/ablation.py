@@ -15,8 +15,8 @@ import numpy as np
 
 from tmaze_controller.genome import N_INPUTS, N_NEURONS
 from tmaze_controller.network import RNNWeights
-from tmaze_controller.sensors import N_ACCELEROMETER, N_PROXIMITY
 from tmaze_sim.errors import UserError
+from tmaze_sim.robot import N_ACCEL, N_IR
 
 
 class Ablation(StrEnum):
@@ -34,8 +34,8 @@ class Ablation(StrEnum):
 
 
 # Columns of the 91-value input x (in the order of docs/design.md §6.1).
-_PROXIMITY = slice(0, N_PROXIMITY)
-_ACCELEROMETER = slice(N_PROXIMITY, N_PROXIMITY + N_ACCELEROMETER)
+_PROXIMITY = slice(0, N_IR)
+_ACCELEROMETER = slice(N_IR, N_IR + N_ACCEL)
 SENSOR_GROUPS = {
     Ablation.PROXIMITY: _PROXIMITY,
     Ablation.PROXIMITY_REFLEX: _PROXIMITY,

@@ -21,13 +21,14 @@ two front sensors (17 degrees off the axis, never on it) picks the side to turn 
 import numpy as np
 
 from tmaze_controller import kernels
-from tmaze_controller.sensors import N_PROXIMITY, raw_to_distance
+from tmaze_controller.sensors import raw_to_distance
 from tmaze_sim import libm
 from tmaze_sim.robot import (
     IR_RAW_MAX,
     IR_TABLE_DISTANCE,
     IR_TABLE_RAW,
     IR_YAW_DEG,
+    N_IR,
     WHEEL_SPEED_MAX,
     WHEEL_SPEED_MIN,
     ir_contact_distances,
@@ -63,7 +64,7 @@ def avoidance_wheel_speeds(proximity_input: np.ndarray, tables: tuple | None = N
     Turning left (counter-clockwise) means the right wheel faster. NaN inputs read as far.
     """
     p = np.asarray(proximity_input, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != N_PROXIMITY:
+    if p.ndim != 2 or p.shape[1] != N_IR:
         raise ValueError(f"proximity input must have shape (N, 8), got {p.shape}")
     # kernels.avoidance computes, in one pass, what reflex_reference computes (on a contiguous
     # copy: one compiled version whatever the caller's layout)

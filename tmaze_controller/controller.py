@@ -19,9 +19,10 @@ from tmaze_controller.ablation import (
 from tmaze_controller.avoidance import avoidance_wheel_speeds, task_reflex_tables, wheel_command
 from tmaze_controller.genome import N_INPUTS, N_NEURONS
 from tmaze_controller.network import rnn_step_joined, unpack_genomes
-from tmaze_controller.sensors import N_PROXIMITY, controller_inputs
+from tmaze_controller.sensors import controller_inputs
 from tmaze_sim.robot import DRIVER_WHEEL_DISTANCE as WHEEL_DISTANCE
 from tmaze_sim.robot import DRIVER_WHEEL_RADIUS as WHEEL_RADIUS
+from tmaze_sim.robot import N_IR
 from tmaze_sim.robot import twist_from_wheel_speeds as epuck_twist
 from tmaze_sim.task_config import TaskConfig
 
@@ -64,7 +65,7 @@ class Controller:
         self.reset(trial_seeds)
         # load (on a fresh install, compile: seconds) the reflex and command kernels now, rather
         # than inside the first control step
-        wheel_command(np.zeros((1, 2)), avoidance_wheel_speeds(np.zeros((1, N_PROXIMITY))))
+        wheel_command(np.zeros((1, 2)), avoidance_wheel_speeds(np.zeros((1, N_IR))))
 
     @property
     def n_rows(self) -> int:

@@ -32,8 +32,6 @@ if TYPE_CHECKING:
     # an image's bytes: a sensor_msgs/Image's data (array('B') or bytes), or an ndarray
     ImageData = bytes | bytearray | memoryview | array[int] | np.ndarray
 
-N_PROXIMITY = N_IR
-N_ACCELEROMETER = N_ACCEL
 N_CAMERA = CAMERA_WIDTH * CAMERA_HEIGHT
 
 ACCEL_LIMIT_G = 4.0  # the e-puck's accelerometer range is +-2 g..+-16 g; +-4 g covers driving
@@ -91,7 +89,7 @@ def accelerometer_input(acceleration: object) -> np.ndarray:
     +-inf included, is clipped to +-4 g so that a glitch cannot saturate the network.
     """
     a = np.asarray(acceleration, dtype=np.float64)
-    if a.shape[-1:] != (N_ACCELEROMETER,):
+    if a.shape[-1:] != (N_ACCEL,):
         raise ValueError(f"acceleration must have shape (..., 3), got {a.shape}")
     g = np.where(np.isnan(a), ACCEL_REST_G, a / GRAVITY)
     return np.clip(g, -ACCEL_LIMIT_G, ACCEL_LIMIT_G)
@@ -207,10 +205,10 @@ def network_inputs(ranges: np.ndarray, accel: np.ndarray, image: np.ndarray) -> 
     images (N, 8, 10): controller_inputs(proximity_input, accelerometer_input, camera_input) of
     them, computed in one compiled pass (kernels.network_inputs, the same numbers)."""
     n = len(ranges)
-    expected = ((n, N_PROXIMITY), (n, N_ACCELEROMETER), (n, CAMERA_HEIGHT, CAMERA_WIDTH))
+    expected = ((n, N_IR), (n, N_ACCEL), (n, CAMERA_HEIGHT, CAMERA_WIDTH))
     if (np.shape(ranges), np.shape(accel), np.shape(image)) != expected:
         raise ValueError(f"readings must have shapes {expected}")
-    x = np.empty((n, N_PROXIMITY + N_ACCELEROMETER + N_CAMERA))
+    x = np.empty((n, N_IR + N_ACCEL + N_CAMERA))
     kernels.network_inputs(ranges, accel, image, _INPUT_TABLES, x)
     return x
 
@@ -219,7 +217,7 @@ def controller_inputs(proximity: object, accelerometer: object, camera: object) 
     """Join preprocessed inputs (..., 8), (..., 3), (..., 80) into x (..., 91) in the order of
     docs/design.md §6.1."""
     parts = [np.asarray(p, dtype=np.float64) for p in (proximity, accelerometer, camera)]
-    widths = (N_PROXIMITY, N_ACCELEROMETER, N_CAMERA)
+    widths = (N_IR, N_ACCEL, N_CAMERA)
     for name, part, width in zip(
         ("proximity", "accelerometer", "camera"), parts, widths, strict=True
     ):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import robot as epuck
+from . import robot
 from .batch import BatchSimulator
 from .maze import DEFAULT_MAZE
 from .mjcf import REFERENCE_PHYSICS, PhysicsSettings
@@ -63,14 +63,14 @@ def wall_contact(physics: PhysicsSettings, yaw: float = np.pi) -> dict[str, floa
     face = door.center[0] + door.half[0]
     sim = BatchSimulator(1, nthread=1, physics=physics)
     sim.reset(np.array([0]))
-    sim._qpos[0] = (face + epuck.BODY_RADIUS + 0.05, DEFAULT_MAZE.spec.home[1], yaw)
+    sim._qpos[0] = (face + robot.BODY_RADIUS + 0.05, DEFAULT_MAZE.spec.home[1], yaw)
     x, speed = [], []
     for k in range(150):
-        wheels = np.full((1, 2), epuck.WHEEL_SPEED_MAX if k < 100 else 0.0)
+        wheels = np.full((1, 2), robot.WHEEL_SPEED_MAX if k < 100 else 0.0)
         readings, _ = sim.step(wheels)
         x.append(readings.pose[0, 0])
         speed.append(float(np.hypot(*sim._qvel[0, :2])))
-    penetration = epuck.BODY_RADIUS - (np.array(x) - face)
+    penetration = robot.BODY_RADIUS - (np.array(x) - face)
     return {
         "penetration_m": float(penetration.max()),
         "speed_after_stop": max(speed[101:]) / max(speed[:10]),

@@ -21,8 +21,7 @@ import mujoco
 import numpy as np
 from mujoco.batch import Batch
 
-from . import libm
-from . import robot as epuck
+from . import libm, robot
 from .events import RowEvents
 from .kernels import RayGrid, apply_command, changed_rows, readings
 from .maze import DEFAULT_MAZE, Maze
@@ -88,12 +87,12 @@ class BatchSimulator:
         # doors open and close per simulation through their collision bits and geom group
         self._door_geoms = np.array([self.model.geom(d).id for d in maze.door_names])
         self.ray_grid = self._ray_grid()
-        ir_noise = epuck.IR_TABLE_NOISE * task.ir_noise_scale
-        tables = (epuck.IR_TABLE_DISTANCE, epuck.IR_TABLE_RAW, ir_noise)
-        reversed_tables = (epuck.IR_TABLE_RAW[::-1], epuck.IR_TABLE_DISTANCE[::-1])
+        ir_noise = robot.IR_TABLE_NOISE * task.ir_noise_scale
+        tables = (robot.IR_TABLE_DISTANCE, robot.IR_TABLE_RAW, ir_noise)
+        reversed_tables = (robot.IR_TABLE_RAW[::-1], robot.IR_TABLE_DISTANCE[::-1])
         self._ir_model = (
             *(np.ascontiguousarray(t) for t in tables + reversed_tables),
-            epuck.IR_MAX_RANGE,
+            robot.IR_MAX_RANGE,
         )
         cam = self.camera
         self._cam = (
@@ -105,17 +104,17 @@ class BatchSimulator:
             float(cam.backing_grey),
             float(cam.floor_grey),
             float(cam.wall_height),
-            float(epuck.CAMERA_POSITION[2]),
+            float(robot.CAMERA_POSITION[2]),
             BACKGROUND_GREY,
             SHADING_LENGTH,
             float(task.pixel_noise),
             float(task.accel_noise),
-            epuck.CONTROL_PERIOD,
-            epuck.GRAVITY,
+            robot.CONTROL_PERIOD,
+            robot.GRAVITY,
         )
         # IR rays look no further than the sensors' range: beyond it they read +inf
         self._ray_cutoffs = np.r_[
-            np.full(self.rays.n_ir, epuck.IR_MAX_RANGE),
+            np.full(self.rays.n_ir, robot.IR_MAX_RANGE),
             np.full(len(self.rays.origins) - self.rays.n_ir, np.inf),
         ]
         self._door_conaffinity = self.batch.expand("geom_conaffinity")
@@ -217,9 +216,9 @@ class BatchSimulator:
             raise ValueError(f"wheel speeds must have shape ({self.n}, 2), got {w.shape}")
         rows = np.asarray(ids, np.int64)
         # clip, twist and the three controls, and the velocity before the step, in one pass
-        low, high = epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX
+        low, high = robot.WHEEL_SPEED_MIN, robot.WHEEL_SPEED_MAX
         qvel, prev = self._qvel, self._prev_velocity
-        radius, axle = epuck.WHEEL_RADIUS, epuck.AXLE_LENGTH
+        radius, axle = robot.WHEEL_RADIUS, robot.AXLE_LENGTH
         if not apply_command(rows, w, low, high, radius, axle, self._ctrl, qvel, prev):
             raise ValueError("wheel speeds must be finite")
         # every simulation running (sorted unique ids): None spares the batch's id checks
@@ -278,9 +277,9 @@ class BatchSimulator:
     def _empty_readings(self) -> Readings:
         n = self.n
         return Readings(
-            ranges=np.full((n, epuck.N_IR), np.inf, np.float32),
-            accel=np.zeros((n, epuck.N_ACCEL)),
-            image=np.zeros((n, epuck.CAMERA_HEIGHT, epuck.CAMERA_WIDTH), np.uint8),
+            ranges=np.full((n, robot.N_IR), np.inf, np.float32),
+            accel=np.zeros((n, robot.N_ACCEL)),
+            image=np.zeros((n, robot.CAMERA_HEIGHT, robot.CAMERA_WIDTH), np.uint8),
             pose=np.zeros((n, 3)),
             twist=np.zeros((n, 2)),
         )

@@ -21,7 +21,7 @@ from xml.sax.saxutils import quoteattr
 import mujoco
 import numpy as np
 
-from . import robot as R  # noqa: N812
+from . import robot
 from .maze import DEFAULT_MAZE, Box, Maze
 
 # contype/conaffinity bits: the robot collides with walls and doors, nothing else collides
@@ -51,7 +51,7 @@ class PhysicsSettings:
 
     @property
     def timestep(self) -> float:
-        return R.CONTROL_PERIOD / self.substeps
+        return robot.CONTROL_PERIOD / self.substeps
 
 
 # The cheapest settings whose oracle laps stay within 2 mm and 1 degree of the 1 ms reference on
@@ -62,7 +62,7 @@ class PhysicsSettings:
 # against 45 boxes collides 8 % faster without the midphase BVH, finding the same contacts (the
 # same trajectories bit for bit, tested).
 PHYSICS = PhysicsSettings()
-REFERENCE_PHYSICS = PhysicsSettings(substeps=round(R.CONTROL_PERIOD / 0.001))  # 1 ms steps
+REFERENCE_PHYSICS = PhysicsSettings(substeps=round(robot.CONTROL_PERIOD / 0.001))  # 1 ms steps
 
 
 def _grey(value: int) -> str:
@@ -81,19 +81,20 @@ def _box_geom(box: Box, grey: int, contype: int, conaffinity: int) -> str:
 
 def _robot_xml() -> str:
     """The e-puck on three planar joints, driven through its own frame (see module docstring)."""
+    axle, radius = robot.AXLE_LENGTH / 2, robot.WHEEL_RADIUS
     return f"""
     <body name="epuck" pos="0 0 0">
       <joint name="x" type="slide" axis="1 0 0"/>
       <joint name="y" type="slide" axis="0 1 0"/>
       <joint name="yaw" type="hinge" axis="0 0 1"/>
-      <geom name="chassis" type="sphere" size="{R.BODY_RADIUS}" pos="0 0 0.03"
-            mass="{R.BODY_MASS}" contype="{_ROBOT}" conaffinity="0" friction="0.1 0.005 0.0001"
+      <geom name="chassis" type="sphere" size="{robot.BODY_RADIUS}" pos="0 0 0.03"
+            mass="{robot.BODY_MASS}" contype="{_ROBOT}" conaffinity="0" friction="0.1 0.005 0.0001"
             group="{ROBOT_GROUP}" rgba="0.2 0.7 0.3 1"/>
-      <geom name="left_wheel" type="cylinder" size="{R.WHEEL_RADIUS} 0.003" zaxis="0 1 0"
-            pos="0 {R.AXLE_LENGTH / 2} {R.WHEEL_RADIUS}" mass="0" contype="0" conaffinity="0"
+      <geom name="left_wheel" type="cylinder" size="{robot.WHEEL_RADIUS} 0.003" zaxis="0 1 0"
+            pos="0 {axle} {radius}" mass="0" contype="0" conaffinity="0"
             group="{MARKER_GROUP}" rgba="0.1 0.1 0.1 1"/>
-      <geom name="right_wheel" type="cylinder" size="{R.WHEEL_RADIUS} 0.003" zaxis="0 1 0"
-            pos="0 {-R.AXLE_LENGTH / 2} {R.WHEEL_RADIUS}" mass="0" contype="0" conaffinity="0"
+      <geom name="right_wheel" type="cylinder" size="{robot.WHEEL_RADIUS} 0.003" zaxis="0 1 0"
+            pos="0 {-axle} {radius}" mass="0" contype="0" conaffinity="0"
             group="{MARKER_GROUP}" rgba="0.1 0.1 0.1 1"/>
       <site name="base" pos="0 0 0"/>
     </body>"""
@@ -136,7 +137,7 @@ def maze_mjcf(
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{physics.timestep!r}" integrator="{physics.integrator}"
           solver="{physics.solver}" iterations="{physics.iterations}"
-          ls_iterations="{physics.ls_iterations}" gravity="0 0 -{R.GRAVITY}"
+          ls_iterations="{physics.ls_iterations}" gravity="0 0 -{robot.GRAVITY}"
           cone="pyramidal" jacobian="dense">
     <flag energy="disable" midphase="{"enable" if physics.midphase else "disable"}"/>
   </option>

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from . import robot as epuck
+from . import robot
 from .batch import Readings
 from .errors import UserError
 from .maze import DEFAULT_MAZE, Maze
@@ -37,7 +37,7 @@ def max_laps(max_steps: int, maze: Maze = DEFAULT_MAZE) -> int:
         np.linalg.norm(np.diff([maze.spec.home, *lap_waypoints(maze, a)], axis=0), axis=1).sum()
         for a in (1, 2, 3, 4)
     )
-    return int(np.ceil(max_steps * MAX_FORWARD * epuck.CONTROL_PERIOD / shortest))
+    return int(np.ceil(max_steps * MAX_FORWARD * robot.CONTROL_PERIOD / shortest))
 
 
 class OraclePolicy:
@@ -70,5 +70,5 @@ class OraclePolicy:
             turn = math.atan2(ty - y, tx - x) - yaw
             err = math.atan2(math.sin(turn), math.cos(turn))  # wrapped to (-pi, pi]
             v = MAX_FORWARD * max(0.0, math.cos(err)) ** 4
-            out[row] = epuck.wheel_speeds_from_twist(v, TURN_GAIN * err)
-        return np.clip(out, epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX)
+            out[row] = robot.wheel_speeds_from_twist(v, TURN_GAIN * err)
+        return np.clip(out, robot.WHEEL_SPEED_MIN, robot.WHEEL_SPEED_MAX)

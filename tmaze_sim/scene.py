@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import robot as epuck
+from . import robot
 from .maze import Box, Maze
 from .task import HOME_RADIUS, REWARD_RADIUS
 
@@ -31,7 +31,7 @@ CAMERA_FRAME = "camera"
 # (x forward, z up). The images name this one.
 CAMERA_OPTICAL_FRAME = "camera_optical"
 IMU_FRAME = "imu"
-RANGE_FRAMES: tuple[str, ...] = tuple(f"ps{i}" for i in range(len(epuck.IR_YAW_DEG)))
+RANGE_FRAMES: tuple[str, ...] = tuple(f"ps{i}" for i in range(len(robot.IR_YAW_DEG)))
 
 Vector = tuple[float, float, float]
 Quaternion = tuple[float, float, float, float]  # x, y, z, w
@@ -74,8 +74,8 @@ def _vector(v: Sequence[float] | np.ndarray) -> Vector:
 def sensor_transforms() -> tuple[Transform, ...]:
     """base_link -> ps0..ps7, camera (-> camera_optical), imu: the sensors' poses on the
     robot."""
-    origins = epuck.ir_ray_origins()
-    yaws = np.deg2rad(epuck.IR_YAW_DEG)
+    origins = robot.ir_ray_origins()
+    yaws = np.deg2rad(robot.IR_YAW_DEG)
     ir = tuple(
         Transform(BASE_FRAME, frame, _vector(origin), yaw_quaternion(yaw))
         for frame, origin, yaw in zip(RANGE_FRAMES, origins, yaws, strict=True)
@@ -83,7 +83,7 @@ def sensor_transforms() -> tuple[Transform, ...]:
     camera = Transform(
         BASE_FRAME,
         CAMERA_FRAME,
-        _vector(epuck.CAMERA_POSITION),
+        _vector(robot.CAMERA_POSITION),
         yaw_quaternion(0.0),
     )
     optical = Transform(CAMERA_FRAME, CAMERA_OPTICAL_FRAME, (0.0, 0.0, 0.0), OPTICAL_ROTATION)

@@ -18,8 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import libm
-from . import robot as R  # noqa: N812
+from . import libm, robot
 from .kernels import (
     ACCEL_NOISE_COL,
     PIXEL_NOISE_COL,
@@ -39,7 +38,7 @@ PIXEL_NOISE = TaskConfig().pixel_noise  # grey levels
 CH_SENSORS, CH_START, CH_HOME = 1, 2, 3
 # one step's sensor noise is one (N, 91) block of standard normals, in input order
 # (the compiled sensor models read the same columns: kernels.ACCEL_NOISE_COL, PIXEL_NOISE_COL)
-N_NOISE = PIXEL_NOISE_COL + R.CAMERA_WIDTH * R.CAMERA_HEIGHT
+N_NOISE = PIXEL_NOISE_COL + robot.CAMERA_WIDTH * robot.CAMERA_HEIGHT
 IR_NOISE = slice(0, ACCEL_NOISE_COL)
 ACCEL_NOISE_COLS = slice(ACCEL_NOISE_COL, PIXEL_NOISE_COL)
 PIXEL_NOISE_COLS = slice(PIXEL_NOISE_COL, N_NOISE)
@@ -80,9 +79,9 @@ def counter_normal(seed: np.ndarray, step: np.ndarray, channel: int, n: int) -> 
 
 def _camera_columns() -> tuple[np.ndarray, np.ndarray]:
     """Per column its horizontal unit direction (10, 2); per pixel tan(elevation) (8, 10)."""
-    f = (R.CAMERA_WIDTH / 2) / libm.tan(R.CAMERA_HFOV / 2)
-    u = np.arange(R.CAMERA_WIDTH) + 0.5 - R.CAMERA_WIDTH / 2
-    v = np.arange(R.CAMERA_HEIGHT) + 0.5 - R.CAMERA_HEIGHT / 2
+    f = (robot.CAMERA_WIDTH / 2) / libm.tan(robot.CAMERA_HFOV / 2)
+    u = np.arange(robot.CAMERA_WIDTH) + 0.5 - robot.CAMERA_WIDTH / 2
+    v = np.arange(robot.CAMERA_HEIGHT) + 0.5 - robot.CAMERA_HEIGHT / 2
     h = libm.hypot(f, u)  # horizontal extent of each column's pixel rays
     directions = np.stack([f / h, -u / h], axis=1)
     tan_elevation = -v[:, None] / h[None, :]
@@ -94,19 +93,19 @@ class RayLayout:
 
     def __init__(self) -> None:
         col_dir, _ = _camera_columns()
-        self.n_ir = R.N_IR
+        self.n_ir = robot.N_IR
         self.origins = np.vstack(
-            [R.ir_ray_origins(), np.tile(R.CAMERA_POSITION, (R.CAMERA_WIDTH, 1))]
+            [robot.ir_ray_origins(), np.tile(robot.CAMERA_POSITION, (robot.CAMERA_WIDTH, 1))]
         )
         self.directions = np.vstack(
-            [R.ir_ray_directions(), np.column_stack([col_dir, np.zeros(R.CAMERA_WIDTH)])]
+            [robot.ir_ray_directions(), np.column_stack([col_dir, np.zeros(robot.CAMERA_WIDTH)])]
         )
 
 
 def ir_raw_noise_sd(distance: np.ndarray) -> np.ndarray:
     """Relative standard deviation of a raw IR reading at a true distance: the noise column of
     the Webots e-puck's lookup table (0.2 % at contact to 4.9 % at 7 cm), linear in distance."""
-    return np.interp(distance, R.IR_TABLE_DISTANCE, R.IR_TABLE_NOISE)
+    return np.interp(distance, robot.IR_TABLE_DISTANCE, robot.IR_TABLE_NOISE)
 
 
 def ir_distances(ray_dist: np.ndarray, noise: np.ndarray) -> np.ndarray:
@@ -118,10 +117,10 @@ def ir_distances(ray_dist: np.ndarray, noise: np.ndarray) -> np.ndarray:
     +inf when nothing is within the sensor's range, as REP 117 asks. noise: (N, 8) normals.
     """
     d = np.where(ray_dist < 0, np.inf, ray_dist)
-    raw = np.interp(d, R.IR_TABLE_DISTANCE, R.IR_TABLE_RAW)
+    raw = np.interp(d, robot.IR_TABLE_DISTANCE, robot.IR_TABLE_RAW)
     noisy_raw = raw * (1.0 + ir_raw_noise_sd(d) * noise)
-    noisy = np.interp(noisy_raw, R.IR_TABLE_RAW[::-1], R.IR_TABLE_DISTANCE[::-1])
-    return np.where(d > R.IR_MAX_RANGE, np.inf, noisy).astype(np.float32)
+    noisy = np.interp(noisy_raw, robot.IR_TABLE_RAW[::-1], robot.IR_TABLE_DISTANCE[::-1])
+    return np.where(d > robot.IR_MAX_RANGE, np.inf, noisy).astype(np.float32)
 
 
 class CameraModel:
@@ -145,7 +144,7 @@ class CameraModel:
         self.cos_elevation = 1.0 / np.sqrt(1.0 + tan_e**2)
         with np.errstate(divide="ignore"):
             # horizontal distance at which each pixel's ray meets the floor
-            self.floor_reach = np.where(tan_e < 0, R.CAMERA_POSITION[2] / -tan_e, np.inf)[None]
+            self.floor_reach = np.where(tan_e < 0, robot.CAMERA_POSITION[2] / -tan_e, np.inf)[None]
         self.geom_grey = np.asarray(geom_grey, float)
         self.geom_zrange = np.asarray(geom_zrange, float)
         self.backing_grey = backing_grey
@@ -157,7 +156,7 @@ class CameraModel:
         standard-normal pixel noise."""
         hit = (col_dist >= 0)[:, None, :]
         s = np.where(hit, col_dist[:, None, :], np.inf)  # (N, 1, 10)
-        z = R.CAMERA_POSITION[2] + s * self.tan_elevation  # height where the pixel meets it
+        z = robot.CAMERA_POSITION[2] + s * self.tan_elevation  # height where the pixel meets it
         g = np.where(col_geom >= 0, col_geom, 0)
         zr = self.geom_zrange[g][:, None, :, :]
         on_surface = (z >= zr[..., 0]) & (z <= zr[..., 1])
@@ -167,7 +166,7 @@ class CameraModel:
         grey = np.where(sees_floor, self.floor_grey, np.where(visible, surface, BACKGROUND_GREY))
         reach = np.where(sees_floor, self.floor_reach, np.where(visible, s, 0.0))
         shaded = grey / (1.0 + reach / self.cos_elevation / SHADING_LENGTH)
-        noisy = shaded + PIXEL_NOISE * noise.reshape(-1, R.CAMERA_HEIGHT, R.CAMERA_WIDTH)
+        noisy = shaded + PIXEL_NOISE * noise.reshape(-1, robot.CAMERA_HEIGHT, robot.CAMERA_WIDTH)
         return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
 
 
@@ -179,9 +178,9 @@ def accelerometer(
 ) -> np.ndarray:
     """(N, 3) body-frame specific force in m/s^2: the control step's mean acceleration rotated
     into the body frame, plus the reaction to gravity (+9.81 on z at rest), plus noise."""
-    a_world = (velocity - previous_velocity) / R.CONTROL_PERIOD
+    a_world = (velocity - previous_velocity) / robot.CONTROL_PERIOD
     c, s = libm.cos(yaw), libm.sin(yaw)
     ax = c * a_world[:, 0] + s * a_world[:, 1]
     ay = -s * a_world[:, 0] + c * a_world[:, 1]
-    acc = np.column_stack([ax, ay, np.full_like(ax, R.GRAVITY)])
+    acc = np.column_stack([ax, ay, np.full_like(ax, robot.GRAVITY)])
     return acc + ACCEL_NOISE * noise

@@ -16,7 +16,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from . import robot as epuck
+from . import robot
 from .events import RowEvents
 from .kernels import move_doors, task_flags
 from .maze import DIRECTIONS, Maze
@@ -28,7 +28,7 @@ N_ARMS = 4
 
 
 # a door closes behind the robot only once its body is this far clear of the door's box
-DOOR_CLEARANCE = epuck.BODY_RADIUS + 0.002  # m
+DOOR_CLEARANCE = robot.BODY_RADIUS + 0.002  # m
 
 
 class Phase(IntEnum):
@@ -83,7 +83,7 @@ class DoorLogic:
     def __post_init__(self) -> None:
         m = self.maze
         self.names = m.door_names
-        self.pass_distance = m.door_pass_distance(epuck.BODY_RADIUS)
+        self.pass_distance = m.door_pass_distance(robot.BODY_RADIUS)
         idx = {n: i for i, n in enumerate(self.names)}
         s = m.spec
         # turns whose branch doors close behind a robot that passed into the branch

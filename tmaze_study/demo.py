@@ -34,15 +34,15 @@ from tqdm import tqdm
 
 from tmaze_analysis.bag import BagError, write_trial_bag
 from tmaze_analysis.records import TrialRecord
-from tmaze_contract.topics import IMAGE_HEIGHT, IMAGE_WIDTH
 from tmaze_controller.ablation import Ablation, parse_ablation
 from tmaze_controller.genome import N_NEURONS, file_sha256, load_genome
 from tmaze_controller.policy import RNNPolicy
-from tmaze_sim import robot as epuck
+from tmaze_sim import robot
 from tmaze_sim.batch import DEFAULT_TASK, BatchSimulator, Readings
 from tmaze_sim.errors import UserError
 from tmaze_sim.events import RowEvents, TaskEvent
 from tmaze_sim.outcome import TrialOutcome
+from tmaze_sim.robot import CAMERA_HEIGHT, CAMERA_WIDTH
 from tmaze_sim.rollout import run_trials
 from tmaze_sim.task import TIMEOUT_STEPS
 from tmaze_sim.task_config import TaskConfig
@@ -105,9 +105,9 @@ class DemoRecording:
         return cls(
             pose=np.zeros((*shape, 3)),
             twist=np.zeros((*shape, 2)),
-            ranges=np.zeros((*shape, epuck.N_IR), np.float32),
+            ranges=np.zeros((*shape, robot.N_IR), np.float32),
             accel=np.zeros((*shape, 3)),
-            image=np.zeros((*shape, IMAGE_HEIGHT, IMAGE_WIDTH), np.uint8),
+            image=np.zeros((*shape, CAMERA_HEIGHT, CAMERA_WIDTH), np.uint8),
             wheel=np.zeros((*shape, 2)),
             activity=np.zeros((*shape, N_NEURONS)),
             events=[[] for _ in range(n)],
@@ -138,7 +138,7 @@ class DemoRecording:
             wheel=self.wheel[i, :s],
             activity=self.activity[i, :s],
             events=events,
-            dt=epuck.CONTROL_PERIOD,
+            dt=robot.CONTROL_PERIOD,
             metadata=metadata,
         )
 

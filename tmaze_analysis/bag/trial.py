@@ -40,6 +40,7 @@ from tmaze_contract import topics as tp
 from tmaze_contract.cdr import Layout, layout, typestore
 from tmaze_contract.topics import TOPICS
 from tmaze_sim import libm
+from tmaze_sim.robot import CAMERA_HEIGHT, CAMERA_WIDTH
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Msg
@@ -97,15 +98,15 @@ def _image_layout() -> Layout:
     def build(v: dict[str, np.ndarray]) -> Msg:
         return typestore().types["sensor_msgs/msg/Image"](
             header=_header(v, tp.CAMERA_OPTICAL_FRAME),
-            height=tp.IMAGE_HEIGHT,
-            width=tp.IMAGE_WIDTH,
+            height=CAMERA_HEIGHT,
+            width=CAMERA_WIDTH,
             encoding=tp.IMAGE_ENCODING,
             is_bigendian=0,
-            step=tp.IMAGE_WIDTH,
+            step=CAMERA_WIDTH,
             data=v["data"],
         )
 
-    size = tp.IMAGE_WIDTH * tp.IMAGE_HEIGHT
+    size = CAMERA_WIDTH * CAMERA_HEIGHT
     return layout("sensor_msgs/msg/Image", build, {**_STAMP, "data": ("u1", size)})
 
 

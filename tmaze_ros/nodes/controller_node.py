@@ -63,8 +63,8 @@ from tmaze_controller.genome import GENOME_LENGTH, LAYOUT_TEXT, load_genome, val
 from tmaze_controller.sensors import (
     CAMERA_HEIGHT,
     CAMERA_WIDTH,
-    N_ACCELEROMETER,
-    N_PROXIMITY,
+    N_ACCEL,
+    N_IR,
     accelerometer_input,
     camera_input,
     image_to_grey,
@@ -112,7 +112,7 @@ SOURCES = (*RANGE_SOURCES, T.relative(T.IMU_TOPIC), "camera")
 class SensorSet:
     """Preprocessed readings of one stamp (lockstep) or the latest of each (free-running)."""
 
-    distances: list[float | None] = field(default_factory=lambda: [None] * N_PROXIMITY)
+    distances: list[float | None] = field(default_factory=lambda: [None] * N_IR)
     acceleration: np.ndarray | None = None
     grey: np.ndarray | None = None
     stamps: dict[str, tuple[int, int]] = field(default_factory=dict)
@@ -149,9 +149,7 @@ def _warm_up() -> None:
     kernels load on their first call (0.5 s here), which would otherwise stall the first
     callback, and free-running the readings queued behind it would look older than
     input_timeout."""
-    readings = SensorSet(
-        [0.0] * N_PROXIMITY, np.zeros(N_ACCELEROMETER), np.zeros((CAMERA_HEIGHT, CAMERA_WIDTH))
-    )
+    readings = SensorSet([0.0] * N_IR, np.zeros(N_ACCEL), np.zeros((CAMERA_HEIGHT, CAMERA_WIDTH)))
     Controller(np.zeros(GENOME_LENGTH)).step(*readings.inputs())
 
 

@@ -56,8 +56,7 @@ from tmaze_ros.entry import node_main
 from tmaze_ros.guard import ThrottledLog, guarded
 from tmaze_ros.namesakes import watch_namesakes
 from tmaze_ros.params import descriptor as _descriptor
-from tmaze_sim import kernels
-from tmaze_sim import robot as epuck
+from tmaze_sim import kernels, robot
 from tmaze_sim.batch import BatchSimulator, Readings
 from tmaze_sim.events import TaskEvent
 from tmaze_sim.jit_cache import compiling
@@ -73,7 +72,7 @@ if TYPE_CHECKING:
 from tmaze_sim.scene import maze_markers
 from tmaze_sim.task import TIMEOUT_STEPS
 
-CONTROL_PERIOD_NS = round(epuck.CONTROL_PERIOD * 1e9)
+CONTROL_PERIOD_NS = round(robot.CONTROL_PERIOD * 1e9)
 LOCKSTEP_RESEND_S = 0.5  # wall time without an answer before the readings are sent again
 RESENDS_BEFORE_WARNING = 3
 ANNOUNCE_PERIOD_S = 0.1  # how often new task/events subscribers are looked for
@@ -102,8 +101,8 @@ def camera_intrinsics() -> tuple[float, float, float]:
     """fx (= fy, square pixels), cx, cy of the camera in pixels, as sensing.py casts its rays:
     pixel i's centre is i + 0.5 - width / 2 pixels from the optical axis, so in CameraInfo's
     convention (pixel centres at whole numbers) the axis is at width / 2 - 0.5."""
-    fx = (T.IMAGE_WIDTH / 2) / math.tan(epuck.CAMERA_HFOV / 2)
-    return fx, T.IMAGE_WIDTH / 2 - 0.5, T.IMAGE_HEIGHT / 2 - 0.5
+    fx = (robot.CAMERA_WIDTH / 2) / math.tan(robot.CAMERA_HFOV / 2)
+    return fx, robot.CAMERA_WIDTH / 2 - 0.5, robot.CAMERA_HEIGHT / 2 - 0.5
 
 
 def command_problem(names: Sequence[str], velocity: Sequence[float]) -> str | None:
@@ -121,7 +120,7 @@ def twist_command(linear: float, angular: float) -> tuple[np.ndarray, str | None
     """Wheel speeds of a cmd_vel as the epuck_ros2 driver sets them (tmaze_sim.robot), checked
     after the conversion (1e308 m/s overflows to inf)."""
     with np.errstate(over="ignore", invalid="ignore"):
-        wheels = epuck.driver_wheel_speeds(float(linear), float(angular))
+        wheels = robot.driver_wheel_speeds(float(linear), float(angular))
     if not np.isfinite(wheels).all():
         return np.zeros(2), f"not finite as wheel speeds: linear.x {linear}, angular.z {angular}"
     return wheels, None
@@ -207,7 +206,7 @@ class SimNode:
             n.create_timer(LOCKSTEP_RESEND_S, guard("resend", self._on_resend_timer), clock=steady)
         else:
             n.create_timer(
-                epuck.CONTROL_PERIOD / self.real_time_factor,
+                robot.CONTROL_PERIOD / self.real_time_factor,
                 guard("step", self._on_timer),
                 clock=steady,
             )
@@ -484,12 +483,12 @@ class SimNode:
         self._imu.angular_velocity_covariance[0] = -1.0
         self._image = m.Image()
         self._image.header.frame_id = prefix + T.CAMERA_OPTICAL_FRAME
-        self._image.height, self._image.width = T.IMAGE_HEIGHT, T.IMAGE_WIDTH
-        self._image.encoding, self._image.step = T.IMAGE_ENCODING, T.IMAGE_WIDTH
+        self._image.height, self._image.width = robot.CAMERA_HEIGHT, robot.CAMERA_WIDTH
+        self._image.encoding, self._image.step = T.IMAGE_ENCODING, robot.CAMERA_WIDTH
         self._camera_info = m.CameraInfo()
         info = self._camera_info
         info.header.frame_id = self._image.header.frame_id
-        info.height, info.width = T.IMAGE_HEIGHT, T.IMAGE_WIDTH
+        info.height, info.width = robot.CAMERA_HEIGHT, robot.CAMERA_WIDTH
         info.distortion_model, info.d = "plumb_bob", [0.0] * 5
         fx, cx, cy = camera_intrinsics()
         info.k = [fx, 0.0, cx, 0.0, fx, cy, 0.0, 0.0, 1.0]
