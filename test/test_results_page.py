@@ -7,6 +7,7 @@ from pathlib import Path
 from tmaze_analysis import results_page
 
 REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / results_page.RESULTS
 LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
 
 
@@ -14,27 +15,27 @@ def test_every_results_table_is_generated_from_results_json():
     for page in results_page.PAGES:
         text = (REPO / page).read_text(encoding="utf-8")
         assert results_page.BLOCK.search(text), f"{page} has no generated table"
-        assert results_page.refresh(text) == text, (
+        assert results_page.refresh(text, RESULTS) == text, (
             f"{page}'s tables are stale: run python -m tmaze_analysis.results_page"
         )
 
 
 def test_every_summary_is_what_the_report_writes_from_its_results():
-    folders = [p for p in results_page.RESULTS.iterdir() if (p / "results.json").is_file()]
+    folders = [p for p in RESULTS.iterdir() if (p / "results.json").is_file()]
     assert folders
     for folder in folders:
         summary = (folder / "summary.md").read_text(encoding="utf-8")
-        assert summary == results_page.summary_text(folder.name), folder.name
+        assert summary == results_page.summary_text(folder.name, RESULTS), folder.name
 
 
 def test_the_joined_table_keeps_every_study_column_and_row():
-    table = results_page.joined_table(["paper-run_0", "paper-2956b1d"])
+    table = results_page.joined_table(["paper-run_0", "paper-2956b1d"], RESULTS)
     assert table.header[1:] == [
         "paper-run_0 agent_0",
         *(f"paper-2956b1d agent_{k}" for k in range(3)),
     ]
     assert all(len(row) == len(table.header) and all(row) for row in table.rows)
-    short = results_page.joined_table(["paper-run_0"], short=True)
+    short = results_page.joined_table(["paper-run_0"], RESULTS, short=True)
     assert [row[0] for row in short.rows] == list(results_page.SHORT_ROWS)
 
 

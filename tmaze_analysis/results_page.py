@@ -10,8 +10,9 @@ naming folders of `docs/results/` whose `results.json` `report.summary_rows` tur
 (one per agent, named after its folder when the table joins several), and optionally
 `| short` after the names for the few rows of `SHORT_ROWS`. `refresh` rewrites every such table
 of a page, and each folder's `summary.md` (what `tmaze reproduce` writes beside its report);
-`python -m tmaze_analysis.results_page` refreshes README.md and docs/results/README.md, and a
-test checks that they are fresh.
+`python -m tmaze_analysis.results_page [REPOSITORY]` (default: the current directory) refreshes
+README.md and docs/results/README.md, and a test checks that they are fresh. The pages live in
+the source tree, not in an installed package: every function takes the results folder.
 """
 
 import json
@@ -22,7 +23,7 @@ from pathlib import Path
 
 from tmaze_analysis.report import Row, Table, markdown, summary_rows
 
-RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
+RESULTS = Path("docs") / "results"  # relative to the repository root
 PAGES = ("README.md", "docs/results/README.md")  # relative to the repository root
 
 # The front page's rows: the agent, its reactive controls, and the memory verdict.
@@ -44,13 +45,13 @@ BLOCK = re.compile(
 )
 
 
-def study_rows(study: str, root: Path = RESULTS) -> list[Row]:
+def study_rows(study: str, root: Path) -> list[Row]:
     """`summary_rows` of one folder's results.json: the header row, then one row per figure."""
     with (root / study / "results.json").open(encoding="utf-8") as f:
         return summary_rows(json.load(f))
 
 
-def joined_table(studies: Sequence[str], short: bool = False, root: Path = RESULTS) -> Table:
+def joined_table(studies: Sequence[str], root: Path, short: bool = False) -> Table:
     """The studies' summaries side by side, rows matched by label."""
     header: Row = [""]
     labels: list[str] = []
@@ -72,34 +73,35 @@ def joined_table(studies: Sequence[str], short: bool = False, root: Path = RESUL
 
 
 def table_text(table: Table) -> str:
-    return markdown([table], RESULTS)
+    return markdown([table], Path("."))
 
 
-def refresh(text: str, root: Path = RESULTS) -> str:
+def refresh(text: str, root: Path) -> str:
     """The page with every marked table generated afresh from results.json."""
 
     def generate(match: re.Match[str]) -> str:
         studies = match["studies"].split()
-        table = joined_table(studies, short=match["rows"] == "short", root=root)
+        table = joined_table(studies, root, short=match["rows"] == "short")
         opening = match.group(0).split("\n", 1)[0]
         return f"{opening}\n{table_text(table)}<!-- end results -->"
 
     return BLOCK.sub(generate, text)
 
 
-def summary_text(study: str, root: Path = RESULTS) -> str:
+def summary_text(study: str, root: Path) -> str:
     """The folder's summary.md as `report.build_report` writes it."""
     header, *rows = study_rows(study, root)
     return markdown([Table(header, rows)], root / study)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    repo = RESULTS.parents[1]
+    repo = Path(argv[0]) if argv else Path.cwd()
+    results = repo / RESULTS
     for page in PAGES:
         path = repo / page
-        path.write_text(refresh(path.read_text(encoding="utf-8")), encoding="utf-8")
-    for folder in sorted(p for p in RESULTS.iterdir() if (p / "results.json").is_file()):
-        (folder / "summary.md").write_text(summary_text(folder.name), encoding="utf-8")
+        path.write_text(refresh(path.read_text(encoding="utf-8"), results), encoding="utf-8")
+    for folder in sorted(p for p in results.iterdir() if (p / "results.json").is_file()):
+        (folder / "summary.md").write_text(summary_text(folder.name, results), encoding="utf-8")
     return 0
 
 
