@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.task_config import TIMEOUT_STEPS
 
 # Evolution (the paper's Fig. 3): best-so-far fitness close to 5 by generation 200, with the
 # steps of the best-so-far dropping below 3500.

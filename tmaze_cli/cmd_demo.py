@@ -6,7 +6,7 @@ import argparse
 
 from tmaze_controller.ablation import Ablation
 from tmaze_sim.errors import UserError
-from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.task_config import TIMEOUT_STEPS
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -8,15 +8,20 @@ shuffles never depend on which other rows share the batch: the evaluator's row n
 the same trial draw the same permutations.
 """
 
+from __future__ import annotations
+
 from collections.abc import Sequence
 from enum import StrEnum
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from tmaze_controller.genome import N_INPUTS, N_NEURONS
-from tmaze_controller.network import RNNWeights
-from tmaze_sim.errors import UserError
 from tmaze_sim.robot import N_ACCEL, N_IR
+
+if TYPE_CHECKING:  # the network compiles kernels: the command line's parser reads Ablation
+    from tmaze_controller.network import RNNWeights
+from tmaze_sim.errors import UserError
 
 
 class Ablation(StrEnum):
@@ -120,4 +125,4 @@ def apply_weight_ablation(
         _shuffle_rows(w_rr, rngs, _OFF_DIAGONAL)
     else:
         _shuffle_rows(w_ry, rngs)
-    return RNNWeights(w_xr, w_rr, w_ry)
+    return type(weights)(w_xr, w_rr, w_ry)
