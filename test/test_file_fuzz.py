@@ -1,4 +1,4 @@
-"""Every file the command line reads, fuzzed through the command line (issue 25, item 3).
+"""Every file the command line reads, fuzzed through the command line.
 
 A seeded generator (``TMAZE_FUZZ_SEED``, printed) makes a few hundred hostile or careless
 inputs: genome files (.npy of every dtype, object and pickled arrays, huge shapes in the header,

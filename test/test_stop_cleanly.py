@@ -1,6 +1,7 @@
-"""Issue 28's leftovers: `tmaze replay` bounds decompression as `tmaze analyze` does; SIGTERM
-stops analyze, demo, ablate and reproduce as SIGINT does (exit 130, one line), leaving no file cut
-short; a full disk under `tmaze analyze` is one line, exit 2, and the earlier report is kept.
+"""Stopping and refusing cleanly: `tmaze replay` bounds decompression as `tmaze analyze` does;
+SIGTERM stops analyze, demo, ablate and reproduce as SIGINT does (exit 130, one line), leaving
+no file cut short; a full disk under `tmaze analyze` is one line, exit 2, and the earlier report
+is kept.
 
 The signals are real: the test process sends SIGTERM to itself at a chosen moment of the command
 (a write in progress: a temporary file written, not yet moved into place; a bag half-written),
