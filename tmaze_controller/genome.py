@@ -138,7 +138,7 @@ def _genome_from_json(path: Path) -> object:
     """The genome list of a tmaze-genome JSON document, checking its header."""
     try:
         document = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+    except ValueError as error:  # not UTF-8, not JSON, an integer past Python's digit limit
         raise GenomeError(f"genome file {path} is not valid JSON: {error}") from None
     except RecursionError:  # arrays or objects nested thousands deep: no genome is
         raise GenomeError(f"genome file {path} is nested too deep to be a genome") from None

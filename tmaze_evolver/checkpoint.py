@@ -104,13 +104,15 @@ def json_bytes(obj: Any) -> bytes:
 
 
 def read_json(path: Path) -> Any:
-    """A JSON file's content; a ValueError where it is not JSON, nested too deep for the parser
-    included (json raises RecursionError for that, and any file may hold it)."""
-    text = Path(path).read_text()
+    """A JSON file's content; a UserError where it is not JSON (not UTF-8, malformed, an integer
+    past Python's digit limit, or nested too deep for the parser: json raises RecursionError for
+    that, and any file may hold it)."""
     try:
-        return json.loads(text)
+        return json.loads(Path(path).read_text())
     except RecursionError:
         raise UserError(f"{path}: JSON nested too deep (not a file tmaze writes)") from None
+    except ValueError as exc:  # UnicodeDecodeError and JSONDecodeError among them
+        raise UserError(f"{path}: not JSON tmaze can read: {exc}") from None
 
 
 def config_differences(stored: Mapping[str, Any], expected: Mapping[str, Any]) -> list[str]:

@@ -498,14 +498,18 @@ def _csv_line(values: list[str]) -> str:
 
 def _truncate_csv(path: Path, generations_done: int) -> None:
     """Drop rows the checkpoint does not cover (written just before a kill), keeping the header."""
-    lines = path.read_text().splitlines(keepends=True) if path.is_file() else []
+    try:
+        lines = path.read_text().splitlines(keepends=True) if path.is_file() else []
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path}: not a generations.csv tmaze wrote ({exc})") from None
     if not lines or lines[0].rstrip("\n").split(",") != list(CSV_COLUMNS):
         raise UserError(f"{path} is missing or has an unexpected header; cannot resume into it")
     kept = [lines[0]]
     for line in lines[1:]:
-        # Rows before the checkpoint's generation were complete when it was written.
+        # Rows before the checkpoint's generation were complete when it was written (a number
+        # of 10 digits or more is no generation a run reached, and int() may refuse it).
         generation = line.split(",", 1)[0]
-        if generation.isdigit() and int(generation) < generations_done:
+        if generation.isdigit() and len(generation) < 10 and int(generation) < generations_done:
             kept.append(line)
     atomic_write_bytes(path, "".join(kept).encode())
 
@@ -513,7 +517,10 @@ def _truncate_csv(path: Path, generations_done: int) -> None:
 def _refuse_generations_without_checkpoint(path: Path) -> None:
     """Resuming a run whose generations.csv has rows but whose checkpoint is gone would restart
     it and overwrite them: refuse instead."""
-    lines = path.read_text().splitlines() if path.is_file() else []
+    try:
+        lines = path.read_text().splitlines() if path.is_file() else []
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path}: not a generations.csv tmaze wrote ({exc})") from None
     if len(lines) > 1:
         raise CheckpointError(
             f"{path} records {len(lines) - 1} generation(s) but {path.parent} has no checkpoint "

@@ -207,7 +207,11 @@ def read_ablation_trials(ablation_dir: str | os.PathLike[str]) -> list[dict[str,
         raise FileNotFoundError(f"{path}: no such file (is {ablation_dir} a `tmaze ablate` --out?)")
     with path.open(newline="") as f:
         reader = csv.DictReader(f)
-        if reader.fieldnames is None or set(TRIAL_FIELDS) - set(reader.fieldnames):
+        try:
+            header = reader.fieldnames
+        except UnicodeDecodeError as exc:
+            raise UserError(f"{path}: not a CSV file tmaze wrote ({exc})") from None
+        if header is None or set(TRIAL_FIELDS) - set(header):
             raise UserError(f"{path}: expected the columns {', '.join(TRIAL_FIELDS)}")
         try:
             rows = [

@@ -261,7 +261,7 @@ def _table_row(
 ) -> dict[str, Any]:
     """A cell's row of the table, from its file's content."""
     evolved = cell.get("evolved", {})
-    return {
+    row = {
         "cell": name,
         "seed": seed,
         "knobs": {n: getattr(task, n) for n in sweep.grid},
@@ -278,6 +278,10 @@ def _table_row(
         "state_reset": evolved.get("state_reset", {}).get("fitness_mean"),
         "p_paired": evolved.get("paired", {}).get("p_paired"),
     }
+    for key in ("perfect", "memoryless", "blind", "blind_speed", "memory_worth"):
+        if isinstance(row[key], bool) or not isinstance(row[key], int | float):
+            raise TypeError(f"{key} is not a number: {row[key]!r}")
+    return row
 
 
 def write_table(rows: Sequence[Mapping[str, Any]], out: Path) -> None:
