@@ -34,7 +34,7 @@ SIZES = {
 } - {3}  # 3 is also every pose's (x, y, yaw) and every vector's length: not checked
 QUEUE_LENGTH = 8  # tmaze_ros.nodes.controller_node.MAX_PENDING_SETS, not a sensor count
 PAPER_POPULATION = 50  # the GA's and the bench's population, not the neuron count
-FIELD_COUNT = 8  # kernel argument tuples unpacked by position, and a flag bit
+FIELD_COUNT = 8  # a flag bit and a 3 x 3 matrix index in the kernels
 CHILD_EXIT_S = 10  # how long `tmaze up` waits for a node process to end
 
 # Every module writes its dimensions by name, imported from their owners; these modules write
@@ -43,8 +43,7 @@ CHILD_EXIT_S = 10  # how long `tmaze up` waits for a node process to end
 OTHER_MEANINGS: dict[str, tuple[set[float], str]] = {
     "tmaze_sim/robot.py": (SIZES, "the owner of the robot's dimensions"),
     "tmaze_controller/genome.py": (SIZES, "the owner of the network's size"),
-    "tmaze_sim/kernels.py": ({FIELD_COUNT}, "argument tuples unpacked by position, a flag bit"),
-    "tmaze_sim/task.py": ({FIELD_COUNT}, "a flag bit"),
+    "tmaze_sim/kernels.py": ({FIELD_COUNT}, "a flag bit, a rotation matrix's last index"),
     "tmaze_sim/maze.py": ({80}, "a landmark's grey level"),
     "tmaze_sim/mjcf.py": ({PAPER_POPULATION}, "MuJoCo's line-search iterations"),
     "tmaze_sim/accuracy.py": ({10}, "the samples a speed is measured over"),

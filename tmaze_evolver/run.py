@@ -506,10 +506,13 @@ def _truncate_csv(path: Path, generations_done: int) -> None:
         raise UserError(f"{path} is missing or has an unexpected header; cannot resume into it")
     kept = [lines[0]]
     for line in lines[1:]:
-        # Rows before the checkpoint's generation were complete when it was written (a number
-        # of 10 digits or more is no generation a run reached, and int() may refuse it).
+        # Rows before the checkpoint's generation were complete when it was written.
         generation = line.split(",", 1)[0]
-        if generation.isdigit() and len(generation) < 10 and int(generation) < generations_done:
+        try:
+            earlier = generation.isdigit() and int(generation) < generations_done
+        except ValueError:  # more digits than int() converts: no generation a run reached
+            earlier = False
+        if earlier:
             kept.append(line)
     atomic_write_bytes(path, "".join(kept).encode())
 
