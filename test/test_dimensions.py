@@ -34,31 +34,37 @@ SIZES = {
 } - {3}  # 3 is also every pose's (x, y, yaw) and every vector's length: not checked
 QUEUE_LENGTH = 8  # tmaze_ros.nodes.controller_node.MAX_PENDING_SETS, not a sensor count
 PAPER_POPULATION = 50  # the GA's and the bench's population, not the neuron count
-FIELD_COUNT = 8  # kernel argument tuples unpacked by position, and a flag bit
+FIELD_COUNT = 8  # a flag bit and a 3 x 3 matrix index in the kernels
 CHILD_EXIT_S = 10  # how long `tmaze up` waits for a node process to end
 
-# Modules whose dimensions all come from their owners: none of these literals in their code.
-# (topics.py's 10 is also its QoS depth, so its camera size is checked by name below.)
-CONVERTED = {
-    "tmaze_contract/topics.py": {robot.N_IR, genome.N_NEURONS, robot.IR_MAX_RANGE},
-    "tmaze_analysis/records.py": SIZES,
-    "tmaze_sim/batch.py": SIZES,
-    "tmaze_sim/sensing.py": SIZES,
-    "tmaze_sim/kernels.py": SIZES - {FIELD_COUNT},
-    "tmaze_ros/nodes/sim_node.py": SIZES,
-    "tmaze_controller/sensors.py": SIZES,
-    "tmaze_controller/kernels.py": SIZES,
-    "tmaze_controller/ablation.py": SIZES,
-    "tmaze_controller/controller.py": SIZES,
-    "tmaze_ros/nodes/controller_node.py": SIZES - {QUEUE_LENGTH},
-    "tmaze_evolver/fast.py": SIZES,
-    "tmaze_evolver/bench.py": SIZES - {PAPER_POPULATION},
-    "tmaze_evolver/ga.py": SIZES - {PAPER_POPULATION},
-    "tmaze_cli/cmd_ablate.py": SIZES,
-    "tmaze_cli/cmd_demo.py": SIZES,
-    "tmaze_cli/cmd_trial.py": SIZES,
-    "tmaze_cli/cmd_up.py": SIZES,
-    "tmaze_ros/graph.py": SIZES - {CHILD_EXIT_S},
+# Every module writes its dimensions by name, imported from their owners; these modules write
+# some of the same numbers meaning something else (module: the values, what they are there).
+# Any other module, a new one too, may write none of SIZES.
+OTHER_MEANINGS: dict[str, tuple[set[float], str]] = {
+    "tmaze_sim/robot.py": (SIZES, "the owner of the robot's dimensions"),
+    "tmaze_controller/genome.py": (SIZES, "the owner of the network's size"),
+    "tmaze_sim/kernels.py": ({FIELD_COUNT}, "a flag bit, a rotation matrix's last index"),
+    "tmaze_sim/maze.py": ({80}, "a landmark's grey level"),
+    "tmaze_sim/mjcf.py": ({PAPER_POPULATION}, "MuJoCo's line-search iterations"),
+    "tmaze_sim/accuracy.py": ({10}, "the samples a speed is measured over"),
+    "tmaze_controller/network.py": ({8}, "lanes of the pairwise sum"),
+    "tmaze_ros/nodes/controller_node.py": ({QUEUE_LENGTH}, "reading sets queued"),
+    "tmaze_contract/topics.py": ({10}, "the QoS depth (the camera size is checked by name below)"),
+    "tmaze_contract/sockets.py": ({8}, "an offset into a /proc link's text"),
+    "tmaze_evolver/bench.py": ({PAPER_POPULATION}, "the bench's population"),
+    "tmaze_evolver/ga.py": ({PAPER_POPULATION}, "the population, the halving generation"),
+    "tmaze_evolver/config.py": ({10}, "validation candidates"),
+    "tmaze_evolver/provenance.py": ({10}, "a timeout in seconds"),
+    "tmaze_ros/ros_backend.py": ({10}, "a service timeout in seconds"),
+    "tmaze_ros/ros_bench.py": ({10}, "warm-up steps"),
+    "tmaze_analysis/bag/chunks.py": ({8}, "the byte length of an MCAP length field"),
+    "tmaze_analysis/figures.py": ({8, 10, 0.07}, "font sizes, widths, z-orders, label offsets"),
+    "tmaze_analysis/foxglove.py": ({8, PAPER_POPULATION}, "a layout's angles and splits, plots"),
+    "tmaze_analysis/reactive.py": ({10}, "trial counts of a power estimate"),
+    "tmaze_study/study.py": ({10}, "ablation trials, a stage's share of the time"),
+    "tmaze_study/sweep.py": ({8}, "a font size"),
+    "tmaze_ros/graph.py": ({CHILD_EXIT_S}, "seconds a node process is given to end"),
+    "tmaze_ros/doctor.py": ({10}, "a QoS depth and a timeout in seconds"),
 }
 
 
@@ -99,14 +105,23 @@ def test_the_trial_timeout_is_written_once():
     )
 
 
-@pytest.mark.parametrize("module", sorted(CONVERTED))
-def test_converted_modules_write_no_dimension(module):
+@pytest.mark.parametrize("module", modules())
+def test_no_module_writes_a_dimension(module):
+    allowed = OTHER_MEANINGS.get(module, (set(), ""))[0]
     found = [
         (line, value)
         for line, value in numeric_literals(REPO / module)
-        if value in CONVERTED[module]
+        if value in SIZES and value not in allowed
     ]
     assert not found, f"{module} writes dimensions (line, value) {found}; import them"
+
+
+def test_every_other_meaning_is_still_there():
+    """An entry of OTHER_MEANINGS names a module that exists and writes one of its values."""
+    for module, (values, _) in OTHER_MEANINGS.items():
+        assert (REPO / module).is_file(), f"{module} is gone: move or drop its entry"
+        written = {value for _, value in numeric_literals(REPO / module)}
+        assert written & values, f"{module} no longer writes {values}: drop its entry"
 
 
 def test_the_topic_contract_names_its_sizes_by_their_owners():
@@ -116,5 +131,6 @@ def test_the_topic_contract_names_its_sizes_by_their_owners():
         for n in tree.body
         if isinstance(n, ast.Assign) and isinstance(n.targets[0], ast.Name)
     }
-    for name in ("IMAGE_WIDTH", "IMAGE_HEIGHT", "RANGE_MAX"):
-        assert not isinstance(assigned[name], ast.Constant), f"topics.{name} is written as a number"
+    assert not isinstance(assigned["RANGE_MAX"], ast.Constant), "topics.RANGE_MAX is a number"
+    # the camera's size has one name, the owner's: the contract gives it no second one
+    assert not {"CAMERA_WIDTH", "CAMERA_HEIGHT"} & set(assigned)

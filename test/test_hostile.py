@@ -1,4 +1,4 @@
-"""No message ends a node: the regression tests of issue 15's failures 1 to 3 and the fuzz test.
+"""No message ends a node: regression tests of the failures that once did, and a fuzz test.
 
 Simulator, controller and recorder run in lockstep on one private context, spun in this
 thread, so an exception escaping any callback would escape `spin_once` here and fail the test
@@ -47,6 +47,9 @@ SEED = 7
 BIG = 1.0e308
 F32_MAX = 3.4028234e38
 HUGE_TEXT = "x" * 200_000
+
+
+pytestmark = pytest.mark.slow  # ROS graphs under hostile messages
 
 
 def spin_until(executor, predicate, timeout=10.0):

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from tmaze_sim.errors import UserError
+
 CONTROLLER_NODE = "tmaze_controller"  # tmaze_ros.nodes.controller_node's NODE_NAME
 
 
@@ -50,9 +52,9 @@ def run(args: argparse.Namespace) -> int:
         if not Path(bag).exists():
             raise FileNotFoundError(2, "No such file or directory", bag)
     if not args.rate > 0:
-        raise ValueError(f"--rate must be positive, got {args.rate}")
+        raise UserError(f"--rate must be positive, got {args.rate}")
     if args.wait < 0 or args.delay < 0:
-        raise ValueError("--wait and --delay must not be negative")
+        raise UserError("--wait and --delay must not be negative")
 
     from rosbags.rosbag2 import ReaderError
 
@@ -63,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         for bag in args.bags:  # before anything inflates a chunk, and before rclpy starts
             check_playable(bag)
     except BagError as exc:  # main reports ValueErrors as one-line errors
-        raise ValueError(str(exc)) from None
+        raise UserError(str(exc)) from None
 
     from tmaze_ros.replay import replay_bags
 
@@ -79,4 +81,4 @@ def run(args: argparse.Namespace) -> int:
         )
     except ReaderError as exc:  # a chunk corrupt in a way the check does not see
         which = args.bags[0] if len(args.bags) == 1 else "one of the bags"
-        raise ValueError(f"{which}: unreadable while playing it: {exc}") from None
+        raise UserError(f"{which}: unreadable while playing it: {exc}") from None

@@ -12,6 +12,7 @@ from tmaze_sim.task_config import TIMEOUT_STEPS
 
 if TYPE_CHECKING:  # the simulator compiles kernels: not on `tmaze --help`'s import path
     from tmaze_sim.rollout import Policy
+from tmaze_sim.errors import UserError
 
 
 def make_policy(route: list[int] | None, genome: str | None, n: int = 1) -> Policy:
@@ -25,7 +26,7 @@ def make_policy(route: list[int] | None, genome: str | None, n: int = 1) -> Poli
     from tmaze_controller.genome import load_genome
 
     if genome is None:
-        raise ValueError("a trial needs an oracle route or a genome file")
+        raise UserError("a trial needs an oracle route or a genome file")
     return RNNPolicy(np.repeat(load_genome(genome)[None], n, axis=0))
 
 
@@ -37,7 +38,7 @@ def run_trial(
 ) -> dict[str, Any]:
     """Outcome of one trial (`TrialOutcome.to_dict`) with the policy named first."""
     if steps < 1:
-        raise ValueError(f"--steps must be at least 1, got {steps}")
+        raise UserError(f"--steps must be at least 1, got {steps}")
     from tmaze_sim.batch import BatchSimulator
     from tmaze_sim.rollout import run_trials
 

@@ -21,6 +21,7 @@ from tmaze_sim.robot import N_ACCEL, N_IR
 
 if TYPE_CHECKING:  # the network compiles kernels: the command line's parser reads Ablation
     from tmaze_controller.network import RNNWeights
+from tmaze_sim.errors import UserError
 
 
 class Ablation(StrEnum):
@@ -56,14 +57,14 @@ def parse_ablation(value: str | Ablation) -> Ablation:
         return Ablation(value)
     except ValueError:
         names = ", ".join(a.value for a in Ablation)
-        raise ValueError(f"unknown ablation {value!r}; expected one of {names}") from None
+        raise UserError(f"unknown ablation {value!r}; expected one of {names}") from None
 
 
 def ablation_rngs(ablation_seed: int, trial_seeds: Sequence[int]) -> list[np.random.Generator]:
     """One Generator per batch row, seeded from (ablation_seed, that row's trial seed)."""
     seeds = [int(ablation_seed), *(int(s) for s in trial_seeds)]
     if min(seeds) < 0:
-        raise ValueError(f"ablation and trial seeds must be non-negative, got {seeds}")
+        raise UserError(f"ablation and trial seeds must be non-negative, got {seeds}")
     return [np.random.default_rng([seeds[0], s]) for s in seeds[1:]]
 
 

@@ -19,9 +19,10 @@ from tmaze_controller.ablation import (
 from tmaze_controller.avoidance import avoidance_wheel_speeds, task_reflex_tables, wheel_command
 from tmaze_controller.genome import N_INPUTS, N_NEURONS
 from tmaze_controller.network import rnn_step_joined, unpack_genomes
-from tmaze_controller.sensors import N_PROXIMITY, controller_inputs
+from tmaze_controller.sensors import controller_inputs
 from tmaze_sim.robot import DRIVER_WHEEL_DISTANCE as WHEEL_DISTANCE
 from tmaze_sim.robot import DRIVER_WHEEL_RADIUS as WHEEL_RADIUS
+from tmaze_sim.robot import N_IR
 from tmaze_sim.robot import twist_from_wheel_speeds as epuck_twist
 from tmaze_sim.task_config import TaskConfig
 
@@ -64,7 +65,7 @@ class Controller:
         self.reset(trial_seeds)
         # load (on a fresh install, compile: seconds) the reflex and command kernels now, rather
         # than inside the first control step
-        wheel_command(np.zeros((1, 2)), avoidance_wheel_speeds(np.zeros((1, N_PROXIMITY))))
+        wheel_command(np.zeros((1, 2)), avoidance_wheel_speeds(np.zeros((1, N_IR))))
 
     @property
     def n_rows(self) -> int:
@@ -92,6 +93,25 @@ class Controller:
             if self.ablation is Ablation.NONE
             else ablation_rngs(self.ablation_seed, self._trial_seeds)
         )
+
+    def reset_rows(self, rows: np.ndarray, trial_seeds: Sequence[int] | None = None) -> None:
+        """`reset` for these rows only, as when new trials start in them: R = 0 and their
+        ablation generators restarted (from their new trial seeds, one per row given, else their
+        previous ones); the other rows run on."""
+        rows = np.asarray(rows, np.int64).reshape(-1)
+        if trial_seeds is not None:
+            seeds = [int(s) for s in trial_seeds]
+            if len(seeds) != len(rows):
+                raise ValueError(f"need one trial seed per row reset ({len(rows)}), got {seeds}")
+            for row, seed in zip(rows.tolist(), seeds, strict=True):
+                self._trial_seeds[row] = seed
+        self._r[rows] = 0.0
+        self._u[rows] = 0.0
+        self.reflex_active[rows] = False
+        if self.ablation is not Ablation.NONE:
+            fresh = ablation_rngs(self.ablation_seed, [self._trial_seeds[r] for r in rows.tolist()])
+            for row, rng in zip(rows.tolist(), fresh, strict=True):
+                self._rngs[row] = rng
 
     def zero_state(self, rows: np.ndarray) -> None:
         """R = 0 in these rows only, as at a trial's start; the others and every ablation

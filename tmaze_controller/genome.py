@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tmaze_sim.errors import UserError
 from tmaze_sim.robot import CAMERA_HEIGHT, CAMERA_WIDTH, N_ACCEL, N_IR
 
 N_INPUTS = N_IR + N_ACCEL + CAMERA_WIDTH * CAMERA_HEIGHT  # 91: the sensors' values
@@ -40,7 +41,7 @@ JSON_LAYOUT = {
 SUFFIXES = (".npy", ".json")
 
 
-class GenomeError(ValueError):
+class GenomeError(UserError):
     """A genome (or genome file) that does not match the layout of docs/design.md §6.3."""
 
 
@@ -137,7 +138,7 @@ def _genome_from_json(path: Path) -> object:
     """The genome list of a tmaze-genome JSON document, checking its header."""
     try:
         document = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+    except ValueError as error:  # not UTF-8, not JSON, an integer past Python's digit limit
         raise GenomeError(f"genome file {path} is not valid JSON: {error}") from None
     except RecursionError:  # arrays or objects nested thousands deep: no genome is
         raise GenomeError(f"genome file {path} is nested too deep to be a genome") from None

@@ -71,6 +71,7 @@ from tmaze_evolver.validation import (
     validation_seeds,
     write_agent,
 )
+from tmaze_sim.errors import UserError
 from tmaze_sim.task_config import TaskConfig
 
 # The fast evaluator's throughput while evolving on the 2-core machine, as an upper bound of
@@ -223,7 +224,7 @@ def run_evolution(
     Returns one summary per run started, in run order.
     """
     if parallel_runs < 1:
-        raise ValueError(f"parallel_runs must be >= 1, got {parallel_runs}")
+        raise UserError(f"parallel_runs must be >= 1, got {parallel_runs}")
     runs_task = getattr(evaluator, "task", TaskConfig())
     if runs_task != config.task:
         raise ValueError(
@@ -497,14 +498,21 @@ def _csv_line(values: list[str]) -> str:
 
 def _truncate_csv(path: Path, generations_done: int) -> None:
     """Drop rows the checkpoint does not cover (written just before a kill), keeping the header."""
-    lines = path.read_text().splitlines(keepends=True) if path.is_file() else []
+    try:
+        lines = path.read_text().splitlines(keepends=True) if path.is_file() else []
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path}: not a generations.csv tmaze wrote ({exc})") from None
     if not lines or lines[0].rstrip("\n").split(",") != list(CSV_COLUMNS):
-        raise ValueError(f"{path} is missing or has an unexpected header; cannot resume into it")
+        raise UserError(f"{path} is missing or has an unexpected header; cannot resume into it")
     kept = [lines[0]]
     for line in lines[1:]:
         # Rows before the checkpoint's generation were complete when it was written.
         generation = line.split(",", 1)[0]
-        if generation.isdigit() and int(generation) < generations_done:
+        try:
+            earlier = generation.isdigit() and int(generation) < generations_done
+        except ValueError:  # more digits than int() converts: no generation a run reached
+            earlier = False
+        if earlier:
             kept.append(line)
     atomic_write_bytes(path, "".join(kept).encode())
 
@@ -512,7 +520,10 @@ def _truncate_csv(path: Path, generations_done: int) -> None:
 def _refuse_generations_without_checkpoint(path: Path) -> None:
     """Resuming a run whose generations.csv has rows but whose checkpoint is gone would restart
     it and overwrite them: refuse instead."""
-    lines = path.read_text().splitlines() if path.is_file() else []
+    try:
+        lines = path.read_text().splitlines() if path.is_file() else []
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path}: not a generations.csv tmaze wrote ({exc})") from None
     if len(lines) > 1:
         raise CheckpointError(
             f"{path} records {len(lines) - 1} generation(s) but {path.parent} has no checkpoint "
@@ -527,7 +538,7 @@ def _check_config_file(path: Path, this_run: dict[str, Any]) -> None:
     try:
         stored = migrate_config(read_json(path))
     except (OSError, ValueError) as exc:
-        raise ValueError(f"cannot read {path}: {exc}") from exc
+        raise UserError(f"cannot read {path}: {exc}") from exc
     if config_differences(stored, this_run):
         raise ConfigMismatchError(
             f"{path} belongs to a different configuration; differing keys: "

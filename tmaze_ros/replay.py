@@ -30,6 +30,7 @@ from tmaze_contract import topics as tp
 from tmaze_contract.topics import TopicSpec
 from tmaze_ros.interfaces import ros
 from tmaze_ros.nodes.recorder_node import CMD_VEL_TOPIC, RECORDABLE, message_class, qos_profile
+from tmaze_sim.errors import UserError
 
 if TYPE_CHECKING:
     from rclpy.node import Node
@@ -132,7 +133,7 @@ class Player:
         from rosgraph_msgs.msg import Clock
 
         if not rate > 0:
-            raise ValueError(f"rate must be positive, got {rate}")
+            raise UserError(f"rate must be positive, got {rate}")
         stop = stop or threading.Event()
         counts: dict[str, int] = {}
         with Reader(self.bag) as reader:

@@ -21,8 +21,7 @@ import mujoco
 import numpy as np
 from mujoco.batch import Batch
 
-from . import libm
-from . import robot as epuck
+from . import libm, robot
 from .events import RowEvents
 from .kernels import (
     AccelModel,
@@ -96,14 +95,14 @@ class BatchSimulator:
         # doors open and close per simulation through their collision bits and geom group
         self._door_geoms = np.array([self.model.geom(d).id for d in maze.door_names])
         self.ray_grid = self._ray_grid()
-        ir_noise = epuck.IR_TABLE_NOISE * task.ir_noise_scale
+        ir_noise = robot.IR_TABLE_NOISE * task.ir_noise_scale
         self._ir_model = IrModel(
-            table_distance=np.ascontiguousarray(epuck.IR_TABLE_DISTANCE),
-            table_raw=np.ascontiguousarray(epuck.IR_TABLE_RAW),
+            table_distance=np.ascontiguousarray(robot.IR_TABLE_DISTANCE),
+            table_raw=np.ascontiguousarray(robot.IR_TABLE_RAW),
             table_noise=np.ascontiguousarray(ir_noise),
-            raw_reversed=np.ascontiguousarray(epuck.IR_TABLE_RAW[::-1]),
-            distance_reversed=np.ascontiguousarray(epuck.IR_TABLE_DISTANCE[::-1]),
-            max_range=epuck.IR_MAX_RANGE,
+            raw_reversed=np.ascontiguousarray(robot.IR_TABLE_RAW[::-1]),
+            distance_reversed=np.ascontiguousarray(robot.IR_TABLE_DISTANCE[::-1]),
+            max_range=robot.IR_MAX_RANGE,
         )
         cam = self.camera
         self._cam = CameraShading(
@@ -115,15 +114,15 @@ class BatchSimulator:
             backing_grey=float(cam.backing_grey),
             floor_grey=float(cam.floor_grey),
             wall_height=float(cam.wall_height),
-            camera_z=float(epuck.CAMERA_POSITION[2]),
+            camera_z=float(robot.CAMERA_POSITION[2]),
             background_grey=BACKGROUND_GREY,
             shading_length=SHADING_LENGTH,
             pixel_noise=float(task.pixel_noise),
         )
-        self._accel = AccelModel(float(task.accel_noise), epuck.CONTROL_PERIOD, epuck.GRAVITY)
+        self._accel = AccelModel(float(task.accel_noise), robot.CONTROL_PERIOD, robot.GRAVITY)
         # IR rays look no further than the sensors' range: beyond it they read +inf
         self._ray_cutoffs = np.r_[
-            np.full(self.rays.n_ir, epuck.IR_MAX_RANGE),
+            np.full(self.rays.n_ir, robot.IR_MAX_RANGE),
             np.full(len(self.rays.origins) - self.rays.n_ir, np.inf),
         ]
         self._door_conaffinity = self.batch.expand("geom_conaffinity")
@@ -225,9 +224,9 @@ class BatchSimulator:
             raise ValueError(f"wheel speeds must have shape ({self.n}, 2), got {w.shape}")
         rows = np.asarray(ids, np.int64)
         # clip, twist and the three controls, and the velocity before the step, in one pass
-        low, high = epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX
+        low, high = robot.WHEEL_SPEED_MIN, robot.WHEEL_SPEED_MAX
         qvel, prev = self._qvel, self._prev_velocity
-        radius, axle = epuck.WHEEL_RADIUS, epuck.AXLE_LENGTH
+        radius, axle = robot.WHEEL_RADIUS, robot.AXLE_LENGTH
         if not apply_command(rows, w, low, high, radius, axle, self._ctrl, qvel, prev):
             raise ValueError("wheel speeds must be finite")
         # every simulation running (sorted unique ids): None spares the batch's id checks
@@ -286,9 +285,9 @@ class BatchSimulator:
     def _empty_readings(self) -> Readings:
         n = self.n
         return Readings(
-            ranges=np.full((n, epuck.N_IR), np.inf, np.float32),
-            accel=np.zeros((n, epuck.N_ACCEL)),
-            image=np.zeros((n, epuck.CAMERA_HEIGHT, epuck.CAMERA_WIDTH), np.uint8),
+            ranges=np.full((n, robot.N_IR), np.inf, np.float32),
+            accel=np.zeros((n, robot.N_ACCEL)),
+            image=np.zeros((n, robot.CAMERA_HEIGHT, robot.CAMERA_WIDTH), np.uint8),
             pose=np.zeros((n, 3)),
             twist=np.zeros((n, 2)),
         )

@@ -10,8 +10,9 @@ import math
 
 import numpy as np
 
-from . import robot as epuck
+from . import robot
 from .batch import Readings
+from .errors import UserError
 from .maze import DEFAULT_MAZE, Maze
 
 WAYPOINT_TOLERANCE = 0.02  # m
@@ -36,7 +37,7 @@ def max_laps(max_steps: int, maze: Maze = DEFAULT_MAZE) -> int:
         np.linalg.norm(np.diff([maze.spec.home, *lap_waypoints(maze, a)], axis=0), axis=1).sum()
         for a in (1, 2, 3, 4)
     )
-    return int(np.ceil(max_steps * MAX_FORWARD * epuck.CONTROL_PERIOD / shortest))
+    return int(np.ceil(max_steps * MAX_FORWARD * robot.CONTROL_PERIOD / shortest))
 
 
 class OraclePolicy:
@@ -45,7 +46,7 @@ class OraclePolicy:
     def __init__(self, orders: list[list[int]], maze: Maze = DEFAULT_MAZE) -> None:
         for order in orders:
             if not order or any(a not in (1, 2, 3, 4) for a in order):
-                raise ValueError(f"a route is a list of reward arms 1..4, got {order}")
+                raise UserError(f"a route is a list of reward arms 1..4, got {order}")
         self.paths = [np.array([p for a in o for p in lap_waypoints(maze, a)]) for o in orders]
         self.index = np.zeros(len(orders), np.int64)
 
@@ -69,5 +70,5 @@ class OraclePolicy:
             turn = math.atan2(ty - y, tx - x) - yaw
             err = math.atan2(math.sin(turn), math.cos(turn))  # wrapped to (-pi, pi]
             v = MAX_FORWARD * max(0.0, math.cos(err)) ** 4
-            out[row] = epuck.wheel_speeds_from_twist(v, TURN_GAIN * err)
-        return np.clip(out, epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX)
+            out[row] = robot.wheel_speeds_from_twist(v, TURN_GAIN * err)
+        return np.clip(out, robot.WHEEL_SPEED_MIN, robot.WHEEL_SPEED_MAX)
