@@ -414,8 +414,8 @@ def test_a_deeply_nested_event_does_not_end_controller_or_recorder(graph):
 def test_lockstep_recovers_when_the_answer_is_lost(graph, monkeypatch):
     """Failure 3: a flood pushed the controller's answer out of the simulator's queue, and the
     controller ignored the re-sent readings, so sim time froze for good. Here the answer is
-    pushed out deterministically: the controller answers, then 30 stray commands arrive before
-    the simulator takes its queue (depth 10)."""
+    pushed out deterministically: the controller answers, then more stray commands than the
+    simulator's queue holds (T.INPUT_QUEUE_DEPTH) arrive before it takes its queue."""
     g = graph
     monkeypatch.setattr(sim_module, "LOCKSTEP_RESEND_S", 0.1)
     sim_ex = SingleThreadedExecutor(context=g.sim.node.context)
@@ -428,11 +428,11 @@ def test_lockstep_recovers_when_the_answer_is_lost(graph, monkeypatch):
         sec, ns = divmod(stamp, 10**9)
         assert spin_until(g.ex, lambda: g.ctl._last_stamp_ns == stamp)  # answered, not taken
         flood = JointState(name=["left_wheel_joint", "right_wheel_joint"], velocity=[1.0, 1.0])
-        for k in range(30):
+        for k in range(T.INPUT_QUEUE_DEPTH + 30):
             g.hostile.pubs["wheel_velocities"].publish(set_stamp(flood, sec + 100 + k, ns))
-        spin_for(sim_ex, 0.05)
+        spin_for(sim_ex, 0.5)
         assert g.sim.time_ns == stamp  # the answer was lost: no step
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 60  # first the strays are drained, one per spin_once
         while g.sim.running and time.monotonic() < deadline:
             sim_ex.spin_once(timeout_sec=0.005)
             g.ex.spin_once(timeout_sec=0.005)

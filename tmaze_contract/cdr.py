@@ -3,6 +3,7 @@ publishes raw and a bag stores, the same either way."""
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import cache
@@ -31,6 +32,19 @@ def deserialize(data: bytes | memoryview, kind: type[M]) -> M:
     if not isinstance(msg, kind):
         raise TypeError(f"{kind.__msgtype__} read as {type(msg).__name__}, not {kind.__name__}")
     return msg
+
+
+def cdr_stamp_ns(data: bytes | memoryview) -> int:
+    """The leading builtin_interfaces/Time of a CDR message (after its encapsulation header: a
+    header's stamp, a /clock's time), read without decoding the rest; ValueError if the message
+    is too short or the time is before 1970 (a log time is unsigned)."""
+    if len(data) < 12:
+        raise ValueError(f"{len(data)} bytes, too short for a stamped message")
+    little = data[1] & 1  # CDR_LE = 0x0001, CDR_BE = 0x0000
+    sec, nanosec = struct.unpack_from("<iI" if little else ">iI", data, 4)
+    if sec < 0:
+        raise ValueError(f"negative stamp ({sec} s)")
+    return sec * 1_000_000_000 + nanosec
 
 
 @dataclass(frozen=True)

@@ -78,6 +78,10 @@ CLOCK_QOS = QosProfile(reliability="best_effort", depth=1)
 # Requests queued per service of every node (rclpy keeps 10): a burst of 150 asynchronous calls
 # at once is answered whole.
 SERVICE_QUEUE_DEPTH = 256
+# Subscriber-side history of what a lockstep step waits for (readings, their answer, events):
+# at 2000 messages a second a flood on the same topic fills 10 in 5 ms, less than a loaded
+# machine deschedules a process for, and the message awaited was pushed out (issue 28).
+INPUT_QUEUE_DEPTH = 1000
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cache
 from types import ModuleType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # the real types, for the checker only: rclpy loads on the first ros() call
     from collections.abc import Callable
@@ -60,6 +60,7 @@ class Ros:
     SignalHandlerOptions: type[SignalHandlerOptions]
     SingleThreadedExecutor: type[SingleThreadedExecutor]
     parameter_value_to_python: Callable[[ParameterValue], AllowableParameterValue]
+    deserialize_message: Callable[[bytes, type], Any]  # rclpy.serialization's
     # rcl_interfaces
     FloatingPointRange: type[FloatingPointRange]
     GetParameters: type[GetParameters]
@@ -107,6 +108,7 @@ def ros() -> Ros:
     from rclpy.node import Node
     from rclpy.parameter import Parameter, parameter_value_to_python
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import deserialize_message
     from rclpy.signals import SignalHandlerOptions
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import CameraInfo, Image, Imu, JointState, Range
@@ -130,6 +132,7 @@ def ros() -> Ros:
         SignalHandlerOptions=SignalHandlerOptions,
         SingleThreadedExecutor=SingleThreadedExecutor,
         parameter_value_to_python=parameter_value_to_python,
+        deserialize_message=deserialize_message,
         # rcl_interfaces
         FloatingPointRange=FloatingPointRange,
         GetParameters=GetParameters,

@@ -299,11 +299,11 @@ class ControllerNode:
             ros.String,
             T.relative(T.EVENTS_TOPIC),
             guard("task/events", self._on_event),
-            QUEUE_DEPTH,
+            T.INPUT_QUEUE_DEPTH,
         )
         # Free-running, only the latest reading of each sensor counts (a 640x480 frame queued
         # behind newer ones is stale); lockstep must not drop one.
-        depth = QUEUE_DEPTH if self.lockstep else 1
+        depth = T.INPUT_QUEUE_DEPTH if self.lockstep else 1
         subscriptions = [
             self.node.create_subscription(
                 ros.Range, topic, guard(topic, partial(self._on_range, index)), depth

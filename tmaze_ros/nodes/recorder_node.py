@@ -54,7 +54,6 @@ import argparse
 import dataclasses
 import importlib
 import os
-import struct
 import sys
 from collections.abc import Iterable, Mapping, Sequence
 from enum import Enum
@@ -67,7 +66,7 @@ from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__String as CdrString
 from tmaze_analysis.bag import BagError, BagWriter, typestore
 from tmaze_contract import scene
 from tmaze_contract import topics as tp
-from tmaze_contract.cdr import deserialize
+from tmaze_contract.cdr import cdr_stamp_ns, deserialize
 from tmaze_contract.topics import TOPICS, TopicSpec
 from tmaze_ros.entry import NodeFailureError, node_main
 from tmaze_ros.guard import ThrottledLog
@@ -126,18 +125,6 @@ def log_time_kind(spec: TopicSpec) -> LogTime:
     _, fields = typestore().fielddefs[spec.msgtype]
     first = fields[0][1][1] if fields else None
     return LogTime.STAMP if first in _STAMP_TYPES else LogTime.LATEST
-
-
-def cdr_stamp_ns(data: bytes | memoryview) -> int:
-    """The leading builtin_interfaces/Time of a CDR message (after its encapsulation header);
-    ValueError if the message is too short or the time is before 1970 (a log time is unsigned)."""
-    if len(data) < 12:
-        raise ValueError(f"{len(data)} bytes, too short for a stamped message")
-    little = data[1] & 1  # CDR_LE = 0x0001, CDR_BE = 0x0000
-    sec, nanosec = struct.unpack_from("<iI" if little else ">iI", data, 4)
-    if sec < 0:
-        raise ValueError(f"negative stamp ({sec} s)")
-    return sec * 1_000_000_000 + nanosec
 
 
 class SimClock:

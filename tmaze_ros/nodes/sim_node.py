@@ -18,7 +18,9 @@ m/s) or of the wrong length is refused with a warning and stops the wheels; in l
 then runs with the wheels stopped, so an episode never hangs on it. In lockstep only a
 JointState answering the readings last sent steps the world (a cmd_vel carries no stamp, so it
 cannot say which readings it answers); readings nobody answers are sent again every 0.5 s, with a
-warning from the third time on.
+warning from the third time on. Commands are taken raw, 1000 deep: in lockstep any other stamp
+is dropped before it is decoded, so a flood of them (2000 a second) neither pushes the answer out
+of the queue nor starves the loop.
 
 No callback ends the node on bad data: whatever one raises is logged and the message dropped,
 and repeated warnings of one kind are logged at most once a second with a count (tmaze_ros.guard).
@@ -50,6 +52,7 @@ import numpy as np
 
 from tmaze_contract import scene
 from tmaze_contract import topics as T  # noqa: N812
+from tmaze_contract.cdr import cdr_stamp_ns
 from tmaze_contract.urdf import epuck_urdf
 from tmaze_ros import interfaces
 from tmaze_ros.entry import node_main
@@ -163,10 +166,22 @@ class SimNode:
         self.pub_clock = n.create_publisher(ros.Clock, T.CLOCK_TOPIC, clock_qos)
         self._create_scene_publishers()
         guard = partial(guarded, self.log)
+        # Raw, so that in lockstep a command that answers nothing is dropped unread (a flood of
+        # them at 2000 Hz must not starve the one awaited), and deep (T.INPUT_QUEUE_DEPTH).
         n.create_subscription(
-            ros.JointState, rel(T.WHEEL_TOPIC), guard("wheel_velocities", self._on_wheels), depth
+            ros.JointState,
+            rel(T.WHEEL_TOPIC),
+            guard("wheel_velocities", self._on_wheels_raw),
+            T.INPUT_QUEUE_DEPTH,
+            raw=True,
         )
-        n.create_subscription(ros.Twist, "cmd_vel", guard("cmd_vel", self._on_cmd_vel), depth)
+        n.create_subscription(
+            ros.Twist,
+            "cmd_vel",
+            guard("cmd_vel", self._on_cmd_vel_raw),
+            T.INPUT_QUEUE_DEPTH,
+            raw=True,
+        )
         services = ros.QoSProfile(depth=T.SERVICE_QUEUE_DEPTH)
         n.create_service(
             ros.Trigger,
@@ -381,6 +396,35 @@ class SimNode:
         return response
 
     # --- commands ------------------------------------------------------------------------
+    def _on_wheels_raw(self, data: bytes) -> None:
+        """wheel_velocities as CDR: in lockstep only the one stamped like the readings last sent
+        is read (a stamp is the first 8 bytes); any other is an old answer, a duplicate or not
+        ours (a later stamp, warned about), and costs no decoding."""
+        if self.lockstep:
+            try:
+                stamp = cdr_stamp_ns(data)
+            except ValueError:
+                return  # no stamp of ours
+            if stamp > self.time_ns:  # no late answer of ours: a stray publisher's
+                self.log.warning(
+                    "wheel_velocities",
+                    f"wheel_velocities stamped {stamp} ns, after the readings last sent "
+                    f"({self.time_ns} ns), answers nothing: dropped",
+                )
+            if not self.running or stamp != self.time_ns:
+                return
+        self._on_wheels(self.ros.deserialize_message(data, self.ros.JointState))
+
+    def _on_cmd_vel_raw(self, data: bytes) -> None:
+        if self.lockstep:
+            self.log.warning(
+                "cmd_vel lockstep",
+                "cmd_vel ignored: in lockstep the simulator steps on the wheel_velocities "
+                "answering its readings (a Twist has no stamp); run it free-running for cmd_vel",
+            )
+            return
+        self._on_cmd_vel(self.ros.deserialize_message(data, self.ros.Twist))
+
     def _on_wheels(self, msg: JointState) -> None:
         problem = command_problem(msg.name, msg.velocity)
         stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
@@ -396,13 +440,6 @@ class SimNode:
         wheels, problem = twist_command(msg.linear.x, msg.angular.z)
         if problem:
             self.log.warning("cmd_vel", f"cmd_vel refused ({problem}): wheels stopped")
-        if self.lockstep:
-            self.log.warning(
-                "cmd_vel lockstep",
-                "cmd_vel ignored: in lockstep the simulator steps on the wheel_velocities "
-                "answering its readings (a Twist has no stamp); run it free-running for cmd_vel",
-            )
-            return
         self._command(wheels, None)
 
     def _command(self, wheels: np.ndarray, stamp_ns: int | None) -> None:
