@@ -9,6 +9,7 @@ deadlines for the test, not speed requirements."""
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -21,6 +22,9 @@ import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
+from tf_frames import bag_frames, unreachable  # noqa: E402
+
+from tmaze_contract.cdr import typestore  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 DRIVER_PERIOD_S = 0.064  # the driver's PERIOD_MS
@@ -241,7 +245,8 @@ def test_a_namespaced_controller_from_the_shipped_file_drives_a_namespaced_epuck
 def test_a_real_robot_recording_holds_its_images_and_analyses_as_one_trial(ros_context, tmp_path):
     """robot:=real record:=BAG namespace:=/epuck, node by node as the launch file starts them:
     the recorder takes the controller's camera remap, so the bag holds the driver's images; it
-    holds no simulator sensor poses; and `tmaze analyze` makes the per-trial figures of the one
+    holds the real robot's frames (the driver's, not the simulator's sensor poses), in which
+    every frame a message names is found; and `tmaze analyze` makes the per-trial figures of the one
     trial, saying that it takes the driver's odometry origin for the maze frame."""
     from rosbags.rosbag2 import Reader
 
@@ -260,7 +265,7 @@ def test_a_real_robot_recording_holds_its_images_and_analyses_as_one_trial(ros_c
                 str(bag),
                 *ros,
                 "-p",
-                "sensor_frames:=false",
+                "sensor_frames:=epuck_ros2",  # as the launch starts it with robot:=real
             ],
             env=os.environ,
             stdout=log,
@@ -299,7 +304,22 @@ def test_a_real_robot_recording_holds_its_images_and_analyses_as_one_trial(ros_c
         counts = {c.topic: c.msgcount for c in reader.connections}
     assert counts.get("/epuck/image_raw", 0) > 0, counts
     assert counts.get("/epuck/rnn/activity", 0) > 0 and counts.get("/epuck/odom", 0) > 0, counts
-    assert not counts.get("/tf_static"), "the simulator's sensor poses in a real robot's bag"
+    # the real robot's frames, as its driver sends them (ps0 at -15 deg, not the simulator's
+    # -17.2), and every frame the bag's messages name found through them, the images' too
+    assert counts.get("/tf_static") == 1 and counts.get("/tf", 0) > 0, counts
+    _, named = bag_frames(bag)
+    assert {"ps0", "pipuck_image_raw", "odom", "base_link"} <= named
+    assert not unreachable(bag), unreachable(bag)
+    with Reader(bag) as reader:
+        (static,) = [c for c in reader.connections if c.topic == "/tf_static"]
+        (_, _, raw), *_ = reader.messages(connections=[static])
+    ps0 = next(
+        t
+        for t in typestore().deserialize_cdr(raw, static.msgtype).transforms
+        if t.child_frame_id == "ps0"
+    )
+    yaw = 2 * math.atan2(ps0.transform.rotation.z, ps0.transform.rotation.w)
+    assert math.isclose(math.degrees(yaw), -15.0, abs_tol=1e-9)
 
     result = subprocess.run(
         [

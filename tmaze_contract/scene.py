@@ -28,7 +28,7 @@ from tmaze_sim.scene import (
     Transform,
     maze_markers,
     odom_transform,
-    sensor_transforms,
+    robot_transforms,
 )
 
 if TYPE_CHECKING:
@@ -98,9 +98,10 @@ def prefixed(transforms: Sequence[Transform], prefix: str) -> list[Transform]:
     ]
 
 
-def tf_static_cdr(stamp_ns: int, prefix: str = "") -> bytes:
-    """/tf_static: base_link -> every sensor (their frames after ``prefix``)."""
-    return tf_cdr(prefixed(sensor_transforms(), prefix), stamp_ns)
+def tf_static_cdr(stamp_ns: int, prefix: str = "", robot: str = "sim") -> bytes:
+    """/tf_static: base_link -> every sensor of ``robot`` (tmaze_sim.scene.ROBOTS: the
+    simulator's poses, or the epuck_ros2 driver's frames), their frames after ``prefix``."""
+    return tf_cdr(prefixed(robot_transforms(robot), prefix), stamp_ns)
 
 
 @cache

@@ -1,8 +1,9 @@
 """The e-puck as a URDF, for `robot_description` (RViz's RobotModel, Foxglove's 3-D panel).
 
-Made from the same poses as /tf_static (tmaze_sim.scene.sensor_transforms): base_link, a body
-cylinder with its wheels, and one fixed joint per sensor frame (ps0..ps7, camera,
-camera_optical, imu), every frame after ``prefix`` as sim_node's `frame_prefix` sets it. All
+Made from the same poses as /tf_static (tmaze_sim.scene.robot_transforms): base_link, a body
+cylinder with its wheels, and one fixed joint per sensor frame (the simulator's ps0..ps7,
+camera, camera_optical, imu; or a real robot's, as the epuck_ros2 driver names them), every
+frame after ``prefix`` as sim_node's `frame_prefix` sets it. All
 joints are fixed (the wheels are drawn on the body), so the frames need no joint_states: where
 robot_state_publisher runs it publishes /tf_static from this, and where it does not, the same
 transforms come from sim_node or the bag.
@@ -14,7 +15,7 @@ import math
 from xml.sax.saxutils import quoteattr
 
 from tmaze_sim import robot as epuck
-from tmaze_sim.scene import BASE_FRAME, Transform, sensor_transforms
+from tmaze_sim.scene import BASE_FRAME, Transform, robot_transforms
 
 BODY_HEIGHT = 0.05  # m: the e-puck's shell, drawn from the floor up
 ROBOT_NAME = "epuck"
@@ -44,8 +45,9 @@ def _joint(tf: Transform, prefix: str) -> str:
     )
 
 
-def epuck_urdf(prefix: str = "") -> str:
-    """The URDF text of the e-puck, its frames after ``prefix``."""
+def epuck_urdf(prefix: str = "", robot: str = "sim") -> str:
+    """The URDF text of the e-puck, its frames those of ``robot`` (tmaze_sim.scene.ROBOTS: the
+    simulator's sensor poses, or the epuck_ros2 driver's frames) after ``prefix``."""
     wheel_z = epuck.WHEEL_RADIUS
     wheels = "".join(
         "    <visual>\n"
@@ -67,7 +69,7 @@ def epuck_urdf(prefix: str = "") -> str:
         f"{wheels}"
         "  </link>\n"
     )
-    joints = "".join(_joint(tf, prefix) for tf in sensor_transforms())
+    joints = "".join(_joint(tf, prefix) for tf in robot_transforms(robot))
     return (
         '<?xml version="1.0"?>\n'
         f"<robot name={quoteattr(prefix + ROBOT_NAME)}>\n{body}{joints}</robot>\n"

@@ -26,6 +26,16 @@ DRIVER_WHEEL_RADIUS = 0.02
 DRIVER_MOTOR_STEP = 0.0068  # rad/s per motor speed unit
 DRIVER_MAX_MOTOR_STEPS = 1108
 
+# Where the epuck_ros2 driver's /tf_static puts the sensors (its driver.cpp): every IR and light
+# sensor on one circle of 0.035 m at z = 0, at multiples of 15 deg, the three ground sensors and
+# the time-of-flight sensor at the front; a schematic, not the body's geometry (docs/design.md
+# §4.2), but the frames its messages name. Its camera node names its images pipuck_image_raw
+# and sends no transform for that frame.
+DRIVER_SENSOR_RADIUS = 0.035
+DRIVER_IR_YAW_DEG = (-15.0, -45.0, -90.0, -150.0, 150.0, 90.0, 45.0, 15.0)
+DRIVER_GROUND_SENSORS = 3
+DRIVER_CAMERA_FRAME = "pipuck_image_raw"
+
 CONTROL_PERIOD = 0.064  # s (the physics substeps: mjcf.PHYSICS)
 GRAVITY = 9.81
 N_ACCEL = 3  # accelerometer axes x, y, z

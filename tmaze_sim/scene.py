@@ -91,6 +91,55 @@ def sensor_transforms() -> tuple[Transform, ...]:
     return (*ir, camera, optical, imu)
 
 
+def driver_transforms() -> tuple[Transform, ...]:
+    """The real e-puck's frames as the epuck_ros2 driver's /tf_static has them (tmaze_sim.robot:
+    base_link -> ps0..ps7, ls0..ls7, gs0..gs2, tof, laser_scanner), and base_link -> the camera
+    node's image frame, which it names but sends no transform for: at the camera, REP 103's
+    optical orientation."""
+    r = epuck.DRIVER_SENSOR_RADIUS
+    out = []
+    for kind in ("ps", "ls"):
+        for i, deg in enumerate(epuck.DRIVER_IR_YAW_DEG):
+            a = math.radians(deg)
+            out.append(
+                Transform(
+                    BASE_FRAME,
+                    f"{kind}{i}",
+                    (r * math.cos(a), r * math.sin(a), 0.0),
+                    yaw_quaternion(a),
+                )
+            )
+    for i in range(epuck.DRIVER_GROUND_SENSORS):
+        a = math.radians(epuck.DRIVER_IR_YAW_DEG[i])  # the driver turns them like ps0..ps2
+        out.append(
+            Transform(BASE_FRAME, f"gs{i}", (r - 0.005, 0.009 - i * 0.009, 0.0), yaw_quaternion(a))
+        )
+    out.append(Transform(BASE_FRAME, "tof", (r, 0.0, 0.0), yaw_quaternion(0.0)))
+    out.append(Transform(BASE_FRAME, "laser_scanner", (0.0, 0.0, 0.0), yaw_quaternion(0.0)))
+    out.append(
+        Transform(
+            BASE_FRAME,
+            epuck.DRIVER_CAMERA_FRAME,
+            _vector(epuck.CAMERA_POSITION),
+            OPTICAL_ROTATION,
+        )
+    )
+    return tuple(out)
+
+
+ROBOTS = ("sim", "epuck_ros2")
+"""Whose frames: the simulator's sensor poses, or the epuck_ros2 driver's."""
+
+
+def robot_transforms(robot: str = "sim") -> tuple[Transform, ...]:
+    """base_link -> every sensor frame of ``robot`` (one of ROBOTS); ValueError otherwise."""
+    if robot == "sim":
+        return sensor_transforms()
+    if robot == "epuck_ros2":
+        return driver_transforms()
+    raise ValueError(f"robot must be one of {', '.join(ROBOTS)}, got {robot!r}")
+
+
 @dataclass(frozen=True)
 class MarkerSpec:
     """The fields of one visualization_msgs/Marker that the maze uses (frame: odom)."""

@@ -73,6 +73,7 @@ from tmaze_ros.guard import ThrottledLog
 from tmaze_ros.params import descriptor
 from tmaze_sim.events import count_field, parse_event
 from tmaze_sim.robot import CONTROL_PERIOD
+from tmaze_sim.scene import ROBOTS
 
 if TYPE_CHECKING:
     from rclpy.context import Context
@@ -99,6 +100,8 @@ DEFAULT_TOPICS: tuple[str, ...] = tuple(
     name if name in GLOBAL_TOPICS else name.lstrip("/") for name in RECORDABLE
 )
 CONTROL_PERIOD_NS = round(CONTROL_PERIOD * 1e9)
+SENSOR_FRAMES = (*ROBOTS, "none")
+"""Whose /tf_static a bag gets where tf2_msgs is missing (the `sensor_frames` parameter)."""
 # Reader-side history per topic: about 3 s of a free-running sim at 20x real time, so a recorder
 # that stalls briefly (a chunk being compressed) loses nothing.
 SUBSCRIPTION_DEPTH = 1000
@@ -236,12 +239,17 @@ class Recorder:
         topics: Iterable[str] = DEFAULT_TOPICS,
         overwrite: bool = False,
         max_duration_s: float | None = MAX_BAG_DURATION_S,
-        sensor_frames: bool = True,
+        sensor_frames: str = "sim",
     ) -> None:
         """Open the bag (BagError if it exists and not ``overwrite``) and subscribe; a new .mcap
         file every ``max_duration_s`` of log time (None: one file). Without tf2_msgs,
-        ``sensor_frames`` writes /tf_static from the simulator's sensor poses (a real robot's
-        differ: False leaves /tf_static to its driver)."""
+        ``sensor_frames`` says whose /tf_static the bag gets with its first /odom (SENSOR_FRAMES:
+        the simulator's sensor poses, the epuck_ros2 driver's frames, or none)."""
+        if sensor_frames not in SENSOR_FRAMES:
+            raise ValueError(
+                f"sensor_frames must be one of {', '.join(SENSOR_FRAMES)}, got {sensor_frames!r}"
+            )
+        self._robot_frames = sensor_frames
         from rclpy.node import Node
 
         given = list(topics)
@@ -273,13 +281,16 @@ class Recorder:
             self._release()
             raise
         # Without tf2_msgs (no wheel on the package index) /tf cannot be subscribed: the bag
-        # gets it from /odom (odom -> base_link at each pose) and /tf_static from the robot's
-        # sensor poses with the first /odom, as tmaze demo writes them.
+        # gets it from /odom (odom -> base_link at each pose) and /tf_static with the first
+        # /odom: the simulator's sensor poses, as tmaze demo writes them, or a real robot's
+        # frames as its driver sends them (prefixed like the odometry's frames).
         names = {spec.name for spec in specs}
         self._derive_tf = scene.TF_TYPE in {s.msgtype for s in specs} and not _has_type(
             scene.TF_TYPE
         )
-        self._tf_static_due = self._derive_tf and sensor_frames and scene.TF_STATIC_TOPIC in names
+        self._tf_static_due = (
+            self._derive_tf and sensor_frames != "none" and scene.TF_STATIC_TOPIC in names
+        )
         self._tf_from_odom = self._derive_tf and {scene.TF_TOPIC, tp.ODOM_TOPIC} <= names
         try:
             for spec in specs:
@@ -338,7 +349,8 @@ class Recorder:
             self._tf_static_due = False
             tf_static = self._names[scene.TF_STATIC_TOPIC]
             prefix = scene.odom_frame_prefix(odom)
-            self.bag.write(tf_static, scene.tf_static_cdr(log_time, prefix), log_time)
+            cdr = scene.tf_static_cdr(log_time, prefix, self._robot_frames)
+            self.bag.write(tf_static, cdr, log_time)
         if self._tf_from_odom:
             self.bag.write(self._names[scene.TF_TOPIC], scene.odom_tf_cdr_from_odom(odom), log_time)
 
@@ -433,12 +445,13 @@ class RecorderNode:
                     floats=(0.0, 1e9),
                 )
             )
-            sensor_frames = bool(
+            sensor_frames = str(
                 declare(
                     "sensor_frames",
-                    True,
-                    "without tf2_msgs, /tf_static from the simulator's sensor poses (false on a "
-                    "real robot, whose driver has its own)",
+                    "sim",
+                    "without tf2_msgs, whose /tf_static the bag gets: sim (the simulator's "
+                    "sensor poses), epuck_ros2 (a real robot's frames, as its driver sends "
+                    "them) or none",
                 )
             )
             if not output:
