@@ -60,6 +60,7 @@ setup(
             "controller_node = tmaze_ros.nodes.controller_node:main",
             "evolver_node = tmaze_ros.nodes.evolver_node:main",
             "recorder_node = tmaze_ros.nodes.recorder_node:main",
+            "description_node = tmaze_ros.nodes.description_node:main",
         ],
     },
 )

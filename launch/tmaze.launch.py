@@ -16,6 +16,12 @@ is the double 2.0. `use_sim_time` (default true) applies to the controller and t
 the simulator; sim_node publishes /clock and never runs on it, and on the real robot every node
 runs on the wall clock.
 
+The robot model: the e-puck's URDF (the simulator's sensor poses, or on robot:=real the
+epuck_ros2 driver's frames and its camera's image frame) latched on `robot_description`, with
+its fixed joints on /tf_static, by robot_state_publisher where it is installed, else by tmaze's
+description_node (the same, without robot_state_publisher; /tf_static needs tf2_msgs); sim_node
+then leaves both to it (`robot_description:=false`).
+
 Every node is needed for what was asked (the world, the controller, the bag), so when any one
 exits, a bad argument such as `max_steps:=-3` among the reasons, the launch shuts down (the
 others get SIGINT: the controller stops the robot, the recorder finishes its bag).
@@ -30,6 +36,7 @@ from launch.substitutions import LaunchConfiguration
 
 PACKAGE = "tmaze"
 REAL_ROBOT_PARAMS = "epuck_real.yaml"
+ROBOT_STATE_PUBLISHER = "robot_state_publisher"
 # The epuck_ros2 camera node publishes `image_raw` (relative: under the driver's namespace).
 REAL_ROBOT_REMAPS = [("camera/image_raw", "image_raw")]
 # In a namespace each robot has a clock of its own (/robot1/clock): sim_node publishes /clock,
@@ -66,6 +73,43 @@ def share_directory() -> Path:
     from ament_index_python.packages import get_package_share_directory
 
     return Path(get_package_share_directory(PACKAGE))
+
+
+def has_package(name: str) -> bool:
+    """Whether the ROS package ``name`` is installed (in the ament index)."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+    try:
+        get_package_share_directory(name)
+    except PackageNotFoundError:
+        return False
+    return True
+
+
+def robot_model(robot: str, prefix: str, files: list, common: dict) -> object:
+    """The node that latches the robot's URDF and its fixed frames: robot_state_publisher where
+    it exists, else tmaze's description_node (the same topics); ``files`` and ``common`` (the
+    parameter files, namespace, remaps) as every node's."""
+    from launch_ros.actions import Node
+
+    from tmaze_contract.urdf import epuck_urdf
+
+    if has_package(ROBOT_STATE_PUBLISHER):
+        return Node(
+            package=ROBOT_STATE_PUBLISHER,
+            executable=ROBOT_STATE_PUBLISHER,
+            name=ROBOT_STATE_PUBLISHER,
+            # the frames are prefixed in the URDF itself, as sim_node's own would be
+            parameters=[*files, {"robot_description": epuck_urdf(prefix, robot)}],
+            **common,
+        )
+    return Node(
+        package=PACKAGE,
+        executable="description_node",
+        name="tmaze_description",
+        parameters=[*files, {"robot": robot, "frame_prefix": prefix}],
+        **common,
+    )
 
 
 def nodes(context: object) -> list:
@@ -106,7 +150,9 @@ def nodes(context: object) -> list:
         )
     ]
     if not real:
+        # the robot model comes from robot_model() below, so each frame has one publisher
         sim = pick("lockstep", "real_time_factor", "trial_seed", "max_steps")
+        sim["robot_description"] = False
         actions.insert(
             0,
             Node(
@@ -126,15 +172,23 @@ def nodes(context: object) -> list:
                 name="tmaze_recorder",
                 parameters=[
                     *files,
-                    # the driver's own frames, not the simulator's sensor poses
+                    # without tf2_msgs the bag's /tf_static: the driver's frames on a real robot
                     {"output": value["record"], "use_sim_time": use_sim_time}
-                    | ({"sensor_frames": False} if real else {}),
+                    | ({"sensor_frames": "epuck_ros2"} if real else {}),
                 ],
                 # the camera's remap too: the bag records the images as the controller sees them
                 remappings=remaps,
                 **common,
             )
         )
+    from tmaze_contract.scene import frame_prefix
+
+    # the driver names its frames without a prefix; a simulator's carry its namespace's
+    prefix = "" if real else frame_prefix(value["namespace"])
+    model = robot_model(
+        "epuck_ros2" if real else "sim", prefix, files, common | {"remappings": remaps}
+    )
+    actions.append(model)
     return [*actions, *(shutdown_when_it_exits(node) for node in actions)]
 
 

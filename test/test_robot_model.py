@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tf_frames import bag_frames, unreachable
 
 from tmaze_contract import topics as tp
-from tmaze_contract.cdr import typestore
 from tmaze_contract.urdf import epuck_urdf, rpy
 from tmaze_sim.scene import sensor_transforms
 
@@ -77,8 +77,6 @@ def test_the_optical_frame_looks_along_the_cameras_x_axis_with_y_down():
 
 
 def test_every_frame_a_demo_bag_names_is_in_its_tf_tree(tmp_path):
-    from rosbags.rosbag2 import Reader
-
     from tmaze_analysis.bag import write_trial_bag
     from tmaze_controller.genome import load_genome
     from tmaze_study.demo import run_demo_trials
@@ -86,31 +84,9 @@ def test_every_frame_a_demo_bag_names_is_in_its_tf_tree(tmp_path):
     genome = load_genome(REPO / "config/example_genome.json")
     demo = run_demo_trials(genome, np.array([3]), 20, nthread=1, progress=False)
     bag = write_trial_bag(tmp_path / "demo", demo.trial(0))
-    ts = typestore()
-    parents: dict[str, str] = {}
-    named: set[str] = set()
-    with Reader(bag) as reader:
-        for connection, _, raw in reader.messages():
-            msg = ts.deserialize_cdr(raw, connection.msgtype)
-            if connection.topic in ("/tf", "/tf_static"):
-                parents |= {t.child_frame_id: t.header.frame_id for t in msg.transforms}
-            elif connection.msgtype == "sensor_msgs/msg/JointState":
-                continue  # wheel speeds and activities: no place in space, no frame
-            elif hasattr(msg, "header"):
-                named.add(msg.header.frame_id)
-                named |= {msg.child_frame_id} if hasattr(msg, "child_frame_id") else set()
-            elif hasattr(msg, "markers"):
-                named |= {m.header.frame_id for m in msg.markers}
+    parents, named = bag_frames(bag)
     assert {tp.CAMERA_OPTICAL_FRAME, "ps0", "imu", "odom", "base_link"} <= named
-
-    def root(frame: str) -> str:
-        for _ in range(len(parents) + 1):
-            if frame not in parents:
-                return frame
-            frame = parents[frame]
-        raise AssertionError(f"a cycle in the tf tree at {frame}")
-
-    assert {f: root(f) for f in named} == dict.fromkeys(named, "odom")
+    assert not unreachable(bag)
     urdf_links = {link.get("name") for link in ET.fromstring(epuck_urdf()).iter("link")}
     assert set(parents) - {"base_link"} <= urdf_links
 
@@ -160,3 +136,58 @@ def test_sim_node_publishes_its_robot_description_and_camera_info(ros_context, t
     fx = info.k[0]
     assert fx == info.k[4] and math.isclose(2 * math.atan(info.width / 2 / fx), 0.84)
     assert (info.k[2], info.k[5]) == (info.width / 2 - 0.5, info.height / 2 - 0.5)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("args", "namespace", "frames", "prefix"),
+    [(["--robot", "epuck_ros2"], "/epuck", "epuck_ros2", ""), ([], "/robot1", "sim", "robot1/")],
+)
+def test_description_node_latches_a_urdf_with_every_frame_the_robot_names(
+    ros_context, tmp_path, args, namespace, frames, prefix
+):
+    """The launch file's robot model without robot_state_publisher, as `ros2 run` starts it: a
+    late viewer gets the URDF, and its links are every frame the robot's messages name (a real
+    e-puck: the driver's ps0..ps7 and the camera node's pipuck_image_raw)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import String
+
+    log = (tmp_path / "description.log").open("w+")
+    node = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from tmaze_ros.nodes.description_node import main; sys.exit(main())",
+            *args,
+            "--ros-args",
+            "-r",
+            f"__ns:={namespace}",
+        ],
+        env=os.environ,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
+    viewer = rclpy.create_node("viewer", context=ros_context)
+    got: list = []
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    viewer.create_subscription(String, f"{namespace}/robot_description", got.append, latched)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(viewer)
+    try:
+        deadline = time.monotonic() + 60
+        while not got and time.monotonic() < deadline and node.poll() is None:
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        node.send_signal(signal.SIGINT)
+        node.wait(timeout=30)
+        ex.shutdown()
+        viewer.destroy_node()
+        log.close()
+    assert got, Path(log.name).read_text()
+    assert got[0].data == epuck_urdf(prefix, frames)
+    links = {link.get("name") for link in ET.fromstring(got[0].data).iter("link")}
+    named = {"base_link", *(f"ps{i}" for i in range(8))}
+    named |= {"pipuck_image_raw"} if frames == "epuck_ros2" else {"camera_optical", "imu"}
+    assert {prefix + f for f in named} <= links

@@ -151,6 +151,7 @@ def launch_file(monkeypatch):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     monkeypatch.setattr(module, "share_directory", lambda: REPO)  # the source tree's layout
+    monkeypatch.setattr(module, "has_package", lambda name: False)  # a pip-installed ROS
     return module
 
 
@@ -194,7 +195,7 @@ def merged(parameters):
 def test_the_launch_defaults_drive_the_sim_with_the_bundled_genome(launch_file):
     defaults, nodes = launched(launch_file)
     assert {"namespace", "use_sim_time", "params_file", "record", "robot"} <= set(defaults)
-    assert set(nodes) == {"sim_node", "controller_node"}
+    assert set(nodes) == {"sim_node", "controller_node", "description_node"}
     controller = merged(nodes["controller_node"]["parameters"])
     assert Path(controller["genome_file"]) == REPO / "config/example_genome.json"
     assert Path(controller["genome_file"]).is_file()
@@ -214,7 +215,12 @@ def test_launch_arguments_arrive_typed_and_namespaced(launch_file):
         use_sim_time="false",
     )
     sim = merged(nodes["sim_node"]["parameters"])
-    assert sim == {"real_time_factor": 2.0, "lockstep": False, "trial_seed": 3}
+    assert sim == {
+        "real_time_factor": 2.0,
+        "lockstep": False,
+        "trial_seed": 3,
+        "robot_description": False,  # the launch's robot model publishes it
+    }
     assert type(sim["real_time_factor"]) is float and type(sim["trial_seed"]) is int
     assert merged(nodes["controller_node"]["parameters"])["lockstep"] is False
     assert merged(nodes["recorder_node"]["parameters"]) == {
@@ -233,7 +239,7 @@ def test_launch_arguments_arrive_typed_and_namespaced(launch_file):
 
 def test_robot_real_runs_the_controller_from_the_shipped_config(launch_file):
     _, nodes = launched(launch_file, robot="real", record="/tmp/bag")
-    assert set(nodes) == {"controller_node", "recorder_node"}
+    assert set(nodes) == {"controller_node", "recorder_node", "description_node"}
     controller = nodes["controller_node"]
     assert Path(controller["parameters"][0]) == REPO / "config/epuck_real.yaml"
     assert controller["remappings"] == [("camera/image_raw", "image_raw")]
@@ -241,7 +247,8 @@ def test_robot_real_runs_the_controller_from_the_shipped_config(launch_file):
     assert nodes["recorder_node"]["remappings"] == controller["remappings"]
     assert merged(controller["parameters"])["use_sim_time"] is False
     recorder = merged(nodes["recorder_node"]["parameters"])
-    assert recorder["use_sim_time"] is False and recorder["sensor_frames"] is False
+    # without tf2_msgs the bag's /tf_static is the real robot's frames, as its driver has them
+    assert recorder["use_sim_time"] is False and recorder["sensor_frames"] == "epuck_ros2"
     shipped = yaml.safe_load((REPO / "config/epuck_real.yaml").read_text())
     parameters = shipped["/**/tmaze_controller"]["ros__parameters"]
     assert parameters["lockstep"] is False and parameters["command_interface"] == "cmd_vel"
@@ -269,3 +276,36 @@ def test_the_launch_shuts_down_when_any_of_its_nodes_exits(launch_file, robot):
         (shutdown,) = actions
         assert isinstance(shutdown, StubShutdown), executable
         assert shutdown.kwargs["reason"].startswith("tmaze_sim exited (status 2)"), executable
+
+
+@pytest.mark.parametrize("installed", [True, False])
+@pytest.mark.parametrize(
+    ("robot", "namespace", "frames", "prefix"),
+    [
+        ("sim", "", "sim", ""),
+        ("sim", "/robot1", "sim", "robot1/"),
+        ("real", "/epuck", "epuck_ros2", ""),
+    ],
+)
+def test_the_launch_publishes_the_robot_model(
+    launch_file, monkeypatch, installed, robot, namespace, frames, prefix
+):
+    """Issue 24: the launch, not sim_node, publishes robot_description, for the real robot too:
+    robot_state_publisher with the e-puck's URDF where it is installed, else description_node;
+    the simulator's own is turned off, so each frame has one publisher."""
+    from tmaze_contract.urdf import epuck_urdf
+
+    monkeypatch.setattr(launch_file, "has_package", lambda name: installed)
+    _, nodes = launched(launch_file, robot=robot, namespace=namespace)
+    if robot == "sim":
+        assert merged(nodes["sim_node"]["parameters"])["robot_description"] is False
+    if installed:
+        model = nodes.pop("robot_state_publisher")
+        assert model["package"] == "robot_state_publisher"
+        assert merged(model["parameters"]) == {"robot_description": epuck_urdf(prefix, frames)}
+    else:
+        model = nodes.pop("description_node")
+        assert model["package"] == "tmaze"
+        assert merged(model["parameters"]) == {"robot": frames, "frame_prefix": prefix}
+    assert model["namespace"] == namespace
+    assert "robot_state_publisher" not in nodes and "description_node" not in nodes

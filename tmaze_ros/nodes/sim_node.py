@@ -36,6 +36,9 @@ and says that an episode whose first steps were not recorded is not a trial).
 Parameters: `lockstep`, `real_time_factor` and `autostart` are read-only (they shape the node at
 start-up); `max_steps` (1..10,000,000, read at each episode start), `trial_seed` (>= 0),
 `command_timeout` (s, > 0) and `real_time_factor` (0.01..1000) refuse values out of range.
+`robot_description` (read-only, default true): the node latches the e-puck's URDF on
+`robot_description` and its sensor frames on /tf_static itself (tmaze_ros.description); the
+launch file sets it false and starts robot_state_publisher (or description_node) instead.
 """
 
 from __future__ import annotations
@@ -53,8 +56,8 @@ import numpy as np
 from tmaze_contract import scene
 from tmaze_contract import topics as T  # noqa: N812
 from tmaze_contract.cdr import cdr_stamp_ns
-from tmaze_contract.urdf import epuck_urdf
 from tmaze_ros import interfaces
+from tmaze_ros.description import publish_robot_model
 from tmaze_ros.entry import node_main
 from tmaze_ros.guard import ThrottledLog, guarded
 from tmaze_ros.namesakes import watch_namesakes
@@ -98,7 +101,6 @@ INIT_KERNELS = (
 )
 # The camera's pinhole model, beside its images (image_transport's name for it).
 CAMERA_INFO_TOPIC = "camera/camera_info"
-ROBOT_DESCRIPTION_TOPIC = "robot_description"
 
 
 def camera_intrinsics() -> tuple[float, float, float]:
@@ -295,6 +297,17 @@ class SimNode:
                 ),
             ).value
         )
+        self.robot_description = bool(
+            n.declare_parameter(
+                "robot_description",
+                True,
+                _descriptor(
+                    "latch the e-puck's URDF on robot_description and its sensor frames on "
+                    "/tf_static (false: robot_state_publisher or description_node does)",
+                    read_only=True,
+                ),
+            ).value
+        )
         self.marker_bins = bool(
             n.declare_parameter(
                 "marker_bins",
@@ -304,10 +317,11 @@ class SimNode:
         )
 
     def _create_scene_publishers(self) -> None:
-        """The maze as latched markers (relative `maze/markers`, odom frame), and with tf2_msgs
-        (a ROS 2 install; it has no wheel on the package index) /tf and a latched /tf_static.
-        All are published as CDR built from the message definitions (tmaze_contract.scene),
-        the same bytes the bags hold."""
+        """The maze as latched markers (relative `maze/markers`, odom frame), the robot model
+        (`robot_description` and a latched /tf_static, tmaze_ros.description) unless
+        `robot_description` is false, and with tf2_msgs (a ROS 2 install; it has no wheel on
+        the package index) /tf. All are published as CDR built from the message definitions
+        (tmaze_contract.scene), the same bytes the bags hold."""
         ros, n = self.ros, self.node
         latched = ros.QoSProfile(
             depth=scene.LATCHED.depth, durability=ros.DurabilityPolicy.TRANSIENT_LOCAL
@@ -315,9 +329,11 @@ class SimNode:
         self.pub_markers = n.create_publisher(
             ros.MarkerArray, T.relative(scene.MARKERS_TOPIC), latched
         )
-        # robot_state_publisher's topic and QoS: RViz's RobotModel and Foxglove read it
-        self.pub_description = n.create_publisher(ros.String, ROBOT_DESCRIPTION_TOPIC, latched)
-        self.pub_description.publish(ros.String(data=epuck_urdf(self.frame_prefix)))
+        # robot_state_publisher's topics and QoS: RViz's RobotModel and Foxglove read them
+        # (unless the launch file's robot_state_publisher or description_node publishes them)
+        self._robot_model = (
+            publish_robot_model(n, "sim", self.frame_prefix) if self.robot_description else []
+        )
         self._doors_shown: np.ndarray | None = None
         if ros.TFMessage is None:
             self.pub_tf = None
@@ -328,8 +344,6 @@ class SimNode:
             return
         tf_qos = ros.QoSProfile(depth=scene.TF_QOS.depth)
         self.pub_tf = n.create_publisher(ros.TFMessage, scene.TF_TOPIC, tf_qos)
-        self.pub_tf_static = n.create_publisher(ros.TFMessage, scene.TF_STATIC_TOPIC, latched)
-        self.pub_tf_static.publish(scene.tf_static_cdr(0, self.frame_prefix))
 
     def _publish_maze(self) -> None:
         """The maze markers, when the doors differ from those last shown."""
