@@ -46,12 +46,13 @@ def uncached_kernels(*sources: types.ModuleType | object) -> list[str]:
     return out
 
 
-def compile_notice(kernels: list[str]) -> str:
-    """The log line before compiling ``kernels``."""
-    low, high = FIRST_COMPILE_S
+def compile_notice(kernels: list[str], expected_s: tuple[float, float] = FIRST_COMPILE_S) -> str:
+    """The log line before compiling ``kernels`` (``expected_s``: how long that takes, idle to
+    loaded)."""
+    low, high = expected_s
     return (
         f"first start since the install: numba compiles {len(kernels)} kernels into its cache "
-        f"({low} to {high} s; later starts load them in about a second): "
+        f"({low:g} to {high:g} s; later starts load them in about a second): "
         + ", ".join(k.rsplit(".", 1)[-1] for k in kernels)
     )
 
@@ -61,12 +62,17 @@ class _Logger(Protocol):
 
 
 @contextmanager
-def compiling(logger: _Logger, *sources: types.ModuleType | object) -> Iterator[None]:
+def compiling(
+    logger: _Logger,
+    *sources: types.ModuleType | object,
+    expected_s: tuple[float, float] = FIRST_COMPILE_S,
+) -> Iterator[None]:
     """Around a node's first calls of the kernels of ``sources`` (modules, or dispatchers):
-    where numba's cache lacks some, say so before, and how long it took after."""
+    where numba's cache lacks some, say so before (with ``expected_s``, how long it takes), and
+    how long it took after."""
     missing = uncached_kernels(*sources)
     if missing:
-        logger.info(compile_notice(missing))
+        logger.info(compile_notice(missing, expected_s))
     start = time.monotonic()
     yield
     if missing:

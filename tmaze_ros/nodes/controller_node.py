@@ -134,6 +134,8 @@ class SensorSet:
         )
 
 
+# What compiling them takes on a first start, idle to loaded 2-core machine (3.6 s loaded here).
+FIRST_COMPILE_S = (2, 20)
 # The compiled kernels a control step calls (the warm-up compiles them on a first start).
 STEP_KERNELS = (
     kernels.avoidance,
@@ -204,13 +206,14 @@ class ControllerNode:
         self.log = ThrottledLog(self.node.get_logger())
         self._waiting_log = ThrottledLog(self.node.get_logger(), WAITING_LOG_PERIOD_S)
         watch_namesakes(self.node)  # a second controller would answer the readings too
-        try:
-            self._declare_parameters()
-        except Exception:
-            self.node.destroy_node()  # a refused start-up parameter must not leak a live node
-            raise
-        self._create_interfaces()
-        with compiling(self.node.get_logger(), *STEP_KERNELS):
+        # Loading a genome builds the network and calls kernels too: the notice comes first.
+        with compiling(self.node.get_logger(), *STEP_KERNELS, expected_s=FIRST_COMPILE_S):
+            try:
+                self._declare_parameters()
+            except Exception:
+                self.node.destroy_node()  # a refused start-up parameter must not leak a node
+                raise
+            self._create_interfaces()
             _warm_up()
         if self._controller is None:
             self._warn_no_genome()
