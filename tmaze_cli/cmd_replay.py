@@ -54,14 +54,29 @@ def run(args: argparse.Namespace) -> int:
     if args.wait < 0 or args.delay < 0:
         raise ValueError("--wait and --delay must not be negative")
 
+    from rosbags.rosbag2 import ReaderError
+
+    from tmaze_analysis.bag import BagError
+    from tmaze_analysis.bag.reader import check_playable
+
+    try:
+        for bag in args.bags:  # before anything inflates a chunk, and before rclpy starts
+            check_playable(bag)
+    except BagError as exc:  # main reports ValueErrors as one-line errors
+        raise ValueError(str(exc)) from None
+
     from tmaze_ros.replay import replay_bags
 
-    return replay_bags(
-        args.bags,
-        rate=args.rate,
-        clock=not args.no_clock,
-        skip=args.skip,
-        wait_s=args.wait,
-        delay_s=args.delay,
-        controller=None if args.no_reset else args.controller,
-    )
+    try:
+        return replay_bags(
+            args.bags,
+            rate=args.rate,
+            clock=not args.no_clock,
+            skip=args.skip,
+            wait_s=args.wait,
+            delay_s=args.delay,
+            controller=None if args.no_reset else args.controller,
+        )
+    except ReaderError as exc:  # a chunk corrupt in a way the check does not see
+        which = args.bags[0] if len(args.bags) == 1 else "one of the bags"
+        raise ValueError(f"{which}: unreadable while playing it: {exc}") from None

@@ -39,7 +39,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from tmaze_controller.genome import (
     GENOME_LENGTH,
@@ -58,6 +57,7 @@ from tmaze_evolver.checkpoint import (
     has_checkpoint,
     json_bytes,
     load_checkpoint,
+    read_json,
     remove_temporaries,
     save_checkpoint,
 )
@@ -306,6 +306,8 @@ def run_one(
     on_generation: Callable[[GenerationRecord], None] | None,
 ) -> RunSummary:
     """One run from its start or last checkpoint until done or asked to stop."""
+    from tqdm import tqdm  # not on `tmaze --help`'s import path
+
     this_run = run_config(config, run_index)
     run_seed = this_run["run_seed"]
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -392,8 +394,17 @@ def _resumed(config: EvolutionConfig, checkpoint: Checkpoint) -> tuple[GeneticAl
     state is malformed (load_checkpoint then takes it for corrupt)."""
     ga = GeneticAlgorithm.from_state(config.ga, checkpoint.arrays, checkpoint.state["ga"])
     elapsed = float(checkpoint.state["elapsed_s"])
-    if ga.generation < 0 or not math.isfinite(elapsed):
-        raise ValueError(f"generation {ga.generation}, elapsed {elapsed} s")
+    if not 0 <= ga.generation <= config.generations or not math.isfinite(elapsed):
+        raise ValueError(
+            f"generation {ga.generation} of a run of {config.generations}, elapsed {elapsed} s"
+        )
+    if ga.best_fitness is not None and not (
+        math.isfinite(ga.best_fitness) and 0 <= (ga.best_generation or 0) < ga.generation
+    ):
+        raise ValueError(
+            f"best fitness {ga.best_fitness} of generation {ga.best_generation}, "
+            f"{ga.generation} done"
+        )
     return ga, elapsed
 
 
@@ -425,6 +436,8 @@ def _validate(
     progress: bool,
 ) -> None:
     """Choose the run's agent among its candidates on fresh validation seeds."""
+    from tqdm import tqdm
+
     if progress:
         tqdm.write(
             f"validating {len(candidates.generations)} candidates on "
@@ -512,7 +525,7 @@ def _check_config_file(path: Path, this_run: dict[str, Any]) -> None:
     if not path.is_file():
         return
     try:
-        stored = migrate_config(json.loads(path.read_text()))
+        stored = migrate_config(read_json(path))
     except (OSError, ValueError) as exc:
         raise ValueError(f"cannot read {path}: {exc}") from exc
     if config_differences(stored, this_run):
@@ -556,6 +569,8 @@ def stop_on_signals() -> Iterator[threading.Event]:
     Signal handlers can only be installed from the main thread; elsewhere (e.g. a ROS executor
     thread) the event simply never fires and the caller's stop event is the way to stop.
     """
+    from tqdm import tqdm
+
     requested = threading.Event()
     if threading.current_thread() is not threading.main_thread():
         yield requested
