@@ -82,6 +82,9 @@ SERVICE_QUEUE_DEPTH = 256
 # at 2000 messages a second a flood on the same topic fills 10 in 5 ms, less than a loaded
 # machine deschedules a process for, and the message awaited was pushed out (issue 28).
 INPUT_QUEUE_DEPTH = 1000
+# Images a quarter as deep: the queue holds what a flood sends, and a flood of 640x480 frames
+# 1000 deep would hold 900 MB (the simulator's 10x8 frames are 80 bytes).
+IMAGE_QUEUE_DEPTH = INPUT_QUEUE_DEPTH // 4
 
 
 @dataclass(frozen=True)

@@ -305,7 +305,8 @@ class ControllerNode:
             T.INPUT_QUEUE_DEPTH,
         )
         # Free-running, only the latest reading of each sensor counts (a 640x480 frame queued
-        # behind newer ones is stale); lockstep must not drop one.
+        # behind newer ones is stale); lockstep must not drop one, even while a flood of 2000 a
+        # second on the same topic comes in faster than a loaded machine serves it (issue 28).
         depth = T.INPUT_QUEUE_DEPTH if self.lockstep else 1
         subscriptions = [
             self.node.create_subscription(
@@ -320,7 +321,12 @@ class ControllerNode:
         )
         camera = T.relative(T.CAMERA_TOPIC)
         subscriptions.append(
-            self.node.create_subscription(ros.Image, camera, guard(camera, self._on_image), depth)
+            self.node.create_subscription(
+                ros.Image,
+                camera,
+                guard(camera, self._on_image),
+                T.IMAGE_QUEUE_DEPTH if self.lockstep else 1,
+            )
         )
         # The names as resolved (namespace, remaps), for the log.
         self._topic_names = {
