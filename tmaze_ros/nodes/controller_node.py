@@ -134,6 +134,8 @@ class SensorSet:
         )
 
 
+# What compiling them takes on a first start, idle to loaded 2-core machine (3.6 s loaded here).
+FIRST_COMPILE_S = (2, 20)
 # The compiled kernels a control step calls (the warm-up compiles them on a first start).
 STEP_KERNELS = (
     kernels.avoidance,
@@ -202,13 +204,14 @@ class ControllerNode:
         self.log = ThrottledLog(self.node.get_logger())
         self._waiting_log = ThrottledLog(self.node.get_logger(), WAITING_LOG_PERIOD_S)
         watch_namesakes(self.node)  # a second controller would answer the readings too
-        try:
-            self._declare_parameters()
-        except Exception:
-            self.node.destroy_node()  # a refused start-up parameter must not leak a live node
-            raise
-        self._create_interfaces()
-        with compiling(self.node.get_logger(), *STEP_KERNELS):
+        # Loading a genome builds the network and calls kernels too: the notice comes first.
+        with compiling(self.node.get_logger(), *STEP_KERNELS, expected_s=FIRST_COMPILE_S):
+            try:
+                self._declare_parameters()
+            except Exception:
+                self.node.destroy_node()  # a refused start-up parameter must not leak a node
+                raise
+            self._create_interfaces()
             _warm_up()
         if self._controller is None:
             self._warn_no_genome()
@@ -297,11 +300,12 @@ class ControllerNode:
             ros.String,
             T.relative(T.EVENTS_TOPIC),
             guard("task/events", self._on_event),
-            QUEUE_DEPTH,
+            T.INPUT_QUEUE_DEPTH,
         )
         # Free-running, only the latest reading of each sensor counts (a 640x480 frame queued
-        # behind newer ones is stale); lockstep must not drop one.
-        depth = QUEUE_DEPTH if self.lockstep else 1
+        # behind newer ones is stale); lockstep must not drop one, even while a flood of 2000 a
+        # second on the same topic comes in faster than a loaded machine serves it (issue 28).
+        depth = T.INPUT_QUEUE_DEPTH if self.lockstep else 1
         subscriptions = [
             self.node.create_subscription(
                 ros.Range, topic, guard(topic, partial(self._on_range, index)), depth
@@ -315,7 +319,12 @@ class ControllerNode:
         )
         camera = T.relative(T.CAMERA_TOPIC)
         subscriptions.append(
-            self.node.create_subscription(ros.Image, camera, guard(camera, self._on_image), depth)
+            self.node.create_subscription(
+                ros.Image,
+                camera,
+                guard(camera, self._on_image),
+                T.IMAGE_QUEUE_DEPTH if self.lockstep else 1,
+            )
         )
         # The names as resolved (namespace, remaps), for the log.
         self._topic_names = {
