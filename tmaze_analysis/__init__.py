@@ -1,1 +1,2 @@
-"""MCAP recording and reading, decoding analyses, figures and the report."""
+"""MCAP bags written and read without ROS, the decoding analyses, figures and the report (the
+recorder node is tmaze_ros.nodes.recorder_node)."""

@@ -1,1 +1,2 @@
-"""The `tmaze` command line and the environment defaults every entry point applies."""
+"""The `tmaze` command line: one module per subcommand, which parses and checks its arguments and
+calls the layers below (docs/design.md §11)."""

@@ -1,2 +1,2 @@
-"""The paper's recurrent network, sensor preprocessing, obstacle avoidance, the controller as a
-rollout policy, controller node."""
+"""The paper's recurrent network, sensor preprocessing, obstacle avoidance and the controller as
+a rollout policy (the controller node is tmaze_ros.nodes.controller_node)."""

@@ -1,1 +1,2 @@
-"""Genetic algorithm (ask/tell), evaluation back-ends, checkpoints and the evolver node."""
+"""Genetic algorithm (ask/tell), the fast and Ray evaluation back-ends, runs, checkpoints and
+agent validation; the ROS back-end and the evolver node are tmaze_ros's."""

@@ -1,4 +1,5 @@
-"""MuJoCo world of the triple T-maze, the task rules, batch simulation and the simulator node."""
+"""MuJoCo world of the triple T-maze, the task rules and batch simulation (the simulator node
+that wraps them is tmaze_ros.nodes.sim_node)."""
 
 import os
 
