@@ -1,4 +1,4 @@
-"""Issue 28: a hostile publisher flooding a topic the simulator or the controller subscribes, at
+"""A hostile publisher flooding a topic the simulator or the controller subscribes, at
 2000 messages a second, must not collapse the lockstep loop (it fell to 2 to 7 steps a second:
 answers pushed out of the simulator's queue, then 0.5 s until each re-send).
 

@@ -290,7 +290,7 @@ def test_the_launch_shuts_down_when_any_of_its_nodes_exits(launch_file, robot):
 def test_the_launch_publishes_the_robot_model(
     launch_file, monkeypatch, installed, robot, namespace, frames, prefix
 ):
-    """Issue 24: the launch, not sim_node, publishes robot_description, for the real robot too:
+    """The launch, not sim_node, publishes robot_description, for the real robot too:
     robot_state_publisher with the e-puck's URDF where it is installed, else description_node;
     the simulator's own is turned off, so each frame has one publisher."""
     from tmaze_contract.urdf import epuck_urdf

@@ -80,7 +80,7 @@ CLOCK_QOS = QosProfile(reliability="best_effort", depth=1)
 SERVICE_QUEUE_DEPTH = 256
 # Subscriber-side history of what a lockstep step waits for (readings, their answer, events):
 # at 2000 messages a second a flood on the same topic fills 10 in 5 ms, less than a loaded
-# machine deschedules a process for, and the message awaited was pushed out (issue 28).
+# machine deschedules a process for, and the message awaited was pushed out.
 INPUT_QUEUE_DEPTH = 1000
 # Images a quarter as deep: the queue holds what a flood sends, and a flood of 640x480 frames
 # 1000 deep would hold 900 MB (the simulator's 10x8 frames are 80 bytes).

@@ -304,7 +304,7 @@ class ControllerNode:
         )
         # Free-running, only the latest reading of each sensor counts (a 640x480 frame queued
         # behind newer ones is stale); lockstep must not drop one, even while a flood of 2000 a
-        # second on the same topic comes in faster than a loaded machine serves it (issue 28).
+        # second on the same topic comes in faster than a loaded machine serves it.
         depth = T.INPUT_QUEUE_DEPTH if self.lockstep else 1
         subscriptions = [
             self.node.create_subscription(
