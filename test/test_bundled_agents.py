@@ -1,6 +1,8 @@
-"""The bundled paper-preset agents (config/agents/paper/run_<k>/): each loads, and its best genome
-scores its recorded best fitness again on the trials of the generation that found it. The earlier
-runs (config/agents/paper-2956b1d/, CPU-dependent numerics, docs/design.md §2.2) load."""
+"""The bundled paper-preset agents (config/agents/<task>/run_<k>/, one directory per task preset:
+paper, and memory where its runs are bundled): each loads, and its best genome scores its
+recorded best fitness again, in the task its config.json records, on the trials of the generation
+that found it. The earlier runs (config/agents/paper-2956b1d/, CPU-dependent numerics,
+docs/design.md §2.2) load."""
 
 import json
 from pathlib import Path
@@ -11,12 +13,17 @@ import pytest
 from tmaze_controller.genome import load_genome
 from tmaze_evolver.evaluation import trial_seeds_for_generation
 from tmaze_evolver.fast import FastEvaluator
+from tmaze_sim.task_config import TASK_PRESETS, task_config_from_dict
 from tmaze_study.study import agent_genome_file, bundled_runs
 
 AGENTS = Path(__file__).resolve().parents[1] / "config" / "agents"
 BUNDLED = AGENTS / "paper"
 LEGACY = AGENTS / "paper-2956b1d"
 RUNS = sorted(p.name for p in BUNDLED.glob("run_*"))
+# Every bundled run of the current code, of every task preset's directory that exists.
+TASK_RUNS = sorted(
+    f"{task}/{p.name}" for task in TASK_PRESETS for p in (AGENTS / task).glob("run_*")
+)
 
 
 def test_the_bundled_runs_are_there_and_well_formed():
@@ -25,13 +32,15 @@ def test_the_bundled_runs_are_there_and_well_formed():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("run", RUNS)
+@pytest.mark.parametrize("run", TASK_RUNS)
 def test_a_bundled_best_genome_scores_its_recorded_fitness_again(run):
-    run_dir = BUNDLED / run
+    run_dir = AGENTS / run
     config = json.loads((run_dir / "config.json").read_text())
+    task = task_config_from_dict(config.get("task"))
+    assert task == TASK_PRESETS[run_dir.parent.name]  # a run sits under its task's name
     best = json.loads((run_dir / "best_genome.json").read_text())
     seeds = trial_seeds_for_generation(config["run_seed"], best["generation"], config["trials"])
-    result = FastEvaluator().evaluate(
+    result = FastEvaluator(task=task).evaluate(
         load_genome(run_dir / "best_genome.json")[None], seeds, config["max_steps"]
     )
     assert float(result.genome_fitness[0]) == best["fitness"]
@@ -39,7 +48,7 @@ def test_a_bundled_best_genome_scores_its_recorded_fitness_again(run):
 
 
 def test_provenance_names_command_commit_and_machine():
-    for run_dir in [*BUNDLED.glob("run_*"), *LEGACY.glob("run_*")]:
+    for run_dir in [*(AGENTS / r for r in TASK_RUNS), *LEGACY.glob("run_*")]:
         provenance = json.loads((run_dir / "provenance.json").read_text())
         assert {"command", "commit", "machine", "wall_time_s"} <= set(provenance)
         assert np.isfinite(provenance["wall_time_s"])
