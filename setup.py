@@ -56,10 +56,10 @@ setup(
     entry_points={
         "console_scripts": [
             "tmaze = tmaze_cli.main:main",
-            "sim_node = tmaze_ros.nodes.sim_node:main",
-            "controller_node = tmaze_ros.nodes.controller_node:main",
-            "evolver_node = tmaze_ros.nodes.evolver_node:main",
-            "recorder_node = tmaze_ros.nodes.recorder_node:main",
+            "sim_node = tmaze_ros.nodes.start:sim_node",
+            "controller_node = tmaze_ros.nodes.start:controller_node",
+            "evolver_node = tmaze_ros.nodes.start:evolver_node",
+            "recorder_node = tmaze_ros.nodes.start:recorder_node",
         ],
     },
 )

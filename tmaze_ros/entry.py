@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import threading
 import time
@@ -13,6 +12,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 from tmaze_contract.env import PROFILE_FIX, apply_defaults, profile_problem
 
 from .interfaces import ros
+from .startup import StartupGuard, StartupInterrupted, guard, stopped
 
 if TYPE_CHECKING:
     from rclpy.node import Node
@@ -83,13 +83,35 @@ def node_main(
     had reached it is not lost.
 
     The signals are caught here, not by rclpy: its handler can fire while the executor builds
-    its wait set and then never wake it, so the spin polls a flag every 0.1 s instead.
+    its wait set and then never wake it, so the spin polls a flag every 0.1 s instead. Until the
+    node spins, a signal ends it within a second, however far its start-up has got
+    (`tmaze_ros.startup`: rclpy's import and init, the node's construction and numba's compile).
 
     The node spins on rclpy's EventsExecutor, which dispatches each message as it arrives from
     C++; the SingleThreadedExecutor rebuilds its wait set in Python for every callback, and a
     lockstep step (13 messages out of the simulator, 11 callbacks in the controller) took 3.3
     ms on it against 1.9 ms here (`tmaze bench`, ros_lockstep_rtf 19 -> 33).
     """
+    startup = guard(prog)  # before rclpy's import, its init and the node's compile
+    try:
+        return _node_main(prog, parser, argv, parameters, make, settle_progress, startup)
+    except BaseException:
+        # the interrupt itself, or what the code it interrupted made of it (an import's
+        # RuntimeError, a failed node construction)
+        if startup.received is not None and startup.starting:
+            stopped(prog, StartupInterrupted(startup.received))
+        raise
+
+
+def _node_main(
+    prog: str,
+    parser: argparse.ArgumentParser,
+    argv: Sequence[str] | None,
+    parameters: Callable[[argparse.Namespace], dict[str, Any]],
+    make: Callable[[list[Parameter]], NodeWrapper],
+    settle_progress: Callable[[Any], int] | None,
+    startup: StartupGuard,
+) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
     args = parser.parse_args(argv[:split])
@@ -100,16 +122,18 @@ def node_main(
     r = ros()
     rclpy = r.rclpy
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
     overrides = [r.Parameter(k, value=v) for k, v in parameters(args).items() if v is not None]
-    rclpy.init(args=[prog, *argv[split:]], signal_handler_options=r.SignalHandlerOptions.NO)
     wrapper: NodeWrapper | None = None
     status = 0
+    initialised = False
     try:
+        rclpy.init(args=[prog, *argv[split:]], signal_handler_options=r.SignalHandlerOptions.NO)
+        initialised = True
         wrapper = make(overrides)
         executor = r.EventsExecutor()
         executor.add_node(wrapper.node)
+        if not startup.running(stop.set):  # from here a signal stops the spin below
+            stop.set()
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
         if settle_progress is not None and rclpy.ok():
@@ -131,5 +155,6 @@ def node_main(
             except NodeFailureError as exc:
                 print(f"{prog}: {exc}", file=sys.stderr)
                 status = 2
-        rclpy.try_shutdown()
+        if initialised:
+            rclpy.try_shutdown()
     return status

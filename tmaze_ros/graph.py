@@ -260,20 +260,18 @@ def _ros_args(params: dict) -> list[str]:
 
 
 def _start_processes(sim_params: dict, ctl_params: dict, record: str | None) -> list:
-    nodes = [
-        ("tmaze_ros.nodes.sim_node", sim_params),
-        ("tmaze_ros.nodes.controller_node", ctl_params),
-    ]
+    nodes = [("sim_node", sim_params), ("controller_node", ctl_params)]
     if record:
-        nodes.append(("tmaze_ros.nodes.recorder_node", {"output": record}))
+        nodes.append(("recorder_node", {"output": record}))
     return [
         subprocess.Popen(
             [
                 sys.executable,
                 "-c",
-                f"import sys; from {module} import main; sys.exit(main())",
+                # as the console script: the start-up signal handlers before the node's imports
+                f"import sys; from tmaze_ros.nodes.start import {name}; sys.exit({name}())",
                 *_ros_args(params),
             ]
         )
-        for module, params in nodes
+        for name, params in nodes
     ]
