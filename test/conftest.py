@@ -4,6 +4,9 @@ tmaze default, tmaze_contract.env: every socket on 127.0.0.1).
 Set at import time, before any test imports rclpy, and inherited by every subprocess a test starts.
 The domain is held with a lock file for the whole session, so test sessions running side by side
 on one machine never share a domain.
+
+Every wait of the suite is a deadline on a condition scaled by one factor for a busy machine,
+TMAZE_TEST_TIMEOUT_SCALE (default 4): test/timeouts.py (`scaled`, `wait_until`).
 """
 
 import fcntl

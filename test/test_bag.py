@@ -21,6 +21,7 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
+from timeouts import scaled
 
 from tmaze_analysis.bag import BagError, BagWriter, read_bag, read_bags, typestore, write_trial_bag
 from tmaze_analysis.records import TrialRecord
@@ -526,7 +527,7 @@ def test_sigkill_mid_write_loses_at_most_about_a_second(tmp_path: Path) -> None:
         env=env,
     )
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + scaled(60)
         last = -1
         while last < 2.5 * rate and time.monotonic() < deadline:
             line = proc.stdout.readline()

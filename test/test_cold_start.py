@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from timeouts import scaled
 
 pytest.importorskip("rclpy")
 pytestmark = pytest.mark.slow
@@ -36,7 +37,7 @@ def start_sim_node(env: dict, log: Path) -> float:
             stderr=subprocess.STDOUT,
         )
         try:
-            deadline = began + DEADLINE_S
+            deadline = began + scaled(DEADLINE_S)
             while "simulator up" not in log.read_text() and time.monotonic() < deadline:
                 assert node.poll() is None, log.read_text()
                 time.sleep(0.05)
@@ -45,7 +46,7 @@ def start_sim_node(env: dict, log: Path) -> float:
         finally:
             node.send_signal(signal.SIGINT)
             try:
-                node.wait(timeout=30)
+                node.wait(timeout=scaled(30))
             except subprocess.TimeoutExpired:
                 node.kill()
                 node.wait()

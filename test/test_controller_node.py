@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+from timeouts import scaled
 
 from tmaze_contract import topics as tp
 from tmaze_controller.controller import Controller, twist_from_wheel_speeds
@@ -28,7 +29,7 @@ def genome(seed: int) -> np.ndarray:
 
 def spin_until(executor, predicate, timeout: float = 5.0) -> bool:
     """Spin in short slices until `predicate()` holds or `timeout` seconds have passed."""
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while not predicate() and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.02)
     return predicate()

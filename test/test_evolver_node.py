@@ -13,6 +13,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
+from timeouts import scaled  # noqa: E402
 
 from tmaze_evolver.checkpoint import has_checkpoint, load_checkpoint  # noqa: E402
 from tmaze_evolver.config import evolution_config  # noqa: E402
@@ -38,7 +39,7 @@ def graph(ros_context):
     thread.start()
     yield sim
     executor.shutdown()
-    thread.join(timeout=5)
+    thread.join(timeout=scaled(5))
     sim.node.destroy_node()
     ctl.destroy()
 
@@ -50,7 +51,7 @@ def test_ros_backend_equals_the_fast_evaluator(ros_context, graph):
     fast_evaluator = FastEvaluator(nthread=1)
     fast = fast_evaluator.evaluate(genomes, seeds, steps)
     fast_final_pose = fast_evaluator.simulator(2, steps).readings.pose[1]
-    with RosEvaluator(ros_context, service_timeout_s=5.0) as evaluator:
+    with RosEvaluator(ros_context, service_timeout_s=scaled(5.0)) as evaluator:
         ros = evaluator.evaluate(genomes, seeds, steps)
     assert np.array_equal(ros.fitness, fast.fitness)
     assert np.array_equal(ros.steps, fast.steps)
@@ -99,11 +100,11 @@ class Client:
 
     def call(self, name):
         future = self.clients[name].call_async(Trigger.Request())
-        self.executor.spin_until_future_complete(future, timeout_sec=5.0)
+        self.executor.spin_until_future_complete(future, timeout_sec=scaled(5.0))
         return future.result()
 
     def spin_until(self, predicate, timeout=60.0):
-        deadline = time.monotonic() + timeout
+        deadline = time.monotonic() + scaled(timeout)
         while time.monotonic() < deadline and not predicate():
             self.executor.spin_once(timeout_sec=0.05)
         return predicate()
@@ -220,7 +221,9 @@ def test_start_refuses_a_bad_configuration(ros_context, tmp_path):
 @pytest.mark.slow
 def test_ros_lockstep_rtf_runs_the_nodes_as_separate_processes():
     """The `tmaze bench` probe: sim and controller as child processes, one timed episode."""
-    result = measure_ros_lockstep_rtf(steps=20)
+    # the children's first answers wait for their imports and construction: at a load of 5-6
+    # on 2 cores that took more than 30 s (issue 25)
+    result = measure_ros_lockstep_rtf(steps=20, startup_timeout_s=scaled(30.0))
     assert result["steps"] == 20
     assert result["wall_s"] > 0 and result["setup_s"] >= 0
     assert result["rtf"] == pytest.approx(20 * 0.064 / result["wall_s"])

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from bag_progress import recorded_counts
+from timeouts import scaled
 
 from tmaze_analysis.bag import BagWriter, read_bag, recover_bag, typestore, write_trial_bag
 from tmaze_cli.main import main as tmaze
@@ -60,12 +61,12 @@ def n_rows(run_dir: Path) -> int:
 def kill_after_rows(proc: subprocess.Popen, run_dir: Path, k: int, rng: random.Random) -> int:
     """SIGKILL once generations.csv has k rows, a random moment (0-150 ms) later; returns the
     rows written by then (the process may have finished first)."""
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + scaled(60)
     while n_rows(run_dir) < k and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.01)
     time.sleep(rng.uniform(0.0, 0.15))
     proc.send_signal(signal.SIGKILL)
-    proc.wait(10)
+    proc.wait(scaled(10))
     return n_rows(run_dir)
 
 
@@ -181,7 +182,7 @@ class Stream:
 
 
 def spin_until(executor, predicate, timeout=15.0) -> bool:
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while time.monotonic() < deadline and not predicate():
         executor.spin_once(timeout_sec=0.02)
     return predicate()
@@ -205,7 +206,7 @@ def recording(stream: Stream, bag: Path, timeout: float = 20.0) -> bool:
     """Publish a warm-up event until the recorder has written one (its metadata.yaml, rewritten
     every flush, counts it): it is spinning, so the episode's first steps are not lost to a
     recorder still starting up (a publisher keeps only its last 10 messages)."""
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while time.monotonic() < deadline:
         stream.event('{"event": "warm-up"}')
         spin_until(stream.ex, lambda: False, timeout=0.1)
@@ -258,7 +259,7 @@ def test_recorder_killed_at_random_moments_loses_at_most_a_second(ros_context, t
                     time.sleep(0.004)
                 recorder.send_signal(signal.SIGKILL)
                 killed = time.monotonic()
-                assert recorder.wait(5) == -signal.SIGKILL
+                assert recorder.wait(scaled(5)) == -signal.SIGKILL
             finally:
                 recorder.kill()
                 recorder.wait()
@@ -331,16 +332,16 @@ def test_ros_evaluator_killed_at_random_moments_resumes_bit_identical(ros_contex
             kill_after_rows(proc, run_dir, n_rows(run_dir) + 1, rng)
         log = tmp_path / "evolver.log"
         proc = start_evolver(out, True, log)
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + scaled(60)
         while n_rows(run_dir) < ROS_CONFIG["generations"] and time.monotonic() < deadline:
             assert proc.poll() is None, log.read_text()
             time.sleep(0.05)
         proc.terminate()
-        proc.wait(10)
+        proc.wait(scaled(10))
         assert n_rows(run_dir) == ROS_CONFIG["generations"], log.read_text()
     finally:
         executor.shutdown()
-        thread.join(timeout=5)
+        thread.join(timeout=scaled(5))
         sim.node.destroy_node()
         ctl.destroy()
     config = evolution_config("smoke", ROS_CONFIG)
@@ -433,7 +434,7 @@ def test_a_recorder_started_before_the_simulator_keeps_the_first_episode(ros_con
             lambda: (
                 probe.count_subscribers("task/events") > 0 and probe.count_subscribers("odom") > 0
             ),
-            timeout=30,
+            timeout=scaled(30),
         )
         events: list[str] = []  # what the sim announces, as a subscriber sees it
         watch = rclpy.create_node("watch", context=ros_context)
@@ -471,7 +472,7 @@ def test_a_recorder_started_before_the_simulator_keeps_the_first_episode(ros_con
             ctl.destroy()
             watch.destroy_node()
         recorder.send_signal(signal.SIGINT)
-        assert recorder.wait(10) == 0
+        assert recorder.wait(scaled(10)) == 0
     finally:
         recorder.kill()
         recorder.wait()

@@ -33,6 +33,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import Image, Imu, JointState, Range  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
+from timeouts import scaled  # noqa: E402
 
 import tmaze_ros.nodes.sim_node as sim_module  # noqa: E402
 from tmaze_analysis.bag import read_bag  # noqa: E402
@@ -50,7 +51,7 @@ HUGE_TEXT = "x" * 200_000
 
 
 def spin_until(executor, predicate, timeout=10.0):
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while time.monotonic() < deadline and not predicate():
         executor.spin_once(timeout_sec=0.01)
     return predicate()
@@ -138,7 +139,7 @@ def graph(ros_context, tmp_path):
 
     def close_recorder() -> None:
         stop.set()
-        thread.join(timeout=5)
+        thread.join(timeout=scaled(5))
         recorder.close()
 
     g = SimpleNamespace(
@@ -341,7 +342,7 @@ def test_fuzz_every_subscribed_topic(graph):
         client = g.hostile.node.create_client(
             Trigger, service, qos_profile=QoSProfile(depth=T.SERVICE_QUEUE_DEPTH)
         )
-        assert client.wait_for_service(timeout_sec=5)
+        assert client.wait_for_service(timeout_sec=scaled(5))
         futures = [client.call_async(Trigger.Request()) for _ in range(150)]
         assert spin_until(g.ex, partial(all_done, futures), timeout=30), service
         assert all(f.result().success for f in futures)
@@ -432,7 +433,7 @@ def test_lockstep_recovers_when_the_answer_is_lost(graph, monkeypatch):
             g.hostile.pubs["wheel_velocities"].publish(set_stamp(flood, sec + 100 + k, ns))
         spin_for(sim_ex, 0.05)
         assert g.sim.time_ns == stamp  # the answer was lost: no step
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + scaled(10)
         while g.sim.running and time.monotonic() < deadline:
             sim_ex.spin_once(timeout_sec=0.005)
             g.ex.spin_once(timeout_sec=0.005)
@@ -481,7 +482,7 @@ def test_parameters_a_running_sim_would_ignore_or_cannot_use_are_refused(
 ):
     g = graph
     client = g.hostile.node.create_client(SetParameters, "/tmaze_sim/set_parameters")
-    assert client.wait_for_service(timeout_sec=5)
+    assert client.wait_for_service(timeout_sec=scaled(5))
     request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
     future = client.call_async(request)
     assert spin_until(g.ex, future.done)

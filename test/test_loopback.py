@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from timeouts import scaled
 
 from tmaze_contract import env as ros_env
 from tmaze_contract.sockets import beyond_loopback, bound_addresses
@@ -57,14 +58,16 @@ def _start_sim(env: dict[str, str]) -> subprocess.Popen:
 
 def _sockets_once_up(proc: subprocess.Popen) -> list[tuple[str, str, int]]:
     """The node's sockets once its participant has opened its unicast ports."""
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + scaled(20)
+    previous: list[tuple[str, str, int]] = []
     while time.monotonic() < deadline:
         assert proc.poll() is None, "the node exited"
         found = bound_addresses(proc.pid)
-        if sum(1 for a in found if a[0] == "udp") >= 3:
-            time.sleep(0.5)  # let it finish opening them
-            return bound_addresses(proc.pid)
-        time.sleep(0.1)
+        # up once it has its unicast ports and opens no more (the same for half a second)
+        if sum(1 for a in found if a[0] == "udp") >= 3 and sorted(found) == sorted(previous):
+            return found
+        previous = found
+        time.sleep(0.5)
     raise AssertionError("the node opened no DDS sockets")
 
 
@@ -79,7 +82,7 @@ def test_a_node_binds_nothing_beyond_loopback_unless_the_switch_is_set(widen):
         found = _sockets_once_up(proc)
     finally:
         proc.terminate()
-        proc.wait(timeout=10)
+        proc.wait(timeout=scaled(10))
     if widen:
         assert beyond_loopback(found), found
     else:
@@ -97,7 +100,7 @@ def test_this_sessions_participant_is_on_loopback_and_talks_to_a_node(ros_contex
     node.create_subscription(String, "task/events", got.append, 10)
     proc = _start_sim({k: v for k, v in os.environ.items() if k != ros_env.RANGE})
     try:
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + scaled(20)
         while time.monotonic() < deadline and not node.count_publishers("task/events"):
             executor.spin_once(timeout_sec=0.1)
         assert node.count_publishers("task/events") == 1  # discovery over loopback works
@@ -105,7 +108,7 @@ def test_this_sessions_participant_is_on_loopback_and_talks_to_a_node(ros_contex
         assert udp and not beyond_loopback(udp), udp
     finally:
         proc.terminate()
-        proc.wait(timeout=10)
+        proc.wait(timeout=scaled(10))
         executor.shutdown()
         node.destroy_node()
 
@@ -123,7 +126,7 @@ def _doctor_discovery(env: dict[str, str]) -> tuple[int, str]:
         env=env,
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=scaled(300),
     )
     lines = done.stdout.splitlines()
     at = next(i for i, line in enumerate(lines) if "] discovery" in line)
@@ -160,7 +163,12 @@ def test_a_node_refuses_a_missing_profile_file_instead_of_binding_everywhere(tmp
     env = {k: v for k, v in os.environ.items() if k != ros_env.RANGE}
     env[ros_env.PROFILES] = str(tmp_path / "missing.xml")
     done = subprocess.run(
-        [sys.executable, "-c", SIM], cwd=REPO, env=env, capture_output=True, text=True, timeout=120
+        [sys.executable, "-c", SIM],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=scaled(120),
     )
     assert done.returncode == 2, done.stderr
     (line,) = done.stderr.strip().splitlines()

@@ -13,6 +13,7 @@ from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
+from timeouts import scaled  # noqa: E402
 
 from tmaze_analysis.bag import read_bag  # noqa: E402
 from tmaze_controller.genome import load_genome  # noqa: E402
@@ -51,7 +52,7 @@ def test_a_namespaced_graph_records_and_reads_under_its_namespace(robot1, tmp_pa
     for n in (sim.node, ctl.node, recorder.node):
         ex.add_node(n)
     try:
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + scaled(20)
         while sim.node.count_subscribers("/robot1/ps0") < 2 and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.02)
         sim.start_episode(5)

@@ -13,6 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from timeouts import scaled
 
 from tmaze_ros import doctor
 
@@ -70,7 +71,7 @@ def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
         env=env,
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=scaled(120),
     )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "1 package finished" in result.stdout, result.stdout
@@ -98,7 +99,7 @@ def test_ros2_run_resolves_node(colcon_install: Path, executable: str, tmp_path:
         "PYTHONPATH": str(colcon_install / "lib" / PYTHON_DIR / "site-packages"),
     }
     lookup = subprocess.run(
-        [sys.executable, "-c", LOOKUP], env=env, capture_output=True, text=True, timeout=60
+        [sys.executable, "-c", LOOKUP], env=env, capture_output=True, text=True, timeout=scaled(60)
     )
     assert lookup.returncode == 0, lookup.stderr
     prefix = Path(lookup.stdout.strip())
@@ -106,7 +107,12 @@ def test_ros2_run_resolves_node(colcon_install: Path, executable: str, tmp_path:
     exe = prefix / "lib" / "tmaze" / executable
     assert exe.is_file() and os.access(exe, os.X_OK), f"{exe} is not an executable file"
     result = subprocess.run(
-        [str(exe), "--help"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60
+        [str(exe), "--help"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=scaled(60),
     )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "usage:" in result.stdout
@@ -121,7 +127,7 @@ def test_doctor_passes(tmp_path: Path) -> None:
         env=env,
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=scaled(120),
     )
     assert result.returncode == 0, result.stdout + result.stderr
     report = [line for line in result.stdout.splitlines() if line.startswith("[")]

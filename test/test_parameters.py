@@ -20,6 +20,7 @@ from rcl_interfaces.msg import ParameterType  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter, parameter_value_to_python  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+from timeouts import scaled  # noqa: E402
 
 from tmaze_evolver.config import OVERRIDES  # noqa: E402
 from tmaze_ros.nodes.controller_node import ControllerNode  # noqa: E402
@@ -38,7 +39,7 @@ READ_ONLY = {
 
 
 def answer(executor, future, timeout=10.0):
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while not future.done() and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.02)
     assert future.done(), "no answer from the parameter service"
@@ -60,7 +61,7 @@ def test_every_parameter_is_described_under_its_name_and_type(ros_context, tmp_p
         for wrapper in nodes:
             name = wrapper.node.get_name()
             client = AsyncParameterClient(asker, name)
-            assert client.wait_for_services(timeout_sec=10.0), name
+            assert client.wait_for_services(timeout_sec=scaled(10.0)), name
             names = answer(ex, client.list_parameters()).result.names
             # rclpy answers nothing at all if one of the names has no value: each has one
             values = dict(zip(names, answer(ex, client.get_parameters(names)).values, strict=True))
@@ -120,7 +121,7 @@ def test_every_parameter_is_dumped_with_the_genome_a_file_brought(ros_context, t
     ex.add_node(asker)
     try:
         controller = AsyncParameterClient(asker, "tmaze_controller")
-        assert controller.wait_for_services(timeout_sec=60.0), Path(log.name).read_text()
+        assert controller.wait_for_services(timeout_sec=scaled(60.0)), Path(log.name).read_text()
         dumped = _dump(ex, controller)
         assert {"genome", "genome_file", "lockstep", "ablation"} <= set(dumped)
         assert np.array_equal(dumped["genome"], load_genome(file))
@@ -136,7 +137,7 @@ def test_every_parameter_is_dumped_with_the_genome_a_file_brought(ros_context, t
         assert np.array_equal(_dump(ex, controller)["genome"], load_genome(file) * 0.5)
 
         evolver = AsyncParameterClient(asker, "tmaze_evolver")
-        assert evolver.wait_for_services(timeout_sec=60.0), Path(log.name).read_text()
+        assert evolver.wait_for_services(timeout_sec=scaled(60.0)), Path(log.name).read_text()
         dumped = _dump(ex, evolver)
         assert {o.name for o in OVERRIDES} <= set(dumped) and dumped["preset"] == "quick"
     finally:
@@ -144,7 +145,7 @@ def test_every_parameter_is_dumped_with_the_genome_a_file_brought(ros_context, t
             process.send_signal(signal.SIGINT)
         for process in nodes:
             try:
-                process.wait(timeout=30)
+                process.wait(timeout=scaled(30))
             except subprocess.TimeoutExpired:
                 process.kill()
                 process.wait()

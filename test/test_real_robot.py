@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from timeouts import scaled
 
 rclpy = pytest.importorskip("rclpy")
 
@@ -113,7 +114,7 @@ class StandInDriver:
             self.first_image = time.monotonic()
 
     def wait(self, predicate, timeout=DEADLINE_S) -> bool:
-        deadline = time.monotonic() + timeout
+        deadline = time.monotonic() + scaled(timeout)
         while time.monotonic() < deadline and not predicate():
             time.sleep(0.01)
         return predicate()
@@ -174,7 +175,7 @@ def test_the_controller_drives_a_stand_in_epuck_and_stops_it(ros_context, tmp_pa
         driver.sensors_on = False  # from here on, only the shutdown can send a zero in time
         before = len(driver.commands)
         controller.send_signal(signal.SIGINT)
-        assert controller.wait(timeout=DEADLINE_S) == 0
+        assert controller.wait(timeout=scaled(DEADLINE_S)) == 0
         assert driver.wait(lambda: is_zero(driver.commands[-1][1]))
         stop = next(at for at, t in driver.commands[before:] if is_zero(t))
         print(f"zero command {stop - interrupted:.3f} s after SIGINT")
@@ -219,7 +220,7 @@ def test_a_namespaced_controller_from_the_shipped_file_drives_a_namespaced_epuck
     )
     try:
         client = AsyncParameterClient(driver.node, "/epuck/tmaze_controller")
-        assert client.wait_for_services(timeout_sec=DEADLINE_S), Path(log.name).read_text()
+        assert client.wait_for_services(timeout_sec=scaled(DEADLINE_S)), Path(log.name).read_text()
         future = client.get_parameters(["lockstep", "command_interface"])
         assert driver.wait(future.done)
         values = [parameter_value_to_python(v) for v in future.result().values]
@@ -230,7 +231,7 @@ def test_a_namespaced_controller_from_the_shipped_file_drives_a_namespaced_epuck
     finally:
         controller.send_signal(signal.SIGINT)
         try:
-            controller.wait(timeout=DEADLINE_S)
+            controller.wait(timeout=scaled(DEADLINE_S))
         except subprocess.TimeoutExpired:
             controller.kill()
             controller.wait()
@@ -289,7 +290,7 @@ def test_a_real_robot_recording_holds_its_images_and_analyses_as_one_trial(ros_c
         for p in reversed(processes):  # the controller first: its zero command is recorded
             p.send_signal(signal.SIGINT)
             try:
-                p.wait(timeout=DEADLINE_S)
+                p.wait(timeout=scaled(DEADLINE_S))
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
@@ -316,7 +317,7 @@ def test_a_real_robot_recording_holds_its_images_and_analyses_as_one_trial(ros_c
         ],
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=scaled(300),
     )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "per-trial figures only" in result.stderr and "maze's frame" in result.stderr
@@ -353,7 +354,7 @@ def test_a_lockstep_controller_on_a_real_robot_says_why_it_does_nothing(ros_cont
     finally:
         controller.send_signal(signal.SIGINT)
         try:
-            controller.wait(timeout=DEADLINE_S)
+            controller.wait(timeout=scaled(DEADLINE_S))
         except subprocess.TimeoutExpired:
             controller.kill()
             controller.wait()

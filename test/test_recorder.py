@@ -24,6 +24,7 @@ from rclpy.serialization import serialize_message  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
+from timeouts import scaled  # noqa: E402
 
 from tmaze_analysis.bag import (  # noqa: E402
     BagError,
@@ -53,7 +54,7 @@ RECORDER = "import sys; from tmaze_ros.nodes.recorder_node import main; sys.exit
 
 
 def spin_until(executor, predicate, timeout=10.0):
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while time.monotonic() < deadline and not predicate():
         executor.spin_once(timeout_sec=0.02)
     return predicate()
@@ -223,8 +224,8 @@ class Publisher:
         what is sent once it has matched the publisher, and the publisher's history again)."""
         self.start_episode()
         self.step(0)
-        assert self.events.wait_for_all_acked(Duration(seconds=10))
-        assert self.odom.wait_for_all_acked(Duration(seconds=10))
+        assert self.events.wait_for_all_acked(Duration(seconds=scaled(10)))
+        assert self.odom.wait_for_all_acked(Duration(seconds=scaled(10)))
 
     def step(self, k: int) -> None:
         t = k * DT_NS
@@ -265,7 +266,7 @@ def test_sigkill_loses_at_most_the_last_second(publisher, tmp_path):
             time.sleep(0.004)
         recorder.send_signal(signal.SIGKILL)
         killed = time.monotonic()
-        assert recorder.wait(5) == -signal.SIGKILL
+        assert recorder.wait(scaled(5)) == -signal.SIGKILL
     finally:
         recorder.kill()
         recorder.wait()
@@ -290,10 +291,10 @@ def test_sigint_and_sigterm_finish_the_bag(publisher, tmp_path, sig):
         for k in range(50):
             publisher.step(k)
         publisher.event(event="episode_end", step=50, steps=50, seed=3)
-        assert publisher.odom.wait_for_all_acked(Duration(seconds=10))
-        assert publisher.events.wait_for_all_acked(Duration(seconds=10))
+        assert publisher.odom.wait_for_all_acked(Duration(seconds=scaled(10)))
+        assert publisher.events.wait_for_all_acked(Duration(seconds=scaled(10)))
         recorder.send_signal(sig)  # acknowledged is in the recorder's queue: it writes them
-        assert recorder.wait(10) == 0, recorder.stderr.read()
+        assert recorder.wait(scaled(10)) == 0, recorder.stderr.read()
     finally:
         recorder.kill()
         recorder.wait()
@@ -325,12 +326,12 @@ def test_sigint_first_writes_what_had_reached_the_recorder(ros_context, tmp_path
             message.header.stamp.nanosec = k
             burst.append(serialize_message(message))
         odom.publish(burst[0])  # the recorder's side of discovery may lag this side's
-        assert odom.wait_for_all_acked(Duration(seconds=10))
+        assert odom.wait_for_all_acked(Duration(seconds=scaled(10)))
         for data in burst[1:]:  # serialised beforehand: sent faster than the recorder writes
             odom.publish(data)
-        assert odom.wait_for_all_acked(Duration(seconds=10))
+        assert odom.wait_for_all_acked(Duration(seconds=scaled(10)))
         recorder.send_signal(signal.SIGINT)
-        assert recorder.wait(10) == 0, recorder.stderr.read()
+        assert recorder.wait(scaled(10)) == 0, recorder.stderr.read()
     finally:
         recorder.kill()
         recorder.wait()
@@ -353,7 +354,7 @@ def test_an_existing_bag_is_kept_unless_overwrite(ros_context, tmp_path):
         env={**os.environ, "PYTHONPATH": str(REPO)},
         capture_output=True,
         text=True,
-        timeout=30,
+        timeout=scaled(30),
     )
     assert refused.returncode == 2
     assert "refusing to overwrite" in refused.stderr and str(existing) in refused.stderr
@@ -379,7 +380,7 @@ def test_help_needs_no_ros():
         env={**os.environ, "PYTHONPATH": str(REPO)},
         capture_output=True,
         text=True,
-        timeout=30,
+        timeout=scaled(30),
     )
     assert done.returncode == 0, done.stderr
     assert "--ros-args" in done.stdout and "/task/events" in done.stdout

@@ -22,6 +22,7 @@ import lz4.frame
 import numpy as np
 import pytest
 import zstandard
+from timeouts import scaled
 
 from tmaze_analysis.bag import BagError, BagWriter, read_bag, recover_bag, typestore
 from tmaze_cli.main import EXIT_USER, main
@@ -360,7 +361,9 @@ def test_reading_a_bomb_stays_under_500_mb(zstd_bomb):
         "status = open('/proc/self/status').read()\n"
         "print(re.search(r'VmHWM:\\s+(\\d+) kB', status).group(1))\n"
     )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=scaled(300)
+    )
     assert done.returncode == 0, done.stderr
     refused, peak_kib = done.stdout.strip().splitlines()
     assert refused.startswith("refused:") and "inflates to more than" in refused
@@ -684,7 +687,7 @@ def test_a_full_disk_stops_the_recorder_in_one_line_not_a_traceback(ros_context,
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node)
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + scaled(120)
         step = 0
         while recorder.poll() is None:
             assert time.monotonic() < deadline, "the recorder did not stop"

@@ -16,6 +16,7 @@ rclpy = pytest.importorskip("rclpy")
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
+from timeouts import scaled  # noqa: E402
 
 from tmaze_analysis.bag import read_bag, write_trial_bag  # noqa: E402
 from tmaze_controller.genome import load_genome  # noqa: E402
@@ -55,7 +56,7 @@ def test_a_replayed_bag_drives_a_live_controller_as_it_was_driven(ros_context, t
             all(p.get_subscription_count() for p in sensors)
             and ctl.node.count_subscribers("rnn/activity") >= 1
         )
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + scaled(20)
         while not matched() and time.monotonic() < deadline:
             time.sleep(0.02)
         counts = replay.play(rate=2.0)
@@ -99,7 +100,7 @@ def test_tmaze_replay_plays_two_bags_in_a_row_into_one_controller_bit_for_bit(
         text=True,
     )
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + scaled(120)
         while replay.poll() is None and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.02)
         while len(got) < 2 * STEPS and time.monotonic() < deadline:

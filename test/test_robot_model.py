@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from timeouts import scaled
 
 from tmaze_contract import topics as tp
 from tmaze_contract.cdr import typestore
@@ -143,12 +144,12 @@ def test_sim_node_publishes_its_robot_description_and_camera_info(ros_context, t
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(viewer)
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + scaled(120)
         while not all(got.values()) and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
     finally:
         sim.send_signal(signal.SIGINT)
-        sim.wait(timeout=30)
+        sim.wait(timeout=scaled(30))
         ex.shutdown()
         viewer.destroy_node()
         log.close()

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
+from timeouts import scaled
 
 from tmaze_analysis.bag import BagWriter, read_bag, typestore, write_trial_bag
 from tmaze_contract import scene
@@ -137,7 +138,7 @@ def test_the_live_sim_latches_the_maze_for_a_late_subscriber(ros_context):
     ex.add_node(sim.node)
     ex.add_node(late)
     try:
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + scaled(10)
         while not got and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
         assert got, "no latched maze markers"
@@ -162,7 +163,7 @@ def test_foxglove_decoders_read_every_message_of_a_demo_bag(demo_trial, tmp_path
         capture_output=True,
         text=True,
         check=True,
-        timeout=120,
+        timeout=scaled(120),
     )
     decoded = json.loads(out.stdout)
     with Reader(bag) as reader:

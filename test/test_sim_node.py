@@ -16,6 +16,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import Image, Imu, JointState, Range  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
+from timeouts import scaled  # noqa: E402
 
 from tmaze_evolver.fast import FastEvaluator  # noqa: E402
 from tmaze_evolver.ga import initial_population  # noqa: E402
@@ -59,7 +60,7 @@ class Probe:
 
 
 def spin_until(executor, predicate, timeout=5.0):
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while time.monotonic() < deadline and not predicate():
         executor.spin_once(timeout_sec=0.02)
     return predicate()

@@ -16,6 +16,7 @@ rclpy = pytest.importorskip("rclpy")
 from rclpy.clock import ClockType  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from timeouts import scaled  # noqa: E402
 
 from tmaze_controller.genome import load_genome  # noqa: E402
 from tmaze_ros.nodes.controller_node import ControllerNode  # noqa: E402
@@ -25,7 +26,7 @@ GENOME = load_genome(Path(__file__).resolve().parents[1] / "config/example_genom
 
 
 def spin(executor, seconds=None, until=None, deadline=30.0):
-    end = time.monotonic() + (seconds if seconds is not None else deadline)
+    end = time.monotonic() + (seconds if seconds is not None else scaled(deadline))
     while time.monotonic() < end and not (until and until()):
         executor.spin_once(timeout_sec=0.01)
 
@@ -112,7 +113,7 @@ def test_sim_node_logs_its_start_its_episodes_and_its_end():
             if "episode 1 ended" in line:
                 break
         proc.send_signal(signal.SIGINT)
-        lines += proc.communicate(timeout=30)[1].splitlines()
+        lines += proc.communicate(timeout=scaled(30))[1].splitlines()
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from timeouts import scaled
 
 from tmaze_analysis.baselines import perfect_memory_arms, run_oracle
 from tmaze_analysis.reactive import constant_drive
@@ -169,16 +170,16 @@ def test_tmaze_sweep_killed_then_rerun_gives_the_same_table(tmp_path: Path):
     argv = ["--grid", "door_set=full,paper", "--trials", "2", "--preset", "smoke", "--quiet"]
     whole, part = tmp_path / "whole", tmp_path / "part"
     tmaze = [sys.executable, "-m", "tmaze_cli.main", "sweep", *argv]
-    subprocess.run([*tmaze, "--out", str(whole)], check=True, timeout=600)
+    subprocess.run([*tmaze, "--out", str(whole)], check=True, timeout=scaled(600))
     proc = subprocess.Popen([*tmaze, "--out", str(part)])
-    deadline = time.monotonic() + 600
+    deadline = time.monotonic() + scaled(600)
     while not list((part / "cells").glob("*.json")) and proc.poll() is None:
         assert time.monotonic() < deadline, "no cell written"
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
-    proc.wait(timeout=60)
+    proc.wait(timeout=scaled(60))
     assert not (part / "table.json").exists() or proc.returncode == 0
-    subprocess.run([*tmaze, "--out", str(part)], check=True, timeout=600)
+    subprocess.run([*tmaze, "--out", str(part)], check=True, timeout=scaled(600))
     assert json.loads((part / "table.json").read_text()) == json.loads(
         (whole / "table.json").read_text()
     )

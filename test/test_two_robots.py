@@ -23,6 +23,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
+from timeouts import scaled  # noqa: E402
 
 from tmaze_controller.genome import load_genome  # noqa: E402
 from tmaze_ros.nodes.controller_node import ControllerNode  # noqa: E402
@@ -103,7 +104,7 @@ def test_two_robots_have_a_clock_and_frames_each(robot1, tmp_path):
     ex.add_node(controller.node)
     ex.add_node(watcher)
     try:
-        deadline = time.monotonic() + DEADLINE_S
+        deadline = time.monotonic() + scaled(DEADLINE_S)
         while min(map(len, ticks.values())) < TICKS and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
         assert min(map(len, ticks.values())) >= TICKS, Path(log.name).read_text()
@@ -113,7 +114,7 @@ def test_two_robots_have_a_clock_and_frames_each(robot1, tmp_path):
             p.send_signal(signal.SIGINT)
         for p in processes:
             try:
-                p.wait(timeout=30)
+                p.wait(timeout=scaled(30))
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from timeouts import scaled
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -17,7 +18,7 @@ def test_mypy_is_clean_on_the_whole_package():
         cwd=ROOT,
         capture_output=True,
         text=True,
-        timeout=900,
+        timeout=scaled(900),
     )
     print(done.stdout, done.stderr)
     assert done.returncode == 0, f"mypy reports errors:\n{done.stdout}{done.stderr}"

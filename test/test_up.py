@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from timeouts import scaled
 
 from tmaze_analysis.bag import read_bag
 from tmaze_cli.cmd_up import DEFAULT_GENOME, default_genome_path
@@ -19,7 +20,7 @@ from tmaze_evolver.ga import initial_population
 
 def _up(*args: str) -> subprocess.CompletedProcess:
     cmd = [sys.executable, "-m", "tmaze_cli.main", "up", *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=scaled(120))
 
 
 def test_up_lockstep_runs_episodes_and_prints_their_fitness(tmp_path):
@@ -108,13 +109,13 @@ def test_a_signal_ends_up_record_within_2_s_with_a_finished_bag(tmp_path, sig, i
         preexec_fn=start_as_a_script_would,
     )
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + scaled(120)
         while not _recording(bag) and up.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
         assert _recording(bag), up.stderr.read() if up.poll() is not None else "not recording"
         up.send_signal(sig)
         signalled = time.monotonic()
-        rc = up.wait(timeout=60)
+        rc = up.wait(timeout=scaled(60))
         took = time.monotonic() - signalled
     finally:
         up.kill()
@@ -175,7 +176,7 @@ def test_a_node_warns_when_another_of_its_name_joins(ros_context, role):
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node.node)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + scaled(60)
         while not any("other node(s) named" in w for w in warnings):
             assert time.monotonic() < deadline, warnings
             executor.spin_once(timeout_sec=0.1)

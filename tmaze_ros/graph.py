@@ -181,9 +181,10 @@ def _stop_children(children: list[subprocess.Popen]) -> None:
 
 
 def _run_episodes(n: int, seed: int, steps: int) -> None:
-    from tmaze_ros.ros_backend import RosEvaluator
+    from tmaze_ros.ros_backend import NODE_START_TIMEOUT_S, RosEvaluator
 
-    with RosEvaluator() as client:
+    # the nodes were started just now (with --processes, still importing and compiling)
+    with RosEvaluator(service_timeout_s=NODE_START_TIMEOUT_S) as client:
         for k in range(n):
             out = client.run_episode(seed + k, steps)
             print(

@@ -26,6 +26,7 @@ from tmaze_evolver.fast import result_from_outcomes
 from tmaze_ros import interfaces
 from tmaze_ros.guard import ThrottledLog
 from tmaze_sim.events import EventError, TaskEvent, parse_event
+from tmaze_sim.jit_cache import FIRST_COMPILE_S
 from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.robot import CONTROL_PERIOD
 
@@ -45,6 +46,10 @@ START_COMMANDS = {
 # Events between one episode's start and end are few (laps, rewards); this never drops one.
 EVENTS_DEPTH = 1000
 LIVENESS_PERIOD_S = 1.0  # how often a waiting episode checks that both nodes are still there
+# A node started just now offers its services before its construction ends (numba's compile
+# among it: up to a minute on a loaded machine after an install) and answers once it spins: a
+# client that starts the nodes itself waits this long for the first answers.
+NODE_START_TIMEOUT_S = 2.0 * FIRST_COMPILE_S[1]
 
 
 class RosBackendError(RuntimeError):

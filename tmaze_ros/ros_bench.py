@@ -22,7 +22,7 @@ import numpy as np
 from tmaze_contract.env import apply_defaults
 from tmaze_controller.genome import GENOME_LENGTH, save_genome
 from tmaze_evolver.ga import initial_population
-from tmaze_ros.ros_backend import RosBackendError, RosEvaluator
+from tmaze_ros.ros_backend import NODE_START_TIMEOUT_S, RosBackendError, RosEvaluator
 from tmaze_sim.robot import CONTROL_PERIOD
 
 BENCH_STEPS = 2000  # `tmaze bench`'s lockstep episode, timed whole
@@ -37,7 +37,7 @@ def measure_ros_lockstep_rtf(
     *,
     seed: int = 0,
     domain_id: int | None = None,
-    startup_timeout_s: float = 30.0,
+    startup_timeout_s: float = NODE_START_TIMEOUT_S,
 ) -> dict[str, Any]:
     """Time one lockstep episode of `steps` control steps through separate node processes.
 
