@@ -222,7 +222,7 @@ def test_start_refuses_a_bad_configuration(ros_context, tmp_path):
 def test_ros_lockstep_rtf_runs_the_nodes_as_separate_processes():
     """The `tmaze bench` probe: sim and controller as child processes, one timed episode."""
     # the children's first answers wait for their imports and construction: at a load of 5-6
-    # on 2 cores that took more than 30 s (issue 25)
+    # on 2 cores that took more than 30 s
     result = measure_ros_lockstep_rtf(steps=20, startup_timeout_s=scaled(30.0))
     assert result["steps"] == 20
     assert result["wall_s"] > 0 and result["setup_s"] >= 0
