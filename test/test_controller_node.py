@@ -2,6 +2,7 @@
 
 import json
 import math
+import signal
 import time
 
 import numpy as np
@@ -269,7 +270,10 @@ def test_without_a_genome_nothing_is_published_and_reset_service_works(rig):
 
 
 def test_help_does_not_start_ros(capsys):
+    handlers = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
     with pytest.raises(SystemExit) as exit_info:
         main(["--help"])
     assert exit_info.value.code == 0
+    # the start-up handlers are gone again: this process's signals are its own
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == handlers
     assert "--ros-args" in capsys.readouterr().out

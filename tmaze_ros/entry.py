@@ -101,6 +101,8 @@ def node_main(
         if startup.received is not None and startup.starting:
             stopped(prog, StartupInterrupted(startup.received))
         raise
+    finally:
+        startup.close()  # the process's own handlers again (a caller in its own process)
 
 
 def _node_main(

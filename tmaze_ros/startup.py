@@ -55,11 +55,25 @@ class StartupGuard:
         self._lock = threading.Lock()
         read_fd, write_fd = os.pipe()
         os.set_blocking(write_fd, False)
-        self._read_fd = read_fd
+        self._read_fd, self._write_fd = read_fd, write_fd
+        self._previous = {sig: signal.getsignal(sig) for sig in SIGNALS}
         for sig in SIGNALS:
             signal.signal(sig, self._handle)
-        signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+        self._previous_fd = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
         threading.Thread(target=self._watch, name="startup-watchdog", daemon=True).start()
+
+    def close(self) -> None:
+        """Put back the handlers and the wakeup fd found, end the watchdog (for a process that
+        goes on after `node_main`: a test calling it in its own process)."""
+        global _GUARD
+        with self._lock:
+            self._on_signal = lambda: None  # not starting: the watchdog stands down
+        for sig, old in self._previous.items():
+            signal.signal(sig, old if old is not None else signal.SIG_DFL)
+        signal.set_wakeup_fd(self._previous_fd)
+        os.close(self._write_fd)  # the watchdog reads the end of the pipe and returns
+        if _GUARD is self:
+            _GUARD = None
 
     @property
     def starting(self) -> bool:
@@ -80,6 +94,7 @@ class StartupGuard:
             except OSError:
                 return
             if not data:
+                os.close(self._read_fd)
                 return
             with self._lock:
                 if not self.starting:
