@@ -12,8 +12,8 @@ The resident memory (VmRSS) of every node process and of this client is sampled 
   DDS's buffers all in place) and the end of the soak;
 - no lost step: every episode's outcome (fitness, steps, rewards, sequence) is the fast
   evaluator's for the same genome and trial seed, bit for bit;
-- the recording: every episode in the bag is complete, with the run's steps and fitness; the
-  bag may lack at most ``RECORDING_LOSS_BOUND`` of the episodes, and of the steps of each topic
+- the recording: every episode in the bag is complete, with the run's fitness; the bag may
+  lack at most ``RECORDING_LOSS_BOUND`` of the episodes, and of the steps of each topic
   the analyses read (the publishers keep 10 messages: a recorder starved of CPU for longer loses
   the older ones; the counts are in the figures);
 - every split file of the bag is readable on its own (`read_bag` of the single .mcap) and the
@@ -223,8 +223,11 @@ def check_bag(
     # for longer loses the older ones, as any subscriber would; lockstep waits for the
     # controller, not for the recorder. The soak counts that loss and bounds it.
     recording = {"episodes_lost": lost, "steps_with_a_topic_lost": {}}
+    matched = [(o, by_seed[o.seed]) for o in outcomes if o.seed in by_seed]
     for name, values in LOSS_FIELDS.items():
-        nan = sum(
+        # a step without /odom is no step of the episode in the bag; the others are NaN rows
+        nan = sum(o.steps - t.n_steps for o, t in matched) if name == "/odom" else 0
+        nan += sum(
             int(np.isnan(values(t).reshape(t.n_steps, -1)).any(axis=1).sum())
             for t in trials
             if t.n_steps
@@ -234,13 +237,10 @@ def check_bag(
             problems.append(f"the bag lacks {name} in {nan} of {steps} steps")
     if len(lost) > RECORDING_LOSS_BOUND * len(outcomes):
         problems.append(f"the bag lacks episodes {lost} of {len(outcomes)}")
-    for outcome in outcomes:
-        trial = by_seed.get(outcome.seed)
-        if trial is None:
-            continue
+    for outcome, trial in matched:
         if not trial.complete or trial.truncated:
             problems.append(f"episode seed {trial.seed}: not complete in the bag")
-        if (trial.n_steps, trial.fitness) != (outcome.steps, outcome.fitness):
+        if trial.fitness != outcome.fitness or trial.n_steps > outcome.steps:
             problems.append(
                 f"episode seed {outcome.seed}: the bag has {trial.n_steps} steps, fitness "
                 f"{trial.fitness}; the run had {outcome.steps} steps, {outcome.fitness}"

@@ -11,8 +11,8 @@ The default, 4, is sized so that the suite passes at a load average of twice the
 process then gets about a third of a core, three times slower than idle), with room left over.
 The factor also reaches the nodes' and clients' own deadlines that a test sets (a
 `RosEvaluator`'s service_timeout_s, `ros_bench`'s startup_timeout_s): the product's defaults
-stay as they are. Waits for something *not* to happen (no message arrives in 2 s) are not
-scaled: they cannot fail because the machine is slow.
+stay as they are. A wait for something *not* to happen (no message arrives in 2 s) cannot fail
+because the machine is slow and need not be scaled.
 """
 
 from __future__ import annotations
