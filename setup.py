@@ -60,6 +60,7 @@ setup(
             "controller_node = tmaze_ros.nodes.start:controller_node",
             "evolver_node = tmaze_ros.nodes.start:evolver_node",
             "recorder_node = tmaze_ros.nodes.start:recorder_node",
+            "description_node = tmaze_ros.nodes.start:description_node",
         ],
     },
 )

@@ -1,4 +1,4 @@
-"""Runs and bags that survive: the fault test of issue 15 (SIGKILL to evolution, the recorder and
+"""Runs and bags that survive: the fault test (SIGKILL to evolution, the recorder and
 the ROS evaluator at random moments, several times), split recordings and `tmaze bag recover`,
 and a recorder started before the simulator keeping the first episode.
 
@@ -38,6 +38,9 @@ REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(REPO)}
 GENOME = initial_population(1, 7150, np.random.default_rng(8), scale=0.5)[0]
 DT_NS = 64_000_000
+
+
+pytestmark = pytest.mark.slow  # processes killed at random moments
 
 
 def fault_rng(name: str) -> random.Random:

@@ -53,6 +53,9 @@ DT_NS = 64_000_000
 RECORDER = "import sys; from tmaze_ros.nodes.recorder_node import main; sys.exit(main())"
 
 
+pytestmark = pytest.mark.slow  # recorder processes and ROS graphs
+
+
 def spin_until(executor, predicate, timeout=10.0):
     deadline = time.monotonic() + scaled(timeout)
     while time.monotonic() < deadline and not predicate():

@@ -97,7 +97,7 @@ def test_recover_refuses_an_unfinished_file_that_is_still_growing(tmp_path):
     stop = threading.Event()
 
     def keep_writing() -> None:
-        while not stop.wait(0.05):
+        while not stop.wait(scaled(0.05)):
             with file.open("ab") as f:
                 f.write(b"\x06")  # a record begun
             os.utime(file)

@@ -16,6 +16,7 @@ from tmaze_analysis.bag.reader import DRIVER_CAMERA_TOPIC
 from tmaze_contract import scene
 from tmaze_contract import topics as tp
 from tmaze_controller.genome import N_NEURONS
+from tmaze_sim.errors import UserError
 
 N_ACTIVITY_PLOTTED = 8  # neurons in the activity plot
 
@@ -116,11 +117,14 @@ def bag_layout(bag: str | os.PathLike[str]) -> dict[str, Any]:
     """The layout for a bag: its namespace (where its odometry is) and its camera topic."""
     from rosbags.rosbag2 import Reader
 
-    with Reader(Path(bag)) as reader:
-        topics = {c.topic for c in reader.connections}
+    try:
+        with Reader(Path(bag)) as reader:
+            topics = {c.topic for c in reader.connections}
+    except Exception as exc:  # ReaderError, OSError, and what rosbags' parsers meet in a bad file
+        raise UserError(f"{bag}: not a bag rosbags can read: {type(exc).__name__}: {exc}") from None
     odom = sorted(t for t in topics if t.endswith(tp.ODOM_TOPIC))
     if not odom:
-        raise ValueError(f"{bag}: no odometry topic (...{tp.ODOM_TOPIC}) to find its robot by")
+        raise UserError(f"{bag}: no odometry topic (...{tp.ODOM_TOPIC}) to find its robot by")
     ns = odom[0].removesuffix(tp.ODOM_TOPIC)
     camera = tp.CAMERA_TOPIC
     if ns + camera not in topics and ns + DRIVER_CAMERA_TOPIC in topics:

@@ -14,7 +14,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.errors import UserError
+from tmaze_sim.task_config import TIMEOUT_STEPS
 
 DEFAULT_GENOME = "example_genome.json"  # an agent evolved with `tmaze evolve --preset quick`
 
@@ -67,12 +68,12 @@ def run(args: argparse.Namespace) -> int:
     genome_file = Path(args.genome) if args.genome else default_genome_path()
     load_genome(genome_file)  # a clear error now rather than inside a node
     if args.episodes is not None and args.episodes < 1:
-        raise ValueError(f"--episodes must be at least 1, got {args.episodes}")
+        raise UserError(f"--episodes must be at least 1, got {args.episodes}")
     lockstep = args.realtime is None
     if args.episodes and not lockstep:
-        raise ValueError("--episodes drives episodes in lockstep; drop --realtime")
+        raise UserError("--episodes drives episodes in lockstep; drop --realtime")
     if args.realtime is not None and args.realtime <= 0:
-        raise ValueError(f"--realtime must be positive, got {args.realtime}")
+        raise UserError(f"--realtime must be positive, got {args.realtime}")
 
     from tmaze_ros.graph import bring_up
 

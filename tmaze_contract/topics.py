@@ -25,7 +25,7 @@ from typing import Any, Literal
 import yaml
 
 from tmaze_controller.genome import N_NEURONS
-from tmaze_sim.robot import CAMERA_HEIGHT, CAMERA_WIDTH, IR_MAX_RANGE, N_IR
+from tmaze_sim.robot import IR_MAX_RANGE, N_IR
 from tmaze_sim.scene import (  # noqa: F401 (re-exported: the messages' frame ids)
     BASE_FRAME,
     CAMERA_FRAME,
@@ -78,6 +78,13 @@ CLOCK_QOS = QosProfile(reliability="best_effort", depth=1)
 # Requests queued per service of every node (rclpy keeps 10): a burst of 150 asynchronous calls
 # at once is answered whole.
 SERVICE_QUEUE_DEPTH = 256
+# Subscriber-side history of what a lockstep step waits for (readings, their answer, events):
+# at 2000 messages a second a flood on the same topic fills 10 in 5 ms, less than a loaded
+# machine deschedules a process for, and the message awaited was pushed out (issue 28).
+INPUT_QUEUE_DEPTH = 1000
+# Images a quarter as deep: the queue holds what a flood sends, and a flood of 640x480 frames
+# 1000 deep would hold 900 MB (the simulator's 10x8 frames are 80 bytes).
+IMAGE_QUEUE_DEPTH = INPUT_QUEUE_DEPTH // 4
 
 
 @dataclass(frozen=True)
@@ -124,8 +131,6 @@ RANGE_RADIATION_TYPE = 1  # sensor_msgs/Range INFRARED
 RANGE_FIELD_OF_VIEW = 0.26  # rad
 RANGE_MIN = 0.0  # m
 RANGE_MAX = IR_MAX_RANGE  # m
-IMAGE_WIDTH = CAMERA_WIDTH
-IMAGE_HEIGHT = CAMERA_HEIGHT
 IMAGE_ENCODING = "mono8"
 WHEEL_JOINTS: tuple[str, str] = ("left_wheel_joint", "right_wheel_joint")
 NEURON_NAMES: tuple[str, ...] = tuple(f"n{i:02d}" for i in range(N_NEURONS))

@@ -8,14 +8,20 @@ shuffles never depend on which other rows share the batch: the evaluator's row n
 the same trial draw the same permutations.
 """
 
+from __future__ import annotations
+
 from collections.abc import Sequence
 from enum import StrEnum
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from tmaze_controller.genome import N_INPUTS, N_NEURONS
-from tmaze_controller.network import RNNWeights
-from tmaze_controller.sensors import N_ACCELEROMETER, N_PROXIMITY
+from tmaze_sim.robot import N_ACCEL, N_IR
+
+if TYPE_CHECKING:  # the network compiles kernels: the command line's parser reads Ablation
+    from tmaze_controller.network import RNNWeights
+from tmaze_sim.errors import UserError
 
 
 class Ablation(StrEnum):
@@ -33,8 +39,8 @@ class Ablation(StrEnum):
 
 
 # Columns of the 91-value input x (in the order of docs/design.md §6.1).
-_PROXIMITY = slice(0, N_PROXIMITY)
-_ACCELEROMETER = slice(N_PROXIMITY, N_PROXIMITY + N_ACCELEROMETER)
+_PROXIMITY = slice(0, N_IR)
+_ACCELEROMETER = slice(N_IR, N_IR + N_ACCEL)
 SENSOR_GROUPS = {
     Ablation.PROXIMITY: _PROXIMITY,
     Ablation.PROXIMITY_REFLEX: _PROXIMITY,
@@ -51,14 +57,14 @@ def parse_ablation(value: str | Ablation) -> Ablation:
         return Ablation(value)
     except ValueError:
         names = ", ".join(a.value for a in Ablation)
-        raise ValueError(f"unknown ablation {value!r}; expected one of {names}") from None
+        raise UserError(f"unknown ablation {value!r}; expected one of {names}") from None
 
 
 def ablation_rngs(ablation_seed: int, trial_seeds: Sequence[int]) -> list[np.random.Generator]:
     """One Generator per batch row, seeded from (ablation_seed, that row's trial seed)."""
     seeds = [int(ablation_seed), *(int(s) for s in trial_seeds)]
     if min(seeds) < 0:
-        raise ValueError(f"ablation and trial seeds must be non-negative, got {seeds}")
+        raise UserError(f"ablation and trial seeds must be non-negative, got {seeds}")
     return [np.random.default_rng([seeds[0], s]) for s in seeds[1:]]
 
 
@@ -119,4 +125,4 @@ def apply_weight_ablation(
         _shuffle_rows(w_rr, rngs, _OFF_DIAGONAL)
     else:
         _shuffle_rows(w_ry, rngs)
-    return RNNWeights(w_xr, w_rr, w_ry)
+    return type(weights)(w_xr, w_rr, w_ry)

@@ -21,13 +21,14 @@ two front sensors (17 degrees off the axis, never on it) picks the side to turn 
 import numpy as np
 
 from tmaze_controller import kernels
-from tmaze_controller.sensors import N_PROXIMITY, raw_to_distance
+from tmaze_controller.sensors import raw_to_distance
 from tmaze_sim import libm
 from tmaze_sim.robot import (
     IR_RAW_MAX,
     IR_TABLE_DISTANCE,
     IR_TABLE_RAW,
     IR_YAW_DEG,
+    N_IR,
     WHEEL_SPEED_MAX,
     WHEEL_SPEED_MIN,
     ir_contact_distances,
@@ -56,14 +57,16 @@ def contact_strength(clearance: np.ndarray) -> np.ndarray:
     return np.clip(1.0 - clearance / AVOID_ONSET_CLEARANCE, 0.0, 1.0)
 
 
-def avoidance_wheel_speeds(proximity_input: np.ndarray, tables: tuple | None = None) -> np.ndarray:
+def avoidance_wheel_speeds(
+    proximity_input: np.ndarray, tables: kernels.ReflexTables | None = None
+) -> np.ndarray:
     """(N, 8) proximity inputs (raw / 4095) -> (N, 2) left, right wheel speeds (rad/s) to add:
     away from the closest point of contact, zero unless it is within AVOID_ONSET_CLEARANCE.
 
     Turning left (counter-clockwise) means the right wheel faster. NaN inputs read as far.
     """
     p = np.asarray(proximity_input, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != N_PROXIMITY:
+    if p.ndim != 2 or p.shape[1] != N_IR:
         raise ValueError(f"proximity input must have shape (N, 8), got {p.shape}")
     # kernels.avoidance computes, in one pass, what reflex_reference computes (on a contiguous
     # copy: one compiled version whatever the caller's layout)
@@ -87,10 +90,10 @@ def reflex_tables(
     onset: float = AVOID_ONSET_CLEARANCE,
     drive_gain: float = AVOID_DRIVE_GAIN,
     turn_gain: float = AVOID_TURN_GAIN,
-) -> tuple:
+) -> kernels.ReflexTables:
     """What kernels.avoidance reads: the IR tables, the sensors' contact readings and headings,
     and the reflex's onset clearance and gains (a task's knobs, tmaze_sim.task_config)."""
-    return (
+    return kernels.ReflexTables(
         np.ascontiguousarray(IR_TABLE_RAW[::-1]),
         np.ascontiguousarray(IR_TABLE_DISTANCE[::-1]),
         IR_RAW_MAX,
@@ -103,7 +106,7 @@ def reflex_tables(
     )
 
 
-def task_reflex_tables(task: TaskConfig) -> tuple:
+def task_reflex_tables(task: TaskConfig) -> kernels.ReflexTables:
     """`reflex_tables` of a task's reflex knobs."""
     return reflex_tables(task.reflex_onset_clearance, task.reflex_drive_gain, task.reflex_turn_gain)
 

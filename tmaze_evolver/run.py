@@ -39,7 +39,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from tmaze_controller.genome import (
     GENOME_LENGTH,
@@ -58,6 +57,7 @@ from tmaze_evolver.checkpoint import (
     has_checkpoint,
     json_bytes,
     load_checkpoint,
+    read_json,
     remove_temporaries,
     save_checkpoint,
 )
@@ -71,6 +71,7 @@ from tmaze_evolver.validation import (
     validation_seeds,
     write_agent,
 )
+from tmaze_sim.errors import UserError
 from tmaze_sim.task_config import TaskConfig
 
 # The fast evaluator's throughput while evolving on the 2-core machine, as an upper bound of
@@ -223,7 +224,7 @@ def run_evolution(
     Returns one summary per run started, in run order.
     """
     if parallel_runs < 1:
-        raise ValueError(f"parallel_runs must be >= 1, got {parallel_runs}")
+        raise UserError(f"parallel_runs must be >= 1, got {parallel_runs}")
     runs_task = getattr(evaluator, "task", TaskConfig())
     if runs_task != config.task:
         raise ValueError(
@@ -306,6 +307,8 @@ def run_one(
     on_generation: Callable[[GenerationRecord], None] | None,
 ) -> RunSummary:
     """One run from its start or last checkpoint until done or asked to stop."""
+    from tqdm import tqdm  # not on `tmaze --help`'s import path
+
     this_run = run_config(config, run_index)
     run_seed = this_run["run_seed"]
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -392,8 +395,17 @@ def _resumed(config: EvolutionConfig, checkpoint: Checkpoint) -> tuple[GeneticAl
     state is malformed (load_checkpoint then takes it for corrupt)."""
     ga = GeneticAlgorithm.from_state(config.ga, checkpoint.arrays, checkpoint.state["ga"])
     elapsed = float(checkpoint.state["elapsed_s"])
-    if ga.generation < 0 or not math.isfinite(elapsed):
-        raise ValueError(f"generation {ga.generation}, elapsed {elapsed} s")
+    if not 0 <= ga.generation <= config.generations or not math.isfinite(elapsed):
+        raise ValueError(
+            f"generation {ga.generation} of a run of {config.generations}, elapsed {elapsed} s"
+        )
+    if ga.best_fitness is not None and not (
+        math.isfinite(ga.best_fitness) and 0 <= (ga.best_generation or 0) < ga.generation
+    ):
+        raise ValueError(
+            f"best fitness {ga.best_fitness} of generation {ga.best_generation}, "
+            f"{ga.generation} done"
+        )
     return ga, elapsed
 
 
@@ -425,6 +437,8 @@ def _validate(
     progress: bool,
 ) -> None:
     """Choose the run's agent among its candidates on fresh validation seeds."""
+    from tqdm import tqdm
+
     if progress:
         tqdm.write(
             f"validating {len(candidates.generations)} candidates on "
@@ -484,14 +498,21 @@ def _csv_line(values: list[str]) -> str:
 
 def _truncate_csv(path: Path, generations_done: int) -> None:
     """Drop rows the checkpoint does not cover (written just before a kill), keeping the header."""
-    lines = path.read_text().splitlines(keepends=True) if path.is_file() else []
+    try:
+        lines = path.read_text().splitlines(keepends=True) if path.is_file() else []
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path}: not a generations.csv tmaze wrote ({exc})") from None
     if not lines or lines[0].rstrip("\n").split(",") != list(CSV_COLUMNS):
-        raise ValueError(f"{path} is missing or has an unexpected header; cannot resume into it")
+        raise UserError(f"{path} is missing or has an unexpected header; cannot resume into it")
     kept = [lines[0]]
     for line in lines[1:]:
         # Rows before the checkpoint's generation were complete when it was written.
         generation = line.split(",", 1)[0]
-        if generation.isdigit() and int(generation) < generations_done:
+        try:
+            earlier = generation.isdigit() and int(generation) < generations_done
+        except ValueError:  # more digits than int() converts: no generation a run reached
+            earlier = False
+        if earlier:
             kept.append(line)
     atomic_write_bytes(path, "".join(kept).encode())
 
@@ -499,7 +520,10 @@ def _truncate_csv(path: Path, generations_done: int) -> None:
 def _refuse_generations_without_checkpoint(path: Path) -> None:
     """Resuming a run whose generations.csv has rows but whose checkpoint is gone would restart
     it and overwrite them: refuse instead."""
-    lines = path.read_text().splitlines() if path.is_file() else []
+    try:
+        lines = path.read_text().splitlines() if path.is_file() else []
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path}: not a generations.csv tmaze wrote ({exc})") from None
     if len(lines) > 1:
         raise CheckpointError(
             f"{path} records {len(lines) - 1} generation(s) but {path.parent} has no checkpoint "
@@ -512,9 +536,9 @@ def _check_config_file(path: Path, this_run: dict[str, Any]) -> None:
     if not path.is_file():
         return
     try:
-        stored = migrate_config(json.loads(path.read_text()))
+        stored = migrate_config(read_json(path))
     except (OSError, ValueError) as exc:
-        raise ValueError(f"cannot read {path}: {exc}") from exc
+        raise UserError(f"cannot read {path}: {exc}") from exc
     if config_differences(stored, this_run):
         raise ConfigMismatchError(
             f"{path} belongs to a different configuration; differing keys: "
@@ -556,6 +580,8 @@ def stop_on_signals() -> Iterator[threading.Event]:
     Signal handlers can only be installed from the main thread; elsewhere (e.g. a ROS executor
     thread) the event simply never fires and the caller's stop event is the way to stop.
     """
+    from tqdm import tqdm
+
     requested = threading.Event()
     if threading.current_thread() is not threading.main_thread():
         yield requested

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from tmaze_ros.entry import settle
+from tmaze_sim.errors import UserError
 
 EXIT_INTERRUPTED = 130  # tmaze_cli.main's status for an interrupted command
 
@@ -58,7 +59,7 @@ def bring_up(
     from tmaze_ros.interfaces import ros
 
     if problem := profile_problem():
-        raise ValueError(f"{problem}; {PROFILE_FIX}")
+        raise UserError(f"{problem}; {PROFILE_FIX}")
 
     rclpy = ros().rclpy
 
@@ -137,7 +138,7 @@ def _refuse_namesakes(probe: Node, names: Sequence[str], wait_s: float = 0.0, ow
         found = find_namesakes(probe, names, wait_s)
         when = "already running"
     if found:
-        raise ValueError(
+        raise UserError(
             f"{', '.join(found)} {when} on ROS_DOMAIN_ID={domain()}: a second one mixes its "
             "messages into this graph's; stop it (one killed just now leaves the graph within "
             "about 20 s) or set another ROS_DOMAIN_ID"

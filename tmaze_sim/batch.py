@@ -21,10 +21,17 @@ import mujoco
 import numpy as np
 from mujoco.batch import Batch
 
-from . import libm
-from . import robot as epuck
+from . import libm, robot
 from .events import RowEvents
-from .kernels import RayGrid, apply_command, changed_rows, readings
+from .kernels import (
+    AccelModel,
+    CameraShading,
+    IrModel,
+    RayGrid,
+    apply_command,
+    changed_rows,
+    readings,
+)
 from .maze import DEFAULT_MAZE, Maze
 from .mjcf import PHYSICS, SENSED_GROUP, PhysicsSettings, build_model, door_state
 from .sensing import (
@@ -37,8 +44,8 @@ from .sensing import (
     counter_uniform,
     sensor_noise_of_rows,
 )
-from .task import TIMEOUT_STEPS, DoorLogic, Phase, TaskState
-from .task_config import TaskConfig
+from .task import DoorLogic, Phase, TaskState
+from .task_config import TIMEOUT_STEPS, TaskConfig
 
 DEFAULT_TASK = TaskConfig()
 
@@ -88,34 +95,34 @@ class BatchSimulator:
         # doors open and close per simulation through their collision bits and geom group
         self._door_geoms = np.array([self.model.geom(d).id for d in maze.door_names])
         self.ray_grid = self._ray_grid()
-        ir_noise = epuck.IR_TABLE_NOISE * task.ir_noise_scale
-        tables = (epuck.IR_TABLE_DISTANCE, epuck.IR_TABLE_RAW, ir_noise)
-        reversed_tables = (epuck.IR_TABLE_RAW[::-1], epuck.IR_TABLE_DISTANCE[::-1])
-        self._ir_model = (
-            *(np.ascontiguousarray(t) for t in tables + reversed_tables),
-            epuck.IR_MAX_RANGE,
+        ir_noise = robot.IR_TABLE_NOISE * task.ir_noise_scale
+        self._ir_model = IrModel(
+            table_distance=np.ascontiguousarray(robot.IR_TABLE_DISTANCE),
+            table_raw=np.ascontiguousarray(robot.IR_TABLE_RAW),
+            table_noise=np.ascontiguousarray(ir_noise),
+            raw_reversed=np.ascontiguousarray(robot.IR_TABLE_RAW[::-1]),
+            distance_reversed=np.ascontiguousarray(robot.IR_TABLE_DISTANCE[::-1]),
+            max_range=robot.IR_MAX_RANGE,
         )
         cam = self.camera
-        self._cam = (
-            np.ascontiguousarray(cam.tan_elevation[0]),
-            cam.cos_elevation,
-            np.ascontiguousarray(cam.floor_reach[0]),
-            cam.geom_grey,
-            cam.geom_zrange,
-            float(cam.backing_grey),
-            float(cam.floor_grey),
-            float(cam.wall_height),
-            float(epuck.CAMERA_POSITION[2]),
-            BACKGROUND_GREY,
-            SHADING_LENGTH,
-            float(task.pixel_noise),
-            float(task.accel_noise),
-            epuck.CONTROL_PERIOD,
-            epuck.GRAVITY,
+        self._cam = CameraShading(
+            tan_elevation=np.ascontiguousarray(cam.tan_elevation[0]),
+            cos_elevation=cam.cos_elevation,
+            floor_reach=np.ascontiguousarray(cam.floor_reach[0]),
+            geom_grey=cam.geom_grey,
+            geom_zrange=cam.geom_zrange,
+            backing_grey=float(cam.backing_grey),
+            floor_grey=float(cam.floor_grey),
+            wall_height=float(cam.wall_height),
+            camera_z=float(robot.CAMERA_POSITION[2]),
+            background_grey=BACKGROUND_GREY,
+            shading_length=SHADING_LENGTH,
+            pixel_noise=float(task.pixel_noise),
         )
+        self._accel = AccelModel(float(task.accel_noise), robot.CONTROL_PERIOD, robot.GRAVITY)
         # IR rays look no further than the sensors' range: beyond it they read +inf
         self._ray_cutoffs = np.r_[
-            np.full(self.rays.n_ir, epuck.IR_MAX_RANGE),
+            np.full(self.rays.n_ir, robot.IR_MAX_RANGE),
             np.full(len(self.rays.origins) - self.rays.n_ir, np.inf),
         ]
         self._door_conaffinity = self.batch.expand("geom_conaffinity")
@@ -217,9 +224,9 @@ class BatchSimulator:
             raise ValueError(f"wheel speeds must have shape ({self.n}, 2), got {w.shape}")
         rows = np.asarray(ids, np.int64)
         # clip, twist and the three controls, and the velocity before the step, in one pass
-        low, high = epuck.WHEEL_SPEED_MIN, epuck.WHEEL_SPEED_MAX
+        low, high = robot.WHEEL_SPEED_MIN, robot.WHEEL_SPEED_MAX
         qvel, prev = self._qvel, self._prev_velocity
-        radius, axle = epuck.WHEEL_RADIUS, epuck.AXLE_LENGTH
+        radius, axle = robot.WHEEL_RADIUS, robot.AXLE_LENGTH
         if not apply_command(rows, w, low, high, radius, axle, self._ctrl, qvel, prev):
             raise ValueError("wheel speeds must be finite")
         # every simulation running (sorted unique ids): None spares the batch's id checks
@@ -278,9 +285,9 @@ class BatchSimulator:
     def _empty_readings(self) -> Readings:
         n = self.n
         return Readings(
-            ranges=np.full((n, epuck.N_IR), np.inf, np.float32),
-            accel=np.zeros((n, epuck.N_ACCEL)),
-            image=np.zeros((n, epuck.CAMERA_HEIGHT, epuck.CAMERA_WIDTH), np.uint8),
+            ranges=np.full((n, robot.N_IR), np.inf, np.float32),
+            accel=np.zeros((n, robot.N_ACCEL)),
+            image=np.zeros((n, robot.CAMERA_HEIGHT, robot.CAMERA_WIDTH), np.uint8),
             pose=np.zeros((n, 3)),
             twist=np.zeros((n, 2)),
         )
@@ -302,4 +309,5 @@ class BatchSimulator:
         r = self.readings
         out = (r.ranges, r.accel, r.image, r.pose, r.twist)
         qpos, qvel, prev = self._qpos, self._qvel, self._prev_velocity
-        readings(ids, dist, geom, noise, qpos, qvel, prev, c, s, self._ir_model, self._cam, out)
+        models = (self._ir_model, self._cam, self._accel)
+        readings(ids, dist, geom, noise, qpos, qvel, prev, c, s, *models, out)

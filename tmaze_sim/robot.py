@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import libm
-
 BODY_RADIUS = 0.037
 BODY_MASS = 0.15
 WHEEL_RADIUS = 0.02
@@ -25,6 +23,16 @@ DRIVER_WHEEL_DISTANCE = 0.05685
 DRIVER_WHEEL_RADIUS = 0.02
 DRIVER_MOTOR_STEP = 0.0068  # rad/s per motor speed unit
 DRIVER_MAX_MOTOR_STEPS = 1108
+
+# Where the epuck_ros2 driver's /tf_static puts the sensors (its driver.cpp): every IR and light
+# sensor on one circle of 0.035 m at z = 0, at multiples of 15 deg, the three ground sensors and
+# the time-of-flight sensor at the front; a schematic, not the body's geometry (docs/design.md
+# §4.2), but the frames its messages name. Its camera node names its images pipuck_image_raw
+# and sends no transform for that frame.
+DRIVER_SENSOR_RADIUS = 0.035
+DRIVER_IR_YAW_DEG = (-15.0, -45.0, -90.0, -150.0, 150.0, 90.0, 45.0, 15.0)
+DRIVER_GROUND_SENSORS = 3
+DRIVER_CAMERA_FRAME = "pipuck_image_raw"
 
 CONTROL_PERIOD = 0.064  # s (the physics substeps: mjcf.PHYSICS)
 GRAVITY = 9.81
@@ -98,6 +106,8 @@ def driver_wheel_speeds(linear: float, angular: float) -> np.ndarray:
 
 def ir_ray_directions() -> np.ndarray:
     """(8, 3) unit directions of the IR sensors in the body frame (horizontal)."""
+    from . import libm  # numba: not on the import path of the sizes
+
     yaw = np.deg2rad(IR_YAW_DEG)
     return np.stack([libm.cos(yaw), libm.sin(yaw), np.zeros(N_IR)], axis=1)
 
@@ -105,6 +115,8 @@ def ir_ray_directions() -> np.ndarray:
 def ir_contact_distances() -> np.ndarray:
     """(8,) what each IR sensor reads when a wall square to its axis touches the body: the body
     radius less the sensor's offset along its axis (the sensors sit inside the shell)."""
+    from . import libm
+
     yaw = np.deg2rad(IR_YAW_DEG)
     along = IR_POSITIONS[:, 0] * libm.cos(yaw) + IR_POSITIONS[:, 1] * libm.sin(yaw)
     return BODY_RADIUS - along

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import robot as epuck
+from . import robot
 from .maze import Box, Maze
 from .task import HOME_RADIUS, REWARD_RADIUS
 
@@ -31,7 +31,7 @@ CAMERA_FRAME = "camera"
 # (x forward, z up). The images name this one.
 CAMERA_OPTICAL_FRAME = "camera_optical"
 IMU_FRAME = "imu"
-RANGE_FRAMES: tuple[str, ...] = tuple(f"ps{i}" for i in range(len(epuck.IR_YAW_DEG)))
+RANGE_FRAMES: tuple[str, ...] = tuple(f"ps{i}" for i in range(len(robot.IR_YAW_DEG)))
 
 Vector = tuple[float, float, float]
 Quaternion = tuple[float, float, float, float]  # x, y, z, w
@@ -74,8 +74,8 @@ def _vector(v: Sequence[float] | np.ndarray) -> Vector:
 def sensor_transforms() -> tuple[Transform, ...]:
     """base_link -> ps0..ps7, camera (-> camera_optical), imu: the sensors' poses on the
     robot."""
-    origins = epuck.ir_ray_origins()
-    yaws = np.deg2rad(epuck.IR_YAW_DEG)
+    origins = robot.ir_ray_origins()
+    yaws = np.deg2rad(robot.IR_YAW_DEG)
     ir = tuple(
         Transform(BASE_FRAME, frame, _vector(origin), yaw_quaternion(yaw))
         for frame, origin, yaw in zip(RANGE_FRAMES, origins, yaws, strict=True)
@@ -83,12 +83,61 @@ def sensor_transforms() -> tuple[Transform, ...]:
     camera = Transform(
         BASE_FRAME,
         CAMERA_FRAME,
-        _vector(epuck.CAMERA_POSITION),
+        _vector(robot.CAMERA_POSITION),
         yaw_quaternion(0.0),
     )
     optical = Transform(CAMERA_FRAME, CAMERA_OPTICAL_FRAME, (0.0, 0.0, 0.0), OPTICAL_ROTATION)
     imu = Transform(BASE_FRAME, IMU_FRAME, (0.0, 0.0, 0.0), yaw_quaternion(0.0))
     return (*ir, camera, optical, imu)
+
+
+def driver_transforms() -> tuple[Transform, ...]:
+    """The real e-puck's frames as the epuck_ros2 driver's /tf_static has them (tmaze_sim.robot:
+    base_link -> ps0..ps7, ls0..ls7, gs0..gs2, tof, laser_scanner), and base_link -> the camera
+    node's image frame, which it names but sends no transform for: at the camera, REP 103's
+    optical orientation."""
+    r = robot.DRIVER_SENSOR_RADIUS
+    out = []
+    for kind in ("ps", "ls"):
+        for i, deg in enumerate(robot.DRIVER_IR_YAW_DEG):
+            a = math.radians(deg)
+            out.append(
+                Transform(
+                    BASE_FRAME,
+                    f"{kind}{i}",
+                    (r * math.cos(a), r * math.sin(a), 0.0),
+                    yaw_quaternion(a),
+                )
+            )
+    for i in range(robot.DRIVER_GROUND_SENSORS):
+        a = math.radians(robot.DRIVER_IR_YAW_DEG[i])  # the driver turns them like ps0..ps2
+        out.append(
+            Transform(BASE_FRAME, f"gs{i}", (r - 0.005, 0.009 - i * 0.009, 0.0), yaw_quaternion(a))
+        )
+    out.append(Transform(BASE_FRAME, "tof", (r, 0.0, 0.0), yaw_quaternion(0.0)))
+    out.append(Transform(BASE_FRAME, "laser_scanner", (0.0, 0.0, 0.0), yaw_quaternion(0.0)))
+    out.append(
+        Transform(
+            BASE_FRAME,
+            robot.DRIVER_CAMERA_FRAME,
+            _vector(robot.CAMERA_POSITION),
+            OPTICAL_ROTATION,
+        )
+    )
+    return tuple(out)
+
+
+ROBOTS = ("sim", "epuck_ros2")
+"""Whose frames: the simulator's sensor poses, or the epuck_ros2 driver's."""
+
+
+def robot_transforms(robot: str = "sim") -> tuple[Transform, ...]:
+    """base_link -> every sensor frame of ``robot`` (one of ROBOTS); ValueError otherwise."""
+    if robot == "sim":
+        return sensor_transforms()
+    if robot == "epuck_ros2":
+        return driver_transforms()
+    raise ValueError(f"robot must be one of {', '.join(ROBOTS)}, got {robot!r}")
 
 
 @dataclass(frozen=True)

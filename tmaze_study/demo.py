@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import logging
 import os
+import shutil
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -34,17 +35,17 @@ from tqdm import tqdm
 
 from tmaze_analysis.bag import BagError, write_trial_bag
 from tmaze_analysis.records import TrialRecord
-from tmaze_contract.topics import IMAGE_HEIGHT, IMAGE_WIDTH
 from tmaze_controller.ablation import Ablation, parse_ablation
 from tmaze_controller.genome import N_NEURONS, file_sha256, load_genome
 from tmaze_controller.policy import RNNPolicy
-from tmaze_sim import robot as epuck
+from tmaze_sim import robot
 from tmaze_sim.batch import DEFAULT_TASK, BatchSimulator, Readings
+from tmaze_sim.errors import UserError
 from tmaze_sim.events import RowEvents, TaskEvent
 from tmaze_sim.outcome import TrialOutcome
+from tmaze_sim.robot import CAMERA_HEIGHT, CAMERA_WIDTH
 from tmaze_sim.rollout import run_trials
-from tmaze_sim.task import TIMEOUT_STEPS
-from tmaze_sim.task_config import TaskConfig
+from tmaze_sim.task_config import TIMEOUT_STEPS, TaskConfig
 
 _log = logging.getLogger(__name__)
 
@@ -55,9 +56,9 @@ BAG_PREFIX = "trial_"
 def demo_trial_seeds(seed: int, n_trials: int) -> np.ndarray:
     """(n_trials,) int64 trial seeds ``seed * 1000 + i`` (see the module docstring)."""
     if seed < 0:
-        raise ValueError(f"--seed must be >= 0, got {seed}")
+        raise UserError(f"--seed must be >= 0, got {seed}")
     if not 1 <= n_trials <= SEED_STRIDE:
-        raise ValueError(f"--trials must be between 1 and {SEED_STRIDE}, got {n_trials}")
+        raise UserError(f"--trials must be between 1 and {SEED_STRIDE}, got {n_trials}")
     return seed * SEED_STRIDE + np.arange(n_trials, dtype=np.int64)
 
 
@@ -68,7 +69,7 @@ def agent_names(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
     ``run_1-best_genome``. Names are safe as file names."""
     parts = [Path(p).resolve().with_suffix("").parts for p in paths]
     if len(set(parts)) != len(parts):
-        raise ValueError(f"the same genome file is given twice: {[str(p) for p in paths]}")
+        raise UserError(f"the same genome file is given twice: {[str(p) for p in paths]}")
     depth = 1
     while len({q[-depth:] for q in parts}) < len(parts):
         depth += 1
@@ -104,9 +105,9 @@ class DemoRecording:
         return cls(
             pose=np.zeros((*shape, 3)),
             twist=np.zeros((*shape, 2)),
-            ranges=np.zeros((*shape, epuck.N_IR), np.float32),
+            ranges=np.zeros((*shape, robot.N_IR), np.float32),
             accel=np.zeros((*shape, 3)),
-            image=np.zeros((*shape, IMAGE_HEIGHT, IMAGE_WIDTH), np.uint8),
+            image=np.zeros((*shape, CAMERA_HEIGHT, CAMERA_WIDTH), np.uint8),
             wheel=np.zeros((*shape, 2)),
             activity=np.zeros((*shape, N_NEURONS)),
             events=[[] for _ in range(n)],
@@ -137,7 +138,7 @@ class DemoRecording:
             wheel=self.wheel[i, :s],
             activity=self.activity[i, :s],
             events=events,
-            dt=epuck.CONTROL_PERIOD,
+            dt=robot.CONTROL_PERIOD,
             metadata=metadata,
         )
 
@@ -191,7 +192,7 @@ def run_demo_trials(
     ``run`` creates its policy where a hook cannot reach it.
     """
     if max_steps < 1:
-        raise ValueError(f"--steps must be at least 1, got {max_steps}")
+        raise UserError(f"--steps must be at least 1, got {max_steps}")
     seeds = np.asarray(seeds, np.int64).reshape(-1)
     n = len(seeds)
     sim = BatchSimulator(n, max_steps=max_steps, nthread=nthread, task=task)
@@ -299,14 +300,22 @@ def record_demo(
         "recorded_by": "tmaze demo",
     }
     out_dir.mkdir(parents=True, exist_ok=True)
-    bags = [
-        write_trial_bag(
-            out_dir / name,
-            recording.trial(i, {**common, "trial": i, "trial_seed": int(seeds[i])}),
-            overwrite=overwrite,
-        )
-        for i, name in enumerate(tqdm(names, desc="writing bags", unit="bag", disable=not progress))
-    ]
+    bags = []
+    for i, name in enumerate(tqdm(names, desc="writing bags", unit="bag", disable=not progress)):
+        ours = overwrite or not (out_dir / name).exists()
+        try:
+            bags.append(
+                write_trial_bag(
+                    out_dir / name,
+                    recording.trial(i, {**common, "trial": i, "trial_seed": int(seeds[i])}),
+                    overwrite=overwrite,
+                )
+            )
+        except BaseException:
+            # a signal or a full disk mid-bag: no half-written trial for tmaze analyze to read
+            if ours:
+                shutil.rmtree(out_dir / name, ignore_errors=True)
+            raise
     written = time.perf_counter()
     return DemoSummary(
         out_dir=out_dir,

@@ -40,8 +40,9 @@ from tmaze_analysis.baselines import (
 )
 from tmaze_analysis.memory import paired_memory_test
 from tmaze_analysis.reactive import agent_twins, blind_drive
-from tmaze_evolver.checkpoint import atomic_write_bytes, json_bytes
+from tmaze_evolver.checkpoint import atomic_write_bytes, json_bytes, read_json
 from tmaze_evolver.config import PRESETS, EvolutionConfig
+from tmaze_sim.errors import UserError
 from tmaze_sim.oracle import max_laps
 from tmaze_sim.task_config import TaskConfig
 from tmaze_study.demo import demo_trial_seeds
@@ -76,17 +77,17 @@ class Sweep:
     def __post_init__(self) -> None:
         for name, values in self.grid.items():
             if name not in KNOBS:
-                raise ValueError(
+                raise UserError(
                     f"--grid {name}: no such task knob; the knobs are {', '.join(KNOBS)}"
                 )
             if not values:
-                raise ValueError(f"--grid {name}: no values")
+                raise UserError(f"--grid {name}: no values")
         if not self.seeds or min(self.seeds) < 0:
-            raise ValueError(f"--seeds must be >= 0, got {list(self.seeds)}")
+            raise UserError(f"--seeds must be >= 0, got {list(self.seeds)}")
         if not 1 <= self.trials <= 1000:
-            raise ValueError(f"--trials must be between 1 and 1000, got {self.trials}")
+            raise UserError(f"--trials must be between 1 and 1000, got {self.trials}")
         if self.preset not in PRESETS:
-            raise ValueError(f"--preset must be one of {', '.join(PRESETS)}, got {self.preset}")
+            raise UserError(f"--preset must be one of {', '.join(PRESETS)}, got {self.preset}")
         self.tasks()  # every cell's task is checked before any cell runs
 
     @property
@@ -127,16 +128,16 @@ def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
     for item in items:
         name, sep, values = item.partition("=")
         if not sep or not values:
-            raise ValueError(f"--grid {item!r}: expected NAME=V1,V2,...")
+            raise UserError(f"--grid {item!r}: expected NAME=V1,V2,...")
         if name not in KNOBS:
-            raise ValueError(f"--grid {name}: no such task knob; the knobs are {', '.join(KNOBS)}")
+            raise UserError(f"--grid {name}: no such task knob; the knobs are {', '.join(KNOBS)}")
         if name in grid:
-            raise ValueError(f"--grid {name} given twice")
+            raise UserError(f"--grid {name} given twice")
         kind = KNOBS[name]
         try:
             grid[name] = [float(v) if kind == "float" else v for v in values.split(",")]
         except ValueError:
-            raise ValueError(f"--grid {name}: {values!r} are not numbers") from None
+            raise UserError(f"--grid {name}: {values!r} are not numbers") from None
     return grid
 
 
@@ -217,11 +218,9 @@ def run_sweep(sweep: Sweep, out: str | Path, progress: bool = True) -> list[dict
     out = Path(out)
     definition = out / "sweep.json"
     if definition.is_file():
-        theirs = json.loads(definition.read_text())
+        theirs = read_json(definition)
         if theirs != json.loads(json.dumps(sweep.to_dict())):
-            raise ValueError(
-                f"{out} holds a different sweep; choose another --out or the same grid"
-            )
+            raise UserError(f"{out} holds a different sweep; choose another --out or the same grid")
     else:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(definition, json_bytes(sweep.to_dict()))
@@ -246,28 +245,43 @@ def table_rows(sweep: Sweep, out: Path) -> list[dict[str, Any]]:
     """One row per cell, from the cells' files."""
     rows = []
     for name, task, seed in sweep.cells():
-        cell = json.loads((out / "cells" / f"{name}.json").read_text())
-        evolved = cell.get("evolved", {})
-        rows.append(
-            {
-                "cell": name,
-                "seed": seed,
-                "knobs": {n: getattr(task, n) for n in sweep.grid},
-                "perfect": cell["perfect"]["fitness_mean"],
-                "perfect_ci95": cell["perfect"]["fitness_ci95"],
-                "memoryless": cell["memoryless"]["fitness_mean"],
-                "memoryless_ci95": cell["memoryless"]["fitness_ci95"],
-                "blind": cell["blind"]["fitness_mean"],
-                "blind_ci95": cell["blind"]["fitness_ci95"],
-                "blind_speed": cell["blind"]["speed"],
-                "memory_worth": cell["memory_worth"],
-                "perfect_reflex_fraction": cell["perfect"]["reflex_active_fraction"],
-                "agent": evolved.get("agent", {}).get("fitness_mean"),
-                "state_reset": evolved.get("state_reset", {}).get("fitness_mean"),
-                "p_paired": evolved.get("paired", {}).get("p_paired"),
-            }
-        )
+        path = out / "cells" / f"{name}.json"
+        try:
+            rows.append(_table_row(read_json(path), name, task, seed, sweep))
+        except (ValueError, KeyError, TypeError, AttributeError, IndexError) as exc:
+            raise UserError(
+                f"{path}: not a cell this sweep wrote ({type(exc).__name__}: {exc}); remove it "
+                "and rerun to run the cell again"
+            ) from None
     return rows
+
+
+def _table_row(
+    cell: dict[str, Any], name: str, task: TaskConfig, seed: int, sweep: Sweep
+) -> dict[str, Any]:
+    """A cell's row of the table, from its file's content."""
+    evolved = cell.get("evolved", {})
+    row = {
+        "cell": name,
+        "seed": seed,
+        "knobs": {n: getattr(task, n) for n in sweep.grid},
+        "perfect": cell["perfect"]["fitness_mean"],
+        "perfect_ci95": cell["perfect"]["fitness_ci95"],
+        "memoryless": cell["memoryless"]["fitness_mean"],
+        "memoryless_ci95": cell["memoryless"]["fitness_ci95"],
+        "blind": cell["blind"]["fitness_mean"],
+        "blind_ci95": cell["blind"]["fitness_ci95"],
+        "blind_speed": cell["blind"]["speed"],
+        "memory_worth": cell["memory_worth"],
+        "perfect_reflex_fraction": cell["perfect"]["reflex_active_fraction"],
+        "agent": evolved.get("agent", {}).get("fitness_mean"),
+        "state_reset": evolved.get("state_reset", {}).get("fitness_mean"),
+        "p_paired": evolved.get("paired", {}).get("p_paired"),
+    }
+    for key in ("perfect", "memoryless", "blind", "blind_speed", "memory_worth"):
+        if isinstance(row[key], bool) or not isinstance(row[key], int | float):
+            raise TypeError(f"{key} is not a number: {row[key]!r}")
+    return row
 
 
 def write_table(rows: Sequence[Mapping[str, Any]], out: Path) -> None:

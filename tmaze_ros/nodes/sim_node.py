@@ -18,7 +18,9 @@ m/s) or of the wrong length is refused with a warning and stops the wheels; in l
 then runs with the wheels stopped, so an episode never hangs on it. In lockstep only a
 JointState answering the readings last sent steps the world (a cmd_vel carries no stamp, so it
 cannot say which readings it answers); readings nobody answers are sent again every 0.5 s, with a
-warning from the third time on.
+warning from the third time on. Commands are taken raw, 1000 deep: in lockstep any other stamp
+is dropped before it is decoded, so a flood of them (2000 a second) neither pushes the answer out
+of the queue nor starves the loop.
 
 No callback ends the node on bad data: whatever one raises is logged and the message dropped,
 and repeated warnings of one kind are logged at most once a second with a count (tmaze_ros.guard).
@@ -34,6 +36,9 @@ and says that an episode whose first steps were not recorded is not a trial).
 Parameters: `lockstep`, `real_time_factor` and `autostart` are read-only (they shape the node at
 start-up); `max_steps` (1..10,000,000, read at each episode start), `trial_seed` (>= 0),
 `command_timeout` (s, > 0) and `real_time_factor` (0.01..1000) refuse values out of range.
+`robot_description` (read-only, default true): the node latches the e-puck's URDF on
+`robot_description` and its sensor frames on /tf_static itself (tmaze_ros.description); the
+launch file sets it false and starts robot_state_publisher (or description_node) instead.
 """
 
 from __future__ import annotations
@@ -50,14 +55,14 @@ import numpy as np
 
 from tmaze_contract import scene
 from tmaze_contract import topics as T  # noqa: N812
-from tmaze_contract.urdf import epuck_urdf
+from tmaze_contract.cdr import cdr_stamp_ns
 from tmaze_ros import interfaces
+from tmaze_ros.description import publish_robot_model
 from tmaze_ros.entry import node_main
 from tmaze_ros.guard import ThrottledLog, guarded
 from tmaze_ros.namesakes import watch_namesakes
 from tmaze_ros.params import descriptor as _descriptor
-from tmaze_sim import kernels
-from tmaze_sim import robot as epuck
+from tmaze_sim import kernels, robot
 from tmaze_sim.batch import BatchSimulator, Readings
 from tmaze_sim.events import TaskEvent
 from tmaze_sim.jit_cache import compiling
@@ -71,9 +76,9 @@ if TYPE_CHECKING:
     from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
 from tmaze_sim.scene import maze_markers
-from tmaze_sim.task import TIMEOUT_STEPS
+from tmaze_sim.task_config import TIMEOUT_STEPS
 
-CONTROL_PERIOD_NS = round(epuck.CONTROL_PERIOD * 1e9)
+CONTROL_PERIOD_NS = round(robot.CONTROL_PERIOD * 1e9)
 LOCKSTEP_RESEND_S = 0.5  # wall time without an answer before the readings are sent again
 RESENDS_BEFORE_WARNING = 3
 ANNOUNCE_PERIOD_S = 0.1  # how often new task/events subscribers are looked for
@@ -95,15 +100,14 @@ INIT_KERNELS = (
 )
 # The camera's pinhole model, beside its images (image_transport's name for it).
 CAMERA_INFO_TOPIC = "camera/camera_info"
-ROBOT_DESCRIPTION_TOPIC = "robot_description"
 
 
 def camera_intrinsics() -> tuple[float, float, float]:
     """fx (= fy, square pixels), cx, cy of the camera in pixels, as sensing.py casts its rays:
     pixel i's centre is i + 0.5 - width / 2 pixels from the optical axis, so in CameraInfo's
     convention (pixel centres at whole numbers) the axis is at width / 2 - 0.5."""
-    fx = (T.IMAGE_WIDTH / 2) / math.tan(epuck.CAMERA_HFOV / 2)
-    return fx, T.IMAGE_WIDTH / 2 - 0.5, T.IMAGE_HEIGHT / 2 - 0.5
+    fx = (robot.CAMERA_WIDTH / 2) / math.tan(robot.CAMERA_HFOV / 2)
+    return fx, robot.CAMERA_WIDTH / 2 - 0.5, robot.CAMERA_HEIGHT / 2 - 0.5
 
 
 def command_problem(names: Sequence[str], velocity: Sequence[float]) -> str | None:
@@ -121,7 +125,7 @@ def twist_command(linear: float, angular: float) -> tuple[np.ndarray, str | None
     """Wheel speeds of a cmd_vel as the epuck_ros2 driver sets them (tmaze_sim.robot), checked
     after the conversion (1e308 m/s overflows to inf)."""
     with np.errstate(over="ignore", invalid="ignore"):
-        wheels = epuck.driver_wheel_speeds(float(linear), float(angular))
+        wheels = robot.driver_wheel_speeds(float(linear), float(angular))
     if not np.isfinite(wheels).all():
         return np.zeros(2), f"not finite as wheel speeds: linear.x {linear}, angular.z {angular}"
     return wheels, None
@@ -163,10 +167,22 @@ class SimNode:
         self.pub_clock = n.create_publisher(ros.Clock, T.CLOCK_TOPIC, clock_qos)
         self._create_scene_publishers()
         guard = partial(guarded, self.log)
+        # Raw, so that in lockstep a command that answers nothing is dropped unread (a flood of
+        # them at 2000 Hz must not starve the one awaited), and deep (T.INPUT_QUEUE_DEPTH).
         n.create_subscription(
-            ros.JointState, rel(T.WHEEL_TOPIC), guard("wheel_velocities", self._on_wheels), depth
+            ros.JointState,
+            rel(T.WHEEL_TOPIC),
+            guard("wheel_velocities", self._on_wheels_raw),
+            T.INPUT_QUEUE_DEPTH,
+            raw=True,
         )
-        n.create_subscription(ros.Twist, "cmd_vel", guard("cmd_vel", self._on_cmd_vel), depth)
+        n.create_subscription(
+            ros.Twist,
+            "cmd_vel",
+            guard("cmd_vel", self._on_cmd_vel_raw),
+            T.INPUT_QUEUE_DEPTH,
+            raw=True,
+        )
         services = ros.QoSProfile(depth=T.SERVICE_QUEUE_DEPTH)
         n.create_service(
             ros.Trigger,
@@ -207,7 +223,7 @@ class SimNode:
             n.create_timer(LOCKSTEP_RESEND_S, guard("resend", self._on_resend_timer), clock=steady)
         else:
             n.create_timer(
-                epuck.CONTROL_PERIOD / self.real_time_factor,
+                robot.CONTROL_PERIOD / self.real_time_factor,
                 guard("step", self._on_timer),
                 clock=steady,
             )
@@ -280,6 +296,17 @@ class SimNode:
                 ),
             ).value
         )
+        self.robot_description = bool(
+            n.declare_parameter(
+                "robot_description",
+                True,
+                _descriptor(
+                    "latch the e-puck's URDF on robot_description and its sensor frames on "
+                    "/tf_static (false: robot_state_publisher or description_node does)",
+                    read_only=True,
+                ),
+            ).value
+        )
         self.marker_bins = bool(
             n.declare_parameter(
                 "marker_bins",
@@ -289,10 +316,11 @@ class SimNode:
         )
 
     def _create_scene_publishers(self) -> None:
-        """The maze as latched markers (relative `maze/markers`, odom frame), and with tf2_msgs
-        (a ROS 2 install; it has no wheel on the package index) /tf and a latched /tf_static.
-        All are published as CDR built from the message definitions (tmaze_contract.scene),
-        the same bytes the bags hold."""
+        """The maze as latched markers (relative `maze/markers`, odom frame), the robot model
+        (`robot_description` and a latched /tf_static, tmaze_ros.description) unless
+        `robot_description` is false, and with tf2_msgs (a ROS 2 install; it has no wheel on
+        the package index) /tf. All are published as CDR built from the message definitions
+        (tmaze_contract.scene), the same bytes the bags hold."""
         ros, n = self.ros, self.node
         latched = ros.QoSProfile(
             depth=scene.LATCHED.depth, durability=ros.DurabilityPolicy.TRANSIENT_LOCAL
@@ -300,9 +328,11 @@ class SimNode:
         self.pub_markers = n.create_publisher(
             ros.MarkerArray, T.relative(scene.MARKERS_TOPIC), latched
         )
-        # robot_state_publisher's topic and QoS: RViz's RobotModel and Foxglove read it
-        self.pub_description = n.create_publisher(ros.String, ROBOT_DESCRIPTION_TOPIC, latched)
-        self.pub_description.publish(ros.String(data=epuck_urdf(self.frame_prefix)))
+        # robot_state_publisher's topics and QoS: RViz's RobotModel and Foxglove read them
+        # (unless the launch file's robot_state_publisher or description_node publishes them)
+        self._robot_model = (
+            publish_robot_model(n, "sim", self.frame_prefix) if self.robot_description else []
+        )
         self._doors_shown: np.ndarray | None = None
         if ros.TFMessage is None:
             self.pub_tf = None
@@ -313,8 +343,6 @@ class SimNode:
             return
         tf_qos = ros.QoSProfile(depth=scene.TF_QOS.depth)
         self.pub_tf = n.create_publisher(ros.TFMessage, scene.TF_TOPIC, tf_qos)
-        self.pub_tf_static = n.create_publisher(ros.TFMessage, scene.TF_STATIC_TOPIC, latched)
-        self.pub_tf_static.publish(scene.tf_static_cdr(0, self.frame_prefix))
 
     def _publish_maze(self) -> None:
         """The maze markers, when the doors differ from those last shown."""
@@ -381,6 +409,35 @@ class SimNode:
         return response
 
     # --- commands ------------------------------------------------------------------------
+    def _on_wheels_raw(self, data: bytes) -> None:
+        """wheel_velocities as CDR: in lockstep only the one stamped like the readings last sent
+        is read (a stamp is the first 8 bytes); any other is an old answer, a duplicate or not
+        ours (a later stamp, warned about), and costs no decoding."""
+        if self.lockstep:
+            try:
+                stamp = cdr_stamp_ns(data)
+            except ValueError:
+                return  # no stamp of ours
+            if stamp > self.time_ns:  # no late answer of ours: a stray publisher's
+                self.log.warning(
+                    "wheel_velocities",
+                    f"wheel_velocities stamped {stamp} ns, after the readings last sent "
+                    f"({self.time_ns} ns), answers nothing: dropped",
+                )
+            if not self.running or stamp != self.time_ns:
+                return
+        self._on_wheels(self.ros.deserialize_message(data, self.ros.JointState))
+
+    def _on_cmd_vel_raw(self, data: bytes) -> None:
+        if self.lockstep:
+            self.log.warning(
+                "cmd_vel lockstep",
+                "cmd_vel ignored: in lockstep the simulator steps on the wheel_velocities "
+                "answering its readings (a Twist has no stamp); run it free-running for cmd_vel",
+            )
+            return
+        self._on_cmd_vel(self.ros.deserialize_message(data, self.ros.Twist))
+
     def _on_wheels(self, msg: JointState) -> None:
         problem = command_problem(msg.name, msg.velocity)
         stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
@@ -396,13 +453,6 @@ class SimNode:
         wheels, problem = twist_command(msg.linear.x, msg.angular.z)
         if problem:
             self.log.warning("cmd_vel", f"cmd_vel refused ({problem}): wheels stopped")
-        if self.lockstep:
-            self.log.warning(
-                "cmd_vel lockstep",
-                "cmd_vel ignored: in lockstep the simulator steps on the wheel_velocities "
-                "answering its readings (a Twist has no stamp); run it free-running for cmd_vel",
-            )
-            return
         self._command(wheels, None)
 
     def _command(self, wheels: np.ndarray, stamp_ns: int | None) -> None:
@@ -484,12 +534,12 @@ class SimNode:
         self._imu.angular_velocity_covariance[0] = -1.0
         self._image = m.Image()
         self._image.header.frame_id = prefix + T.CAMERA_OPTICAL_FRAME
-        self._image.height, self._image.width = T.IMAGE_HEIGHT, T.IMAGE_WIDTH
-        self._image.encoding, self._image.step = T.IMAGE_ENCODING, T.IMAGE_WIDTH
+        self._image.height, self._image.width = robot.CAMERA_HEIGHT, robot.CAMERA_WIDTH
+        self._image.encoding, self._image.step = T.IMAGE_ENCODING, robot.CAMERA_WIDTH
         self._camera_info = m.CameraInfo()
         info = self._camera_info
         info.header.frame_id = self._image.header.frame_id
-        info.height, info.width = T.IMAGE_HEIGHT, T.IMAGE_WIDTH
+        info.height, info.width = robot.CAMERA_HEIGHT, robot.CAMERA_WIDTH
         info.distortion_model, info.d = "plumb_bob", [0.0] * 5
         fx, cx, cy = camera_intrinsics()
         info.k = [fx, 0.0, cx, 0.0, fx, cy, 0.0, 0.0, 1.0]

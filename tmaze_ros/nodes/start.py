@@ -40,3 +40,7 @@ def evolver_node() -> int:
 
 def recorder_node() -> int:
     return _run("recorder_node")
+
+
+def description_node() -> int:
+    return _run("description_node")
