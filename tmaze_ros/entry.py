@@ -93,6 +93,7 @@ def node_main(
     ms on it against 1.9 ms here (`tmaze bench`, ros_lockstep_rtf 19 -> 33).
     """
     startup = guard(prog)  # before rclpy's import, its init and the node's compile
+    startup.raising = True
     try:
         return _node_main(prog, parser, argv, parameters, make, settle_progress, startup)
     except BaseException:

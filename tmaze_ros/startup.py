@@ -4,12 +4,17 @@ A node's start-up is long and mostly not its own code: numpy, numba, MuJoCo and 
 to 5 s), rclpy's init, and on the first start after an install numba's compile (15 to 60 s).
 The handlers are installed first, before any of it (`nodes/start.py`, what the console scripts
 run, installs them before it imports the node's module; `entry.node_main` installs them where a
-node's ``main`` is called directly), with only the standard library imported:
+node's ``main`` is called directly; `nodes/__init__` installs them first in a process started
+as ``python -c "from tmaze_ros.nodes.sim_node import main; ..."``), with only the standard
+library imported:
 
-- a signal during start-up raises `StartupInterrupted` in the main thread at its next Python
-  instruction; `node_main` catches it, takes down what was built and ends the process with
-  status 0 (`stopped`: at once, without the interpreter's teardown of numba, MuJoCo and rclpy,
-  which takes a second on a loaded machine), as a signal once the node spins ends it with 0;
+- a signal during the imports ends the process at once, from the handler (an import that
+  catches every exception would otherwise swallow it, and the node run on); one during
+  `node_main`'s construction of the node raises `StartupInterrupted` in the main thread at its
+  next Python instruction, and `node_main` catches it, takes down what was built and ends the
+  process with status 0 (`stopped`: at once, without the interpreter's teardown of numba,
+  MuJoCo and rclpy, which takes a second on a loaded machine), as a signal once the node spins
+  ends it with 0;
 - the interpreter runs Python handlers only between instructions, and a C call (an LLVM compile
   of one kernel, a DDS call) can hold it for seconds on a loaded machine; so the C-level handler
   also wakes a watchdog thread (`signal.set_wakeup_fd`), which ends the process with
@@ -50,6 +55,10 @@ class StartupGuard:
 
     def __init__(self, prog: str) -> None:
         self.prog = prog
+        # True while node_main builds the node: a signal raises, so that it takes down what it
+        # built; before (the imports) the handler ends the process itself, as an import may
+        # swallow the exception (a bare except, a ctypes callback) and the signal be lost
+        self.raising = False
         self.received: int | None = None
         self._on_signal: Callable[[], None] | None = None  # set once running
         self._lock = threading.Lock()
@@ -85,6 +94,8 @@ class StartupGuard:
             return
         if self.received is None:  # the first only: cleaning up is not interrupted again
             self.received = signum
+            if not self.raising:  # importing: nothing built yet, nothing to take down
+                stopped(self.prog, StartupInterrupted(signum))
             raise StartupInterrupted(signum)
 
     def _watch(self) -> None:
