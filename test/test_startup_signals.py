@@ -50,8 +50,18 @@ def start(node: str, console_script: bool, log: Path, env: dict[str, str]) -> su
     args = ["--ros-args", "-p", "autostart:=false"] if node == "sim_node" else ["--ros-args"]
     with log.open("wb") as out:
         return subprocess.Popen(
-            [*command(node, console_script), *args], stdout=out, stderr=subprocess.STDOUT, env=env
+            [*command(node, console_script), *args],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            env=env,
+            preexec_fn=as_from_a_terminal,
         )
+
+
+def as_from_a_terminal() -> None:
+    """SIGINT as a shell's foreground command has it: a suite started as a script's background
+    job inherits it ignored, and before the node's first line runs only the default can act."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def seconds_to_up(node: str, tmp_path: Path) -> float:
