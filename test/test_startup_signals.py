@@ -150,7 +150,8 @@ def test_a_signal_during_the_first_compile_ends_the_node(node, tmp_path):
         text = log.read_text()
         assert notice and proc.poll() is None, text
         assert "s; later starts load them" in text, text  # the expected duration, announced
-        time.sleep(rng.uniform(0.0, 2.0))  # into the compile
+        # into the compile: the controller's few kernels compile in about a second
+        time.sleep(rng.uniform(0.0, 0.2))
         took = interrupt(proc, sig)
     finally:
         if proc.poll() is None:
