@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import pytest
+from timeouts import scaled
 
 from tmaze_cli.main import COMMANDS
 
@@ -31,7 +32,7 @@ def modules_after(*argv: str) -> set[str]:
         [sys.executable, "-c", PROBE, *argv],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=scaled(120),
         check=True,
     )
     return set(json.loads(out.stdout.strip().splitlines()[-1]))

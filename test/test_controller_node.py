@@ -2,10 +2,12 @@
 
 import json
 import math
+import signal
 import time
 
 import numpy as np
 import pytest
+from timeouts import scaled
 
 from tmaze_contract import topics as tp
 from tmaze_controller.controller import Controller, twist_from_wheel_speeds
@@ -28,7 +30,7 @@ def genome(seed: int) -> np.ndarray:
 
 def spin_until(executor, predicate, timeout: float = 5.0) -> bool:
     """Spin in short slices until `predicate()` holds or `timeout` seconds have passed."""
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while not predicate() and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.02)
     return predicate()
@@ -268,7 +270,10 @@ def test_without_a_genome_nothing_is_published_and_reset_service_works(rig):
 
 
 def test_help_does_not_start_ros(capsys):
+    handlers = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
     with pytest.raises(SystemExit) as exit_info:
         main(["--help"])
     assert exit_info.value.code == 0
+    # the start-up handlers are gone again: this process's signals are its own
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == handlers
     assert "--ros-args" in capsys.readouterr().out

@@ -39,10 +39,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from timeouts import scaled
 
 SEED = int(os.environ.get("TMAZE_FUZZ_SEED", "25"))
-LIMIT_S = 30.0  # per case: a case past it hangs
-SETUP_LIMIT_S = 600.0  # the valid inputs the cases mutate, made by real runs: not cases
+LIMIT_S = scaled(30.0)  # per case: a case past it hangs
+SETUP_LIMIT_S = scaled(600.0)  # the valid inputs the cases mutate, made by real runs: not cases
 MAX_RSS_MB = 500
 GENOME_LENGTH = 7150
 WORKER = Path(__file__).with_name("fuzz_worker.py")
@@ -111,7 +112,7 @@ class Worker:
     def close(self) -> None:
         assert self.process.stdin is not None
         self.process.stdin.close()
-        self.process.wait(timeout=30)
+        self.process.wait(timeout=scaled(30))
 
 
 def run_subprocess(argv: list[str], cwd: Path) -> dict[str, Any]:
@@ -127,7 +128,7 @@ def run_subprocess(argv: list[str], cwd: Path) -> dict[str, Any]:
             env=env,
             capture_output=True,
             text=True,
-            timeout=LIMIT_S + 20,  # the start-up, which a forked case does not pay
+            timeout=LIMIT_S + scaled(20),  # the start-up, which a forked case does not pay
         )
         rc, stderr, sig = done.returncode, done.stderr, None
     except subprocess.TimeoutExpired as exc:

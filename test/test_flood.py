@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
+from timeouts import scaled
 
 rclpy = pytest.importorskip("rclpy")
 
@@ -47,7 +48,7 @@ def stop(process: subprocess.Popen) -> None:
     if process.poll() is None:
         process.send_signal(signal.SIGINT)
         try:
-            process.wait(timeout=30)
+            process.wait(timeout=scaled(30))
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait()
@@ -103,7 +104,7 @@ class StepCounter:
 
 
 def wait_for(predicate, timeout=DEADLINE_S) -> bool:
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while time.monotonic() < deadline and not predicate():
         time.sleep(0.05)
     return predicate()

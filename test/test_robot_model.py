@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from tf_frames import bag_frames, unreachable
+from timeouts import scaled
 
 from tmaze_contract import topics as tp
 from tmaze_contract.urdf import epuck_urdf, rpy
@@ -119,12 +120,12 @@ def test_sim_node_publishes_its_robot_description_and_camera_info(ros_context, t
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(viewer)
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + scaled(120)
         while not all(got.values()) and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
     finally:
         sim.send_signal(signal.SIGINT)
-        sim.wait(timeout=30)
+        sim.wait(timeout=scaled(30))
         ex.shutdown()
         viewer.destroy_node()
         log.close()
@@ -176,12 +177,12 @@ def test_description_node_latches_a_urdf_with_every_frame_the_robot_names(
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(viewer)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + scaled(60)
         while not got and time.monotonic() < deadline and node.poll() is None:
             ex.spin_once(timeout_sec=0.05)
     finally:
         node.send_signal(signal.SIGINT)
-        node.wait(timeout=30)
+        node.wait(timeout=scaled(30))
         ex.shutdown()
         viewer.destroy_node()
         log.close()

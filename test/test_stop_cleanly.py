@@ -25,6 +25,7 @@ from tmaze_cli.main import EXIT_INTERRUPTED, EXIT_USER, main
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_file_fuzz import base_bag, mcap_file, string_cdr, zstd_bomb
+from timeouts import scaled
 
 REPO = Path(__file__).resolve().parents[1]
 PNG_END = b"IEND\xaeB`\x82"
@@ -159,7 +160,7 @@ def test_sigterm_from_outside_stops_tmaze_analyze_with_130(tmp_path):
     )
     assert process.stderr is not None
     seen = b""
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + scaled(120)
     while b"reading bags" not in seen and time.monotonic() < deadline:  # its progress bar
         chunk = os.read(process.stderr.fileno(), 4096)
         if not chunk:
@@ -167,7 +168,7 @@ def test_sigterm_from_outside_stops_tmaze_analyze_with_130(tmp_path):
         seen += chunk
     process.send_signal(signal.SIGTERM)
     try:
-        rest = seen + process.communicate(timeout=30)[1]
+        rest = seen + process.communicate(timeout=scaled(30))[1]
     finally:
         process.kill()
     text = rest.decode(errors="replace")
