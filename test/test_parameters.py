@@ -31,7 +31,14 @@ from tmaze_ros.nodes.sim_node import SimNode  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 RCLPY_OWN = {"use_sim_time", "start_type_description_service"}  # declared by rclpy, undescribed
 READ_ONLY = {
-    "tmaze_sim": {"lockstep", "real_time_factor", "autostart", "marker_bins", "frame_prefix"},
+    "tmaze_sim": {
+        "lockstep",
+        "real_time_factor",
+        "autostart",
+        "marker_bins",
+        "frame_prefix",
+        "robot_description",
+    },
     "tmaze_controller": {"lockstep", "command_interface"},
     "tmaze_evolver": {"autostart"},
     "tmaze_recorder": None,  # every one: the bag is opened at start-up
