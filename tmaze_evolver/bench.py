@@ -147,7 +147,7 @@ def bench_evaluator() -> dict:
     r_ = sim.readings
     out = (r_.ranges, r_.accel, r_.image, r_.pose, r_.twist)
     state = (sim._qpos, sim._qvel, sim._prev_velocity, c, s)
-    models = (sim._ir_model, sim._cam, sim._accel)
+    models = sim._sensor_models
     parts = {  # each on this thread (the batch has one), in CPU time
         "physics": lambda: sim.batch.step(ids, nstep=substeps),
         "rays": lambda: sim.ray_grid.cast(*rays),

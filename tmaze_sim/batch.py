@@ -96,7 +96,7 @@ class BatchSimulator:
         self._door_geoms = np.array([self.model.geom(d).id for d in maze.door_names])
         self.ray_grid = self._ray_grid()
         ir_noise = robot.IR_TABLE_NOISE * task.ir_noise_scale
-        self._ir_model = IrModel(
+        ir_model = IrModel(
             table_distance=np.ascontiguousarray(robot.IR_TABLE_DISTANCE),
             table_raw=np.ascontiguousarray(robot.IR_TABLE_RAW),
             table_noise=np.ascontiguousarray(ir_noise),
@@ -105,7 +105,7 @@ class BatchSimulator:
             max_range=robot.IR_MAX_RANGE,
         )
         cam = self.camera
-        self._cam = CameraShading(
+        shading = CameraShading(
             tan_elevation=np.ascontiguousarray(cam.tan_elevation[0]),
             cos_elevation=cam.cos_elevation,
             floor_reach=np.ascontiguousarray(cam.floor_reach[0]),
@@ -119,7 +119,9 @@ class BatchSimulator:
             shading_length=SHADING_LENGTH,
             pixel_noise=float(task.pixel_noise),
         )
-        self._accel = AccelModel(float(task.accel_noise), robot.CONTROL_PERIOD, robot.GRAVITY)
+        accel_model = AccelModel(float(task.accel_noise), robot.CONTROL_PERIOD, robot.GRAVITY)
+        # what kernels.readings reads after the rays, built once
+        self._sensor_models = (ir_model, shading, accel_model)
         # IR rays look no further than the sensors' range: beyond it they read +inf
         self._ray_cutoffs = np.r_[
             np.full(self.rays.n_ir, robot.IR_MAX_RANGE),
@@ -309,5 +311,4 @@ class BatchSimulator:
         r = self.readings
         out = (r.ranges, r.accel, r.image, r.pose, r.twist)
         qpos, qvel, prev = self._qpos, self._qvel, self._prev_velocity
-        models = (self._ir_model, self._cam, self._accel)
-        readings(ids, dist, geom, noise, qpos, qvel, prev, c, s, *models, out)
+        readings(ids, dist, geom, noise, qpos, qvel, prev, c, s, *self._sensor_models, out)
