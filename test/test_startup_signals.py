@@ -1,10 +1,11 @@
 """SIGINT and SIGTERM at random moments of a node's start-up end it at once, cleanly.
 
-`sim_node` and `controller_node` are started as `ros2 run` starts them (the console script) or
-as `tmaze up --processes` and the tests do (``python -c "from tmaze_ros.nodes.sim_node import
-main; ..."``), and sent one signal at a moment drawn from their start-up (interpreter, imports,
-rclpy, the node's construction, a little past "up"), and once during numba's first compile (a
-fresh cache). Each must end within `END_S` (scaled, test/timeouts.py) with a clean status:
+`sim_node`, `controller_node` and `recorder_node` are started as `ros2 run` starts them (the
+console script) or as `tmaze up --processes` and the tests do (``python -c "from
+tmaze_ros.nodes.sim_node import main; ..."``), and sent one signal at a moment drawn from their
+start-up (interpreter, imports, rclpy, the node's construction, a little past "up"), and the
+first two once during numba's first compile (a fresh cache). Each must end within `END_S`
+(scaled, test/timeouts.py) with a clean status, and the recorder leave no bag or a whole one:
 
 - 0: the node's own handler stopped it (`tmaze_ros.startup` during start-up, the spin after);
 - minus the signal: the interpreter's default, before any Python code of this project ran;
@@ -35,7 +36,12 @@ pytestmark = pytest.mark.slow
 END_S = 1.0  # signal to exit, idle machine (scaled)
 UP_S = 120.0  # start to "up", deadline (scaled); a cold compile takes 15 to 60 s
 CASES_PER_NODE = 8
-UP_LINES = {"sim_node": "simulator up", "controller_node": "no genome"}  # started without one
+UP_LINES = {  # the controller is started without a genome
+    "sim_node": "simulator up",
+    "controller_node": "no genome",
+    "recorder_node": "recording",
+}
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 BIN = Path(sys.executable).parent
 
 
@@ -48,6 +54,8 @@ def command(node: str, console_script: bool) -> list[str]:
 
 def start(node: str, console_script: bool, log: Path, env: dict[str, str]) -> subprocess.Popen:
     args = ["--ros-args", "-p", "autostart:=false"] if node == "sim_node" else ["--ros-args"]
+    if node == "recorder_node":
+        args = ["--output", str(log.with_suffix(".bag")), "--ros-args"]
     with log.open("wb") as out:
         return subprocess.Popen(
             [*command(node, console_script), *args],
@@ -62,6 +70,21 @@ def as_from_a_terminal() -> None:
     """SIGINT as a shell's foreground command has it: a suite started as a script's background
     job inherits it ignored, and before the node's first line runs only the default can act."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def bag_problem(bag: Path) -> str | None:
+    """What is wrong with a recorder's bag after a signal: none at all is fine (stopped before it
+    was opened), else it must be whole (metadata, every file closed) and readable."""
+    if not bag.exists():
+        return None
+    cut = [f.name for f in sorted(bag.glob("*.mcap")) if not f.read_bytes().endswith(MCAP_MAGIC)]
+    if cut or not (bag / "metadata.yaml").exists():
+        return f"bag left unfinished: {cut or 'no metadata.yaml'}"
+    from rosbags.rosbag2 import Reader
+
+    with Reader(bag) as reader:
+        sum(1 for _ in reader.messages())
+    return None
 
 
 def seconds_to_up(node: str, tmp_path: Path) -> float:
@@ -106,7 +129,7 @@ def category(status: int, output: str) -> str:
     return f"{status}, interpreter's default"
 
 
-@pytest.mark.parametrize("node", ["sim_node", "controller_node"])
+@pytest.mark.parametrize("node", ["sim_node", "controller_node", "recorder_node"])
 def test_a_signal_at_any_moment_of_start_up_ends_the_node(node, tmp_path):
     seed = int(os.environ.get("TMAZE_STARTUP_SEED", random.SystemRandom().randrange(10**6)))
     print(f"seed {seed} (TMAZE_STARTUP_SEED={seed} repeats it)")
@@ -125,6 +148,8 @@ def test_a_signal_at_any_moment_of_start_up_ends_the_node(node, tmp_path):
         slowest = max(slowest, took)
         seen[category(proc.returncode, output)] += 1
         why = verdict(sig, proc.returncode, output)
+        if node == "recorder_node":
+            why = why or bag_problem(log.with_suffix(".bag"))
         if took > scaled(END_S):
             why = f"ended {took:.2f} s after the signal" + (f", {why}" if why else "")
         if why:

@@ -80,7 +80,8 @@ def node_main(
 
     With `settle_progress` (a count of the wrapper's work done, e.g. messages taken in), the
     node is spun on after the signal until that count stops moving (`settle`), so that what
-    had reached it is not lost.
+    had reached it is not lost; such a node takes a signal during its construction as a stop
+    too, not as the end of its start-up.
 
     The signals are caught here, not by rclpy: its handler can fire while the executor builds
     its wait set and then never wake it, so the spin polls a flag every 0.1 s instead. Until the
@@ -132,6 +133,12 @@ def _node_main(
     try:
         rclpy.init(args=[prog, *argv[split:]], signal_handler_options=r.SignalHandlerOptions.NO)
         initialised = True
+        # A node that saves what reached it (the recorder) takes its signals as a stop from
+        # before its construction: it opens its bag and subscribes there, and a signal then,
+        # ending the process, could cut the bag short and lose what its subscriptions had
+        # taken in; so construction finishes, the spin settles, and the bag is closed whole
+        if settle_progress is not None and not startup.running(stop.set):
+            return 0
         wrapper = make(overrides)
         executor = r.EventsExecutor()
         executor.add_node(wrapper.node)

@@ -19,8 +19,9 @@ library imported:
   of one kernel, a DDS call) can hold it for seconds on a loaded machine; so the C-level handler
   also wakes a watchdog thread (`signal.set_wakeup_fd`), which ends the process with
   ``os._exit(0)`` if it is still alive `GRACE_S` after the signal;
-- once the node spins, `StartupGuard.running` hands the signals to the node's own stop flag (the
-  recorder then finishes its bag as before), and the watchdog stands down.
+- once the node spins, `StartupGuard.running` hands the signals to the node's own stop flag, and
+  the watchdog stands down; the recorder hands them over before its construction (it opens its
+  bag there), so that a signal at any moment after rclpy's init leaves its bag whole.
 
 Before these handlers, in the first tens of milliseconds, the interpreter's defaults hold
 (SIGTERM ends the process at once, SIGINT raises KeyboardInterrupt), through the ROS wheels'
