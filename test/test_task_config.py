@@ -131,6 +131,18 @@ def test_grid_options_parse_to_typed_values():
         Sweep({"door_set": ["nowhere"]})
 
 
+def test_one_trial_a_cell_is_refused_in_one_line(tmp_path: Path):
+    """A control's 95 % interval needs two trials: one gave NaN, and the table's strict JSON then
+    ended the command with an internal error."""
+    tmaze = [sys.executable, "-m", "tmaze_cli.main", "sweep", "--trials", "1", "--quiet"]
+    done = subprocess.run(
+        [*tmaze, "--preset", "smoke", "--out", str(tmp_path / "s")], capture_output=True, text=True
+    )
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip() == "tmaze sweep: error: --trials must be between 2 and 1000, got 1"
+    assert not (tmp_path / "s").exists()
+
+
 def tiny_sweep() -> Sweep:
     return Sweep({"door_set": ["full", "paper"]}, seeds=(0,), trials=2, preset="smoke")
 

@@ -84,8 +84,8 @@ class Sweep:
                 raise UserError(f"--grid {name}: no values")
         if not self.seeds or min(self.seeds) < 0:
             raise UserError(f"--seeds must be >= 0, got {list(self.seeds)}")
-        if not 1 <= self.trials <= 1000:
-            raise UserError(f"--trials must be between 1 and 1000, got {self.trials}")
+        if not 2 <= self.trials <= 1000:  # each control's 95 % interval needs two trials
+            raise UserError(f"--trials must be between 2 and 1000, got {self.trials}")
         if self.preset not in PRESETS:
             raise UserError(f"--preset must be one of {', '.join(PRESETS)}, got {self.preset}")
         self.tasks()  # every cell's task is checked before any cell runs
@@ -341,6 +341,8 @@ def plot_sweep(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
     the agent where it evolved), one group of bars per cell."""
     import matplotlib.pyplot as plt
 
+    from tmaze_analysis.figures import save
+
     names = ["perfect", "memoryless", "blind"]
     colours = {"perfect": "#2b8a3e", "memoryless": "#1c7ed6", "blind": "#e8590c"}
     fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(rows) + 2), 4.2))
@@ -367,7 +369,6 @@ def plot_sweep(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
     ax.set_title("What memory is worth: " + ", ".join(rows[0]["knobs"]) if rows else "sweep")
     ax.legend(fontsize=8, ncol=4, loc="lower right")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save(fig, path)  # whole or not at all, as every figure
     plt.close(fig)
     return path
