@@ -47,13 +47,10 @@ if __name__ == "__main__":  # run as a script: claim a domain as a test session 
 
 from timeouts import scaled
 
+from tmaze_ros.nodes.start import node_command
+
 ROOT = Path(__file__).resolve().parents[1]
 GENOME = ROOT / "config" / "example_genome.json"
-NODES = {
-    "sim_node": "tmaze_ros.nodes.sim_node",
-    "controller_node": "tmaze_ros.nodes.controller_node",
-    "recorder_node": "tmaze_ros.nodes.recorder_node",
-}
 RSS_GROWTH_BOUND = 32.0  # MiB a node may grow after its first episode over the whole soak
 RSS_GROWTH_FRACTION = 0.10  # and this much of its size at the first episode's end
 RECORDING_LOSS_BOUND = 0.01  # of the steps (of each topic) and of the episodes the bag may lack
@@ -113,24 +110,16 @@ class Sampler:
 
 
 def start_nodes(out: Path, split_s: float) -> dict[str, subprocess.Popen]:
-    params = {
-        "sim_node": ["-p", "autostart:=false", "-p", "lockstep:=true"],
-        "controller_node": ["-p", f"genome_file:={GENOME}", "-p", "lockstep:=true"],
-        "recorder_node": ["-p", f"output:={out / 'bag'}", "-p", f"max_bag_duration:={split_s}"],
+    parameters = {
+        "sim_node": {"autostart": False, "lockstep": True},
+        "controller_node": {"genome_file": GENOME, "lockstep": True},
+        "recorder_node": {"output": out / "bag", "max_bag_duration": split_s},
     }
     children = {}
-    for name, module in NODES.items():
+    for name, node_parameters in parameters.items():
         with open(out / f"{name}.log", "wb") as log:
             children[name] = subprocess.Popen(
-                [
-                    sys.executable,
-                    "-c",
-                    f"import sys; from {module} import main; sys.exit(main())",
-                    "--ros-args",
-                    *params[name],
-                ],
-                stdout=log,
-                stderr=subprocess.STDOUT,
+                node_command(name, node_parameters), stdout=log, stderr=subprocess.STDOUT
             )
     return children
 

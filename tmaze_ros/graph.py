@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from tmaze_ros.entry import settle
+from tmaze_ros.nodes.start import node_command
 from tmaze_sim.errors import UserError
 
 EXIT_INTERRUPTED = 130  # tmaze_cli.main's status for an interrupted command
@@ -253,27 +254,8 @@ class _InProcessGraph:
             close()
 
 
-def _ros_args(params: dict) -> list[str]:
-    out = ["--ros-args"]
-    for k, v in params.items():
-        value = str(v).lower() if isinstance(v, bool) else str(v)
-        out += ["-p", f"{k}:={value}"]
-    return out
-
-
 def _start_processes(sim_params: dict, ctl_params: dict, record: str | None) -> list:
     nodes = [("sim_node", sim_params), ("controller_node", ctl_params)]
     if record:
         nodes.append(("recorder_node", {"output": record}))
-    return [
-        subprocess.Popen(
-            [
-                sys.executable,
-                "-c",
-                # as the console script: the start-up signal handlers before the node's imports
-                f"import sys; from tmaze_ros.nodes.start import {name}; sys.exit({name}())",
-                *_ros_args(params),
-            ]
-        )
-        for name, params in nodes
-    ]
+    return [subprocess.Popen(node_command(name, params)) for name, params in nodes]

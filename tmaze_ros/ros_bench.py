@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -22,6 +21,7 @@ import numpy as np
 from tmaze_contract.env import apply_defaults
 from tmaze_controller.genome import GENOME_LENGTH, save_genome
 from tmaze_evolver.ga import initial_population
+from tmaze_ros.nodes.start import node_command
 from tmaze_ros.ros_backend import NODE_START_TIMEOUT_S, RosBackendError, RosEvaluator
 from tmaze_sim.robot import CONTROL_PERIOD
 
@@ -63,29 +63,17 @@ def measure_ros_lockstep_rtf(
 
     with tempfile.TemporaryDirectory(prefix="tmaze_ros_bench_") as tmp:
         genome_file = save_genome(Path(tmp) / "genome.npy", genome)
-        commands = {
-            "sim_node": (
-                "tmaze_ros.nodes.sim_node",
-                ["-p", "autostart:=false", "-p", "lockstep:=true"],
-            ),
-            "controller_node": (
-                "tmaze_ros.nodes.controller_node",
-                ["-p", f"genome_file:={genome_file}"],
-            ),
+        commands: dict[str, dict[str, object]] = {
+            "sim_node": {"autostart": False, "lockstep": True},
+            "controller_node": {"genome_file": genome_file},
         }
         logs = {name: Path(tmp) / f"{name}.log" for name in commands}
         children: dict[str, subprocess.Popen] = {}
         try:
-            for name, (module, ros_args) in commands.items():
+            for name, parameters in commands.items():
                 with open(logs[name], "wb") as log:
                     children[name] = subprocess.Popen(
-                        [
-                            sys.executable,
-                            "-c",
-                            f"from {module} import main; raise SystemExit(main())",
-                            "--ros-args",
-                            *ros_args,
-                        ],
+                        node_command(name, parameters),
                         env=env,
                         stdout=log,
                         stderr=subprocess.STDOUT,

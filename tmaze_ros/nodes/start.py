@@ -8,6 +8,8 @@ the handlers from `entry.node_main` once the module is imported."""
 from __future__ import annotations
 
 import importlib
+import sys
+from collections.abc import Mapping
 
 from tmaze_ros.startup import StartupInterrupted, guard, stopped
 
@@ -24,6 +26,23 @@ def _run(name: str) -> int:
         raise
     status: int = module.main()
     return status
+
+
+def node_command(name: str, parameters: Mapping[str, object] = {}) -> list[str]:
+    """The command line that starts node ``name`` in this interpreter as its console script does
+    (the handlers before the imports), with ``parameters`` as ``--ros-args -p k:=v``: for the
+    graph of `tmaze up --processes`, the benchmark and the tests, which need no installed
+    script."""
+    command = [
+        sys.executable,
+        "-c",
+        f"import sys; from {__name__} import {name}; sys.exit({name}())",
+    ]
+    command.append("--ros-args")
+    for key, value in parameters.items():
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        command += ["-p", f"{key}:={text}"]
+    return command
 
 
 def sim_node() -> int:
