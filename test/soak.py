@@ -14,8 +14,8 @@ The resident memory (VmRSS) of every node process and of this client is sampled 
   evaluator's for the same genome and trial seed, bit for bit;
 - the recording: every episode in the bag is complete, with the run's fitness; the bag may
   lack at most ``RECORDING_LOSS_BOUND`` of the episodes, and of the steps of each topic
-  the analyses read (the publishers keep 10 messages: a recorder starved of CPU for longer loses
-  the older ones; the counts are in the figures);
+  the analyses read (the publishers keep ``PUBLISHER_QUEUE_DEPTH`` messages: a recorder starved
+  of CPU for longer loses the older ones; the counts are in the figures);
 - every split file of the bag is readable on its own (`read_bag` of the single .mcap) and the
   bag as a whole gives back the episodes.
 
@@ -208,9 +208,9 @@ def check_bag(
     by_seed = {trial.seed: trial for trial in trials}
     lost = [o.seed for o in outcomes if o.seed not in by_seed]
     steps = sum(o.steps for o in outcomes)
-    # The publishers keep their last 10 messages (the topic contract): a recorder starved of CPU
-    # for longer loses the older ones, as any subscriber would; lockstep waits for the
-    # controller, not for the recorder. The soak counts that loss and bounds it.
+    # The publishers keep their last PUBLISHER_QUEUE_DEPTH messages (the topic contract): a
+    # recorder starved of CPU for longer loses the older ones, as any subscriber would; lockstep
+    # waits for the controller, not for the recorder. The soak counts that loss and bounds it.
     recording = {"episodes_lost": lost, "steps_with_a_topic_lost": {}}
     matched = [(o, by_seed[o.seed]) for o in outcomes if o.seed in by_seed]
     for name, values in LOSS_FIELDS.items():

@@ -208,7 +208,8 @@ def start_recorder(output: Path, *params: str) -> subprocess.Popen:
 def recording(stream: Stream, bag: Path, timeout: float = 20.0) -> bool:
     """Publish a warm-up event until the recorder has written one (its metadata.yaml, rewritten
     every flush, counts it): it is spinning, so the episode's first steps are not lost to a
-    recorder still starting up (a publisher keeps only its last 10 messages)."""
+    recorder still starting up (a publisher sends nothing of its history to a subscriber that
+    joins late)."""
     deadline = time.monotonic() + scaled(timeout)
     while time.monotonic() < deadline:
         stream.event('{"event": "warm-up"}')

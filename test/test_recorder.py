@@ -309,6 +309,73 @@ def test_sigint_and_sigterm_finish_the_bag(publisher, tmp_path, sig):
     assert episode.complete and not episode.truncated and episode.n_steps == 50
 
 
+def test_a_recorder_starved_of_cpu_mid_episode_loses_no_step(ros_context, tmp_path):
+    """The recorder stopped outright (SIGSTOP) for a second in the middle of a lockstep episode,
+    as a loaded machine can starve it; lockstep does not wait for it. The publishers keep 1000
+    messages (topics.PUBLISHER_QUEUE_DEPTH) and announce them every 0.1 s (the Fast DDS profile),
+    so it is sent again what it missed at once, and the bag has every step of every topic. With
+    rclpy's depth of 10 it lost the steps of the pause; with 1000 and Fast DDS's 3 s heartbeat,
+    some topics came no further before the episode's end."""
+    genome = initial_population(1, 7150, np.random.default_rng(8), scale=0.5)[0]
+    seed, steps, paused_at = 7, 600, 150
+    sim = SimNode(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter("trial_seed", value=seed),
+            Parameter("max_steps", value=steps),
+            Parameter("autostart", value=False),
+        ],
+    )
+    ctl = ControllerNode(
+        context=ros_context, parameter_overrides=[Parameter("genome", value=genome.tolist())]
+    )
+    ex = SingleThreadedExecutor(context=ros_context)
+    for n in (sim.node, ctl.node):
+        ex.add_node(n)
+    recorder = start_recorder(tmp_path / "bag")
+    try:
+        # every topic's recorder subscription matched (the controller's too where it has one)
+        wanted = {t: 2 for t in (*tp.RANGE_TOPICS, tp.IMU_TOPIC, tp.CAMERA_TOPIC, tp.WHEEL_TOPIC)}
+        wanted |= {tp.EVENTS_TOPIC: 2, tp.ODOM_TOPIC: 1, tp.ACTIVITY_TOPIC: 1}
+        matched = lambda: all(  # noqa: E731
+            sim.node.count_subscribers(t) >= n for t, n in wanted.items()
+        )
+        assert spin_until(ex, matched, timeout=60)
+        start = sim.time_ns
+        sim.start_episode(seed)
+        at_pause = lambda: sim.time_ns - start >= paused_at * DT_NS  # noqa: E731
+        assert spin_until(ex, at_pause, timeout=60)
+        recorder.send_signal(signal.SIGSTOP)
+        began = time.monotonic()
+        spin_until(ex, lambda: time.monotonic() - began > 1.0, timeout=1.0)
+        resumed = (sim.time_ns - start) // DT_NS
+        recorder.send_signal(signal.SIGCONT)
+        assert spin_until(ex, lambda: not sim.running, timeout=60)
+        spin_until(ex, lambda: False, timeout=0.5)  # the controller's last answer out
+        recorder.send_signal(signal.SIGINT)
+        assert recorder.wait(scaled(30)) == 0, recorder.stderr.read()
+    finally:
+        recorder.send_signal(signal.SIGCONT)
+        recorder.kill()
+        recorder.wait()
+        ex.shutdown()
+        ctl.destroy()
+        sim.node.destroy_node()
+    print(f"steps {paused_at} to {resumed} ran while the recorder was stopped")
+
+    assert resumed - paused_at > 20, "the graph barely ran during the pause: no case"
+    # each step's log time is its stamp: step k of the episode at start + k * DT_NS; from the
+    # 20th step on (a subscription matched in the graph may still miss the very first)
+    lost = {}
+    for topic, times in log_times(tmp_path / "bag").items():
+        if topic in (tp.EVENTS_TOPIC, tp.CLOCK_TOPIC, scene.TF_STATIC_TOPIC, scene.MARKERS_TOPIC):
+            continue
+        missing = sorted(set(range(20, steps + 1)) - {(t - start) // DT_NS for t in times})
+        if missing:
+            lost[topic] = f"{len(missing)} steps, {missing[0]} to {missing[-1]}"
+    assert not lost, f"lost: {lost}"
+
+
 def test_sigint_first_writes_what_had_reached_the_recorder(ros_context, tmp_path):
     """Messages in the recorder's queue when SIGINT comes are written before the bag is closed:
     a burst of 900 steps, acknowledged (so in the recorder's DDS queue, within its subscription

@@ -47,4 +47,19 @@
       <useBuiltinTransports>false</useBuiltinTransports>
     </rtps>
   </participant>
+  <!--
+    A reliable writer announces what it has sent (a heartbeat) every 3 s by default, and a
+    reader that missed a message (its process starved of CPU) holds back everything after it
+    until the next heartbeat names the gap: a recorder stopped for half a second mid-episode got
+    no more of some topics for up to 3 s, and lost them when it was stopped at the episode's
+    end. Every 0.1 s instead (test_recorder's starved-recorder test).
+  -->
+  <data_writer profile_name="tmaze_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod>
+        <sec>0</sec>
+        <nanosec>100000000</nanosec>
+      </heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>

@@ -42,13 +42,20 @@ Durability = Literal["volatile", "transient_local"]
 INFINITE_DURATION: dict[str, int] = {"sec": 9223372036, "nsec": 854775807}
 
 
+# Publisher-side history of every tmaze topic: a reliable subscriber that the machine starves of
+# CPU (a recorder beside other work) is sent again what it missed, up to 2.5 s of lockstep at 400
+# steps a second; rclpy's usual 10 was 25 ms, and a starved recorder lost those steps
+# (docs/reliability.md). KEEP_LAST: a slow subscriber never holds the publisher back.
+PUBLISHER_QUEUE_DEPTH = 1000
+
+
 @dataclass(frozen=True)
 class QosProfile:
     """The QoS a tmaze publisher offers on one topic."""
 
     reliability: Reliability = "reliable"
     durability: Durability = "volatile"
-    depth: int = 10
+    depth: int = PUBLISHER_QUEUE_DEPTH
 
     def rosbag2_profiles(self) -> list[dict[str, Any]]:
         """``offered_qos_profiles`` for metadata.yaml (version 9), as rosbag2 records it."""

@@ -44,8 +44,9 @@ status 2), not a traceback.
 
 Nothing is filtered: the readings the live simulator publishes after an episode's last command
 are recorded too, and the reader drops them (see ``tmaze_analysis.bag.reader``). The publishers keep
-their last 10 messages (``TOPICS``), so a recorder starved of CPU for more than 10 messages of
-a topic loses the older ones, as any subscriber would.
+their last ``PUBLISHER_QUEUE_DEPTH`` messages (tmaze_contract.topics) and send a reliable
+subscriber again what it missed, so a recorder starved of CPU for a second loses nothing; one
+starved for longer than that history loses the older messages, as any subscriber would.
 """
 
 from __future__ import annotations
