@@ -49,7 +49,6 @@ OTHER_MEANINGS: dict[str, tuple[set[float], str]] = {
     "tmaze_sim/accuracy.py": ({10}, "the samples a speed is measured over"),
     "tmaze_controller/network.py": ({8}, "lanes of the pairwise sum"),
     "tmaze_ros/nodes/controller_node.py": ({QUEUE_LENGTH}, "reading sets queued"),
-    "tmaze_contract/topics.py": ({10}, "the QoS depth (the camera size is checked by name below)"),
     "tmaze_contract/sockets.py": ({8}, "an offset into a /proc link's text"),
     "tmaze_evolver/bench.py": ({PAPER_POPULATION}, "the bench's population"),
     "tmaze_evolver/ga.py": ({PAPER_POPULATION}, "the population, the halving generation"),

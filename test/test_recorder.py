@@ -76,6 +76,22 @@ def start_recorder(output: Path, *params: str) -> subprocess.Popen:
     )
 
 
+def lockstep_nodes(ros_context, genome: np.ndarray, seed: int, steps: int):
+    """A simulator waiting to be started on one episode, and a controller with ``genome``."""
+    sim = SimNode(
+        context=ros_context,
+        parameter_overrides=[
+            Parameter("trial_seed", value=seed),
+            Parameter("max_steps", value=steps),
+            Parameter("autostart", value=False),
+        ],
+    )
+    ctl = ControllerNode(
+        context=ros_context, parameter_overrides=[Parameter("genome", value=genome.tolist())]
+    )
+    return sim, ctl
+
+
 def log_times(bag: Path) -> dict[str, list[int]]:
     """Every message's log time per topic, in file order."""
     times: dict[str, list[int]] = {}
@@ -95,17 +111,7 @@ def test_lockstep_recording_equals_the_demo_bag(ros_context, tmp_path):
     demo = run_demo_trials(genome, np.array([seed]), steps, nthread=1, progress=False)
     demo_bag = write_trial_bag(tmp_path / "demo", demo.trial(0))
 
-    sim = SimNode(
-        context=ros_context,
-        parameter_overrides=[
-            Parameter("trial_seed", value=seed),
-            Parameter("max_steps", value=steps),
-            Parameter("autostart", value=False),
-        ],
-    )
-    ctl = ControllerNode(
-        context=ros_context, parameter_overrides=[Parameter("genome", value=genome.tolist())]
-    )
+    sim, ctl = lockstep_nodes(ros_context, genome, seed, steps)
     recorder = Recorder(ros_context, str(tmp_path / "live"))
     ex = SingleThreadedExecutor(context=ros_context)
     for n in (sim.node, ctl.node, recorder.node):
@@ -318,17 +324,7 @@ def test_a_recorder_starved_of_cpu_mid_episode_loses_no_step(ros_context, tmp_pa
     some topics came no further before the episode's end."""
     genome = initial_population(1, 7150, np.random.default_rng(8), scale=0.5)[0]
     seed, steps, paused_at = 7, 600, 150
-    sim = SimNode(
-        context=ros_context,
-        parameter_overrides=[
-            Parameter("trial_seed", value=seed),
-            Parameter("max_steps", value=steps),
-            Parameter("autostart", value=False),
-        ],
-    )
-    ctl = ControllerNode(
-        context=ros_context, parameter_overrides=[Parameter("genome", value=genome.tolist())]
-    )
+    sim, ctl = lockstep_nodes(ros_context, genome, seed, steps)
     ex = SingleThreadedExecutor(context=ros_context)
     for n in (sim.node, ctl.node):
         ex.add_node(n)
