@@ -33,12 +33,8 @@ def node_command(name: str, parameters: Mapping[str, object] = {}) -> list[str]:
     (the handlers before the imports), with ``parameters`` as ``--ros-args -p k:=v``: for the
     graph of `tmaze up --processes`, the benchmark and the tests, which need no installed
     script."""
-    command = [
-        sys.executable,
-        "-c",
-        f"import sys; from {__name__} import {name}; sys.exit({name}())",
-    ]
-    command.append("--ros-args")
+    code = f"import sys; from {__name__} import {name}; sys.exit({name}())"
+    command = [sys.executable, "-c", code, "--ros-args"]
     for key, value in parameters.items():
         text = str(value).lower() if isinstance(value, bool) else str(value)
         command += ["-p", f"{key}:={text}"]
