@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
+from lockstep_nodes import lockstep_nodes  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.duration import Duration  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
@@ -36,7 +36,6 @@ from tmaze_analysis.bag import (  # noqa: E402
 from tmaze_contract import scene  # noqa: E402
 from tmaze_contract import topics as tp  # noqa: E402
 from tmaze_evolver.ga import initial_population  # noqa: E402
-from tmaze_ros.nodes.controller_node import ControllerNode  # noqa: E402
 from tmaze_ros.nodes.recorder_node import (  # noqa: E402
     DEFAULT_TOPICS,
     LogTime,
@@ -45,7 +44,6 @@ from tmaze_ros.nodes.recorder_node import (  # noqa: E402
     log_time_kind,
     topic_specs,
 )
-from tmaze_ros.nodes.sim_node import SimNode  # noqa: E402
 from tmaze_study.demo import run_demo_trials  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -74,22 +72,6 @@ def start_recorder(output: Path, *params: str) -> subprocess.Popen:
         stderr=subprocess.PIPE,
         text=True,
     )
-
-
-def lockstep_nodes(ros_context, genome: np.ndarray, seed: int, steps: int):
-    """A simulator waiting to be started on one episode, and a controller with ``genome``."""
-    sim = SimNode(
-        context=ros_context,
-        parameter_overrides=[
-            Parameter("trial_seed", value=seed),
-            Parameter("max_steps", value=steps),
-            Parameter("autostart", value=False),
-        ],
-    )
-    ctl = ControllerNode(
-        context=ros_context, parameter_overrides=[Parameter("genome", value=genome.tolist())]
-    )
-    return sim, ctl
 
 
 def log_times(bag: Path) -> dict[str, list[int]]:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
+from lockstep_nodes import lockstep_nodes  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -20,7 +21,6 @@ from timeouts import scaled  # noqa: E402
 
 from tmaze_evolver.fast import FastEvaluator  # noqa: E402
 from tmaze_evolver.ga import initial_population  # noqa: E402
-from tmaze_ros.nodes.controller_node import ControllerNode  # noqa: E402
 from tmaze_ros.nodes.sim_node import SimNode  # noqa: E402
 
 
@@ -131,18 +131,7 @@ def test_ros_lockstep_equals_the_fast_evaluator(ros_context):
     ex = SingleThreadedExecutor(context=ros_context)
     events = []
     for k in range(2):
-        sim = SimNode(
-            context=ros_context,
-            parameter_overrides=[
-                Parameter("trial_seed", value=seed),
-                Parameter("max_steps", value=steps),
-                Parameter("autostart", value=False),
-            ],
-        )
-        ctl = ControllerNode(
-            context=ros_context,
-            parameter_overrides=[Parameter("genome", value=genomes[k].tolist())],
-        )
+        sim, ctl = lockstep_nodes(ros_context, genomes[k], seed, steps)
         listener = rclpy.create_node("listener", context=ros_context)
         listener.create_subscription(
             String, "task/events", lambda m: events.append(json.loads(m.data)), 50
