@@ -25,14 +25,16 @@ import functools
 import json
 import os
 import random
-import resource
 import shutil
+import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -116,32 +118,41 @@ class Worker:
 
 
 def run_subprocess(argv: list[str], cwd: Path) -> dict[str, Any]:
-    """The real entry point, its memory bounded by RLIMIT_AS and measured."""
+    """The real entry point, its own peak memory measured by wait4.
+
+    Not RUSAGE_CHILDREN: its peak is the largest of any child reaped so far, and Popen reaps
+    the leftover processes of earlier tests whenever it starts one, so a stray child reaped in
+    the window would be counted as this case's.
+    """
     tmaze = shutil.which("tmaze", path=str(Path(sys.executable).parent)) or "tmaze"
     env = {**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     started = time.monotonic()
-    try:
-        done = subprocess.run(
-            [tmaze, *argv],
-            cwd=cwd,
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=LIMIT_S + scaled(20),  # the start-up, which a forked case does not pay
-        )
-        rc, stderr, sig = done.returncode, done.stderr, None
-    except subprocess.TimeoutExpired as exc:
-        rc, stderr, sig = -9, str(exc.stderr or ""), "timeout"
-    after = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    # RUSAGE_CHILDREN's maxrss is the largest of any child so far: a new peak is this one's
-    peak = after / 1024 if after > before else 0.0
+    child = subprocess.Popen(
+        [tmaze, *argv], cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    timed_out = threading.Event()
+
+    def kill() -> None:  # by pid: the child stays unreaped (its pid held) until wait4 returns
+        timed_out.set()
+        os.kill(child.pid, signal.SIGKILL)
+
+    # the start-up, which a forked case does not pay
+    timer = threading.Timer(LIMIT_S + scaled(20), kill)
+    timer.start()
+    with ThreadPoolExecutor(2) as pool:
+        stdout = pool.submit(child.stdout.read)
+        stderr = pool.submit(child.stderr.read)
+        _, status, usage = os.wait4(child.pid, 0)
+        timer.cancel()
+        stdout.result()
+        text = stderr.result().decode(errors="replace")
+    child.returncode = os.waitstatus_to_exitcode(status)  # reaped here, not by Popen
     return {
-        "rc": rc,
-        "signal": sig,
-        "stderr": stderr,
+        "rc": -9 if timed_out.is_set() else child.returncode,
+        "signal": "timeout" if timed_out.is_set() else None,
+        "stderr": text,
         "seconds": time.monotonic() - started,
-        "max_rss_mb": peak,
+        "max_rss_mb": usage.ru_maxrss / 1024,
         "base_rss_mb": 0.0,
     }
 

@@ -42,8 +42,9 @@ def run_trial(
     from tmaze_sim.batch import BatchSimulator
     from tmaze_sim.rollout import run_trials
 
+    chosen = make_policy(policy, genome)  # a bad genome file is refused before anything compiles
     sim = BatchSimulator(1, max_steps=steps, nthread=1)
-    outcome = run_trials(sim, make_policy(policy, genome), np.array([seed]))[0]
+    outcome = run_trials(sim, chosen, np.array([seed]))[0]
     name = f"route:{','.join(map(str, policy))}" if policy is not None else f"genome:{genome}"
     return {"policy": name, **outcome.to_dict()}
 
