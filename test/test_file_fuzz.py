@@ -30,11 +30,9 @@ import signal
 import struct
 import subprocess
 import sys
-import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -49,6 +47,7 @@ SETUP_LIMIT_S = scaled(600.0)  # the valid inputs the cases mutate, made by real
 MAX_RSS_MB = 500
 GENOME_LENGTH = 7150
 WORKER = Path(__file__).with_name("fuzz_worker.py")
+PEAK_RSS = Path(__file__).with_name("peak_rss.py")
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -118,41 +117,39 @@ class Worker:
 
 
 def run_subprocess(argv: list[str], cwd: Path) -> dict[str, Any]:
-    """The real entry point, its own peak memory measured by wait4.
+    """The real entry point, its own peak memory measured by test/peak_rss.py.
 
-    Not RUSAGE_CHILDREN: its peak is the largest of any child reaped so far, and Popen reaps
-    the leftover processes of earlier tests whenever it starts one, so a stray child reaped in
-    the window would be counted as this case's.
+    Not this process's RUSAGE_CHILDREN, nor wait4 on a child of it: a child's peak starts at
+    this process's own (see peak_rss.py), and RUSAGE_CHILDREN's is the largest of any child so
+    far.
     """
     tmaze = shutil.which("tmaze", path=str(Path(sys.executable).parent)) or "tmaze"
     env = {**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    report = cwd.parent / f"{cwd.name}.peak_rss"  # beside the case, not in what it reads
     started = time.monotonic()
     child = subprocess.Popen(
-        [tmaze, *argv], cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+        [sys.executable, str(PEAK_RSS), str(report), tmaze, *argv],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # a timeout ends the command with its launcher
     )
-    timed_out = threading.Event()
-
-    def kill() -> None:  # by pid: the child stays unreaped (its pid held) until wait4 returns
-        timed_out.set()
-        os.kill(child.pid, signal.SIGKILL)
-
-    # the start-up, which a forked case does not pay
-    timer = threading.Timer(LIMIT_S + scaled(20), kill)
-    timer.start()
-    with ThreadPoolExecutor(2) as pool:
-        stdout = pool.submit(child.stdout.read)
-        stderr = pool.submit(child.stderr.read)
-        _, status, usage = os.wait4(child.pid, 0)
-        timer.cancel()
-        stdout.result()
-        text = stderr.result().decode(errors="replace")
-    child.returncode = os.waitstatus_to_exitcode(status)  # reaped here, not by Popen
+    try:
+        # the start-up, which a forked case does not pay
+        _, stderr = child.communicate(timeout=LIMIT_S + scaled(20))
+        rc, sig = child.returncode, None
+    except subprocess.TimeoutExpired:
+        os.killpg(child.pid, signal.SIGKILL)
+        _, stderr = child.communicate()
+        rc, sig = -9, "timeout"
     return {
-        "rc": -9 if timed_out.is_set() else child.returncode,
-        "signal": "timeout" if timed_out.is_set() else None,
-        "stderr": text,
+        "rc": rc,
+        "signal": sig,
+        "stderr": stderr,
         "seconds": time.monotonic() - started,
-        "max_rss_mb": usage.ru_maxrss / 1024,
+        "max_rss_mb": float(report.read_text()) if report.is_file() else 0.0,
         "base_rss_mb": 0.0,
     }
 
