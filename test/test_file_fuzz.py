@@ -15,8 +15,9 @@ a subprocess. A case that is refused must end in exactly one ``tmaze CMD: error:
 status 2: never a traceback, a hang, exit 1 or a signal; a case whose input may still be
 readable (a random mutation of a good file) may also end 0. Memory stays bounded: every case's
 peak resident memory is below MAX_RSS_MB (a forked child's counts the pages it touches, the
-server's it shares included; a subprocess's is all of it); a loader must refuse what would take
-more (an .npy header declaring 2**40 values is refused before anything is allocated).
+server's it shares included; a subprocess's, forked by test/peak_rss.py, is all of it); a
+loader must refuse what would take more (an .npy header declaring 2**40 values is refused
+before anything is allocated).
 """
 
 from __future__ import annotations
