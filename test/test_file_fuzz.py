@@ -150,7 +150,8 @@ def run_subprocess(argv: list[str], cwd: Path) -> dict[str, Any]:
         "signal": sig,
         "stderr": stderr,
         "seconds": time.monotonic() - started,
-        "max_rss_mb": float(report.read_text()) if report.is_file() else 0.0,
+        # no report (the launcher did not finish): unmeasured, so over any bound
+        "max_rss_mb": float(report.read_text()) if report.is_file() else float("inf"),
         "base_rss_mb": 0.0,
     }
 
