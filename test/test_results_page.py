@@ -1,6 +1,7 @@
 """The documentation's results tables are what the studies' results.json give
 (`tmaze_analysis.results_page`), and every page the README points to exists and is linked."""
 
+import json
 import re
 from pathlib import Path
 
@@ -29,13 +30,15 @@ def test_every_summary_is_what_the_report_writes_from_its_results():
 
 
 def test_the_joined_table_keeps_every_study_column_and_row():
-    table = results_page.joined_table(["paper-run_0", "paper-2956b1d"], RESULTS)
+    studies = ["paper-run_0", "paper-2956b1d"]
+    table = results_page.joined_table(studies, RESULTS)
     assert table.header[1:] == [
-        "paper-run_0 agent_0",
-        *(f"paper-2956b1d agent_{k}" for k in range(3)),
+        f"{study} {agent}"
+        for study in studies
+        for agent in json.loads((RESULTS / study / "results.json").read_text())["meta"]["agents"]
     ]
     assert all(len(row) == len(table.header) and all(row) for row in table.rows)
-    short = results_page.joined_table(["paper-run_0"], RESULTS, short=True)
+    short = results_page.joined_table(studies[:1], RESULTS, short=True)
     assert [row[0] for row in short.rows] == list(results_page.SHORT_ROWS)
 
 
