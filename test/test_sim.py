@@ -75,6 +75,14 @@ def test_bin_index_maps_points_to_their_bins():
     assert MAZE.bin_index(np.array([[0.3, 0.3]]))[0] == -1  # inside a wall block
 
 
+def test_a_point_that_is_not_finite_is_in_no_bin():
+    # a bag's missing pose reads NaN; it must not fall into the bin the cast would give
+    centre = MAZE.bin_centers[7]
+    points = np.array([[np.nan, centre[1]], [centre[0], np.inf], centre, [-np.inf, np.nan]])
+    with np.errstate(invalid="raise"):
+        assert MAZE.bin_index(points).tolist() == [-1, -1, 7, -1]
+
+
 # --- sensors -------------------------------------------------------------------------------
 def _sim_at(pose, steps=0, seed=0):
     sim = BatchSimulator(1, max_steps=5000, nthread=1)

@@ -171,14 +171,17 @@ class Maze:
 
     def bin_index(self, xy: np.ndarray) -> np.ndarray:
         """Analysis bin of each point (T, 2) -> (T,); the nearest analysis bin within one cell
-        for points whose own cell is not one (corners), -1 for points off the corridors."""
+        for points whose own cell is not one (corners), -1 for points off the corridors or not
+        finite (a pose a bag lacks)."""
         xy = np.atleast_2d(np.asarray(xy, float))
         bw, bh = self.spec.bin_size
         ncol, nrow = _grid_shape(self.spec)
-        col = np.clip(np.floor(xy[:, 0] / bw).astype(np.int64), 0, ncol - 1)
-        row = np.clip(np.floor(xy[:, 1] / bh).astype(np.int64), 0, nrow - 1)
-        out = self._cell_lookup[col, row].copy()
-        missing = np.flatnonzero(out < 0)
+        finite = np.isfinite(xy).all(axis=1)
+        cell = np.where(finite[:, None], np.floor(xy / (bw, bh)), 0.0).astype(np.int64)
+        col = np.clip(cell[:, 0], 0, ncol - 1)
+        row = np.clip(cell[:, 1], 0, nrow - 1)
+        out = np.where(finite, self._cell_lookup[col, row], -1)
+        missing = np.flatnonzero((out < 0) & finite)
         if missing.size:
             d = np.linalg.norm(xy[missing, None, :] - self.bin_centers[None], axis=2)
             nearest = d.argmin(axis=1)
