@@ -30,7 +30,7 @@ def test_every_summary_is_what_the_report_writes_from_its_results():
 
 
 def test_the_joined_table_keeps_every_study_column_and_row():
-    studies = ["paper-run_0", "paper-2956b1d"]
+    studies = ["paper", "paper-2956b1d"]
     table = results_page.joined_table(studies, RESULTS)
     assert table.header[1:] == [
         f"{study} {agent}"

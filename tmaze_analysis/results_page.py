@@ -2,7 +2,7 @@
 
 A page marks each generated table with two comment lines:
 
-    <!-- results: paper-run_0 paper-2956b1d -->
+    <!-- results: paper paper-2956b1d -->
     (the table)
     <!-- end results -->
 
