@@ -177,9 +177,9 @@ class Maze:
         bw, bh = self.spec.bin_size
         ncol, nrow = _grid_shape(self.spec)
         finite = np.isfinite(xy).all(axis=1)
-        cell = np.where(finite[:, None], np.floor(xy / (bw, bh)), 0.0).astype(np.int64)
-        col = np.clip(cell[:, 0], 0, ncol - 1)
-        row = np.clip(cell[:, 1], 0, nrow - 1)
+        # clipped before the cast, so that no value (huge or not finite) meets an invalid cast
+        cell = np.where(finite[:, None], np.floor(xy / (bw, bh)), 0.0)
+        col, row = np.clip(cell, 0, (ncol - 1, nrow - 1)).astype(np.int64).T
         out = np.where(finite, self._cell_lookup[col, row], -1)
         missing = np.flatnonzero((out < 0) & finite)
         if missing.size:
