@@ -61,3 +61,45 @@ def test_the_runs_of_2956b1d_are_kept_as_agents():
     for run_dir in runs:
         provenance = json.loads((run_dir / "provenance.json").read_text())
         assert provenance["commit"] in {"551e12c", "2956b1d"}
+
+
+TRAINED = AGENTS / "trained"
+
+
+def test_the_constructed_network_is_a_bundled_run_with_provenance():
+    runs = bundled_runs(TRAINED)
+    assert runs
+    for run_dir in runs:
+        provenance = json.loads((run_dir / "provenance.json").read_text())
+        assert {"command", "commit", "machine", "wall_time_s", "numerics"} <= set(provenance)
+        assert json.loads((run_dir / "config.json").read_text())["method"] == "construction"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("run", sorted(p.name for p in TRAINED.glob("run_*")))
+def test_the_constructed_network_scores_its_recorded_validation_again(run):
+    run_dir = TRAINED / run
+    config = json.loads((run_dir / "config.json").read_text())
+    validation = json.loads((run_dir / "validation.json").read_text())
+    result = FastEvaluator(task=task_config_from_dict(config["task"])).evaluate(
+        load_genome(agent_genome_file(run_dir))[None], validation["seeds"], config["max_steps"]
+    )
+    assert result.fitness[0].tolist() == validation["fitness"]
+    assert result.steps[0].tolist() == validation["steps"]
+
+
+@pytest.mark.slow
+def test_tmaze_construct_makes_the_bundled_network_again(tmp_path):
+    """The whole search from scratch, through the command: the same genome, grid and choice."""
+    from tmaze_cli.main import main
+
+    run_dir = TRAINED / "run_0"
+    config = json.loads((run_dir / "config.json").read_text())
+    grid = [f"--{k}={','.join(f'{v:g}' for v in vs)}" for k, vs in config["grid"].items()]
+    args = ["construct", "--out", str(tmp_path / "run"), "--quiet", *grid]
+    args += ["--trials", str(config["tuning_trials"]), "--seed", str(config["seed"])]
+    assert main(args) == 0
+    for name in ("agent_genome.json", "construction.csv", "validation.json"):
+        assert (tmp_path / "run" / name).read_bytes() == (run_dir / name).read_bytes(), name
+    remade = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert remade == config

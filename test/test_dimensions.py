@@ -62,6 +62,7 @@ OTHER_MEANINGS: dict[str, tuple[set[float], str]] = {
     "tmaze_analysis/reactive.py": ({10}, "trial counts of a power estimate"),
     "tmaze_study/study.py": ({10}, "ablation trials, a stage's share of the time"),
     "tmaze_study/sweep.py": ({8}, "a font size"),
+    "tmaze_study/construct.py": ({50, 80}, "steering gains of the construction's grid"),
     "tmaze_ros/graph.py": ({CHILD_EXIT_S}, "seconds a node process is given to end"),
     "tmaze_ros/doctor.py": ({10}, "a QoS depth and a timeout in seconds"),
 }

@@ -1,7 +1,10 @@
 """`tmaze reproduce`: evolution, best agents, demo bags, ablations and the report, resumable."""
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
+
+from tmaze_sim.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -35,6 +38,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="the task's free choices (default paper; with --agents, the one they were evolved "
         "in, which a different --task is refused against)",
     )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="demo seed: the demo, baseline and twin trials have trial seeds SEED*1000+i "
+        "(default 0); another seed gives the agents' study on trials never used before",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -44,6 +54,9 @@ def run(args: argparse.Namespace) -> int:
     from tmaze_study.study import Study, study_for
 
     study = study_for(args.preset, agents=args.agents, task=args.task, **overrides_given(args))
+    if args.seed < 0:
+        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    study = replace(study, seed=args.seed)
     if args.agents:
         from tmaze_cli.runs import check_run_dirs
         from tmaze_study.study import bundled_runs

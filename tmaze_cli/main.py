@@ -62,6 +62,7 @@ _OS_FIXES = {
 COMMANDS = (
     "reproduce",
     "evolve",
+    "construct",
     "sweep",
     "demo",
     "ablate",

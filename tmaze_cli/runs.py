@@ -16,8 +16,11 @@ from tmaze_sim.errors import UserError
 def check_run_dirs(runs: Sequence[Path], option: str) -> None:
     """ValueError naming the first run directory whose files the evolution curves cannot read."""
     from tmaze_analysis.curves import evolution_curves
+    from tmaze_study.construct import is_constructed
 
     for run in runs:
+        if is_constructed(run):  # no evolution: nothing for the curves to read
+            continue
         try:
             evolution_curves([run])
         except (OSError, ValueError, KeyError, IndexError, TypeError, AttributeError) as exc:

@@ -90,9 +90,11 @@ def agent_genome_file(run_dir: Path) -> Path:
 
 def bundled_runs(agents_dir: str | Path) -> list[Path]:
     """The run_<k>/ directories of a directory of bundled agents, each checked: its agent
-    genome loads and its generations.csv reads. A ValueError names the first that does not."""
+    genome loads and its generations.csv reads (a constructed network has none,
+    tmaze_study.construct). A ValueError names the first that does not."""
     from tmaze_analysis.curves import read_generations
     from tmaze_controller.genome import load_genome
+    from tmaze_study.construct import is_constructed
 
     root = Path(agents_dir)
     if not root.is_dir():
@@ -106,7 +108,8 @@ def bundled_runs(agents_dir: str | Path) -> list[Path]:
     for run in runs:
         try:
             load_genome(agent_genome_file(run))
-            read_generations(run)
+            if not is_constructed(run):
+                read_generations(run)
         except (OSError, ValueError, KeyError, IndexError) as exc:
             raise UserError(f"--agents: {run} is not a bundled run: {exc}") from None
     return runs
@@ -293,7 +296,7 @@ class Study:
             n_train=15,
             progress=self.progress,
         )
-        runs = self.run_dirs
+        runs = [r for r in self.run_dirs if (r / "generations.csv").is_file()]
         ablation_trials = read_ablation_trials(self.out / "ablation")
         demo_seeds = demo_trial_seeds(self.study.seed, self.study.demo_trials)
         genomes = {p.stem: load_genome(p) for p in self.agent_files}
@@ -301,7 +304,7 @@ class Study:
         results = analyze(
             agents,
             self.out / "report",
-            run_dirs=runs,
+            run_dirs=runs or None,
             ablation=values_by_condition(ablation_trials),
             baseline_seeds=demo_seeds,
             baseline_steps=self.study.demo_steps,
