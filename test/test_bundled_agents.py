@@ -103,3 +103,26 @@ def test_tmaze_construct_makes_the_bundled_network_again(tmp_path):
         assert (tmp_path / "run" / name).read_bytes() == (run_dir / name).read_bytes(), name
     remade = json.loads((tmp_path / "run" / "config.json").read_text())
     assert remade == config
+
+
+@pytest.mark.slow
+def test_the_constructed_networks_reset_twin_loses_on_40_seeds_it_never_saw():
+    """The paired test of the report (docs/design.md §10.6) on the trials of demo seeds 7 and 8
+    (7000-7019, 8000-8019), none of them a tuning or validation seed of the construction."""
+    from tmaze_analysis.memory import paired_memory_test
+    from tmaze_analysis.reactive import agent_twins
+
+    run_dir = TRAINED / "run_0"
+    config = json.loads((run_dir / "config.json").read_text())
+    seeds = np.r_[7000:7020, 8000:8020]
+    assert not set(seeds) & set(config["tuning_seeds"] + config["validation_seeds"])
+    twins = agent_twins({"trained": load_genome(agent_genome_file(run_dir))}, seeds, 5000)
+    intact, reset = twins["trained"]["intact"].outcomes, twins["trained"]["state_reset"].outcomes
+    test = paired_memory_test(
+        [o.reward_sequence for o in intact],
+        [o.reward_sequence for o in reset],
+        [o.fitness for o in intact],
+        [o.fitness for o in reset],
+    )
+    assert test["n_pairs"] == 40
+    assert test["p_paired"] < 0.01
