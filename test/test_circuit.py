@@ -138,3 +138,29 @@ def test_a_stored_spec_reads_back():
     assert circuit_spec_from_dict(spec.to_dict()) == spec
     with pytest.raises(ValueError, match="unknown"):
         circuit_spec_from_dict({"speed": 5.0, "gain": 2.0})
+
+
+def test_tmaze_construct_writes_a_run_resumes_and_refuses_other_settings(tmp_path, capsys):
+    """At a small size through the command: the run's files, the same choice when run again
+    from its saved cells, and a search of other settings refused in one line."""
+    import json
+
+    from tmaze_cli.main import main
+    from tmaze_study.study import bundled_runs
+
+    out = tmp_path / "agents" / "run_0"
+    args = ["construct", "--out", str(out), "--steer", "60,70", "--turn", "3.5", "--quiet"]
+    args += ["--trials", "2", "--validation-trials", "1", "--steps", "300"]
+    assert main(args) == 0
+    files = {p.name for p in out.iterdir()}
+    assert {"agent_genome.json", "config.json", "construction.csv", "validation.json"} <= files
+    assert bundled_runs(tmp_path / "agents") == [out]
+    first = (out / "config.json").read_bytes()
+    cells = sorted(p.name for p in (out / "cells").iterdir())
+    assert cells == ["search.json", "steer60_turn3.5.json", "steer70_turn3.5.json"]
+    assert main(args) == 0  # every cell saved: nothing rescored, the same choice
+    assert (out / "config.json").read_bytes() == first
+    assert json.loads(first)["method"] == "construction"
+    capsys.readouterr()
+    assert main([*args[:-6], "--trials", "3", "--validation-trials", "1", "--steps", "300"]) == 2
+    assert "other settings" in capsys.readouterr().err
