@@ -30,7 +30,7 @@ from tmaze_evolver.config import (
 )
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.ga import GAConfig
-from tmaze_evolver.run import TIMING_COLUMNS, run_config, run_evolution
+from tmaze_evolver.run import CSV_COLUMNS, TIMING_COLUMNS, run_config, run_evolution
 from tmaze_sim.errors import UserError
 from tmaze_study.study import STUDY_PRESETS, Study, study_for
 
@@ -51,7 +51,9 @@ def as_json(document):
 
 def rows(run_dir: Path) -> list[dict]:
     with open(run_dir / "generations.csv", newline="") as f:
-        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in csv.DictReader(f)]
+        # the fixtures' columns: a run begun today records DYNAMICS_COLUMNS beside them
+        kept = [c for c in CSV_COLUMNS if c not in TIMING_COLUMNS]
+        return [{k: r[k] for k in kept} for r in csv.DictReader(f)]
 
 
 # --- shape -------------------------------------------------------------------------------------

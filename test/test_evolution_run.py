@@ -23,6 +23,7 @@ from tmaze_evolver.evaluation import EvaluationResult, trial_seeds_for_generatio
 from tmaze_evolver.ga import GAConfig
 from tmaze_evolver.run import (
     CSV_COLUMNS,
+    RUN_COLUMNS,
     TIMING_COLUMNS,
     derive_run_seed,
     estimate_duration,
@@ -81,7 +82,7 @@ def test_run_writes_all_files(tmp_path):
     assert summary.completed and summary.generations_done == 5 and summary.run_dir == run_dir
     assert json.loads((run_dir / "config.json").read_text()) == run_config(TOY, 0)
     with open(run_dir / "generations.csv", newline="") as f:
-        assert next(csv.reader(f)) == list(CSV_COLUMNS)
+        assert next(csv.reader(f)) == list(RUN_COLUMNS)
     rows = read_rows(run_dir, timing=True)
     assert [int(r["generation"]) for r in rows] == [0, 1, 2, 3, 4]
     for r in rows:
@@ -366,3 +367,30 @@ def test_evaluation_result_validates_shapes():
         EvaluationResult(z, np.zeros((2, 2)), z, z, z, z, seqs)
     with pytest.raises(ValueError, match="reward_sequences"):
         EvaluationResult(z, z, z, z, z, z, seqs[:1])
+
+
+def test_a_run_begun_before_the_dynamics_columns_resumes_without_them(tmp_path):
+    stop = threading.Event()
+    run_evolution(
+        TOY,
+        tmp_path,
+        ToyEvaluator(),
+        progress=False,
+        stop=stop,
+        on_generation=lambda record: stop.set(),
+    )
+    path = tmp_path / "run_0" / "generations.csv"
+    with open(path, newline="") as f:
+        old = [row[: len(CSV_COLUMNS)] for row in csv.reader(f)]
+    assert old[0] == list(CSV_COLUMNS)
+    path.write_text("".join(",".join(row) + "\n" for row in old))
+    run_evolution(TOY, tmp_path, ToyEvaluator(), resume=True, progress=False)
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == list(CSV_COLUMNS) and all(len(r) == len(CSV_COLUMNS) for r in rows)
+    run_evolution(TOY, tmp_path / "full", ToyEvaluator(), progress=False)
+    full = read_rows(tmp_path / "full" / "run_0")
+    for row in full:
+        assert np.isfinite(float(row.pop("lyapunov_best")))
+        del row["rho_best"], row["saturated_best"]
+    assert read_rows(tmp_path / "run_0") == full

@@ -63,6 +63,7 @@ COMMANDS = (
     "reproduce",
     "evolve",
     "construct",
+    "dynamics",
     "sweep",
     "demo",
     "ablate",

@@ -3,7 +3,7 @@
 Layout of an output directory, one folder per independent run k::
 
     out_dir/run_<k>/config.json        the full configuration of this run (incl. its seed)
-                    generations.csv    one row per generation (see CSV_COLUMNS)
+                    generations.csv    one row per generation (see RUN_COLUMNS)
                     checkpoint-*.npz   GA arrays after the last finished generations
                     checkpoint.json    config, generation, GA state (rng included), best so far
                     checkpoint.prev.json  the one before (a corrupt latest falls back to it)
@@ -31,9 +31,9 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -99,6 +99,8 @@ class GenerationRecord:
     best_so_far: highest genome fitness ever evaluated in the run (elites are re-evaluated, so a
     generation's best can drop below it). mean_steps_best: the generation's best genome's steps,
     mean over its trials. elapsed_s: run time so far, across resumes. time_s: this generation.
+    rho_best, lyapunov_best, saturated_best: the best genome's dynamics on the generation's first
+    trial (tmaze_controller.dynamics; None in a run begun before they were recorded).
     """
 
     run_index: int
@@ -110,12 +112,20 @@ class GenerationRecord:
     mean_steps_best: float
     elapsed_s: float
     time_s: float
+    rho_best: float | None = None
+    lyapunov_best: float | None = None
+    saturated_best: float | None = None
 
-    def csv_row(self) -> list[str]:
-        """Values for CSV_COLUMNS; repr() floats round-trip exactly, so reruns compare as text."""
+    def csv_row(self, columns: Sequence[str]) -> list[str]:
+        """Values for `columns` (CSV_COLUMNS, then DYNAMICS_COLUMNS in a run that records them);
+        repr() floats round-trip exactly, so reruns compare as text; the dynamics, computed
+        with LAPACK's eigenvalues, to 6 digits."""
         timing = [f"{getattr(self, name):.3f}" for name in TIMING_COLUMNS]
         values = [self.best, self.mean, self.median, self.best_so_far, self.mean_steps_best]
-        return [str(self.generation), *map(repr, values), *timing]
+        row = [str(self.generation), *map(repr, values), *timing]
+        for name in columns[len(CSV_COLUMNS) :]:
+            row.append(f"{getattr(self, name):.6g}")
+        return row
 
 
 CSV_COLUMNS = (
@@ -127,6 +137,9 @@ CSV_COLUMNS = (
     "mean_steps_best",
     *TIMING_COLUMNS,
 )
+# What a run begun today records beside them: whether its best network can hold a state.
+DYNAMICS_COLUMNS = ("rho_best", "lyapunov_best", "saturated_best")
+RUN_COLUMNS = (*CSV_COLUMNS, *DYNAMICS_COLUMNS)
 
 
 @dataclass(frozen=True)
@@ -318,7 +331,7 @@ def run_one(
             run_dir, this_run, migrate=migrate_config, check=partial(_resumed, config)
         )
         ga, elapsed = _resumed(config, checkpoint)
-        _truncate_csv(run_dir / CSV_NAME, ga.generation)
+        columns = _truncate_csv(run_dir / CSV_NAME, ga.generation)
         candidates = Candidates.load(run_dir, config.validation_candidates, GENOME_LENGTH).before(
             ga.generation
         )
@@ -327,7 +340,8 @@ def run_one(
             _refuse_generations_without_checkpoint(run_dir / CSV_NAME)
         _check_config_file(run_dir / CONFIG_NAME, this_run)
         atomic_write_bytes(run_dir / CONFIG_NAME, json_bytes(this_run))
-        atomic_write_bytes(run_dir / CSV_NAME, _csv_line(list(CSV_COLUMNS)).encode())
+        columns = RUN_COLUMNS
+        atomic_write_bytes(run_dir / CSV_NAME, _csv_line(list(columns)).encode())
         ga = GeneticAlgorithm(config.ga, run_seed)
         elapsed = 0.0
         # A checkpoint before the first generation: a kill between a generation's CSV row and
@@ -359,8 +373,14 @@ def run_one(
             time_s = time.perf_counter() - started
             elapsed += time_s
             record = _generation_record(run_index, generation, result, ga, elapsed, time_s)
+            if columns == RUN_COLUMNS:
+                seed = int(trial_seeds_for_generation(run_seed, generation, config.trials)[0])
+                rho, lyapunov, saturated = best_dynamics(population[best], seed, config)
+                record = replace(
+                    record, rho_best=rho, lyapunov_best=lyapunov, saturated_best=saturated
+                )
             with open(run_dir / CSV_NAME, "a", newline="") as f:
-                f.write(_csv_line(record.csv_row()))
+                f.write(_csv_line(record.csv_row(columns)))
             if ga.best_generation == generation:
                 _save_best_genome(run_dir, ga)
             arrays, ga_state = ga.state_dict()
@@ -496,13 +516,35 @@ def _csv_line(values: list[str]) -> str:
     return buffer.getvalue()
 
 
-def _truncate_csv(path: Path, generations_done: int) -> None:
-    """Drop rows the checkpoint does not cover (written just before a kill), keeping the header."""
+def best_dynamics(
+    genome: np.ndarray, seed: int, config: EvolutionConfig
+) -> tuple[float, float, float]:
+    """DYNAMICS_COLUMNS of a genome on one trial of the run's task (in process, whatever the
+    back-end: one trial beside the generation's)."""
+    from tmaze_controller.dynamics import (
+        lyapunov_exponent,
+        saturated_share,
+        spectral_radius,
+        trial_record,
+    )
+
+    inputs, activity = trial_record(genome, seed, config.max_steps, config.task)
+    return (
+        spectral_radius(genome),
+        lyapunov_exponent(genome, inputs),
+        saturated_share(activity),
+    )
+
+
+def _truncate_csv(path: Path, generations_done: int) -> tuple[str, ...]:
+    """Drop rows the checkpoint does not cover (written just before a kill), keeping the header;
+    return the header's columns (a run begun before DYNAMICS_COLUMNS goes on without them)."""
     try:
         lines = path.read_text().splitlines(keepends=True) if path.is_file() else []
     except UnicodeDecodeError as exc:
         raise UserError(f"{path}: not a generations.csv tmaze wrote ({exc})") from None
-    if not lines or lines[0].rstrip("\n").split(",") != list(CSV_COLUMNS):
+    header = tuple(lines[0].rstrip("\n").split(",")) if lines else ()
+    if header not in (CSV_COLUMNS, RUN_COLUMNS):
         raise UserError(f"{path} is missing or has an unexpected header; cannot resume into it")
     kept = [lines[0]]
     for line in lines[1:]:
@@ -515,6 +557,7 @@ def _truncate_csv(path: Path, generations_done: int) -> None:
         if earlier:
             kept.append(line)
     atomic_write_bytes(path, "".join(kept).encode())
+    return header
 
 
 def _refuse_generations_without_checkpoint(path: Path) -> None:
