@@ -30,6 +30,7 @@ from tmaze_evolver.run import (
     run_config,
     run_evolution,
 )
+from tmaze_sim.errors import UserError
 
 TOY = EvolutionConfig(
     runs=1, generations=5, trials=3, max_steps=100, seed=3, ga=GAConfig(population=12)
@@ -394,3 +395,29 @@ def test_a_run_begun_before_the_dynamics_columns_resumes_without_them(tmp_path):
         assert np.isfinite(float(row.pop("lyapunov_best")))
         del row["rho_best"], row["saturated_best"]
     assert read_rows(tmp_path / "run_0") == full
+
+
+def test_a_run_started_from_a_genome_resumes_bit_for_bit_and_refuses_a_changed_file(tmp_path):
+    from dataclasses import replace
+
+    from tmaze_controller.genome import file_sha256, load_genome, save_genome
+
+    start = save_genome(tmp_path / "start.json", np.full(GENOME_LENGTH, 0.25))
+    config = replace(TOY, init_from=str(start), init_sha256=file_sha256(start))
+    run_evolution(config, tmp_path / "full", ToyEvaluator(), progress=False)
+    stop = threading.Event()
+    run_evolution(
+        config,
+        tmp_path / "split",
+        ToyEvaluator(),
+        progress=False,
+        stop=stop,
+        on_generation=lambda record: stop.set(),
+    )
+    run_evolution(config, tmp_path / "split", ToyEvaluator(), resume=True, progress=False)
+    assert read_rows(tmp_path / "split" / "run_0") == read_rows(tmp_path / "full" / "run_0")
+    stored = json.loads((tmp_path / "full" / "run_0" / "config.json").read_text())
+    assert stored["init_from"] == str(start) and stored["init_sha256"] == file_sha256(start)
+    save_genome(start, load_genome(start) + 1.0)
+    with pytest.raises(UserError, match="changed"):
+        run_evolution(config, tmp_path / "again", ToyEvaluator(), progress=False)

@@ -235,3 +235,19 @@ def test_state_before_first_tell_and_shape_checks():
     assert restored.best_genome is None and restored.best_fitness is None
     with pytest.raises(ValueError, match="shape"):
         GeneticAlgorithm.from_state(small_config(genome_length=41), arrays, meta)
+
+
+def test_a_start_genome_breeds_the_first_population_and_the_random_start_is_unchanged():
+    from tmaze_evolver.ga import population_from
+
+    config = GAConfig(population=20)
+    start = np.linspace(-1.0, 1.0, config.genome_length)
+    ga = GeneticAlgorithm(config, seed=5, start=start)
+    first = ga.ask()
+    assert np.array_equal(first[0], start)  # the start itself, then its mutants
+    changed = np.mean(first[1:] != start, axis=1)
+    assert np.all(np.abs(changed - config.mutation_rate) < 0.02)
+    assert np.array_equal(GeneticAlgorithm(config, 5).ask(), GeneticAlgorithm(config, 5).ask())
+    assert not np.array_equal(GeneticAlgorithm(config, 5).ask()[0], start)
+    with pytest.raises(ValueError, match="genes"):
+        population_from(start[:10], config, np.random.default_rng(0))

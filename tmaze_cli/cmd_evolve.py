@@ -6,6 +6,7 @@ import argparse
 import importlib.util
 import sys
 from dataclasses import replace
+from pathlib import Path
 
 from tmaze_evolver.config import (
     BACKENDS,
@@ -57,6 +58,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=int,
         help="cores per evaluator: fast, all (0) by default; ray, per worker task (default 1)",
     )
+    e.add_argument(
+        "--init-from",
+        metavar="GENOME|RUN_DIR",
+        help="breed the first population from this genome (a run directory: its agent), "
+        "itself and mutants of it, instead of random genomes",
+    )
     e.add_argument("--chunk-size", type=int, help="ray: genomes per task (default: even split)")
     e.add_argument(
         "--parallel-runs",
@@ -69,7 +76,28 @@ def register(sub: argparse._SubParsersAction) -> None:
 def configuration(args: argparse.Namespace) -> EvolutionConfig:
     """The preset with the flags given on the command line applied on top."""
     config = evolution_config(args.preset, overrides_given(args))
-    return replace(config, task=TASK_PRESETS[getattr(args, "task", "paper")])
+    config = replace(config, task=TASK_PRESETS[getattr(args, "task", "paper")])
+    if getattr(args, "init_from", None):
+        path, sha256 = init_from(args.init_from)
+        config = replace(config, init_from=path, init_sha256=sha256)
+    return config
+
+
+def init_from(given: str) -> tuple[str, str]:
+    """The path and SHA-256 of a genome file or of a run directory's agent; a UserError where
+    it holds no loadable genome."""
+    from tmaze_controller.genome import file_sha256, load_genome
+    from tmaze_study.study import agent_genome_file
+
+    path = Path(given)
+    if not path.exists():
+        raise UserError(f"--init-from {given}: no such genome file or run directory")
+    genome_file = agent_genome_file(path) if path.is_dir() else path
+    load_genome(genome_file)  # a clear one-line error now, not at the first generation
+    return str(genome_file), file_sha256(genome_file)
+
+
+_SECTIONS = ("ga", "task", "init_sha256")  # printed by section, or too long to read
 
 
 def _settings(config: EvolutionConfig) -> str:
@@ -77,7 +105,7 @@ def _settings(config: EvolutionConfig) -> str:
     return " ".join(
         f"{k}={v}"
         for k, v in [
-            *((k, v) for k, v in config.to_dict().items() if k not in ("ga", "task")),
+            *((k, v) for k, v in config.to_dict().items() if k not in _SECTIONS),
             *((f"ga.{k}", v) for k, v in config.ga.to_dict().items()),
             *((f"task.{k}", v) for k, v in config.task.to_dict().items()),
         ]

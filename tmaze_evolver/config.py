@@ -46,6 +46,10 @@ class EvolutionConfig:
     validation_trials: int = 20
     ga: GAConfig = field(default_factory=GAConfig)  # for controller genomes (§6.3)
     task: TaskConfig = field(default_factory=TaskConfig)  # the task's free choices (§5.2)
+    # A genome the first population is bred from (--init-from), as given, and its file's
+    # SHA-256, so a resumed run cannot start from another; None: the GA's random start.
+    init_from: str | None = None
+    init_sha256: str | None = None
 
     def __post_init__(self) -> None:
         for name in (
@@ -64,6 +68,8 @@ class EvolutionConfig:
             raise TypeError(f"ga must be a GAConfig, got {type(self.ga).__name__}")
         if not isinstance(self.task, TaskConfig):
             raise TypeError(f"task must be a TaskConfig, got {type(self.task).__name__}")
+        if (self.init_from is None) != (self.init_sha256 is None):
+            raise UserError("init_from and init_sha256 go together (tmaze_evolver.config)")
         if self.ga.genome_length != GENOME_LENGTH:
             raise UserError(
                 f"ga.genome_length must be the controller genome's {GENOME_LENGTH}, "
@@ -228,6 +234,8 @@ def migrate_config(document: Mapping[str, Any]) -> dict[str, Any]:
     migrated = dict(document)
     if "task" not in migrated:  # from before the task's choices were recorded: the default
         migrated["task"] = TaskConfig().to_dict()
+    for name in ("init_from", "init_sha256"):  # from before --init-from: the random start
+        migrated.setdefault(name, None)
     if "ga" in migrated or not any(k in migrated for k in _FLAT_GA_KEYS):
         return migrated
     moved = {k: migrated.pop(k) for k in _FLAT_GA_KEYS if k in migrated}

@@ -113,6 +113,20 @@ def initial_population(
     return rng.normal(0.0, scale, size=(n, genome_length))
 
 
+def population_from(start: np.ndarray, config: GAConfig, rng: np.random.Generator) -> np.ndarray:
+    """A first population bred from one genome (--init-from): the genome itself, then mutants
+    of it by the GA's own mutation at generation 0's step."""
+    start = np.asarray(start, np.float64)
+    if start.shape != (config.genome_length,):
+        raise ValueError(f"the start genome needs {config.genome_length} genes, got {start.shape}")
+    std = mutation_std(0, config.mutation_std0)
+    mutants = [
+        gaussian_mutation(start, config.mutation_rate, std, rng)
+        for _ in range(1, config.population)
+    ]
+    return np.stack([start, *mutants])
+
+
 @dataclass(frozen=True)
 class GAConfig:
     """Genetic-algorithm parameters; the defaults are the paper's ("Evolutionary algorithm").
@@ -163,16 +177,19 @@ class GeneticAlgorithm:
     tell(fitness) records the scores and breeds the next generation.
     """
 
-    def __init__(self, config: GAConfig, seed: int) -> None:
+    def __init__(self, config: GAConfig, seed: int, start: np.ndarray | None = None) -> None:
         if seed < 0:
             raise UserError(f"seed must be >= 0, got {seed}")
         self.config = config
         self._rng = np.random.Generator(
             np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(_GA_SPAWN_KEY,)))
         )
-        self._population = initial_population(
-            config.population, config.genome_length, self._rng, config.init_scale
-        )
+        if start is None:
+            self._population = initial_population(
+                config.population, config.genome_length, self._rng, config.init_scale
+            )
+        else:
+            self._population = population_from(start, config, self._rng)
         self.generation = 0
         self.best_genome: np.ndarray | None = None
         self.best_fitness: float | None = None

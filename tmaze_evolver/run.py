@@ -45,6 +45,8 @@ from tmaze_controller.genome import (
     JSON_FORMAT,
     JSON_LAYOUT,
     JSON_VERSION,
+    file_sha256,
+    load_genome,
     save_genome,
 )
 from tmaze_evolver.checkpoint import (
@@ -342,7 +344,7 @@ def run_one(
         atomic_write_bytes(run_dir / CONFIG_NAME, json_bytes(this_run))
         columns = RUN_COLUMNS
         atomic_write_bytes(run_dir / CSV_NAME, _csv_line(list(columns)).encode())
-        ga = GeneticAlgorithm(config.ga, run_seed)
+        ga = GeneticAlgorithm(config.ga, run_seed, start=start_genome(config))
         elapsed = 0.0
         # A checkpoint before the first generation: a kill between a generation's CSV row and
         # its checkpoint then always leaves one to resume from (rows without one mean deletion).
@@ -514,6 +516,20 @@ def _csv_line(values: list[str]) -> str:
     buffer = io.StringIO()
     csv.writer(buffer, lineterminator="\n").writerow(values)
     return buffer.getvalue()
+
+
+def start_genome(config: EvolutionConfig) -> np.ndarray | None:
+    """The genome a run's first population is bred from (--init-from), checked against the
+    hash its configuration recorded; None for the GA's random start."""
+    if config.init_from is None:
+        return None
+    path = Path(config.init_from)
+    if file_sha256(path) != config.init_sha256:
+        raise UserError(
+            f"--init-from {path}: the file changed since the run was configured "
+            f"(SHA-256 {file_sha256(path)[:12]}..., recorded {str(config.init_sha256)[:12]}...)"
+        )
+    return load_genome(path)
 
 
 def best_dynamics(
