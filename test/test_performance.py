@@ -54,6 +54,7 @@ from tmaze_sim.sensing import (
     sensor_noise,
 )
 from tmaze_sim.task import DOOR_CLEARANCE, DoorLogic, TaskState
+from tmaze_sim.task_config import TaskConfig
 
 
 def test_camera_frame_block_means_equal_the_plain_mean():
@@ -291,7 +292,7 @@ def test_glue_kernels_equal_their_numpy_statements():
     assert not apply_command(rows, wheels, *args)
     # doors and the step limit
     logic = DoorLogic(MAZE)
-    task = TaskState(n, logic, max_steps=50)
+    task = TaskState(n, logic, 50, TaskConfig())
     d = len(logic.names)
     task.door_wanted[:] = rng.random((n, d)) < 0.5
     task.door_closed[:] = rng.random((n, d)) < 0.5
@@ -300,7 +301,7 @@ def test_glue_kernels_equal_their_numpy_statements():
     # positions near the doors, so that some are clear of them and some not
     centers = np.array([b.center[:2] for b in logic.boxes])
     xy = centers[rng.integers(0, d, len(rows))] + rng.normal(0, 0.03, (len(rows), 2))
-    want = TaskState(n, logic, max_steps=50)
+    want = TaskState(n, logic, 50, TaskConfig())
     for a in ("door_wanted", "door_closed", "steps", "done"):
         getattr(want, a)[:] = getattr(task, a)
     reference.move_doors(want, rows, xy[:, 0], xy[:, 1])

@@ -15,6 +15,7 @@ from tmaze_sim.robot import IR_TABLE_DISTANCE, IR_TABLE_RAW
 from tmaze_sim.rollout import run_trials
 from tmaze_sim.sensing import ir_distances
 from tmaze_sim.task import trial_fitness
+from tmaze_sim.task_config import TaskConfig
 
 
 # --- geometry ------------------------------------------------------------------------------
@@ -181,13 +182,17 @@ def test_turning_back_after_t1_cannot_reach_the_other_arm():
 
 
 def test_fitness_arithmetic():
-    f = trial_fitness(
+    counts = (
         np.array([4, 2, 0, 3]),
         np.array([4, 1, 0, 2]),
         np.array([4, 3, 0, 5]),
         np.array([0, 1, 0, 2]),
     )
+    f = trial_fitness(*counts, TaskConfig().repeat_penalty)
     assert np.allclose(f, [5.0, 2 + 1 / 3 - 0.2, 0.0, 3 + 2 / 5 - 0.4])
+    # another penalty takes that much off per repeat, and nothing else
+    harsh = trial_fitness(*counts, 1.0)
+    assert np.allclose(harsh, f - 0.8 * counts[3])
 
 
 def test_unfinished_return_scores_no_route():
@@ -217,7 +222,7 @@ def test_trial_command_perfect_route_is_reproducible():
 def test_trial_command_counts_a_repeat():
     out = json.loads(_tmaze("trial", "--policy", "route:1,1,2,3,4", "--seed", "1", "--json"))
     assert out["repeats"] == 1 and out["reward_visits"] == 5 and out["rewards"] == 4
-    assert out["fitness"] == trial_fitness(4, out["routes_completed"], 5, 1)
+    assert out["fitness"] == trial_fitness(4, out["routes_completed"], 5, 1, 0.2)
     assert out["routes_completed"] == 5
 
 

@@ -37,6 +37,8 @@ PAPER_TASK = TaskConfig()
         {"pixel_noise": float("nan")},
         {"home_heading_deg": 120.0},
         {"home_jitter": 0.5},
+        {"repeat_penalty": -0.1},
+        {"repeat_penalty": float("inf")},
     ],
 )
 def test_bad_knobs_are_refused_with_their_name(bad):
@@ -54,6 +56,11 @@ def test_stored_tasks_read_back_and_old_files_read_as_the_default():
     old = PRESETS["paper"].to_dict()
     del old["task"]
     assert migrate_config(old)["task"] == PAPER_TASK.to_dict()
+    # a task stored before a knob was added reads that knob's default, the value it had then
+    older = PRESETS["paper"].to_dict()
+    del older["task"]["repeat_penalty"]
+    assert migrate_config(older)["task"] == PAPER_TASK.to_dict()
+    assert task_config_from_dict(older["task"]) == PAPER_TASK
     assert PRESETS["paper"].task == PAPER_TASK
     assert task.changed() == {"door_set": "paper", "home_rule": "redraw"}
 
@@ -107,6 +114,20 @@ def test_the_time_term():
     plain = run_oracle({"p": [perfect_memory_arms(1)]}, seeds, 5000)["p"][0]
     timed = run_oracle({"p": [perfect_memory_arms(1)]}, seeds, 5000, task=task)["p"][0]
     assert timed.fitness == pytest.approx(plain.fitness + 0.5 * (1 - plain.steps / 5000))
+
+
+def test_the_repeat_penalty():
+    """The default is paper eq. 3's 0.2, and another penalty changes a trial's fitness by the
+    difference per repeat and nothing else (a route that enters arm 1 twice)."""
+    assert PAPER_TASK.repeat_penalty == 0.2
+    seeds, route = np.array([1]), [[1, 1, 2]]
+    plain = run_oracle({"p": route}, seeds, 5000)["p"][0]
+    harsh = run_oracle({"p": route}, seeds, 5000, task=TaskConfig(repeat_penalty=1.0))["p"][0]
+    assert plain.repeats == 1 and plain.reward_visits == 3
+    eq3 = plain.rewards + plain.routes_completed / plain.reward_visits - 0.2 * plain.repeats
+    assert plain.fitness == eq3
+    assert harsh.fitness == pytest.approx(plain.fitness - 0.8 * plain.repeats)
+    assert replace(harsh, fitness=plain.fitness) == plain
 
 
 def test_the_default_task_is_bit_for_bit_the_task_without_knobs():

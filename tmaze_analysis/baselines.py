@@ -192,9 +192,7 @@ def baselines(
     for agent, pair in twins.items():
         outcomes[f"reset:{agent}"] = pair["state_reset"].outcomes
         p = freqs.get(agent, UNIFORM)
-        own = own_pace_trials(
-            pair["intact"], memoryless_chooser(p), max_steps, time_weight=task.fitness_time_weight
-        )
+        own = own_pace_trials(pair["intact"], memoryless_chooser(p), max_steps, task=task)
         outcomes[f"own_pace:{agent}"] = own
 
     def summary(name: str) -> dict[str, Any]:

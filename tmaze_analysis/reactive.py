@@ -33,7 +33,7 @@ from tmaze_sim.batch import DEFAULT_TASK, BatchSimulator
 from tmaze_sim.events import RowEvents, TaskEvent
 from tmaze_sim.outcome import TrialOutcome
 from tmaze_sim.rollout import Policy, run_trials
-from tmaze_sim.task import N_ARMS, time_bonus, trial_fitness
+from tmaze_sim.task import N_ARMS, task_fitness
 from tmaze_sim.task_config import TaskConfig
 
 # rad/s, up to the e-puck's 6.28: the blind robot's best lies inside the grid in every task of
@@ -216,13 +216,14 @@ def own_pace_trial(
     dwell: int,
     ended_home: bool,
     seed: int | None = None,
-    time_weight: float = 0.0,
+    task: TaskConfig = DEFAULT_TASK,
 ) -> TrialOutcome:
     """A chooser's trial at an agent's pace: the agent's own laps in order, each lap with a
     reward entry entering the chooser's arm instead; once they are used up (the agent finished
     sooner), laps drawn from `pool` (whole laps of the agent's trials). Ends as the task ends a
     trial: home with all four arms, or at `max_steps`. `ended_home`: the agent's trial ended at
-    home (all four arms), so its last lap gets the median dwell there and the chooser goes on."""
+    home (all four arms), so its last lap gets the median dwell there and the chooser goes on.
+    Scored as `task` scores a trial (its repeat penalty and time term)."""
     sequence: list[int] = []
     routes = 0
     t = laps[0].start if laps else max_steps
@@ -253,8 +254,14 @@ def own_pace_trial(
     rewards = len(set(sequence))
     repeats = len(sequence) - rewards
     steps = int(min(t, max_steps))
-    fitness = time_bonus(np.array([steps]), max_steps, time_weight) + trial_fitness(
-        np.array([rewards]), np.array([routes]), np.array([len(sequence)]), np.array([repeats])
+    fitness = task_fitness(
+        np.array([rewards]),
+        np.array([routes]),
+        np.array([len(sequence)]),
+        np.array([repeats]),
+        np.array([steps]),
+        max_steps,
+        task,
     )
     return TrialOutcome(
         seed=seed,
@@ -294,7 +301,7 @@ def own_pace_trials(
     choose: Chooser,
     max_steps: int,
     stream: int = OWN_PACE_STREAM,
-    time_weight: float = 0.0,
+    task: TaskConfig = DEFAULT_TASK,
 ) -> list[TrialOutcome]:
     """`own_pace_trial` for every trial of an agent's run, each with a generator seeded by
     (stream, the trial seed)."""
@@ -312,7 +319,7 @@ def own_pace_trials(
                 pace.dwell,
                 ended,
                 outcome.seed,
-                time_weight,
+                task,
             )
         )
     return out

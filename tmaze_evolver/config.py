@@ -224,10 +224,12 @@ def migrate_config(document: Mapping[str, Any]) -> dict[str, Any]:
     """A stored configuration in the current form (a copy; other keys, such as a run's run_index
     and run_seed, kept). A flat one, from before composed configuration, has its GA fields moved
     under "ga" with the controller's genome length, which it did not record; one from before the
-    task's choices were recorded gets the default task, the only one there was."""
+    task's choices were recorded gets the default task, the only one there was, and a task
+    from before a choice was added gets that choice's default, the value it had then."""
     migrated = dict(document)
-    if "task" not in migrated:  # from before the task's choices were recorded: the default
-        migrated["task"] = TaskConfig().to_dict()
+    task = migrated.get("task", {})  # none, from before the task's choices were recorded
+    if isinstance(task, dict):  # anything else is refused where the task is read
+        migrated["task"] = {**TaskConfig().to_dict(), **task}
     if "ga" in migrated or not any(k in migrated for k in _FLAT_GA_KEYS):
         return migrated
     moved = {k: migrated.pop(k) for k in _FLAT_GA_KEYS if k in migrated}

@@ -131,7 +131,7 @@ class BatchSimulator:
         self._door_group = self.batch.expand("geom_group")
         self._doors_placed = np.ones((n, len(self._door_geoms)), bool)  # closed, as compiled
         self.logic = DoorLogic(maze, task.door_set)
-        self.task = TaskState(n, self.logic, max_steps, task.fitness_time_weight)
+        self.task = TaskState(n, self.logic, max_steps, task)
         self.seeds = np.zeros(n, np.int64)
         self._prev_velocity = np.zeros((n, 2))
         # allocated once, refilled in place by every reset and step

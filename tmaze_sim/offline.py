@@ -16,7 +16,7 @@ from .events import TaskEvent
 from .maze import DEFAULT_MAZE, Maze
 from .outcome import TrialOutcome, task_outcomes
 from .task import DoorLogic, TaskState
-from .task_config import TIMEOUT_STEPS
+from .task_config import TIMEOUT_STEPS, TaskConfig
 
 
 @dataclass
@@ -38,7 +38,7 @@ def replay_task(
     """Run the task over poses (T, 3) (x, y, yaw; row 0 the start, row k after control step
     k) as BatchSimulator does: reset at row 0, one update per later row until the task ends.
     The seed only labels the events (the rules do not use it); None: unknown, left out."""
-    task = TaskState(1, DoorLogic(maze), max_steps)
+    task = TaskState(1, DoorLogic(maze), max_steps, TaskConfig())
     row = np.array([0])
     task.reset(row)
     events: list[TaskEvent] = [{"event": "episode_start", "step": 0}]

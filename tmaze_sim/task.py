@@ -29,6 +29,7 @@ from .kernels import (
     task_flags,
 )
 from .maze import DIRECTIONS, Maze
+from .task_config import TaskConfig
 
 REWARD_RADIUS = 0.06  # m: a visit is the robot's centre within this of a reward site
 HOME_RADIUS = 0.06  # m: reaching home, likewise
@@ -50,18 +51,36 @@ def trial_fitness(
     routes_completed: np.ndarray,
     reward_visits: np.ndarray,
     repeats: np.ndarray,
+    repeat_penalty: float,
 ) -> np.ndarray:
     """Paper eq. 3: distinct rewards + completed routes / reward visits (0 without a visit)
-    - 0.2 x repeats."""
+    - repeat_penalty x repeats (the paper's 0.2, TaskConfig.repeat_penalty)."""
     visits = np.asarray(reward_visits, float)
     portion = np.divide(routes_completed, visits, out=np.zeros_like(visits), where=visits > 0)
-    return np.asarray(rewards, float) + portion - 0.2 * np.asarray(repeats, float)
+    return np.asarray(rewards, float) + portion - repeat_penalty * np.asarray(repeats, float)
 
 
 def time_bonus(steps: np.ndarray, max_steps: int, weight: float) -> np.ndarray:
     """The optional time term (TaskConfig.fitness_time_weight): weight x (1 - steps / max_steps),
     more for a trial that ends sooner, 0 for one that runs to the timeout."""
     return weight * (1.0 - np.asarray(steps, float) / max_steps)
+
+
+def task_fitness(
+    rewards: np.ndarray,
+    routes_completed: np.ndarray,
+    reward_visits: np.ndarray,
+    repeats: np.ndarray,
+    steps: np.ndarray,
+    max_steps: int,
+    task: TaskConfig,
+) -> np.ndarray:
+    """A trial's fitness in `task`: eq. 3 with its repeat penalty, plus its time term where its
+    weight is not 0 (so that the default task's fitness is eq. 3's own number)."""
+    eq3 = trial_fitness(rewards, routes_completed, reward_visits, repeats, task.repeat_penalty)
+    if task.fitness_time_weight == 0:
+        return eq3
+    return eq3 + time_bonus(steps, max_steps, task.fitness_time_weight)
 
 
 def paper_doors(maze: Maze) -> tuple[str, ...]:
@@ -156,12 +175,10 @@ class DoorLogic:
 class TaskState:
     """Task state of N trials; `update` advances it by one control step."""
 
-    def __init__(
-        self, n: int, logic: DoorLogic, max_steps: int, fitness_time_weight: float = 0.0
-    ) -> None:
+    def __init__(self, n: int, logic: DoorLogic, max_steps: int, task: TaskConfig) -> None:
         self.logic = logic
         self.max_steps = max_steps
-        self.fitness_time_weight = fitness_time_weight
+        self.config = task  # the task's free choices the fitness reads
         self.n = n
         d = len(logic.names)
         self.phase = np.zeros(n, np.int64)
@@ -197,10 +214,15 @@ class TaskState:
 
     @property
     def fitness(self) -> np.ndarray:
-        eq3 = trial_fitness(self.rewards, self.routes_completed, self.reward_visits, self.repeats)
-        if self.fitness_time_weight == 0:
-            return eq3
-        return eq3 + time_bonus(self.steps, self.max_steps, self.fitness_time_weight)
+        return task_fitness(
+            self.rewards,
+            self.routes_completed,
+            self.reward_visits,
+            self.repeats,
+            self.steps,
+            self.max_steps,
+            self.config,
+        )
 
     def update(self, ids: np.ndarray, xy: np.ndarray) -> RowEvents:
         """Apply one control step's rules to trials `ids` at positions xy (len(ids), 2);

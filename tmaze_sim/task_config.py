@@ -38,6 +38,8 @@ class TaskConfig:
     drawn anew at home each time it gets back (position within home_jitter m of home, heading
     north within home_heading_deg), so that the body cannot carry one lap into the next.
     ir_noise_scale: times the IR noise table; accel_noise (m/s^2), pixel_noise (grey levels).
+    repeat_penalty: what paper eq. 3 takes off per repeat (a visit to an arm already visited;
+    the paper's 0.2).
     fitness_time_weight: w x (1 - steps / max_steps) added to paper eq. 3 (the paper tried a
     time term and dropped it; 0 leaves eq. 3 as it is).
     """
@@ -52,6 +54,7 @@ class TaskConfig:
     ir_noise_scale: float = 1.0
     accel_noise: float = 0.05
     pixel_noise: float = 2.0
+    repeat_penalty: float = 0.2
     fitness_time_weight: float = 0.0
 
     def __post_init__(self) -> None:
@@ -77,7 +80,8 @@ class TaskConfig:
                 f"{self.reflex_onset_clearance}"
             )
         for name in ("reflex_drive_gain", "reflex_turn_gain", "ir_noise_scale", "accel_noise",
-                     "pixel_noise", "fitness_time_weight", "home_jitter"):  # fmt: skip
+                     "pixel_noise", "repeat_penalty", "fitness_time_weight",
+                     "home_jitter"):  # fmt: skip
             if getattr(self, name) < 0:
                 raise UserError(f"task.{name} must be >= 0, got {getattr(self, name)}")
         if self.home_jitter > 0.02:
