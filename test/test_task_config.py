@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -17,11 +18,21 @@ from timeouts import scaled
 
 from tmaze_analysis.baselines import perfect_memory_arms, run_oracle
 from tmaze_analysis.reactive import constant_drive
+from tmaze_cli.main import EXIT_USER, main
 from tmaze_controller.avoidance import avoidance_wheel_speeds, task_reflex_tables
 from tmaze_evolver.config import PRESETS, migrate_config
 from tmaze_sim.batch import BatchSimulator
+from tmaze_sim.errors import UserError
 from tmaze_sim.task import Phase, paper_doors, time_bonus
-from tmaze_sim.task_config import TaskConfig, task_config_from_dict
+from tmaze_sim.task_config import (
+    KNOBS,
+    TASK_PRESETS,
+    TaskConfig,
+    parse_settings,
+    task_config_from_dict,
+    task_with_settings,
+)
+from tmaze_study.study import study_for
 from tmaze_study.sweep import Sweep, parse_grid, run_sweep
 
 PAPER_TASK = TaskConfig()
@@ -137,6 +148,71 @@ def test_the_default_task_is_bit_for_bit_the_task_without_knobs():
     assert a.outcomes == b.outcomes and a.events == b.events
 
 
+# --- --set KNOB=VALUE ----------------------------------------------------------------------------
+
+
+def test_settings_parse_by_the_knobs_type():
+    assert parse_settings(["repeat_penalty=1", "door_set=paper"]) == {
+        "repeat_penalty": 1.0,
+        "door_set": "paper",
+    }
+    assert isinstance(parse_settings(["repeat_penalty=1"])["repeat_penalty"], float)
+    assert set(KNOBS) == {f.name for f in fields(TaskConfig)}
+    memory = task_with_settings(TASK_PRESETS["memory"], ["repeat_penalty=1.0"])
+    assert memory == replace(TASK_PRESETS["memory"], repeat_penalty=1.0)
+    assert task_with_settings(PAPER_TASK, []) == PAPER_TASK
+
+
+@pytest.mark.parametrize(
+    ("items", "message"),
+    [
+        (["repeat_penalt=1.0"], "--set repeat_penalt: no such task knob; the knobs are "),
+        (["repeat_penalty=much"], "--set repeat_penalty=much: 'much' is not a number"),
+        (["repeat_penalty"], "--set 'repeat_penalty': expected KNOB=VALUE"),
+        (["repeat_penalty="], "--set 'repeat_penalty=': expected KNOB=VALUE"),
+        (["repeat_penalty=1", "repeat_penalty=2"], "--set repeat_penalty given twice"),
+        (["repeat_penalty=-1"], "--set: task.repeat_penalty must be >= 0, got -1.0"),
+        (["door_set=some"], "--set: task.door_set must be one of full, paper"),
+    ],
+)
+def test_bad_settings_are_refused_in_one_line(items, message):
+    with pytest.raises(UserError, match="^" + re.escape(message)) as info:
+        task_with_settings(PAPER_TASK, items)
+    assert "\n" not in str(info.value)
+    if "no such task knob" in message:
+        assert str(info.value).endswith(", ".join(KNOBS))
+
+
+def test_evolve_records_the_set_task_and_refuses_a_bad_knob(tmp_path: Path, capsys):
+    argv = ["evolve", "--preset", "smoke", "--generations", "1", "--task", "memory"]
+    out = tmp_path / "evo"
+    sets = ["--set", "repeat_penalty=1.0", "--set", "door_set=paper"]
+    assert main([*argv, *sets, "--out", str(out)]) == 0
+    task = json.loads((out / "run_0" / "config.json").read_text())["task"]
+    want = replace(TASK_PRESETS["memory"], repeat_penalty=1.0, door_set="paper")
+    assert task == want.to_dict()
+    capsys.readouterr()
+    for bad, fragment in (("nope=1", "repeat_penalty"), ("repeat_penalty=x", "not a number")):
+        assert main([*argv, "--set", bad, "--out", str(tmp_path / "bad")]) == EXIT_USER
+        err = capsys.readouterr().err.strip().splitlines()
+        assert (
+            len(err) == 1
+            and err[0].startswith("tmaze evolve: error: --set ")
+            and fragment in err[0]
+        )
+    assert not (tmp_path / "bad").exists()
+
+
+def test_a_study_takes_the_set_task_and_bundled_agents_refuse_another():
+    study = study_for("smoke", task="memory", settings=["repeat_penalty=1.0"])
+    assert study.evolution.task == replace(TASK_PRESETS["memory"], repeat_penalty=1.0)
+    assert study.to_dict()["evolution"]["task"]["repeat_penalty"] == 1.0  # study.json's
+    agents = str(Path(__file__).resolve().parents[1] / "config" / "agents" / "memory")
+    assert study_for("smoke", agents=agents).evolution.task == TASK_PRESETS["memory"]
+    with pytest.raises(UserError, match="evolved in the task"):
+        study_for("smoke", agents=agents, settings=["repeat_penalty=1.0"])
+
+
 # --- tmaze sweep ----------------------------------------------------------------------------------
 
 
@@ -150,6 +226,8 @@ def test_grid_options_parse_to_typed_values():
             parse_grid(bad)
     with pytest.raises(ValueError, match="door_set"):
         Sweep({"door_set": ["nowhere"]})
+    with pytest.raises(ValueError, match="--grid door_set: set by --set too"):
+        Sweep({"door_set": ["full"]}, task=TaskConfig(door_set="paper"))
 
 
 def test_one_trial_a_cell_is_refused_in_one_line(tmp_path: Path):
@@ -180,10 +258,19 @@ def test_a_sweep_resumes_to_the_same_table(tmp_path: Path):
     assert run_sweep(tiny_sweep(), part, progress=False) == whole
     with pytest.raises(ValueError, match="different sweep"):
         run_sweep(replace(tiny_sweep(), trials=3), part, progress=False)
+    harsh = replace(tiny_sweep(), task=TaskConfig(repeat_penalty=1.0))
+    with pytest.raises(ValueError, match="different sweep"):
+        run_sweep(harsh, part, progress=False)
+    # a sweep.json from before the base task was recorded is the default task's
+    definition = json.loads((part / "sweep.json").read_text())
+    del definition["task"]
+    (part / "sweep.json").write_text(json.dumps(definition))
+    assert run_sweep(tiny_sweep(), part, progress=False) == whole
 
 
 def test_an_evolving_sweep_cell_has_its_agent_twin_and_paired_test(tmp_path: Path):
-    sweep = Sweep({"door_set": ["paper"]}, seeds=(0,), trials=2, preset="smoke", evolve=True)
+    base = TaskConfig(repeat_penalty=1.0)  # --set: every cell's, the grid's knobs on top
+    sweep = Sweep({"door_set": ["paper"]}, (0,), 2, "smoke", evolve=True, task=base)
     (row,) = run_sweep(sweep, tmp_path, progress=False)
     assert row["agent"] is not None and row["state_reset"] is not None
     assert 0 < row["p_paired"] <= 1
@@ -195,6 +282,7 @@ def test_an_evolving_sweep_cell_has_its_agent_twin_and_paired_test(tmp_path: Pat
         ).read_text()
     )
     assert config["task"]["door_set"] == "paper"  # evolved in the cell's task
+    assert config["task"]["repeat_penalty"] == 1.0 == cell["task"]["repeat_penalty"]
     assert "agent" in (tmp_path / "table.md").read_text()
 
 
@@ -226,7 +314,7 @@ def test_the_memory_task_is_one_a_robot_without_memory_cannot_do_well():
     from tmaze_analysis.baselines import UNIFORM, memoryless_arms
     from tmaze_analysis.reactive import blind_drive
     from tmaze_sim.oracle import max_laps
-    from tmaze_sim.task_config import TASK_PRESETS, TIMEOUT_STEPS
+    from tmaze_sim.task_config import TIMEOUT_STEPS
 
     task, seeds = TASK_PRESETS["memory"], np.arange(20)
     out = run_oracle(

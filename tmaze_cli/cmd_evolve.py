@@ -7,6 +7,7 @@ import importlib.util
 import sys
 from dataclasses import replace
 
+from tmaze_cli.task_options import add_task_arguments, task_option
 from tmaze_evolver.config import (
     BACKENDS,
     PRESETS,
@@ -18,7 +19,7 @@ from tmaze_evolver.config import (
 )
 from tmaze_evolver.run import RunSummary
 from tmaze_sim.errors import UserError
-from tmaze_sim.task_config import TASK_PRESETS, TaskConfig
+from tmaze_sim.task_config import TaskConfig
 
 _BACKENDS = ("fast", "ray")  # of tmaze_evolver.config.BACKENDS, the ones this command offers
 _RAY_ONLY = ("ray_address", "chunk_size", "parallel_runs")
@@ -33,11 +34,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "genome; SIGINT/SIGTERM stop at a checkpoint, --resume continues from it.",
     )
     e.add_argument("--preset", choices=list(PRESETS), default="quick", help="(default quick)")
-    e.add_argument(
-        "--task",
-        choices=list(TASK_PRESETS),
-        default="paper",
-        help="the task's free choices (docs/design.md §5.2; default paper, the bundled agents')",
+    add_task_arguments(
+        e, "the task's free choices (docs/design.md §5.2; default paper, the bundled agents')"
     )
     add_override_arguments(e)
     e.add_argument("--out", required=True, help="output directory")
@@ -67,9 +65,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def configuration(args: argparse.Namespace) -> EvolutionConfig:
-    """The preset with the flags given on the command line applied on top."""
+    """The preset with the flags given on the command line applied on top, in the task that
+    --task and --set make."""
     config = evolution_config(args.preset, overrides_given(args))
-    return replace(config, task=TASK_PRESETS[getattr(args, "task", "paper")])
+    return replace(config, task=task_option(args))
 
 
 def _settings(config: EvolutionConfig) -> str:

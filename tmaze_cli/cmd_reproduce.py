@@ -5,8 +5,8 @@ from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from tmaze_cli.task_options import add_task_arguments
     from tmaze_evolver.config import add_override_arguments
-    from tmaze_sim.task_config import TASK_PRESETS
     from tmaze_study.study import STUDY_OVERRIDES, STUDY_PRESETS
 
     p = sub.add_parser(
@@ -29,11 +29,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="a directory of bundled runs (run_<k>/ with agent_genome.json or best_genome.json "
         "and generations.csv, e.g. config/agents/paper): skip evolution, start from their agents",
     )
-    p.add_argument(
-        "--task",
-        choices=list(TASK_PRESETS),
-        help="the task's free choices (default paper; with --agents, the one they were evolved "
-        "in, which a different --task is refused against)",
+    add_task_arguments(
+        p,
+        "the task's free choices (default paper; with --agents, the one they were evolved in, "
+        "which a different --task or --set is refused against)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
@@ -43,7 +42,13 @@ def run(args: argparse.Namespace) -> int:
     from tmaze_evolver.config import overrides_given
     from tmaze_study.study import Study, study_for
 
-    study = study_for(args.preset, agents=args.agents, task=args.task, **overrides_given(args))
+    study = study_for(
+        args.preset,
+        agents=args.agents,
+        task=args.task,
+        settings=args.settings,
+        **overrides_given(args),
+    )
     if args.agents:
         from tmaze_cli.runs import check_run_dirs
         from tmaze_study.study import bundled_runs

@@ -3,7 +3,9 @@ task's free choices (tmaze_study.sweep), resumable."""
 
 import argparse
 
+from tmaze_cli.task_options import add_task_arguments, task_option
 from tmaze_sim.errors import UserError
+from tmaze_sim.task_config import DOOR_SETS, HOME_RULES, KNOBS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,9 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--evolve, an evolution at the preset's budget per cell and its agent against its "
         "state-reset twin. Writes OUT/table.csv, table.json and memory_worth.png; a rerun "
         "skips the cells that are done.",
-        epilog="knobs: reflex_onset_clearance, reflex_drive_gain, reflex_turn_gain, door_set "
-        "(full, paper), home_rule (drive_on, redraw), home_jitter, home_heading_deg, "
-        "ir_noise_scale, accel_noise, pixel_noise, fitness_time_weight (docs/design.md §5.2). "
+        epilog=f"knobs: {', '.join(KNOBS)} (docs/design.md §5.2); door_set takes "
+        f"{', '.join(DOOR_SETS)}, home_rule {', '.join(HOME_RULES)}. "
         "Example: tmaze sweep --grid door_set=full,paper --grid home_rule=drive_on,redraw "
         "--out sweep-doors",
     )
@@ -27,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="KNOB=V1,V2",
-        help="a task knob and its values (repeat for more knobs; none: the paper task alone)",
+        help="a task knob and its values (repeat for more knobs; none: the --set task alone)",
     )
     p.add_argument(
         "--seeds",
@@ -42,6 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "smoke, quick or paper (default quick: 5000-step trials)",
     )
     p.add_argument("--evolve", action="store_true", help="also evolve an agent in every cell")
+    add_task_arguments(p)  # --set: the base task of every cell, the grid's knobs on top
     p.add_argument("--out", required=True, help="sweep directory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -54,10 +56,12 @@ def run(args: argparse.Namespace) -> int:
         seeds = tuple(int(s) for s in args.seeds.split(","))
     except ValueError:
         raise UserError(f"--seeds {args.seeds!r}: expected integers, e.g. 0,1,2") from None
-    sweep = Sweep(parse_grid(args.grid), seeds, args.trials, args.preset, args.evolve)
+    task = task_option(args)
+    sweep = Sweep(parse_grid(args.grid), seeds, args.trials, args.preset, args.evolve, task)
     rows = run_sweep(sweep, args.out, progress=not args.quiet)
+    base = " ".join(f"{k}={v}" for k, v in task.changed().items()) or "paper task"
     for r in rows:
-        knobs = " ".join(f"{k}={v}" for k, v in r["knobs"].items()) or "paper task"
+        knobs = " ".join(f"{k}={v}" for k, v in r["knobs"].items()) or base
         print(
             f"{knobs} seed {r['seed']}: perfect {r['perfect']:.2f}, memoryless "
             f"{r['memoryless']:.2f}, blind {r['blind']:.2f} ({r['blind_speed']:g} rad/s), "

@@ -12,6 +12,7 @@ This module imports nothing heavy: the command line's parser reads it.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
@@ -126,3 +127,45 @@ TASK_PRESETS: dict[str, TaskConfig] = {
     # calibration at which the blind robot scores at most 2.0 (0.10; at 3 mm it scores 2.14)
     "memory": TaskConfig(reflex_onset_clearance=0.0025),
 }
+
+
+# Every knob and the type of its values ("float" or "str", as the field is annotated).
+KNOBS: dict[str, str] = {f.name: str(f.type) for f in fields(TaskConfig)}
+
+
+def knob_value(option: str, name: str, text: str) -> float | str:
+    """A knob's value from its text, by the knob's type; a UserError, beginning with `option`,
+    for an unknown knob (naming the knobs) or a number that is none."""
+    if name not in KNOBS:
+        raise UserError(f"{option} {name}: no such task knob; the knobs are {', '.join(KNOBS)}")
+    if KNOBS[name] != "float":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise UserError(f"{option} {name}={text}: {text!r} is not a number") from None
+
+
+def parse_settings(items: Sequence[str], option: str = "--set") -> dict[str, float | str]:
+    """``KNOB=VALUE`` items (the command line's `--set`, the ROS nodes' `task_set`) ->
+    {knob: value}; a UserError for a malformed item, an unknown knob, a bad value or a knob
+    set twice."""
+    settings: dict[str, float | str] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name or not text:
+            raise UserError(f"{option} {item!r}: expected KNOB=VALUE, e.g. repeat_penalty=1.0")
+        if name in settings:
+            raise UserError(f"{option} {name} given twice")
+        settings[name] = knob_value(option, name, text)
+    return settings
+
+
+def task_with_settings(task: TaskConfig, items: Sequence[str], option: str = "--set") -> TaskConfig:
+    """`task` with `KNOB=VALUE` items applied on top, checked as every task is; a UserError
+    beginning with `option` says what is wrong."""
+    settings: dict[str, Any] = parse_settings(items, option)  # each of its knob's type
+    try:
+        return replace(task, **settings)
+    except UserError as exc:
+        raise UserError(f"{option}: {exc}") from None

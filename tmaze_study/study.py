@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -25,7 +25,13 @@ from tmaze_evolver.checkpoint import atomic_write_bytes, config_differences, rea
 from tmaze_evolver.config import PRESETS, EvolutionConfig, evolution_config, migrate_config
 from tmaze_evolver.run import estimate_duration, format_duration
 from tmaze_sim.errors import UserError
-from tmaze_sim.task_config import TASK_PRESETS, TIMEOUT_STEPS, TaskConfig, task_config_from_dict
+from tmaze_sim.task_config import (
+    TASK_PRESETS,
+    TIMEOUT_STEPS,
+    TaskConfig,
+    task_config_from_dict,
+    task_with_settings,
+)
 
 STAGES = ("evolution", "agents", "demo", "ablation", "report")
 DEMO_TRIALS = 20  # docs/design.md §10: the first 15 build the references, the last 5 are tested
@@ -325,26 +331,34 @@ class Study:
 
 
 def study_for(
-    preset: str, agents: str | None = None, task: str | None = None, **overrides: int | None
+    preset: str,
+    agents: str | None = None,
+    task: str | None = None,
+    settings: Sequence[str] = (),
+    **overrides: int | None,
 ) -> StudyConfig:
     """A study preset with evolution overrides (runs, generations, ...) applied, in the task
-    preset named (default paper); with `agents`, a directory of bundled runs, the study starts
-    from their agents (one per run), in the task they were evolved in."""
+    preset named (default paper) with `settings` (``KNOB=VALUE``, `--set`) on top; with
+    `agents`, a directory of bundled runs, the study starts from their agents (one per run), in
+    the task they were evolved in, which a task or settings that make another are refused
+    against."""
     study = STUDY_PRESETS[preset]
     evo = {k: v for k, v in overrides.items() if v is not None}
-    chosen = None if task is None else TASK_PRESETS[task]
+    asked = task is not None or bool(settings)
+    chosen = task_with_settings(TASK_PRESETS[task or "paper"], settings) if asked else None
     if agents is not None:
         root = str(Path(agents).resolve())
         runs = bundled_runs(root)
         evo["runs"] = len(runs)
         study = replace(study, agents=root)
         evolved_in = bundled_task(runs)
-        if chosen is not None and chosen != evolved_in:
+        # --set alone applies to the agents' own task
+        chosen = task_with_settings(evolved_in if task is None else TASK_PRESETS[task], settings)
+        if chosen != evolved_in:
             raise UserError(
-                f"--task {task}: the agents in {agents} were evolved in the task "
-                f"{evolved_in.changed() or 'paper'}"
+                f"--task/--set: the agents in {agents} were evolved in the task "
+                f"{evolved_in.changed() or 'paper'}, not {chosen.changed() or 'paper'}"
             )
-        chosen = evolved_in
     if evo:
         study = replace(study, evolution=evolution_config(study.evolution, evo))
     if chosen is not None:

@@ -1,7 +1,8 @@
 """`tmaze sweep`: what memory is worth across the task's free choices (docs/design.md §5.2).
 
-A sweep is a grid of task knob values (`tmaze_sim.task_config.TaskConfig` fields) x seeds. Per
-cell, on the trial seeds ``seed * 1000 + i`` (the demo's) and the preset's trial timeout:
+A sweep is a grid of task knob values (`tmaze_sim.task_config.TaskConfig` fields) x seeds, on a
+base task that sets the knobs outside the grid (`--set`; by default the paper task's). Per cell,
+on the trial seeds ``seed * 1000 + i`` (the demo's) and the preset's trial timeout:
 
 - ``perfect``: the oracle with perfect memory; ``memoryless``: the oracle choosing a uniform arm
   every lap; ``blind``: the blind robot at its best constant speed (`tmaze_analysis.reactive`);
@@ -24,7 +25,7 @@ import itertools
 import json
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -44,10 +45,9 @@ from tmaze_evolver.checkpoint import atomic_write_bytes, json_bytes, read_json
 from tmaze_evolver.config import PRESETS, EvolutionConfig
 from tmaze_sim.errors import UserError
 from tmaze_sim.oracle import max_laps
-from tmaze_sim.task_config import TaskConfig
+from tmaze_sim.task_config import KNOBS, TaskConfig, knob_value, task_config_from_dict
 from tmaze_study.demo import demo_trial_seeds
 
-KNOBS = {f.name: f.type for f in fields(TaskConfig)}
 TABLE_COLUMNS = (
     "cell",
     "seed",
@@ -66,13 +66,15 @@ TABLE_COLUMNS = (
 
 @dataclass(frozen=True)
 class Sweep:
-    """A grid of knob values (each a list) x seeds, at a preset's budget."""
+    """A grid of knob values (each a list) x seeds, at a preset's budget, on a base task (the
+    knobs outside the grid; `--set`)."""
 
     grid: dict[str, list[Any]]
     seeds: tuple[int, ...] = (0,)
     trials: int = 20
     preset: str = "quick"
     evolve: bool = False
+    task: TaskConfig = field(default_factory=TaskConfig)
 
     def __post_init__(self) -> None:
         for name, values in self.grid.items():
@@ -82,6 +84,8 @@ class Sweep:
                 )
             if not values:
                 raise UserError(f"--grid {name}: no values")
+            if name in self.task.changed():
+                raise UserError(f"--grid {name}: set by --set too; give it in one of them")
         if not self.seeds or min(self.seeds) < 0:
             raise UserError(f"--seeds must be >= 0, got {list(self.seeds)}")
         if not 2 <= self.trials <= 1000:  # each control's 95 % interval needs two trials
@@ -98,7 +102,7 @@ class Sweep:
         """The grid's tasks, in row-major order of the grid's names."""
         names = list(self.grid)
         return [
-            replace(TaskConfig(), **dict(zip(names, values, strict=True)))
+            replace(self.task, **dict(zip(names, values, strict=True)))
             for values in itertools.product(*(self.grid[n] for n in names))
         ]
 
@@ -119,6 +123,7 @@ class Sweep:
             "trials": self.trials,
             "preset": self.preset,
             "evolve": self.evolve,
+            "task": self.task.to_dict(),
         }
 
 
@@ -129,15 +134,9 @@ def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
         name, sep, values = item.partition("=")
         if not sep or not values:
             raise UserError(f"--grid {item!r}: expected NAME=V1,V2,...")
-        if name not in KNOBS:
-            raise UserError(f"--grid {name}: no such task knob; the knobs are {', '.join(KNOBS)}")
         if name in grid:
             raise UserError(f"--grid {name} given twice")
-        kind = KNOBS[name]
-        try:
-            grid[name] = [float(v) if kind == "float" else v for v in values.split(",")]
-        except ValueError:
-            raise UserError(f"--grid {name}: {values!r} are not numbers") from None
+        grid[name] = [knob_value("--grid", name, v) for v in values.split(",")]
     return grid
 
 
@@ -219,6 +218,8 @@ def run_sweep(sweep: Sweep, out: str | Path, progress: bool = True) -> list[dict
     definition = out / "sweep.json"
     if definition.is_file():
         theirs = read_json(definition)
+        if isinstance(theirs, dict):  # one from before the base task was recorded: the default
+            theirs["task"] = task_config_from_dict(theirs.get("task")).to_dict()
         if theirs != json.loads(json.dumps(sweep.to_dict())):
             raise UserError(f"{out} holds a different sweep; choose another --out or the same grid")
     else:
