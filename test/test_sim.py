@@ -3,10 +3,14 @@
 import json
 import subprocess
 import sys
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tmaze_controller.genome import load_genome
+from tmaze_evolver.fast import FastEvaluator
 from tmaze_sim import robot
 from tmaze_sim.batch import BatchSimulator
 from tmaze_sim.maze import DEFAULT_MAZE as MAZE
@@ -15,7 +19,9 @@ from tmaze_sim.robot import IR_TABLE_DISTANCE, IR_TABLE_RAW
 from tmaze_sim.rollout import run_trials
 from tmaze_sim.sensing import ir_distances
 from tmaze_sim.task import trial_fitness
-from tmaze_sim.task_config import TaskConfig
+from tmaze_sim.task_config import TASK_PRESETS, TaskConfig
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 # --- geometry ------------------------------------------------------------------------------
@@ -224,6 +230,21 @@ def test_trial_command_counts_a_repeat():
     assert out["repeats"] == 1 and out["reward_visits"] == 5 and out["rewards"] == 4
     assert out["fitness"] == trial_fitness(4, out["routes_completed"], 5, 1, 0.2)
     assert out["routes_completed"] == 5
+
+
+@pytest.mark.slow
+def test_trial_command_runs_a_genome_in_the_task_it_is_given():
+    """A bundled memory-task agent through `tmaze trial --task memory --set ...`: the fast
+    evaluator's outcome in that task, not the paper task's."""
+    genome = REPO / "config" / "agents" / "memory" / "run_0" / "agent_genome.json"
+    seed, steps = 2, 600
+    argv = ["trial", "--genome", str(genome), "--seed", str(seed), "--steps", str(steps)]
+    out = json.loads(_tmaze(*argv, "--task", "memory", "--set", "ir_noise_scale=0.5", "--json"))
+    task = replace(TASK_PRESETS["memory"], ir_noise_scale=0.5)
+    for evaluated_in, same in ((task, True), (TaskConfig(), False)):
+        fast = FastEvaluator(nthread=1, task=evaluated_in)
+        (want,), _ = fast.run(load_genome(genome)[None], np.array([seed]), steps)
+        assert (out == {"policy": f"genome:{genome}", **want.to_dict()}) is same
 
 
 class Wanderer:

@@ -8,26 +8,29 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from tmaze_sim.task_config import TIMEOUT_STEPS
+from tmaze_cli.task_options import add_task_arguments, task_option
+from tmaze_sim.task_config import TASK_PRESETS, TIMEOUT_STEPS, TaskConfig
 
 if TYPE_CHECKING:  # the simulator compiles kernels: not on `tmaze --help`'s import path
     from tmaze_sim.rollout import Policy
 from tmaze_sim.errors import UserError
 
 
-def make_policy(route: list[int] | None, genome: str | None, n: int = 1) -> Policy:
+def make_policy(
+    route: list[int] | None, genome: str | None, task: TaskConfig, n: int = 1
+) -> Policy:
     """The oracle on `route` (with the robot's reflex), or the RNN controller with the genome in
-    file `genome`."""
+    file `genome`, with the reflex of `task`."""
     from tmaze_controller.policy import RNNPolicy, WithReflex
     from tmaze_sim.oracle import OraclePolicy
 
     if route is not None:
-        return WithReflex(OraclePolicy([route] * n), n)
+        return WithReflex(OraclePolicy([route] * n), n, task)
     from tmaze_controller.genome import load_genome
 
     if genome is None:
         raise UserError("a trial needs an oracle route or a genome file")
-    return RNNPolicy(np.repeat(load_genome(genome)[None], n, axis=0))
+    return RNNPolicy(np.repeat(load_genome(genome)[None], n, axis=0), task=task)
 
 
 def run_trial(
@@ -35,15 +38,17 @@ def run_trial(
     genome: str | None = None,
     seed: int = 0,
     steps: int = TIMEOUT_STEPS,
+    task: TaskConfig = TASK_PRESETS["paper"],
 ) -> dict[str, Any]:
-    """Outcome of one trial (`TrialOutcome.to_dict`) with the policy named first."""
+    """Outcome of one trial (`TrialOutcome.to_dict`) in `task`, with the policy named first."""
     if steps < 1:
         raise UserError(f"--steps must be at least 1, got {steps}")
     from tmaze_sim.batch import BatchSimulator
     from tmaze_sim.rollout import run_trials
 
-    chosen = make_policy(policy, genome)  # a bad genome file is refused before anything compiles
-    sim = BatchSimulator(1, max_steps=steps, nthread=1)
+    # a bad genome file is refused before anything compiles
+    chosen = make_policy(policy, genome, task)
+    sim = BatchSimulator(1, max_steps=steps, nthread=1, task=task)
     outcome = run_trials(sim, chosen, np.array([seed]))[0]
     name = f"route:{','.join(map(str, policy))}" if policy is not None else f"genome:{genome}"
     return {"policy": name, **outcome.to_dict()}
@@ -71,12 +76,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=TIMEOUT_STEPS,
         help=f"timeout in control steps ({TIMEOUT_STEPS})",
     )
+    add_task_arguments(t, "the task's free choices (docs/design.md §5.2; default paper)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    result = run_trial(policy=args.policy, genome=args.genome, seed=args.seed, steps=args.steps)
+    result = run_trial(
+        policy=args.policy,
+        genome=args.genome,
+        seed=args.seed,
+        steps=args.steps,
+        task=task_option(args),
+    )
     if args.json:
         print(json.dumps(result))
     else:
