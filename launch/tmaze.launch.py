@@ -51,6 +51,8 @@ ARGUMENTS = {
     "real_time_factor": ("", "free-running speed, lockstep:=false (default 1.0)", float),
     "trial_seed": ("", "trial seed of the first episode (default 0)", int),
     "max_steps": ("", "episode timeout in control steps (default 5000)", int),
+    "task": ("", "the task preset the simulator and controller run (default paper)", str),
+    "task_set": ("", "KNOB=VALUE,... overrides of the task's knobs (default none)", list),
     "record": ("", "bag directory to record into (empty: no recording)", str),
     "namespace": ("", "ROS namespace of every node", None),
     "use_sim_time": ("true", "controller and recorder follow /clock (robot:=sim)", bool),
@@ -60,7 +62,10 @@ CHOICES = {"robot": ["sim", "real"]}
 
 
 def typed(value: str, kind: type) -> object:
-    """A launch argument's text as the parameter's type ('2' -> 2.0 for a double)."""
+    """A launch argument's text as the parameter's type ('2' -> 2.0 for a double; a list from
+    comma-separated items)."""
+    if kind is list:
+        return [item for item in value.split(",") if item]
     if kind is bool:
         if value.lower() not in ("true", "false"):
             raise ValueError(f"expected true or false, got {value!r}")
@@ -134,7 +139,11 @@ def nodes(context: object) -> list:
     def pick(*names: str) -> dict:
         return {n: given[n] for n in names if n in given}
 
-    controller_parameters = [*files, {"genome_file": genome, "use_sim_time": use_sim_time}]
+    controller_parameters = [
+        *files,
+        # the task's reflex, on the real robot too
+        {"genome_file": genome, "use_sim_time": use_sim_time, **pick("task", "task_set")},
+    ]
     if real:
         controller_parameters.insert(0, str(share / "config" / REAL_ROBOT_PARAMS))
     else:
@@ -151,7 +160,7 @@ def nodes(context: object) -> list:
     ]
     if not real:
         # the robot model comes from robot_model() below, so each frame has one publisher
-        sim = pick("lockstep", "real_time_factor", "trial_seed", "max_steps")
+        sim = pick("lockstep", "real_time_factor", "trial_seed", "max_steps", "task", "task_set")
         sim["robot_description"] = False
         actions.insert(
             0,

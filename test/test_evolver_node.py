@@ -4,6 +4,7 @@ import csv
 import json
 import threading
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -25,6 +26,7 @@ from tmaze_ros.nodes.evolver_node import EvolverNode  # noqa: E402
 from tmaze_ros.nodes.sim_node import SimNode  # noqa: E402
 from tmaze_ros.ros_backend import RosBackendError, RosEvaluator  # noqa: E402
 from tmaze_ros.ros_bench import measure_ros_lockstep_rtf  # noqa: E402
+from tmaze_sim.task_config import TASK_PRESETS  # noqa: E402
 
 
 @pytest.fixture
@@ -140,6 +142,28 @@ def test_start_runs_an_evolution_and_publishes_progress(ros_context, tmp_path):
         assert [int(r["generation"]) for r in rows] == [0, 1]
         assert float(rows[1]["best_so_far"]) == generations[1]["best_so_far"]
         assert client.events("finished")[0]["runs"][0]["completed"]
+    finally:
+        client.close()
+
+
+def test_the_task_parameters_reach_the_runs_config(ros_context, tmp_path):
+    client = Client(
+        ros_context,
+        **TINY,
+        generations=1,
+        out_dir=str(tmp_path),
+        task="memory",
+        task_set=["repeat_penalty=1.0"],
+    )
+    try:
+        client.ready()
+        assert client.call("start").success
+        assert client.spin_until(lambda: client.events("finished"))
+        config = json.loads((tmp_path / "run_0" / "config.json").read_text())
+        assert config["task"] == replace(TASK_PRESETS["memory"], repeat_penalty=1.0).to_dict()
+        client.evolver.node.set_parameters([Parameter("task_set", value=["repeat_penalty=x"])])
+        answer = client.call("start")
+        assert not answer.success and "task_set repeat_penalty=x" in answer.message
     finally:
         client.close()
 

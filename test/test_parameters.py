@@ -38,8 +38,10 @@ READ_ONLY = {
         "marker_bins",
         "frame_prefix",
         "robot_description",
+        "task",
+        "task_set",
     },
-    "tmaze_controller": {"lockstep", "command_interface"},
+    "tmaze_controller": {"lockstep", "command_interface", "task", "task_set"},
     "tmaze_evolver": {"autostart"},
     "tmaze_recorder": None,  # every one: the bag is opened at start-up
 }

@@ -237,6 +237,16 @@ def test_launch_arguments_arrive_typed_and_namespaced(launch_file):
         launched(launch_file, lockstep="maybe")
 
 
+def test_the_task_arguments_reach_the_simulator_and_the_controller(launch_file):
+    _, nodes = launched(launch_file, task="memory", task_set="repeat_penalty=1.0,door_set=paper")
+    for name in ("sim_node", "controller_node"):
+        parameters = merged(nodes[name]["parameters"])
+        assert parameters["task"] == "memory"
+        assert parameters["task_set"] == ["repeat_penalty=1.0", "door_set=paper"]
+    for node in launched(launch_file)[1].values():  # left empty: the nodes' default, paper
+        assert not {"task", "task_set"} & set(merged(node.get("parameters", [])))
+
+
 def test_robot_real_runs_the_controller_from_the_shipped_config(launch_file):
     _, nodes = launched(launch_file, robot="real", record="/tmp/bag")
     assert set(nodes) == {"controller_node", "recorder_node", "description_node"}

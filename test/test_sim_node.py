@@ -4,6 +4,7 @@ ROS closed loop agreeing with the fast evaluator bit for bit."""
 import json
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,9 +20,13 @@ from sensor_msgs.msg import Image, Imu, JointState, Range  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from timeouts import scaled  # noqa: E402
 
+from tmaze_controller.genome import load_genome  # noqa: E402
 from tmaze_evolver.fast import FastEvaluator  # noqa: E402
 from tmaze_evolver.ga import initial_population  # noqa: E402
 from tmaze_ros.nodes.sim_node import SimNode  # noqa: E402
+from tmaze_sim.task_config import TASK_PRESETS  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def stamp_ns(msg):
@@ -153,3 +158,46 @@ def test_ros_lockstep_equals_the_fast_evaluator(ros_context):
         ex.remove_node(ctl.node)
         ctl.destroy()
     ex.shutdown()
+
+
+def test_ros_lockstep_equals_the_fast_evaluator_in_the_task_it_is_given(ros_context):
+    """A bundled memory-task agent, with the sim and controller nodes given the memory task and
+    one knob set on top (`task`, `task_set`): the fast evaluator's outcome and final pose in that
+    task exactly, where the paper task ends elsewhere (the task reached both nodes)."""
+    genome = load_genome(REPO / "config" / "agents" / "memory" / "run_0" / "agent_genome.json")
+    seed, steps = 2, 600
+    task = replace(TASK_PRESETS["memory"], ir_noise_scale=0.5)
+    fast = FastEvaluator(nthread=1, task=task)
+    (want,), _ = fast.run(genome[None], np.array([seed]), steps)
+    pose = fast.simulator(1, steps).readings.pose[0].copy()
+    paper = FastEvaluator(nthread=1)
+    paper.run(genome[None], np.array([seed]), steps)
+    assert not np.array_equal(paper.simulator(1, steps).readings.pose[0], pose)
+    parameters = [
+        Parameter("task", value="memory"),
+        Parameter("task_set", value=["ir_noise_scale=0.5"]),
+    ]
+    sim, ctl = lockstep_nodes(ros_context, genome, seed, steps, parameters)
+    assert sim.task == task == ctl.task
+    ex = SingleThreadedExecutor(context=ros_context)
+    for n in (sim.node, ctl.node):
+        ex.add_node(n)
+    try:
+        spin_until(ex, lambda: sim.node.count_subscribers("ps0") > 0)
+        sim.start_episode(seed)
+        assert spin_until(ex, lambda: not sim.running, timeout=120)
+        assert sim.last_outcome == replace(want, reflex_active_fraction=None)
+        assert np.array_equal(sim.readings.pose[0], pose)
+    finally:
+        ex.shutdown()
+        sim.node.destroy_node()
+        ctl.destroy()
+
+
+def test_a_bad_task_parameter_refuses_the_start(ros_context):
+    for parameters, message in (
+        ([Parameter("task", value="maze")], "no such task"),
+        ([Parameter("task_set", value=["repeat_penalty=x"])], "task_set repeat_penalty=x"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            SimNode(context=ros_context, parameter_overrides=parameters)

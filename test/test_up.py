@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,9 @@ from timeouts import scaled
 from tmaze_analysis.bag import read_bag
 from tmaze_cli.cmd_up import DEFAULT_GENOME, default_genome_path
 from tmaze_controller.genome import load_genome, save_genome
+from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.ga import initial_population
+from tmaze_sim.task_config import TASK_PRESETS
 
 pytestmark = pytest.mark.slow  # tmaze up: ROS graphs in processes
 
@@ -35,6 +38,30 @@ def test_up_lockstep_runs_episodes_and_prints_their_fitness(tmp_path):
         assert "/tmaze_sim" in done.stdout and "/task/events" in done.stdout
         fits = re.findall(r"episode (\d)/2: seed (\d+)\s+fitness (\S+)\s+steps (\d+)", done.stdout)
         assert [(e, s, n) for e, s, _, n in fits] == [("1", "0", "80"), ("2", "1", "80")]
+
+
+def test_up_runs_the_task_it_is_given_in_and_out_of_process():
+    """`--task memory --set ...` reaches the simulator and the controller, as parameters in one
+    process and on their command lines with --processes: the fast evaluator's episode in that
+    task."""
+    genome = Path(__file__).resolve().parents[1] / "config/agents/memory/run_0/agent_genome.json"
+    task = replace(TASK_PRESETS["memory"], ir_noise_scale=0.5)
+    fast = FastEvaluator(nthread=1, task=task)
+    (want,), _ = fast.run(load_genome(genome)[None], np.array([2]), 600)
+    line = (
+        f"episode 1/1: seed 2  fitness {want.fitness:.3f}  steps {want.steps}  rewards "
+        f"{want.rewards}  repeats {want.repeats}  sequence {want.reward_sequence}"
+    )
+    argv = ["--lockstep", "--episodes", "1", "--seed", "2", "--steps", "600", "--genome"]
+    for mode in ([], ["--processes"]):
+        done = _up(*argv, str(genome), "--task", "memory", "--set", "ir_noise_scale=0.5", *mode)
+        assert done.returncode == 0, done.stderr
+        assert line in done.stdout, done.stdout
+    done = _up("--episodes", "1", "--set", "repeat_penalty=x")
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        "tmaze up: error: --set repeat_penalty=x: 'x' is not a number"
+    ]
 
 
 def test_up_with_the_bundled_genome(tmp_path):

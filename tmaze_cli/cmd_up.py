@@ -14,6 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from tmaze_cli.task_options import add_task_arguments, task_option
 from tmaze_sim.errors import UserError
 from tmaze_sim.task_config import TIMEOUT_STEPS
 
@@ -40,6 +41,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=int,
         default=TIMEOUT_STEPS,
         help=f"episode timeout in steps ({TIMEOUT_STEPS})",
+    )
+    add_task_arguments(
+        p, "the task's free choices the simulator and controller run (§5.2; default paper)"
     )
     p.add_argument("--processes", action="store_true", help="one process per node")
     p.set_defaults(func=run)
@@ -74,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--episodes drives episodes in lockstep; drop --realtime")
     if args.realtime is not None and args.realtime <= 0:
         raise UserError(f"--realtime must be positive, got {args.realtime}")
+    task_option(args)  # a bad --set is refused here, not by the nodes
 
     from tmaze_ros.graph import bring_up
 
@@ -86,4 +91,6 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         steps=args.steps,
         processes=args.processes,
+        task=args.task or "paper",
+        settings=args.settings,
     )

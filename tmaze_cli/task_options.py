@@ -1,5 +1,5 @@
 """`--set KNOB=VALUE`, the task's knobs on the command line (docs/design.md §5.2), as `tmaze
-evolve`, `reproduce`, `sweep` and `trial` take them: the knobs are `TaskConfig`'s fields,
+evolve`, `reproduce`, `sweep`, `trial` and `up` take them: the knobs are `TaskConfig`'s fields,
 each value parsed by its field's type (`tmaze_sim.task_config.parse_settings`), on top of the
 task `--task` names."""
 

@@ -54,8 +54,12 @@ def bring_up(
     seed: int,
     steps: int,
     processes: bool,
+    task: str = "paper",
+    settings: Sequence[str] = (),
 ) -> int:
-    """Run the graph until a signal, or for ``episodes`` episodes; 0, or 130 on a signal."""
+    """Run the graph until a signal, or for ``episodes`` episodes; 0, or 130 on a signal. The
+    simulator and the controller run the task preset ``task`` with ``settings`` (KNOB=VALUE) on
+    top, their `task` and `task_set` parameters."""
     from tmaze_contract.env import PROFILE_FIX, profile_problem
     from tmaze_ros.interfaces import ros
 
@@ -64,14 +68,17 @@ def bring_up(
 
     rclpy = ros().rclpy
 
+    # an empty task_set is left out: an empty list has no parameter type
+    task_params = {"task": task} | ({"task_set": list(settings)} if settings else {})
     sim_params = {
         "lockstep": lockstep,
         "real_time_factor": realtime or 1.0,
         "trial_seed": seed,
         "max_steps": steps,
         "autostart": not episodes,
+        **task_params,
     }
-    ctl_params = {"genome_file": str(genome_file), "lockstep": lockstep}
+    ctl_params = {"genome_file": str(genome_file), "lockstep": lockstep, **task_params}
     rclpy.init(signal_handler_options=ros().SignalHandlerOptions.NO)
     children: list[subprocess.Popen] = []
     graph = None

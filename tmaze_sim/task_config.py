@@ -161,6 +161,13 @@ def parse_settings(items: Sequence[str], option: str = "--set") -> dict[str, flo
     return settings
 
 
+def task_preset(name: str, option: str) -> TaskConfig:
+    """The task preset named; a UserError beginning with `option` naming the presets."""
+    if name not in TASK_PRESETS:
+        raise UserError(f"{option} {name!r}: no such task; the tasks are {', '.join(TASK_PRESETS)}")
+    return TASK_PRESETS[name]
+
+
 def task_with_settings(task: TaskConfig, items: Sequence[str], option: str = "--set") -> TaskConfig:
     """`task` with `KNOB=VALUE` items applied on top, checked as every task is; a UserError
     beginning with `option` says what is wrong."""

@@ -30,6 +30,9 @@ Parameters
                     linear.x = r (wl + wr) / 2, angular.z = r (wr - wl) / L
   ablation, ablation_seed       the ablations of docs/design.md §6.6; shuffles are seeded from
                     (ablation_seed, the episode's trial seed) exactly as in the fast evaluator.
+  task, task_set    (read-only) the task (a preset of tmaze_sim.task_config.TASK_PRESETS,
+                    default paper) and KNOB=VALUE overrides on it, as sim_node takes them: the
+                    reflex is the task's (docs/design.md §5.2, §6.4).
 Without a genome the node publishes nothing and warns once.
 
 In lockstep the last answers are kept: readings the simulator sends again (because our answer
@@ -74,7 +77,7 @@ from tmaze_ros import interfaces
 from tmaze_ros.entry import node_main
 from tmaze_ros.guard import ThrottledLog, guarded
 from tmaze_ros.namesakes import watch_namesakes
-from tmaze_ros.params import descriptor
+from tmaze_ros.params import declare_task, descriptor, task_of
 from tmaze_sim.events import EventError, count_field, parse_event
 from tmaze_sim.jit_cache import compiling
 from tmaze_sim.robot import CONTROL_PERIOD
@@ -219,6 +222,8 @@ class ControllerNode:
     def _declare_parameters(self) -> None:
         """Declare every parameter; start-up values pass the same callback as later changes."""
         ros = interfaces.ros()
+        declare_task(self.node, read_only=True)  # before the genome, whose network it shapes
+        self.task = task_of(self.node)
         self.node.add_on_set_parameters_callback(self._on_set_parameters)
         declare = self.node.declare_parameter
         self.lockstep = bool(
@@ -412,7 +417,11 @@ class ControllerNode:
         self._wheel_radius, self._wheel_distance = radius, distance
         if rebuild and genome is not None:
             self._controller = Controller(
-                genome, ablation=ablation, ablation_seed=seed, trial_seeds=[self._trial_seed]
+                genome,
+                ablation=ablation,
+                ablation_seed=seed,
+                trial_seeds=[self._trial_seed],
+                task=self.task,
             )
             self._warned_no_genome = False
             self.node.get_logger().info(

@@ -15,6 +15,9 @@ Parameters
   runs, generations, population, trials, max_steps, seed
                     integers overriding the preset's values; -1 (the default) = the preset's (the
                     override table tmaze_evolver.config.OVERRIDES, as `tmaze evolve`'s flags)
+  task, task_set    the task (a preset of tmaze_sim.task_config.TASK_PRESETS, default paper) and
+                    KNOB=VALUE overrides on it, as `tmaze evolve --task/--set` take them; recorded
+                    in each run's config.json
   out_dir           output directory (required); one run_<k> folder per run
   resume            continue from the checkpoints in out_dir
   backend           fast (in-process FastEvaluator, all cores) | ros (RosEvaluator: each trial
@@ -33,6 +36,7 @@ import json
 import sys
 import threading
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 from tmaze_contract.topics import SERVICE_QUEUE_DEPTH
@@ -49,7 +53,7 @@ from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.run import GenerationRecord, RunSummary, run_evolution
 from tmaze_ros import interfaces
 from tmaze_ros.entry import node_main
-from tmaze_ros.params import descriptor
+from tmaze_ros.params import declare_task, descriptor, task_of
 
 if TYPE_CHECKING:
     from rclpy.context import Context
@@ -121,6 +125,7 @@ class EvolverNode:
                     integers=(PRESET_VALUE, o.maximum),
                 ),
             )
+        declare_task(n, read_only=False)
         n.declare_parameter("out_dir", "", descriptor("output directory (required)"))
         n.declare_parameter(
             "resume", False, descriptor("continue the runs in out_dir from their checkpoints")
@@ -220,6 +225,7 @@ class EvolverNode:
         get = self.node.get_parameter
         overrides = {o.name: self._override(o) for o in OVERRIDES}
         config = evolution_config(str(get("preset").value), overrides)
+        config = replace(config, task=task_of(self.node))
         out_dir = str(get("out_dir").value)
         if not out_dir:
             raise ValueError("parameter out_dir is empty: set it to the output directory")
@@ -228,12 +234,12 @@ class EvolverNode:
 
     # --- worker --------------------------------------------------------------------------------
 
-    def _evaluator(self, backend: str) -> Evaluator:
+    def _evaluator(self, backend: str, config: EvolutionConfig) -> Evaluator:
         if backend == "ros":
             from tmaze_ros.ros_backend import RosEvaluator
 
             return RosEvaluator(self.node.context, node_name=f"{NODE_NAME}_episodes")
-        return FastEvaluator()
+        return FastEvaluator(task=config.task)
 
     def _work(
         self,
@@ -249,7 +255,7 @@ class EvolverNode:
             self._publish(progress_message(record, config.generations))
 
         try:
-            evaluator = self._evaluator(backend)
+            evaluator = self._evaluator(backend, config)
             try:
                 summaries = run_evolution(
                     config,

@@ -36,9 +36,13 @@ and says that an episode whose first steps were not recorded is not a trial).
 Parameters: `lockstep`, `real_time_factor` and `autostart` are read-only (they shape the node at
 start-up); `max_steps` (1..10,000,000, read at each episode start), `trial_seed` (>= 0),
 `command_timeout` (s, > 0) and `real_time_factor` (0.01..1000) refuse values out of range.
-`robot_description` (read-only, default true): the node latches the e-puck's URDF on
-`robot_description` and its sensor frames on /tf_static itself (tmaze_ros.description); the
-launch file sets it false and starts robot_state_publisher (or description_node) instead.
+`task` (read-only, a preset of tmaze_sim.task_config.TASK_PRESETS, default paper) and
+`task_set` (read-only, KNOB=VALUE strings on top of it, as `tmaze evolve --set` takes them) are
+the task's free choices the world runs (docs/design.md §5.2); the controller node takes the same
+two for its reflex. `robot_description` (read-only, default true): the node latches the
+e-puck's URDF on `robot_description` and its sensor frames on /tf_static itself
+(tmaze_ros.description); the launch file sets it false and starts robot_state_publisher (or
+description_node) instead.
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ from tmaze_ros.description import publish_robot_model
 from tmaze_ros.entry import node_main
 from tmaze_ros.guard import ThrottledLog, guarded
 from tmaze_ros.namesakes import watch_namesakes
+from tmaze_ros.params import declare_task, task_of
 from tmaze_ros.params import descriptor as _descriptor
 from tmaze_sim import kernels, robot
 from tmaze_sim.batch import BatchSimulator, Readings
@@ -199,7 +204,7 @@ class SimNode:
 
         self._message_templates()
         with compiling(n.get_logger(), *INIT_KERNELS):
-            self.sim = BatchSimulator(1, max_steps=self.max_steps, nthread=1)
+            self.sim = BatchSimulator(1, max_steps=self.max_steps, nthread=1, task=self.task)
         self.time_ns = 0  # sim time, monotonic across episodes
         self.running = False
         self.readings: Readings = self.sim.readings  # refilled in place by reset and step
@@ -234,8 +239,9 @@ class SimNode:
                 "use_sim_time ignored: sim_node publishes /clock and steps on the steady clock"
             )
         mode = "lockstep" if self.lockstep else f"free-running at {self.real_time_factor:g}x"
+        task = " ".join(f"{k}={v}" for k, v in self.task.changed().items()) or "paper"
         n.get_logger().info(
-            f"simulator up: {mode}, episodes of at most {self.max_steps} steps, "
+            f"simulator up: {mode}, task {task}, episodes of at most {self.max_steps} steps, "
             + (
                 f"the first with seed {n.get_parameter('trial_seed').value} once a controller or "
                 "recorder listens"
@@ -307,6 +313,8 @@ class SimNode:
                 ),
             ).value
         )
+        declare_task(n, read_only=True)
+        self.task = task_of(n)
         self.marker_bins = bool(
             n.declare_parameter(
                 "marker_bins",
