@@ -12,6 +12,7 @@ This module imports nothing heavy: the command line's parser reads it.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
@@ -38,6 +39,8 @@ class TaskConfig:
     drawn anew at home each time it gets back (position within home_jitter m of home, heading
     north within home_heading_deg), so that the body cannot carry one lap into the next.
     ir_noise_scale: times the IR noise table; accel_noise (m/s^2), pixel_noise (grey levels).
+    repeat_penalty: what paper eq. 3 takes off per repeat (a visit to an arm already visited;
+    the paper's 0.2).
     fitness_time_weight: w x (1 - steps / max_steps) added to paper eq. 3 (the paper tried a
     time term and dropped it; 0 leaves eq. 3 as it is).
     """
@@ -52,6 +55,7 @@ class TaskConfig:
     ir_noise_scale: float = 1.0
     accel_noise: float = 0.05
     pixel_noise: float = 2.0
+    repeat_penalty: float = 0.2
     fitness_time_weight: float = 0.0
 
     def __post_init__(self) -> None:
@@ -77,7 +81,8 @@ class TaskConfig:
                 f"{self.reflex_onset_clearance}"
             )
         for name in ("reflex_drive_gain", "reflex_turn_gain", "ir_noise_scale", "accel_noise",
-                     "pixel_noise", "fitness_time_weight", "home_jitter"):  # fmt: skip
+                     "pixel_noise", "repeat_penalty", "fitness_time_weight",
+                     "home_jitter"):  # fmt: skip
             if getattr(self, name) < 0:
                 raise UserError(f"task.{name} must be >= 0, got {getattr(self, name)}")
         if self.home_jitter > 0.02:
@@ -122,3 +127,52 @@ TASK_PRESETS: dict[str, TaskConfig] = {
     # calibration at which the blind robot scores at most 2.0 (0.10; at 3 mm it scores 2.14)
     "memory": TaskConfig(reflex_onset_clearance=0.0025),
 }
+
+
+# Every knob and the type of its values ("float" or "str", as the field is annotated).
+KNOBS: dict[str, str] = {f.name: str(f.type) for f in fields(TaskConfig)}
+
+
+def knob_value(option: str, name: str, text: str) -> float | str:
+    """A knob's value from its text, by the knob's type; a UserError, beginning with `option`,
+    for an unknown knob (naming the knobs) or a number that is none."""
+    if name not in KNOBS:
+        raise UserError(f"{option} {name}: no such task knob; the knobs are {', '.join(KNOBS)}")
+    if KNOBS[name] != "float":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise UserError(f"{option} {name}={text}: {text!r} is not a number") from None
+
+
+def parse_settings(items: Sequence[str], option: str = "--set") -> dict[str, float | str]:
+    """``KNOB=VALUE`` items (the command line's `--set`, the ROS nodes' `task_set`) ->
+    {knob: value}; a UserError for a malformed item, an unknown knob, a bad value or a knob
+    set twice."""
+    settings: dict[str, float | str] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name or not text:
+            raise UserError(f"{option} {item!r}: expected KNOB=VALUE, e.g. repeat_penalty=1.0")
+        if name in settings:
+            raise UserError(f"{option} {name} given twice")
+        settings[name] = knob_value(option, name, text)
+    return settings
+
+
+def task_preset(name: str, option: str) -> TaskConfig:
+    """The task preset named; a UserError beginning with `option` naming the presets."""
+    if name not in TASK_PRESETS:
+        raise UserError(f"{option} {name!r}: no such task; the tasks are {', '.join(TASK_PRESETS)}")
+    return TASK_PRESETS[name]
+
+
+def task_with_settings(task: TaskConfig, items: Sequence[str], option: str = "--set") -> TaskConfig:
+    """`task` with `KNOB=VALUE` items applied on top, checked as every task is; a UserError
+    beginning with `option` says what is wrong."""
+    settings: dict[str, Any] = parse_settings(items, option)  # each of its knob's type
+    try:
+        return replace(task, **settings)
+    except UserError as exc:
+        raise UserError(f"{option}: {exc}") from None
