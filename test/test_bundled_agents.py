@@ -13,8 +13,9 @@ import pytest
 from tmaze_controller.genome import load_genome
 from tmaze_evolver.evaluation import trial_seeds_for_generation
 from tmaze_evolver.fast import FastEvaluator
+from tmaze_evolver.run import agent_genome_file
 from tmaze_sim.task_config import TASK_PRESETS, task_config_from_dict
-from tmaze_study.study import agent_genome_file, bundled_runs
+from tmaze_study.study import bundled_runs
 
 AGENTS = Path(__file__).resolve().parents[1] / "config" / "agents"
 BUNDLED = AGENTS / "paper"

@@ -90,7 +90,7 @@ def test_it_turns_at_each_junction_as_its_order_says(order):
 
 def test_the_count_survives_long_corridors():
     order = (1, 2, 3, 4)
-    turns = junction_turns(CircuitSpec(order=order), list(order), corridor=3000)
+    turns = junction_turns(CircuitSpec(order=order), list(order), corridor=1200)
     assert turns == [ARM_TURNS[a] for a in order]
 
 

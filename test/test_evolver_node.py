@@ -5,6 +5,7 @@ import json
 import threading
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from timeouts import scaled  # noqa: E402
 
+from tmaze_controller.genome import file_sha256  # noqa: E402
 from tmaze_evolver.checkpoint import has_checkpoint, load_checkpoint  # noqa: E402
 from tmaze_evolver.config import evolution_config  # noqa: E402
 from tmaze_evolver.fast import FastEvaluator  # noqa: E402
@@ -164,6 +166,23 @@ def test_the_task_parameters_reach_the_runs_config(ros_context, tmp_path):
         client.evolver.node.set_parameters([Parameter("task_set", value=["repeat_penalty=x"])])
         answer = client.call("start")
         assert not answer.success and "task_set repeat_penalty=x" in answer.message
+    finally:
+        client.close()
+
+
+def test_init_from_breeds_the_first_population_from_a_genome(ros_context, tmp_path):
+    agent = Path(__file__).resolve().parents[1] / "config" / "agents" / "trained" / "run_0"
+    client = Client(ros_context, **TINY, generations=1, out_dir=str(tmp_path), init_from=str(agent))
+    try:
+        client.ready()
+        assert client.call("start").success
+        assert client.spin_until(lambda: client.events("finished"))
+        config = json.loads((tmp_path / "run_0" / "config.json").read_text())
+        assert config["init_from"] == str(agent / "agent_genome.json")
+        assert config["init_sha256"] == file_sha256(agent / "agent_genome.json")
+        client.evolver.node.set_parameters([Parameter("init_from", value=str(tmp_path / "no"))])
+        answer = client.call("start")
+        assert not answer.success and "parameter init_from" in answer.message
     finally:
         client.close()
 

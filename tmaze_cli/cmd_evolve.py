@@ -6,7 +6,6 @@ import argparse
 import importlib.util
 import sys
 from dataclasses import replace
-from pathlib import Path
 
 from tmaze_cli.task_options import add_task_arguments, task_option
 from tmaze_evolver.config import (
@@ -77,23 +76,11 @@ def configuration(args: argparse.Namespace) -> EvolutionConfig:
     config = evolution_config(args.preset, overrides_given(args))
     config = replace(config, task=task_option(args))
     if getattr(args, "init_from", None):
-        path, sha256 = init_from(args.init_from)
+        from tmaze_evolver.run import init_source
+
+        path, sha256 = init_source(args.init_from)
         config = replace(config, init_from=path, init_sha256=sha256)
     return config
-
-
-def init_from(given: str) -> tuple[str, str]:
-    """The path and SHA-256 of a genome file or of a run directory's agent; a UserError where
-    it holds no loadable genome."""
-    from tmaze_controller.genome import file_sha256, load_genome
-    from tmaze_study.study import agent_genome_file
-
-    path = Path(given)
-    if not path.exists():
-        raise UserError(f"--init-from {given}: no such genome file or run directory")
-    genome_file = agent_genome_file(path) if path.is_dir() else path
-    load_genome(genome_file)  # a clear one-line error now, not at the first generation
-    return str(genome_file), file_sha256(genome_file)
 
 
 _SECTIONS = ("ga", "task", "init_sha256")  # printed by section, or too long to read

@@ -67,6 +67,7 @@ from tmaze_evolver.config import EvolutionConfig, migrate_config
 from tmaze_evolver.evaluation import EvaluationResult, Evaluator, trial_seeds_for_generation
 from tmaze_evolver.ga import GeneticAlgorithm
 from tmaze_evolver.validation import (
+    AGENT_NAME,
     Candidates,
     choose_agent,
     read_validation,
@@ -516,6 +517,28 @@ def _csv_line(values: list[str]) -> str:
     buffer = io.StringIO()
     csv.writer(buffer, lineterminator="\n").writerow(values)
     return buffer.getvalue()
+
+
+AGENT_GENOMES = (AGENT_NAME, BEST_JSON_NAME)  # the validated agent first
+
+
+def agent_genome_file(run_dir: Path) -> Path:
+    """A run's agent: its validated choice, else its best-so-far genome."""
+    for name in AGENT_GENOMES:
+        if (run_dir / name).is_file():
+            return run_dir / name
+    raise UserError(f"{run_dir} holds no agent ({' or '.join(AGENT_GENOMES)})")
+
+
+def init_source(given: str, option: str = "--init-from") -> tuple[str, str]:
+    """The path and SHA-256 of the genome a run starts from: a genome file, or a run
+    directory's agent; a UserError, naming `option`, where there is no loadable genome."""
+    path = Path(given)
+    if not path.exists():
+        raise UserError(f"{option} {given}: no such genome file or run directory")
+    genome_file = agent_genome_file(path) if path.is_dir() else path
+    load_genome(genome_file)  # a clear one-line error now, not at the first generation
+    return str(genome_file), file_sha256(genome_file)
 
 
 def start_genome(config: EvolutionConfig) -> np.ndarray | None:

@@ -24,13 +24,12 @@ import itertools
 import json
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from tmaze_controller.circuit import CircuitSpec, build_circuit
+from tmaze_controller.circuit import CircuitSpec, build_circuit, circuit_spec_from_dict
 from tmaze_controller.genome import save_genome
 from tmaze_evolver.checkpoint import atomic_write_bytes, read_json
 from tmaze_evolver.provenance import provenance
@@ -91,19 +90,28 @@ def robust_choice(grid: Mapping[str, Sequence[float]], means: Mapping[str, float
     return name_at(best)
 
 
-def score_cell(
-    evaluator: FastEvaluator, spec: CircuitSpec, seeds: np.ndarray, max_steps: int
-) -> dict[str, Any]:
-    """One cell's genome on the seeds: its settings, per-trial fitness and steps, their means."""
-    result = evaluator.evaluate(build_circuit(spec).genome[None], seeds, max_steps)
-    fitness, steps = result.fitness[0], result.steps[0]
-    return {
-        "spec": spec.to_dict(),
-        "fitness": [float(f) for f in fitness],
-        "steps": [int(s) for s in steps],
-        "mean_fitness": float(np.mean(fitness)),
-        "mean_steps": float(np.mean(steps)),
-    }
+def spec_for(base: CircuitSpec, cell: Mapping[str, float]) -> CircuitSpec:
+    """The base settings with a grid cell's values."""
+    return circuit_spec_from_dict({**base.to_dict(), **cell})
+
+
+def score_cells(
+    evaluator: FastEvaluator, specs: Sequence[CircuitSpec], seeds: np.ndarray, max_steps: int
+) -> list[dict[str, Any]]:
+    """Each cell's genome on the seeds, all in one evaluation (one lane per core: a trial does
+    not depend on what shares its batch): its settings, per-trial fitness and steps, means."""
+    genomes = np.stack([build_circuit(spec).genome for spec in specs])
+    result = evaluator.evaluate(genomes, seeds, max_steps)
+    return [
+        {
+            "spec": spec.to_dict(),
+            "fitness": [float(f) for f in result.fitness[k]],
+            "steps": [int(s) for s in result.steps[k]],
+            "mean_fitness": float(np.mean(result.fitness[k])),
+            "mean_steps": float(np.mean(result.steps[k])),
+        }
+        for k, spec in enumerate(specs)
+    ]
 
 
 def construct(
@@ -150,20 +158,27 @@ def construct(
     tuning = stream_seeds(TUNING_STREAM, seed, tuning_trials)
     evaluator = FastEvaluator(task=task)
     started = time.time()
-    scored: dict[str, dict[str, Any]] = {}
     cells = grid_cells(grid)
-    for cell in tqdm(cells, desc="construct: grid", unit="cell", disable=not progress):
-        name = cell_name(cell)
-        path = cells_dir / f"{name}.json"
-        if not path.is_file():
-            record = score_cell(evaluator, replace(base, **cell), tuning, max_steps)
-            atomic_write_bytes(path, json.dumps(record).encode())
-        scored[name] = read_json(path)
+    todo = [c for c in cells if not (cells_dir / f"{cell_name(c)}.json").is_file()]
+    with tqdm(
+        total=len(cells), initial=len(cells) - len(todo), desc="construct: grid", unit="cell",
+        disable=not progress,
+    ) as bar:  # fmt: skip
+        for start in range(0, len(todo), evaluator.lanes):  # as many cells at once as lanes
+            chunk = todo[start : start + evaluator.lanes]
+            specs = [spec_for(base, cell) for cell in chunk]
+            records = score_cells(evaluator, specs, tuning, max_steps)
+            for cell, record in zip(chunk, records, strict=True):
+                atomic_write_bytes(
+                    cells_dir / f"{cell_name(cell)}.json", json.dumps(record).encode()
+                )
+                bar.update(1)
+    scored = {cell_name(c): read_json(cells_dir / f"{cell_name(c)}.json") for c in cells}
     chosen = robust_choice(grid, {n: r["mean_fitness"] for n, r in scored.items()})
-    spec = replace(base, **dict(zip(grid, (scored[chosen]["spec"][k] for k in grid), strict=True)))
+    spec = spec_for(base, {k: scored[chosen]["spec"][k] for k in grid})
 
     validation = stream_seeds(VALIDATION_STREAM, seed, validation_trials)
-    checked = score_cell(evaluator, spec, validation, max_steps)
+    [checked] = score_cells(evaluator, [spec], validation, max_steps)
     circuit = build_circuit(spec)
     save_genome(out / "agent_genome.json", circuit.genome)
     write_construction_csv(out / "construction.csv", grid, scored, chosen)

@@ -23,7 +23,7 @@ from pathlib import Path
 from tmaze_controller.ablation import Ablation
 from tmaze_evolver.checkpoint import atomic_write_bytes, config_differences, read_json
 from tmaze_evolver.config import PRESETS, EvolutionConfig, evolution_config, migrate_config
-from tmaze_evolver.run import estimate_duration, format_duration
+from tmaze_evolver.run import agent_genome_file, estimate_duration, format_duration
 from tmaze_sim.errors import UserError
 from tmaze_sim.task_config import (
     TASK_PRESETS,
@@ -81,17 +81,6 @@ STUDY_PRESETS: dict[str, StudyConfig] = {
     # the paper's protocol: 5 runs x 200 generations, 20 demo trials and 20 ablation trials each
     "paper": StudyConfig(PRESETS["paper"]),
 }
-
-
-AGENT_GENOMES = ("agent_genome.json", "best_genome.json")  # the validated agent first
-
-
-def agent_genome_file(run_dir: Path) -> Path:
-    """A bundled run's agent: its validated choice, else its best-so-far genome."""
-    for name in AGENT_GENOMES:
-        if (run_dir / name).is_file():
-            return run_dir / name
-    raise UserError(f"{run_dir} holds no agent ({' or '.join(AGENT_GENOMES)})")
 
 
 def bundled_runs(agents_dir: str | Path) -> list[Path]:

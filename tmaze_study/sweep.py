@@ -186,8 +186,7 @@ def evolve_cell(
     validated agent against its state-reset twin on the cell's trial seeds."""
     from tmaze_controller.genome import load_genome
     from tmaze_evolver.fast import FastEvaluator
-    from tmaze_evolver.run import run_evolution
-    from tmaze_study.study import agent_genome_file
+    from tmaze_evolver.run import agent_genome_file, run_evolution
 
     config = replace(sweep.evolution, runs=1, seed=seed, task=task)
     run_dir = out / "evolution"

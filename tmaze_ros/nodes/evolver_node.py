@@ -18,6 +18,8 @@ Parameters
   task, task_set    the task (a preset of tmaze_sim.task_config.TASK_PRESETS, default paper) and
                     KNOB=VALUE overrides on it, as `tmaze evolve --task/--set` take them; recorded
                     in each run's config.json
+  init_from         a genome file or run directory whose agent the first population is bred
+                    from, as `tmaze evolve --init-from` takes it ("": the random start)
   out_dir           output directory (required); one run_<k> folder per run
   resume            continue from the checkpoints in out_dir
   backend           fast (in-process FastEvaluator, all cores) | ros (RosEvaluator: each trial
@@ -50,7 +52,7 @@ from tmaze_evolver.config import (
 )
 from tmaze_evolver.evaluation import Evaluator
 from tmaze_evolver.fast import FastEvaluator
-from tmaze_evolver.run import GenerationRecord, RunSummary, run_evolution
+from tmaze_evolver.run import GenerationRecord, RunSummary, init_source, run_evolution
 from tmaze_ros import interfaces
 from tmaze_ros.entry import node_main
 from tmaze_ros.params import declare_task, descriptor, task_of
@@ -126,6 +128,11 @@ class EvolverNode:
                 ),
             )
         declare_task(n, read_only=False)
+        n.declare_parameter(
+            "init_from",
+            "",
+            descriptor("genome file or run directory to breed the first population from"),
+        )
         n.declare_parameter("out_dir", "", descriptor("output directory (required)"))
         n.declare_parameter(
             "resume", False, descriptor("continue the runs in out_dir from their checkpoints")
@@ -226,6 +233,9 @@ class EvolverNode:
         overrides = {o.name: self._override(o) for o in OVERRIDES}
         config = evolution_config(str(get("preset").value), overrides)
         config = replace(config, task=task_of(self.node))
+        if start := str(get("init_from").value):
+            path, sha256 = init_source(start, "parameter init_from")
+            config = replace(config, init_from=path, init_sha256=sha256)
         out_dir = str(get("out_dir").value)
         if not out_dir:
             raise ValueError("parameter out_dir is empty: set it to the output directory")
