@@ -66,6 +66,19 @@ class ToyEvaluator:
         return EvaluationResult(fitness, steps, zeros, zeros, zeros, zeros, sequences)
 
 
+def stop_after_one_generation(config, out):
+    """Run `config` into `out` and stop it at the checkpoint after its first generation."""
+    stop = threading.Event()
+    run_evolution(
+        config,
+        out,
+        ToyEvaluator(),
+        progress=False,
+        stop=stop,
+        on_generation=lambda record: stop.set(),
+    )
+
+
 def read_rows(run_dir, timing=False):
     with open(run_dir / "generations.csv", newline="") as f:
         rows = list(csv.DictReader(f))
@@ -170,15 +183,7 @@ def test_second_signal_abandons_the_generation_at_the_previous_checkpoint(tmp_pa
 
 def test_resume_drops_csv_rows_beyond_the_checkpoint(tmp_path):
     # A kill between appending a row and writing its checkpoint leaves one row too many.
-    stop = threading.Event()
-    run_evolution(
-        TOY,
-        tmp_path,
-        ToyEvaluator(),
-        progress=False,
-        stop=stop,
-        on_generation=lambda record: stop.set(),
-    )
+    stop_after_one_generation(TOY, tmp_path)
     with open(tmp_path / "run_0" / "generations.csv", "a") as f:
         f.write("1,0.5,0.1,0.1,0.5,3.0,0.0,0.0\n2,0.")
     run_evolution(TOY, tmp_path, ToyEvaluator(), resume=True, progress=False)
@@ -193,15 +198,7 @@ def test_existing_run_dir_is_refused_without_resume(tmp_path):
 
 
 def test_checkpoint_from_a_different_configuration_is_refused(tmp_path):
-    stop = threading.Event()
-    run_evolution(
-        TOY,
-        tmp_path,
-        ToyEvaluator(),
-        progress=False,
-        stop=stop,
-        on_generation=lambda record: stop.set(),
-    )
+    stop_after_one_generation(TOY, tmp_path)
     changed = replace(TOY, trials=4, ga=replace(TOY.ga, mutation_rate=0.1))
     with pytest.raises(ConfigMismatchError, match=r"ga\.mutation_rate: 0\.06 -> 0\.1") as info:
         run_evolution(changed, tmp_path, ToyEvaluator(), resume=True, progress=False)
@@ -371,15 +368,7 @@ def test_evaluation_result_validates_shapes():
 
 
 def test_a_run_begun_before_the_dynamics_columns_resumes_without_them(tmp_path):
-    stop = threading.Event()
-    run_evolution(
-        TOY,
-        tmp_path,
-        ToyEvaluator(),
-        progress=False,
-        stop=stop,
-        on_generation=lambda record: stop.set(),
-    )
+    stop_after_one_generation(TOY, tmp_path)
     path = tmp_path / "run_0" / "generations.csv"
     with open(path, newline="") as f:
         old = [row[: len(CSV_COLUMNS)] for row in csv.reader(f)]
@@ -405,15 +394,7 @@ def test_a_run_started_from_a_genome_resumes_bit_for_bit_and_refuses_a_changed_f
     start = save_genome(tmp_path / "start.json", np.full(GENOME_LENGTH, 0.25))
     config = replace(TOY, init_from=str(start), init_sha256=file_sha256(start))
     run_evolution(config, tmp_path / "full", ToyEvaluator(), progress=False)
-    stop = threading.Event()
-    run_evolution(
-        config,
-        tmp_path / "split",
-        ToyEvaluator(),
-        progress=False,
-        stop=stop,
-        on_generation=lambda record: stop.set(),
-    )
+    stop_after_one_generation(config, tmp_path / "split")
     run_evolution(config, tmp_path / "split", ToyEvaluator(), resume=True, progress=False)
     assert read_rows(tmp_path / "split" / "run_0") == read_rows(tmp_path / "full" / "run_0")
     stored = json.loads((tmp_path / "full" / "run_0" / "config.json").read_text())
