@@ -65,21 +65,27 @@ def test_the_runs_of_2956b1d_are_kept_as_agents():
 
 
 TRAINED = AGENTS / "trained"
+# Every bundled run of tmaze construct: config/agents/trained (paper task), trained-memory, ...
+CONSTRUCTED = sorted(
+    f"{p.parent.parent.name}/{p.parent.name}"
+    for p in AGENTS.glob("*/run_*/config.json")
+    if json.loads(p.read_text()).get("method") == "construction"
+)
 
 
-def test_the_constructed_network_is_a_bundled_run_with_provenance():
-    runs = bundled_runs(TRAINED)
-    assert runs
-    for run_dir in runs:
+def test_the_constructed_networks_are_bundled_runs_with_provenance():
+    assert "trained/run_0" in CONSTRUCTED
+    for run_dir in (AGENTS / run for run in CONSTRUCTED):
+        assert run_dir in bundled_runs(run_dir.parent)
         provenance = json.loads((run_dir / "provenance.json").read_text())
         assert {"command", "commit", "machine", "wall_time_s", "numerics"} <= set(provenance)
         assert json.loads((run_dir / "config.json").read_text())["method"] == "construction"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("run", sorted(p.name for p in TRAINED.glob("run_*")))
-def test_the_constructed_network_scores_its_recorded_validation_again(run):
-    run_dir = TRAINED / run
+@pytest.mark.parametrize("run", CONSTRUCTED)
+def test_a_constructed_network_scores_its_recorded_validation_again(run):
+    run_dir = AGENTS / run
     config = json.loads((run_dir / "config.json").read_text())
     validation = json.loads((run_dir / "validation.json").read_text())
     result = FastEvaluator(task=task_config_from_dict(config["task"])).evaluate(
