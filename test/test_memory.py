@@ -91,3 +91,17 @@ def test_verdicts_in_words():
     stuck = memory_statistic([[1, 1, 1], [2, 2, 2]], 200)
     assert memory_verdict(stuck).endswith(": no evidence of memory")
     assert "untestable" in memory_verdict(memory_statistic([[1]], 10))
+
+
+def test_a_verdict_without_memory_names_the_smallest_memory_it_excludes():
+    from tmaze_analysis.memory import excluded_memory, paired_memory_test, paired_verdict
+
+    # the twin revisits 0.5 more per lap in two pairs, the same in two: a small, unseen effect
+    agent = [[1, 2, 3, 4], [1, 2, 3, 4], [1, 2, 1, 2], [1, 2, 1, 2]]
+    twin = [[1, 2, 1, 2], [1, 2, 1, 2], [1, 2, 1, 2], [1, 2, 1, 2]]
+    test = paired_memory_test(agent, twin, [5.0] * 4, [3.0] * 4)
+    high = test["revisit_difference_ci95"][1]
+    assert excluded_memory(test) == high > 0
+    assert excluded_memory({"revisit_difference_ci95": [-0.3, -0.01]}) == 0.0
+    assert f"none saving more than {high:.2f} revisits per lap" in paired_verdict(test, 0.5)
+    assert paired_verdict(test, 0.001).endswith("the network carries memory")

@@ -209,6 +209,13 @@ def paired_memory_test(
     }
 
 
+def excluded_memory(test: Mapping[str, Any]) -> float:
+    """The smallest memory the paired test rules out, in revisits per lap saved against the
+    reset twin: the upper end of the difference's 95 % interval (0 at least). A network that
+    saves more than this lies outside the interval; one that saves less may go unseen."""
+    return max(0.0, float(test["revisit_difference_ci95"][1]))
+
+
 def paired_verdict(test: Mapping[str, Any], p_adjusted: float | None = None) -> str:
     """The paired test in words: the revisit rates, the difference's interval and p."""
     if not test["n_pairs"]:
@@ -216,7 +223,10 @@ def paired_verdict(test: Mapping[str, Any], p_adjusted: float | None = None) -> 
     p = test["p_paired"] if p_adjusted is None else p_adjusted
     low, high = test["revisit_difference_ci95"]
     says = (
-        "the network carries memory" if p < ALPHA else "no evidence that the network carries memory"
+        "the network carries memory"
+        if p < ALPHA
+        else "no evidence that the network carries memory, none saving more than "
+        f"{excluded_memory(test):.2f} revisits per lap"
     )
     which = "Holm-adjusted p" if p_adjusted is not None else "p"
     return (

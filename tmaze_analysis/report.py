@@ -72,6 +72,7 @@ from tmaze_analysis.figures import (
 from tmaze_analysis.intervals import holm
 from tmaze_analysis.memory import (
     ALPHA,
+    excluded_memory,
     markov_null_statistic,
     memory_statistic,
     memory_verdict,
@@ -1178,7 +1179,12 @@ def summary_rows(results: Mapping[str, Any]) -> list[Row]:
             ],
             [
                 "the network carries memory",
-                *each(lambda a: "yes" if memory[a]["p_paired_holm"] < ALPHA else "no"),
+                *each(
+                    lambda a: "yes"
+                    if memory[a]["p_paired_holm"] < ALPHA
+                    else f"no: none saving over {excluded_memory(memory[a]['paired']):.2f} "
+                    "revisits per lap"
+                ),
             ],
         ]
 
