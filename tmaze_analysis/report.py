@@ -1180,10 +1180,12 @@ def summary_rows(results: Mapping[str, Any]) -> list[Row]:
             [
                 "the network carries memory",
                 *each(
-                    lambda a: "yes"
-                    if memory[a]["p_paired_holm"] < ALPHA
-                    else f"no: none saving over {excluded_memory(memory[a]['paired']):.2f} "
-                    "revisits per lap"
+                    lambda a: (
+                        "yes"
+                        if memory[a]["p_paired_holm"] < ALPHA
+                        else f"no: none saving over {excluded_memory(memory[a]['paired']):.2f} "
+                        "revisits per lap"
+                    )
                 ),
             ],
         ]
