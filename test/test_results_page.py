@@ -69,3 +69,20 @@ def test_every_documentation_page_is_reachable_from_the_readme_and_every_link_re
 def test_the_readme_is_a_front_door():
     lines = (REPO / "README.md").read_text(encoding="utf-8").splitlines()
     assert len(lines) <= 150, len(lines)
+
+
+def test_the_forest_figure_is_drawn_from_the_studies_results(tmp_path):
+    from tmaze_analysis.figures import plot_memory_forest
+    from tmaze_analysis.results_page import FOREST_STUDIES, forest_rows
+
+    root = Path(__file__).resolve().parents[1] / "docs" / "results"
+    rows = forest_rows(FOREST_STUDIES, root)
+    names = [name for name, _ in rows]
+    assert names[0] == "trained agent_0" and len(names) == len(set(names))
+    trained = json.loads((root / "trained" / "results.json").read_text())
+    cells = dict(rows)["trained agent_0"]
+    assert cells["agent"][0] == trained["behaviour"]["agent_0"]["fitness_mean"]
+    reset = trained["baselines"]["state_reset"]["agent_0"]
+    assert cells["state_reset"] == (reset["fitness_mean"], *reset["fitness_ci95"])
+    png = plot_memory_forest(rows, tmp_path / "forest.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -542,3 +542,47 @@ def plot_ablation_bars(
         ax.grid(axis="y", alpha=0.3)
     fig.suptitle(f"Ablations (mean ± 95% CI; * p < {table['threshold']:.4f}, Wilcoxon rank-sum)")
     return save(fig, path)
+
+
+# What a network is set against in the forest plot, in drawing order: (results.json source,
+# label, colour, marker).
+FOREST_SOURCES = (
+    ("agent", "agent", "#1f77b4", "o"),
+    ("state_reset", "its state-reset twin", "#d62728", "s"),
+    ("memoryless_own_pace", "memoryless at its own pace", "#7f7f7f", "D"),
+    ("blind_drive", "blind robot", "#2ca02c", "^"),
+)
+
+
+def plot_memory_forest(
+    rows: Sequence[tuple[str, Mapping[str, tuple[float, float, float]]]],
+    path: Path,
+    bounds: tuple[float, float] = (0.0, 5.0),
+) -> Path:
+    """One line per agent (top to bottom in `rows`' order): each of FOREST_SOURCES' fitness as
+    a mean with its 95 % interval, (mean, low, high), beside the others; the task's bounds
+    (memoryless oracle aside) as dotted lines. The agent far right of its twin is memory."""
+    n = len(rows)
+    fig = Figure(figsize=(8.5, 0.42 * n + 1.6))
+    ax = fig.add_subplot(1, 1, 1)
+    offsets = np.linspace(0.24, -0.24, len(FOREST_SOURCES))
+    for k, (source, label, colour, marker) in enumerate(FOREST_SOURCES):
+        ys, means, low, high = [], [], [], []
+        for i, (_, cells) in enumerate(rows):
+            if source in cells:
+                mean, lo, hi = cells[source]
+                ys.append(n - 1 - i + offsets[k])
+                means.append(mean)
+                low.append(mean - lo)
+                high.append(hi - mean)
+        ax.errorbar(
+            means, ys, xerr=[low, high], fmt=marker, color=colour, ms=5, capsize=2, label=label
+        )
+    for x in bounds:
+        ax.axvline(x, color="black", lw=0.6, ls=":")
+    ax.set_yticks(np.arange(n)[::-1], [name for name, _ in rows], fontsize=8)
+    ax.set_xlabel("fitness (paper eq. 3), mean and 95 % CI over 20 trials")
+    ax.set_xlim(bounds[0] - 0.2, bounds[1] + 0.2)
+    ax.grid(axis="x", alpha=0.3)
+    ax.legend(fontsize=7, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(FOREST_SOURCES))
+    return save(fig, path)

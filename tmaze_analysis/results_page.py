@@ -11,8 +11,9 @@ naming folders of `docs/results/` whose `results.json` `report.summary_rows` tur
 `| short` after the names for the few rows of `SHORT_ROWS`. `refresh` rewrites every such table
 of a page, and each folder's `summary.md` (what `tmaze reproduce` writes beside its report);
 `python -m tmaze_analysis.results_page [REPOSITORY]` (default: the current directory) refreshes
-README.md and docs/results/README.md, and a test checks that they are fresh. The pages live in
-the source tree, not in an installed package: every function takes the results folder.
+README.md and docs/results/README.md, and a test checks that they are fresh; it also draws
+`docs/results/memory-forest.png`, each agent beside its reset twin and its controls. The pages
+live in the source tree, not in an installed package: every function takes the results folder.
 """
 
 import json
@@ -94,6 +95,37 @@ def summary_text(study: str, root: Path) -> str:
     return markdown([Table(header, rows)], root / study)
 
 
+FOREST = "memory-forest.png"  # in docs/results/, drawn from FOREST_STUDIES' results.json
+FOREST_STUDIES = ("trained", "trained-memory", "paper", "memory")
+
+
+def forest_rows(
+    studies: Sequence[str], root: Path
+) -> list[tuple[str, dict[str, tuple[float, float, float]]]]:
+    """Per agent of each study: its fitness and its controls' (FOREST_SOURCES) as (mean, low,
+    high) from the study's results.json."""
+    from tmaze_analysis.figures import FOREST_SOURCES
+
+    rows = []
+    for study in studies:
+        results = json.loads((root / study / "results.json").read_text(encoding="utf-8"))
+        base = results["baselines"]
+        for agent, summary in results["behaviour"].items():
+            found = {
+                "agent": summary,
+                "state_reset": base["state_reset"].get(agent),
+                "memoryless_own_pace": base["memoryless_own_pace"].get(agent),
+                "blind_drive": base["blind_drive"],
+            }
+            cells = {
+                source: (s["fitness_mean"], *s["fitness_ci95"])
+                for source, _, _, _ in FOREST_SOURCES
+                if (s := found[source]) is not None
+            }
+            rows.append((f"{study} {agent}", cells))
+    return rows
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     repo = Path(argv[0]) if argv else Path.cwd()
     results = repo / RESULTS
@@ -102,6 +134,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         path.write_text(refresh(path.read_text(encoding="utf-8"), results), encoding="utf-8")
     for folder in sorted(p for p in results.iterdir() if (p / "results.json").is_file()):
         (folder / "summary.md").write_text(summary_text(folder.name, results), encoding="utf-8")
+    from tmaze_analysis.figures import plot_memory_forest
+
+    plot_memory_forest(forest_rows(FOREST_STUDIES, results), results / FOREST)
     return 0
 
 
