@@ -11,10 +11,7 @@ from tmaze_sim.task_config import TASK_PRESETS, TIMEOUT_STEPS
 
 def float_list(text: str) -> tuple[float, ...]:
     """'50,60,70' -> (50.0, 60.0, 70.0); argparse reports a ValueError as a usage error."""
-    values = tuple(float(v) for v in text.split(","))
-    if not values:
-        raise ValueError(text)
-    return values
+    return tuple(float(v) for v in text.split(","))
 
 
 def register(sub: argparse._SubParsersAction) -> None:

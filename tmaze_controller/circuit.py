@@ -141,6 +141,7 @@ def circuit_spec_from_dict(data: dict[str, object]) -> CircuitSpec:
 # stays near-linear (tanh(z) ~ z) for input differences up to about 0.1.
 STEER_INPUT_GAIN = 5.0
 BIAS_GAIN = 5.0  # tanh(5 x 1 g) = 0.9999
+LATCH_MARGIN = 3.0  # a latch's drive past the switching point: tanh(3) = 0.995
 
 
 def and_threshold(n_terms: int, gain: float) -> float:
@@ -151,23 +152,20 @@ def and_threshold(n_terms: int, gain: float) -> float:
 
 def latch_set_gain(latch_gain: float, latch_bias: float) -> float:
     """Drive that sets a latch: it must beat the partner's -latch_gain and the bias with a
-    margin of 3 (tanh(3) = 0.995)."""
-    return latch_gain + latch_bias + 3.0
+    margin of LATCH_MARGIN."""
+    return latch_gain + latch_bias + LATCH_MARGIN
 
 
 @dataclass
 class Circuit:
     """The weights being wired, with each unit's name; `genome` packs them (docs/design.md
-    §6.3). gain: the logic units' input weight; latch_gain, latch_bias: a latch's mutual
-    excitation and its pull towards off."""
+    §6.3), by the gains of `spec`."""
 
     w_xr: np.ndarray = field(default_factory=lambda: np.zeros((N_INPUTS, N_NEURONS)))
     w_rr: np.ndarray = field(default_factory=lambda: np.zeros((N_NEURONS, N_NEURONS)))
     w_ry: np.ndarray = field(default_factory=lambda: np.zeros((N_NEURONS, N_OUTPUTS)))
     names: list[str] = field(default_factory=list)
-    gain: float = 4.0
-    latch_gain: float = 6.0
-    latch_bias: float = 1.0
+    spec: CircuitSpec = field(default_factory=CircuitSpec)
 
     def unit(self, name: str) -> int:
         if len(self.names) == N_NEURONS:
@@ -182,7 +180,7 @@ class Circuit:
     def logic(self, name: str, pos: tuple[int, ...] = (), neg: tuple[int, ...] = ()) -> int:
         """An AND of units (+-1) that must be on (`pos`) or off (`neg`)."""
         unit = self.unit(name)
-        gain = self.gain
+        gain = self.spec.logic_gain
         for src in pos:
             self.w_rr[src, unit] += gain
         for src in neg:
@@ -196,11 +194,13 @@ class Circuit:
         bias unit, which is still 0 on the first step, so no latch sets before its input
         has been computed."""
         first, second = self.unit(name), self.unit(name + "'")
-        self.w_rr[first, second] = self.w_rr[second, first] = self.latch_gain
-        set_gain = latch_set_gain(self.latch_gain, self.latch_bias)
-        reset_gain = 0.0 if reset_by is None else self.latch_gain + 3.0
+        latch_gain, latch_bias = self.spec.latch_gain, self.spec.latch_bias
+        self.w_rr[first, second] = self.w_rr[second, first] = latch_gain
+        set_gain = latch_set_gain(latch_gain, latch_bias)
+        # a reset must beat the partner's +latch_gain by the same margin
+        reset_gain = 0.0 if reset_by is None else latch_gain + LATCH_MARGIN
         for unit in (first, second):
-            self.constant(unit, -self.latch_bias)
+            self.constant(unit, -latch_bias)
             # (set + 1) / 2 x set_gain - (reset + 1) / 2 x reset_gain, with 1 from the bias unit
             self.w_rr[bias, unit] += (set_gain - reset_gain) / 2
             self.w_rr[set_by, unit] += set_gain / 2
@@ -219,7 +219,7 @@ class Circuit:
 def build_circuit(spec: CircuitSpec = CircuitSpec()) -> Circuit:
     """Wire the network of the module docstring."""
     plan = junction_plan(spec.order)
-    c = Circuit(gain=spec.logic_gain, latch_gain=spec.latch_gain, latch_bias=spec.latch_bias)
+    c = Circuit(spec=spec)
     bias = c.unit("bias")
     c.constant(bias, BIAS_GAIN)
 

@@ -17,12 +17,14 @@ about 1 / exponent steps times the log of the state's scale over DELTA.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from tmaze_controller.genome import N_INPUTS, N_NEURONS, validate_genome
 from tmaze_controller.network import rnn_step_joined, unpack_genomes
+from tmaze_sim import libm
 from tmaze_sim.task_config import TaskConfig
 
 if TYPE_CHECKING:
@@ -31,12 +33,15 @@ if TYPE_CHECKING:
 
 DEFAULT_TASK = TaskConfig()
 
+SENSOR_READINGS = ("ranges", "accel", "image")  # the Readings fields the inputs are made of
 DELTA = 1e-8  # the displacement, far below any difference a trial makes
 SATURATED = 0.95  # |R| above this: tanh'(synIn) below 0.1
 
 
 def spectral_radius(genome: np.ndarray) -> float:
-    """The largest |eigenvalue| of W_rr with its diagonal zeroed (eq. 1 does not use it)."""
+    """The largest |eigenvalue| of W_rr with its diagonal zeroed (eq. 1 does not use it). LAPACK
+    computes it, with kernels chosen for the CPU: a figure to 6 digits, in no bit-for-bit
+    comparison."""
     w_rr = unpack_genomes(validate_genome(genome)[None]).w_rr[0].copy()
     np.fill_diagonal(w_rr, 0.0)
     return float(np.max(np.abs(np.linalg.eigvals(w_rr))))
@@ -44,8 +49,9 @@ def spectral_radius(genome: np.ndarray) -> float:
 
 def lyapunov_exponent(genome: np.ndarray, inputs: np.ndarray, delta: float = DELTA) -> float:
     """The largest finite-time Lyapunov exponent per control step of eq. 1 on `inputs` (T, 91),
-    from R(0) = 0 and a displacement of `delta` along the first neuron's axis and the others'
-    equally; NaN for no steps."""
+    from R(0) = 0 and a displacement of `delta` shared equally by every neuron; NaN for no
+    steps. The displacement's length is an exactly rounded sum and its log the C library's,
+    so the figure does not depend on the CPU (docs/design.md §2.2)."""
     x = np.asarray(inputs, np.float64)
     if x.ndim != 2 or x.shape[1] != N_INPUTS:
         raise ValueError(f"inputs must have shape (steps, {N_INPUTS}), got {x.shape}")
@@ -61,12 +67,12 @@ def lyapunov_exponent(genome: np.ndarray, inputs: np.ndarray, delta: float = DEL
         u[:, N_INPUTS:] = r
         rnn_step_joined(weights, u, r)
         gap = r[1] - r[0]
-        size = float(np.sqrt(gap @ gap))
+        size = math.sqrt(math.fsum(gap * gap))
         if size == 0.0:  # the copy fell onto the state itself: this step forgot all of it
-            logs[t] = np.log(np.finfo(float).tiny / delta)
-            gap, size = np.ones(N_NEURONS), float(np.sqrt(N_NEURONS))
+            logs[t] = libm.log(np.finfo(float).tiny / delta)
+            gap, size = np.ones(N_NEURONS), math.sqrt(N_NEURONS)
         else:
-            logs[t] = np.log(size / delta)
+            logs[t] = libm.log(size / delta)
         r[1] = r[0] + gap * (delta / size)
     return float(np.mean(logs))
 
@@ -90,13 +96,20 @@ def trial_record(
 
     sim = BatchSimulator(1, max_steps=max_steps or TIMEOUT_STEPS, nthread=1, task=task)
     policy = RNNPolicy(validate_genome(genome)[None], task=task)
-    inputs, activity = [], []
+    readings: list[Readings] = []
+    activity: list[np.ndarray] = []
 
     def record(
-        step: int, ids: np.ndarray, readings: Readings, wheels: np.ndarray, events: RowEvents
+        step: int, ids: np.ndarray, seen: Readings, wheels: np.ndarray, events: RowEvents
     ) -> None:
-        inputs.append(network_inputs(readings.ranges, readings.accel, readings.image)[0])
+        readings.append(seen)  # the rollout's own copy of this step's readings
         activity.append(policy.activities[0].copy())
 
     run_trials(sim, policy, np.array([seed]), on_step=record)
-    return np.array(inputs).reshape(-1, N_INPUTS), np.array(activity).reshape(-1, N_NEURONS)
+    if not readings:
+        return np.empty((0, N_INPUTS)), np.empty((0, N_NEURONS))
+    # every step's inputs in one pass, as the controller computed them row by row
+    inputs = network_inputs(
+        *(np.concatenate([getattr(r, name) for r in readings]) for name in SENSOR_READINGS)
+    )
+    return inputs, np.array(activity)

@@ -21,7 +21,6 @@ from __future__ import annotations
 import csv
 import io
 import itertools
-import json
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -31,7 +30,7 @@ import numpy as np
 
 from tmaze_controller.circuit import CircuitSpec, build_circuit, circuit_spec_from_dict
 from tmaze_controller.genome import save_genome
-from tmaze_evolver.checkpoint import atomic_write_bytes, read_json
+from tmaze_evolver.checkpoint import atomic_write_bytes, json_bytes, read_json
 from tmaze_evolver.provenance import provenance
 from tmaze_sim.errors import UserError
 from tmaze_sim.task_config import TIMEOUT_STEPS, TaskConfig
@@ -86,8 +85,8 @@ def robust_choice(grid: Mapping[str, Sequence[float]], means: Mapping[str, float
         return cell_name({n: axes[a][i] for a, (n, i) in enumerate(zip(names, index, strict=True))})
 
     indices = list(itertools.product(*(range(len(a)) for a in axes)))
-    best = max(indices, key=lambda i: (neighbourhood(i), means[name_at(i)], -indices.index(i)))
-    return name_at(best)
+    # max keeps the first of equal keys: the grid's order breaks the last ties
+    return name_at(max(indices, key=lambda i: (neighbourhood(i), means[name_at(i)])))
 
 
 def spec_for(base: CircuitSpec, cell: Mapping[str, float]) -> CircuitSpec:
@@ -153,7 +152,7 @@ def construct(
         raise UserError(
             f"{cells_dir} holds a search with other settings; remove it or choose another --out"
         )
-    atomic_write_bytes(search_file, json.dumps(settings, indent=2).encode())
+    atomic_write_bytes(search_file, json_bytes(settings))
 
     tuning = stream_seeds(TUNING_STREAM, seed, tuning_trials)
     evaluator = FastEvaluator(task=task)
@@ -169,9 +168,7 @@ def construct(
             specs = [spec_for(base, cell) for cell in chunk]
             records = score_cells(evaluator, specs, tuning, max_steps)
             for cell, record in zip(chunk, records, strict=True):
-                atomic_write_bytes(
-                    cells_dir / f"{cell_name(cell)}.json", json.dumps(record).encode()
-                )
+                atomic_write_bytes(cells_dir / f"{cell_name(cell)}.json", json_bytes(record))
                 bar.update(1)
     scored = {cell_name(c): read_json(cells_dir / f"{cell_name(c)}.json") for c in cells}
     chosen = robust_choice(grid, {n: r["mean_fitness"] for n, r in scored.items()})
@@ -182,39 +179,45 @@ def construct(
     circuit = build_circuit(spec)
     save_genome(out / "agent_genome.json", circuit.genome)
     write_construction_csv(out / "construction.csv", grid, scored, chosen)
-    _write_json(
+    atomic_write_bytes(
         out / "config.json",
-        {
-            "method": METHOD,
-            "circuit": spec.to_dict(),
-            "units": circuit.names,
-            "chosen_cell": chosen,
-            **settings,
-            "tuning_seeds": [int(s) for s in tuning],
-            "validation_seeds": [int(s) for s in validation],
-        },
+        json_bytes(
+            {
+                "method": METHOD,
+                "circuit": spec.to_dict(),
+                "units": circuit.names,
+                "chosen_cell": chosen,
+                **settings,
+                "tuning_seeds": [int(s) for s in tuning],
+                "validation_seeds": [int(s) for s in validation],
+            }
+        ),
     )
-    _write_json(
+    atomic_write_bytes(
         out / "validation.json",
-        {
-            "seeds": [int(s) for s in validation],
-            "max_steps": max_steps,
-            "fitness": checked["fitness"],
-            "steps": checked["steps"],
-            "validation_fitness_mean": checked["mean_fitness"],
-            "tuning_fitness_mean": scored[chosen]["mean_fitness"],
-        },
+        json_bytes(
+            {
+                "seeds": [int(s) for s in validation],
+                "max_steps": max_steps,
+                "fitness": checked["fitness"],
+                "steps": checked["steps"],
+                "validation_fitness_mean": checked["mean_fitness"],
+                "tuning_fitness_mean": scored[chosen]["mean_fitness"],
+            }
+        ),
     )
     numerics = provenance()
-    _write_json(
+    atomic_write_bytes(
         out / "provenance.json",
-        {
-            "command": command,
-            "commit": numerics["commit"],
-            "machine": f"{numerics['cpu']}, {numerics['cores']} cores, {numerics['platform']}",
-            "wall_time_s": round(time.time() - started, 3),
-            "numerics": numerics,
-        },
+        json_bytes(
+            {
+                "command": command,
+                "commit": numerics["commit"],
+                "machine": f"{numerics['cpu']}, {numerics['cores']} cores, {numerics['platform']}",
+                "wall_time_s": round(time.time() - started, 3),
+                "numerics": numerics,
+            }
+        ),
     )
     return out
 
@@ -245,10 +248,6 @@ def write_construction_csv(
 def sample_sd(values: Sequence[float]) -> float:
     """The sample standard deviation (0 for fewer than two values)."""
     return float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
-
-
-def _write_json(path: Path, document: Any) -> None:
-    atomic_write_bytes(path, (json.dumps(document, indent=2) + "\n").encode())
 
 
 def is_constructed(run_dir: Path) -> bool:

@@ -291,7 +291,9 @@ class Study:
             n_train=15,
             progress=self.progress,
         )
-        runs = [r for r in self.run_dirs if (r / "generations.csv").is_file()]
+        from tmaze_study.construct import is_constructed
+
+        runs = [r for r in self.run_dirs if not is_constructed(r)]  # evolved: they have curves
         ablation_trials = read_ablation_trials(self.out / "ablation")
         demo_seeds = demo_trial_seeds(self.study.seed, self.study.demo_trials)
         genomes = {p.stem: load_genome(p) for p in self.agent_files}
