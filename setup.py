@@ -41,12 +41,18 @@ setup(
     extras_require={
         # Ray back-end (tmaze evolve --backend ray); in the test extra so CI exercises it.
         "ray": ["ray>=2.61,<3"],
+        # Library search strategies (tmaze evolve --strategy; docs/design.md §7.5): pycma's
+        # separable CMA-ES, and evosax's SNES and OpenAI-ES, which bring JAX (about 0.9 GB).
+        "cma": ["cma>=4.6,<5"],
+        "es": ["evosax>=0.3.2,<0.4"],
         "test": [
             "pytest>=8",
             "ruff>=0.6",
             "mypy>=1.14",  # follow_untyped_imports ([tool.mypy])
             "colcon-common-extensions>=0.3",
             "ray>=2.61,<3",
+            "cma>=4.6,<5",  # the strategy contract covers every registered strategy
+            "evosax>=0.3.2,<0.4",
         ],
     },
     zip_safe=True,

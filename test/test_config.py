@@ -173,7 +173,7 @@ def test_an_old_checkpoint_resumes_to_the_uninterrupted_old_result(tmp_path):
     assert "population" in flat and "ga" not in flat
     checkpoint = load_checkpoint(out / "run_0", run_config(FIXTURE_RUN, 0), migrate_config)
     assert checkpoint.config == as_json(run_config(FIXTURE_RUN, 0))
-    assert checkpoint.state["ga"]["generation"] == 2
+    assert checkpoint.state["ga"]["generation"] == 2  # written before the strategy seam
 
     expected = json.loads((FIXTURES / "expected_run_0.json").read_text())
     summaries = run_evolution(

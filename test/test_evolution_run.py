@@ -110,7 +110,7 @@ def test_run_writes_all_files(tmp_path):
     np.testing.assert_array_equal(load_genome(run_dir / "best_genome.npy"), best["genome"])
     np.testing.assert_array_equal(load_genome(run_dir / "best_genome.json"), best["genome"])
     checkpoint = load_checkpoint(run_dir, run_config(TOY, 0))
-    assert checkpoint.state["ga"]["generation"] == 5
+    assert checkpoint.state["strategy"]["generation"] == 5
     assert not list(run_dir.glob("*.tmp")) and not list(run_dir.glob(".*"))
 
 
@@ -175,7 +175,9 @@ def test_second_signal_abandons_the_generation_at_the_previous_checkpoint(tmp_pa
     evaluator = ToyEvaluator(on_call=interrupt_twice_during_generation_2)
     [stopped] = run_evolution(TOY, tmp_path, evaluator, progress=False)
     assert stopped.generations_done == 2 and not stopped.completed
-    assert load_checkpoint(tmp_path / "run_0", run_config(TOY, 0)).state["ga"]["generation"] == 2
+    assert (
+        load_checkpoint(tmp_path / "run_0", run_config(TOY, 0)).state["strategy"]["generation"] == 2
+    )
     run_evolution(TOY, tmp_path, ToyEvaluator(), resume=True, progress=False)
     run_evolution(TOY, tmp_path / "full", ToyEvaluator(), progress=False)
     assert read_rows(tmp_path / "run_0") == read_rows(tmp_path / "full" / "run_0")
@@ -227,12 +229,12 @@ def test_a_corrupt_latest_checkpoint_falls_back_to_the_previous_one(tmp_path, ca
     arrays = _latest_arrays(run_dir)
     good = arrays.read_bytes()
     arrays.write_bytes(good[:-10])
-    assert load_checkpoint(run_dir, expected).state["ga"]["generation"] == 4
+    assert load_checkpoint(run_dir, expected).state["strategy"]["generation"] == 4
     assert arrays.name in capsys.readouterr().err
     arrays.write_bytes(good)
     meta = (run_dir / META_FILE).read_text()
     (run_dir / META_FILE).write_text("{not json")
-    assert load_checkpoint(run_dir, expected).state["ga"]["generation"] == 4
+    assert load_checkpoint(run_dir, expected).state["strategy"]["generation"] == 4
     assert "previous checkpoint" in capsys.readouterr().err
     (run_dir / PREVIOUS_META_FILE).write_text("[]")
     with pytest.raises(CheckpointError, match=f"{META_FILE}.*{PREVIOUS_META_FILE}"):

@@ -229,7 +229,9 @@ def test_stop_ends_at_a_checkpoint_and_start_resumes(ros_context, tmp_path):
         assert 1 <= done < 10_000
         config = evolution_config("smoke", {**SMALL, "generations": 10_000})
         assert has_checkpoint(run_dir)
-        assert load_checkpoint(run_dir, run_config(config, 0)).state["ga"]["generation"] == done
+        assert (
+            load_checkpoint(run_dir, run_config(config, 0)).state["strategy"]["generation"] == done
+        )
         with open(run_dir / CSV_NAME) as f:
             assert len(list(csv.DictReader(f))) == done
 

@@ -935,7 +935,7 @@ def generate(
             ) -> None:
                 for name in w:
                     meta = json.loads((r / name).read_text())
-                    meta["state"]["ga"][f] = v
+                    meta["state"]["strategy"][f] = v
                     (r / name).write_text(json.dumps(meta))
 
             yield (
@@ -945,14 +945,14 @@ def generate(
                 len(which) == 1,
             )
     forged_states: list[tuple[str, Callable[[dict[str, Any]], None]]] = [
-        ("generation 999", lambda m: m["state"]["ga"].update(generation=999)),
-        ("generation -5", lambda m: m["state"]["ga"].update(generation=-5)),
-        ("generation a string", lambda m: m["state"]["ga"].update(generation="7")),
-        ("generation 1e308", lambda m: m["state"]["ga"].update(generation=1e308)),
-        ("best_fitness a list", lambda m: m["state"]["ga"].update(best_fitness=[1])),
-        ("best_fitness a string", lambda m: m["state"]["ga"].update(best_fitness="x")),
-        ("best_generation 999", lambda m: m["state"]["ga"].update(best_generation=999)),
-        ("rng_state a list", lambda m: m["state"]["ga"].update(rng_state=[1])),
+        ("generation 999", lambda m: m["state"]["strategy"].update(generation=999)),
+        ("generation -5", lambda m: m["state"]["strategy"].update(generation=-5)),
+        ("generation a string", lambda m: m["state"]["strategy"].update(generation="7")),
+        ("generation 1e308", lambda m: m["state"]["strategy"].update(generation=1e308)),
+        ("best_fitness a list", lambda m: m["state"]["strategy"].update(best_fitness=[1])),
+        ("best_fitness a string", lambda m: m["state"]["strategy"].update(best_fitness="x")),
+        ("best_generation 999", lambda m: m["state"]["strategy"].update(best_generation=999)),
+        ("rng_state a list", lambda m: m["state"]["strategy"].update(rng_state=[1])),
         ("elapsed_s null", lambda m: m["state"].update(elapsed_s=None)),
         ("no state keys", lambda m: m.update(state={})),
         ("state of nulls", lambda m: m.update(state=dict.fromkeys(m["state"]))),

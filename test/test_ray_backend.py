@@ -9,6 +9,7 @@ import csv
 import ipaddress
 import os
 import threading
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -16,12 +17,14 @@ import pytest
 
 from tmaze_cli.main import main
 from tmaze_evolver import ray_backend
-from tmaze_evolver.config import EvolutionConfig
+from tmaze_evolver.config import EvolutionConfig, with_strategy
 from tmaze_evolver.evaluation import trial_seeds_for_generation
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.ga import GAConfig, GeneticAlgorithm
 from tmaze_evolver.ray_backend import RayEvaluator
 from tmaze_evolver.run import TIMING_COLUMNS, run_evolution
+from tmaze_evolver.strategy import STRATEGIES
+from tmaze_sim.task_config import TASK_PRESETS
 
 SMALL = EvolutionConfig(
     runs=2, generations=2, trials=2, max_steps=60, seed=5, ga=GAConfig(population=6)
@@ -158,17 +161,17 @@ def dies_once(marker: Path):
     exits its worker process after one control step. Defined in a function, so that Ray ships
     it to the workers by value (they cannot import this test module)."""
 
-    def evaluate_chunk(genomes, trial_seeds, max_steps, threads):
+    def evaluate_chunk(genomes, trial_seeds, max_steps, threads, task):
         try:
             # O_EXCL: of all chunks, exactly one creates the marker and dies.
             os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
         except FileExistsError:
-            return ray_backend._evaluate_chunk(genomes, trial_seeds, max_steps, threads)
+            return ray_backend._evaluate_chunk(genomes, trial_seeds, max_steps, threads, task)
 
         def exit_after_first_step(*_):
             os._exit(1)
 
-        evaluator = ray_backend._worker_evaluator(threads)
+        evaluator = ray_backend._worker_evaluator(threads, task)
         evaluator.run(genomes, trial_seeds, max_steps, on_step=exit_after_first_step)
         raise AssertionError("the worker outlived its first step")
 
@@ -265,3 +268,22 @@ def test_local_instance_listens_on_loopback_only(ray_evaluator):
         if inode in bound and bound[inode][0].startswith("tcp") and not bound[inode][1].is_loopback
     ]
     assert not exposed, f"sockets beyond loopback: {exposed}"
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_every_strategy_in_another_task_equals_the_fast_evaluator(
+    ray_evaluator, strategy, tmp_path
+):
+    """The back-end half of the strategy contract: a run of each strategy in the memory task on
+    Ray writes the in-process run's generations.csv and best genome."""
+    task = TASK_PRESETS["memory"]
+    config = with_strategy(replace(SMALL, runs=1, task=task), strategy)
+    run_evolution(config, tmp_path / "fast", FastEvaluator(nthread=1, task=task), progress=False)
+    # borrows the module's Ray connection (RayEvaluator leaves a borrowed one open)
+    with RayEvaluator(chunk_size=4, task=task) as evaluator:
+        run_evolution(config, tmp_path / "ray", evaluator, progress=False)
+    assert read_rows(tmp_path / "ray" / "run_0") == read_rows(tmp_path / "fast" / "run_0")
+    for name in ("best_genome.npy", "agent_genome.json"):
+        assert (tmp_path / "ray" / "run_0" / name).read_bytes() == (
+            tmp_path / "fast" / "run_0" / name
+        ).read_bytes()

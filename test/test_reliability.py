@@ -414,7 +414,7 @@ def test_an_edited_checkpoint_field_is_detected_and_the_previous_one_used(tmp_pa
         if field == "elapsed_s":
             record["state"]["elapsed_s"] = 1e6
         else:
-            record["state"]["ga"][field] = {"generation": 999, "best_fitness": 99.0}[field]
+            record["state"]["strategy"][field] = {"generation": 999, "best_fitness": 99.0}[field]
 
     _edit(run_dir / "checkpoint.json", edit)
     (summary,) = run_evolution(TOY, tmp_path, ToyEvaluator(), resume=True, progress=False)
@@ -460,7 +460,7 @@ BOTH = ("checkpoint.json", "checkpoint.prev.json")
 
 def test_edited_checkpoints_with_no_good_one_left_are_one_line_exit_2(tmp_path, smoke_run, capsys):
     capsys.readouterr()
-    edit = lambda r: r["state"]["ga"].update(generation=999)  # noqa: E731
+    edit = lambda r: r["state"]["strategy"].update(generation=999)  # noqa: E731
     assert _resume_with(tmp_path, smoke_run, edit, BOTH) == EXIT_USER
     one_line_error(capsys, "was edited", "previous checkpoint cannot be used", "afresh")
 
@@ -468,14 +468,14 @@ def test_edited_checkpoints_with_no_good_one_left_are_one_line_exit_2(tmp_path, 
 @pytest.mark.parametrize(
     "edit",
     [
-        lambda r: r["state"]["ga"].update(rng_state="PCG64"),
-        lambda r: r["state"]["ga"].pop("best_generation"),
+        lambda r: r["state"]["strategy"].update(rng_state="PCG64"),
+        lambda r: r["state"]["strategy"].pop("best_generation"),
         lambda r: r["state"].update(elapsed_s="soon"),
-        lambda r: r["state"].update(ga=[1, 2]),
+        lambda r: r["state"].update(strategy=[1, 2]),
         lambda r: r.update(state=None),
         lambda r: r.update(config="quick"),
     ],
-    ids=["rng-a-string", "field-missing", "elapsed-a-string", "ga-a-list", "no-state", "config"],
+    ids=["rng-a-string", "field-missing", "elapsed-a-string", "state-a-list", "no-state", "config"],
 )
 def test_malformed_checkpoint_fields_are_user_errors_not_bugs(tmp_path, smoke_run, capsys, edit):
     """Hash intact, content malformed: exit 2 in one line (it was 1, "internal error")."""
@@ -486,7 +486,7 @@ def test_malformed_checkpoint_fields_are_user_errors_not_bugs(tmp_path, smoke_ru
 
 def test_a_malformed_latest_checkpoint_falls_back_to_the_previous(tmp_path, smoke_run, capsys):
     capsys.readouterr()
-    edit = _forged(lambda r: r["state"]["ga"].update(rng_state="PCG64"))
+    edit = _forged(lambda r: r["state"]["strategy"].update(rng_state="PCG64"))
     assert _resume_with(tmp_path, smoke_run, edit, ("checkpoint.json",)) == 0
     assert "resuming from the previous checkpoint" in capsys.readouterr().err
 

@@ -16,10 +16,12 @@ from tmaze_evolver.config import (
     backend_name,
     evolution_config,
     overrides_given,
+    strategy_knobs,
+    with_strategy,
 )
 from tmaze_evolver.run import RunSummary
+from tmaze_evolver.strategy import DEFAULT_STRATEGY, STRATEGIES
 from tmaze_sim.errors import UserError
-from tmaze_sim.task_config import TaskConfig
 
 _BACKENDS = ("fast", "ray")  # of tmaze_evolver.config.BACKENDS, the ones this command offers
 _RAY_ONLY = ("ray_address", "chunk_size", "parallel_runs")
@@ -61,6 +63,21 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="breed the first population from this genome (a run directory: its agent), "
         "itself and mutants of it, instead of random genomes",
     )
+    e.add_argument(
+        "--strategy",
+        choices=list(STRATEGIES),
+        help="; ".join(f"{n}: {entry.summary}" for n, entry in STRATEGIES.items())
+        + f" (default {DEFAULT_STRATEGY}; docs/design.md §7.5)",
+    )
+    e.add_argument(
+        "--strategy-set",
+        action="append",
+        default=[],
+        dest="strategy_settings",
+        metavar="KEY=VALUE",
+        help="one of the strategy's settings (repeatable): "
+        + "; ".join(f"{n}: {', '.join(strategy_knobs(n))}" for n in STRATEGIES),
+    )
     e.add_argument("--chunk-size", type=int, help="ray: genomes per task (default: even split)")
     e.add_argument(
         "--parallel-runs",
@@ -75,6 +92,7 @@ def configuration(args: argparse.Namespace) -> EvolutionConfig:
     --task and --set make."""
     config = evolution_config(args.preset, overrides_given(args))
     config = replace(config, task=task_option(args))
+    config = with_strategy(config, args.strategy, args.strategy_settings)
     if getattr(args, "init_from", None):
         from tmaze_evolver.run import init_source
 
@@ -83,7 +101,12 @@ def configuration(args: argparse.Namespace) -> EvolutionConfig:
     return config
 
 
-_SECTIONS = ("ga", "task", "init_sha256")  # printed by section, or too long to read
+_SECTIONS = (
+    "ga",
+    "task",
+    "init_sha256",
+    "strategy_settings",
+)  # printed by section, or too long to read
 
 
 def _settings(config: EvolutionConfig) -> str:
@@ -94,6 +117,7 @@ def _settings(config: EvolutionConfig) -> str:
             *((k, v) for k, v in config.to_dict().items() if k not in _SECTIONS),
             *((f"ga.{k}", v) for k, v in config.ga.to_dict().items()),
             *((f"task.{k}", v) for k, v in config.task.to_dict().items()),
+            *((f"strategy.{k}", v) for k, v in config.strategy_settings.items()),
         ]
     )
 
@@ -119,8 +143,6 @@ def run(args: argparse.Namespace) -> int:
         )
         summaries = run_evolution(config, args.out, evaluator, resume=args.resume)
     else:
-        if config.task != TaskConfig():
-            raise UserError("--backend ray runs the paper task only; use --backend fast")
         if importlib.util.find_spec("ray") is None:
             raise UserError("--backend ray needs Ray, an optional extra: pip install '.[ray]'")
         from tmaze_evolver.ray_backend import RayEvaluator
@@ -129,6 +151,7 @@ def run(args: argparse.Namespace) -> int:
             address=args.ray_address,
             chunk_size=args.chunk_size,
             threads_per_worker=1 if args.threads is None else args.threads,
+            task=config.task,
         ) as ray_evaluator:
             summaries = run_evolution(
                 config,

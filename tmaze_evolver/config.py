@@ -19,14 +19,20 @@ less genome_length, at the top level beside the run's; `migrate_config` moves th
 from __future__ import annotations
 
 import argparse
-from collections.abc import Collection, Mapping
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 from tmaze_controller.genome import GENOME_LENGTH
 from tmaze_evolver.ga import GAConfig
+from tmaze_evolver.strategy import (
+    DEFAULT_STRATEGY,
+    STRATEGIES,
+    settings_class,
+    strategy_settings,
+)
 from tmaze_sim.errors import UserError
-from tmaze_sim.task_config import TIMEOUT_STEPS, TaskConfig
+from tmaze_sim.task_config import TIMEOUT_STEPS, TaskConfig, parse_settings
 
 
 @dataclass(frozen=True)
@@ -50,6 +56,10 @@ class EvolutionConfig:
     # SHA-256, so a resumed run cannot start from another; None: the GA's random start.
     init_from: str | None = None
     init_sha256: str | None = None
+    # The search strategy (tmaze_evolver.strategy.STRATEGIES) and, for any but the GA, whose
+    # settings are `ga`'s, its settings, every one recorded (defaults filled in).
+    strategy: str = DEFAULT_STRATEGY
+    strategy_settings: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in (
@@ -70,6 +80,16 @@ class EvolutionConfig:
             raise TypeError(f"task must be a TaskConfig, got {type(self.task).__name__}")
         if (self.init_from is None) != (self.init_sha256 is None):
             raise UserError("init_from and init_sha256 go together (tmaze_evolver.config)")
+        if self.strategy not in STRATEGIES:
+            raise UserError(
+                f"no strategy {self.strategy!r}; the strategies are {', '.join(STRATEGIES)}"
+            )
+        if self.strategy == DEFAULT_STRATEGY:
+            if self.strategy_settings:
+                raise UserError("the GA's settings are the ga section's fields, not settings")
+        else:
+            filled = strategy_settings(self.strategy, self.strategy_settings)
+            object.__setattr__(self, "strategy_settings", filled)  # frozen: set once, here
         if self.ga.genome_length != GENOME_LENGTH:
             raise UserError(
                 f"ga.genome_length must be the controller genome's {GENOME_LENGTH}, "
@@ -202,6 +222,45 @@ def overrides_given(args: argparse.Namespace) -> dict[str, int | None]:
     return {o.name: getattr(args, o.name) for o in OVERRIDES if hasattr(args, o.name)}
 
 
+# --- strategies --------------------------------------------------------------------------------
+
+# The GA section's fields every strategy uses; --strategy-set sets the GA's others.
+SHARED_GA_FIELDS = ("population", "genome_length")
+
+
+def strategy_knobs(name: str) -> dict[str, str]:
+    """The settings `--strategy-set` takes for a strategy, with their types' names."""
+    if name == DEFAULT_STRATEGY:
+        return {f.name: str(f.type) for f in fields(GAConfig) if f.name not in SHARED_GA_FIELDS}
+    return {f.name: str(f.type) for f in fields(settings_class(name))}
+
+
+def with_strategy(
+    config: EvolutionConfig,
+    name: str | None,
+    items: Sequence[str] = (),
+    option: str = "--strategy-set",
+) -> EvolutionConfig:
+    """config run by the strategy `name` (None: the one it names) with the `KEY=VALUE` items
+    applied to its settings (the GA's: the ga section's own fields); a UserError, beginning with
+    `option`, for an unknown strategy, setting or value."""
+    name = config.strategy if name is None else name
+    if name not in STRATEGIES:
+        raise UserError(f"no strategy {name!r}; the strategies are {', '.join(STRATEGIES)}")
+    given: dict[str, Any] = parse_settings(  # each value of its setting's type
+        items, option, strategy_knobs(name), kind=f"setting of {name}"
+    )
+    try:
+        if name == DEFAULT_STRATEGY:
+            return replace(
+                config, strategy=name, strategy_settings={}, ga=replace(config.ga, **given)
+            )
+        kept = config.strategy_settings if name == config.strategy else {}
+        return replace(config, strategy=name, strategy_settings={**kept, **given})
+    except UserError as exc:
+        raise UserError(f"{option}: {exc}") from None
+
+
 # --- back-ends ---------------------------------------------------------------------------------
 
 # One name per evaluation back-end (docs/design.md §2.3); each entry point accepts some of them.
@@ -238,6 +297,8 @@ def migrate_config(document: Mapping[str, Any]) -> dict[str, Any]:
         migrated["task"] = {**TaskConfig().to_dict(), **task}
     for name in ("init_from", "init_sha256"):  # from before --init-from: the random start
         migrated.setdefault(name, None)
+    migrated.setdefault("strategy", DEFAULT_STRATEGY)  # from before the seam: the paper's GA
+    migrated.setdefault("strategy_settings", {})
     if "ga" in migrated or not any(k in migrated for k in _FLAT_GA_KEYS):
         return migrated
     moved = {k: migrated.pop(k) for k in _FLAT_GA_KEYS if k in migrated}

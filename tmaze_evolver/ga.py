@@ -12,6 +12,7 @@ and the generator's state is part of the checkpoint, so a resumed run equals an 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -194,6 +195,37 @@ class GeneticAlgorithm:
         self.best_genome: np.ndarray | None = None
         self.best_fitness: float | None = None
         self.best_generation: int | None = None
+
+    Settings = GAConfig  # the registry's view (tmaze_evolver.strategy)
+
+    @classmethod
+    def create(
+        cls,
+        settings: Mapping[str, Any],
+        population: int,
+        genome_length: int,
+        seed: int,
+        start: np.ndarray | None,
+    ) -> GeneticAlgorithm:
+        """The registry's constructor: settings are GAConfig's other fields."""
+        config = GAConfig(**{**settings, "population": population, "genome_length": genome_length})
+        return cls(config, seed, start)
+
+    @classmethod
+    def restore(
+        cls,
+        settings: Mapping[str, Any],
+        population: int,
+        genome_length: int,
+        seed: int,
+        start: np.ndarray | None,
+        arrays: Mapping[str, np.ndarray],
+        meta: Mapping[str, Any],
+    ) -> GeneticAlgorithm:
+        """The registry's from_state: seed and start are in the checkpoint's generator and
+        population already."""
+        config = GAConfig(**{**settings, "population": population, "genome_length": genome_length})
+        return cls.from_state(config, dict(arrays), dict(meta))
 
     def ask(self) -> np.ndarray:
         """The whole current population, (P, L) float64 (elites first after generation 0)."""

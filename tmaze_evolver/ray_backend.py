@@ -37,6 +37,7 @@ import numpy as np
 
 from tmaze_controller.genome import validate_genomes
 from tmaze_sim.outcome import TrialOutcome
+from tmaze_sim.task_config import TaskConfig
 
 from .evaluation import EvaluationResult
 from .fast import FastEvaluator, result_from_outcomes
@@ -57,16 +58,18 @@ def _evaluate_chunk(
     trial_seeds: np.ndarray,
     max_steps: int,
     threads: int,
+    task: TaskConfig,
 ) -> list[TrialOutcome]:
-    """Ray task body: per-row outcomes (genome-major) of genomes x trial_seeds."""
-    outcomes, _ = _worker_evaluator(threads).run(genomes, trial_seeds, max_steps)
+    """Ray task body: per-row outcomes (genome-major) of genomes x trial_seeds in `task`."""
+    outcomes, _ = _worker_evaluator(threads, task).run(genomes, trial_seeds, max_steps)
     return outcomes
 
 
 @functools.cache
-def _worker_evaluator(threads: int) -> FastEvaluator:
-    """This worker process's evaluator, kept so its simulator is reused across generations."""
-    return FastEvaluator(nthread=threads)
+def _worker_evaluator(threads: int, task: TaskConfig) -> FastEvaluator:
+    """This worker process's evaluator of a task, kept so its simulator is reused across
+    generations."""
+    return FastEvaluator(nthread=threads, task=task)
 
 
 class RayEvaluator:
@@ -77,7 +80,7 @@ class RayEvaluator:
     that connection is used as it is and left open. chunk_size: genomes per task (default: the
     population split evenly over the cluster's CPUs / threads_per_worker). threads_per_worker:
     cores each task's simulator uses (the CPUs it reserves). max_retries: re-runs of a chunk whose
-    worker died.
+    worker died. task: the task every trial runs (default the paper's).
     """
 
     def __init__(
@@ -87,6 +90,7 @@ class RayEvaluator:
         threads_per_worker: int = 1,
         max_retries: int = 3,
         num_cpus: int | None = None,
+        task: TaskConfig | None = None,
     ) -> None:
         if chunk_size is not None and chunk_size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
@@ -96,6 +100,7 @@ class RayEvaluator:
             raise ValueError(f"max_retries must be >= 0, got {max_retries}")
         self.chunk_size = chunk_size
         self.threads_per_worker = threads_per_worker
+        self.task = TaskConfig() if task is None else task
         self._temp_dir: str | None = None
         self._saved_env: dict[str, str | None] = {}
         self._owns_ray = False
@@ -168,6 +173,7 @@ class RayEvaluator:
                 seeds,
                 max_steps,
                 self.threads_per_worker,
+                self.task,
             )
             for i in range(0, p, size)
         ]

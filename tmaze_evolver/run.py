@@ -4,8 +4,9 @@ Layout of an output directory, one folder per independent run k::
 
     out_dir/run_<k>/config.json        the full configuration of this run (incl. its seed)
                     generations.csv    one row per generation (see RUN_COLUMNS)
-                    checkpoint-*.npz   GA arrays after the last finished generations
-                    checkpoint.json    config, generation, GA state (rng included), best so far
+                    checkpoint-*.npz   the strategy's arrays after the last finished generation
+                    checkpoint.json    config, generation, the strategy's state (the GA's rng
+                                       included), best so far
                     checkpoint.prev.json  the one before (a corrupt latest falls back to it)
                     best_genome.npy    best-so-far genome (tmaze_controller.genome.save_genome)
                     best_genome.json   the same as a tmaze-genome v1 document, plus "fitness"
@@ -15,9 +16,9 @@ Layout of an output directory, one folder per independent run k::
                     agent_genome.json  the run's agent: the candidate of best validation
                                        fitness (tmaze_evolver.validation)
 
-A run is a pure function of its configuration: the GA's generator is seeded from the run seed and
-the trial seeds from (run seed, generation), so a resumed run writes the same generations.csv
-(timing columns aside) as an uninterrupted one.
+A run is a pure function of its configuration: its search strategy (tmaze_evolver.strategy) is
+seeded from the run seed and the trial seeds from (run seed, generation), so a resumed run writes
+the same generations.csv (timing columns aside) as an uninterrupted one.
 """
 
 from __future__ import annotations
@@ -63,9 +64,9 @@ from tmaze_evolver.checkpoint import (
     remove_temporaries,
     save_checkpoint,
 )
-from tmaze_evolver.config import EvolutionConfig, migrate_config
+from tmaze_evolver.config import SHARED_GA_FIELDS, EvolutionConfig, migrate_config
 from tmaze_evolver.evaluation import EvaluationResult, Evaluator, trial_seeds_for_generation
-from tmaze_evolver.ga import GeneticAlgorithm
+from tmaze_evolver.strategy import DEFAULT_STRATEGY, Strategy, make_strategy, restore_strategy
 from tmaze_evolver.validation import (
     AGENT_NAME,
     Candidates,
@@ -331,9 +332,9 @@ def run_one(
     remove_temporaries(run_dir)  # what a kill mid-write left
     if resume and has_checkpoint(run_dir):
         checkpoint = load_checkpoint(
-            run_dir, this_run, migrate=migrate_config, check=partial(_resumed, config)
+            run_dir, this_run, migrate=migrate_config, check=partial(_resumed, config, run_seed)
         )
-        ga, elapsed = _resumed(config, checkpoint)
+        ga, elapsed = _resumed(config, run_seed, checkpoint)
         columns = _truncate_csv(run_dir / CSV_NAME, ga.generation)
         candidates = Candidates.load(run_dir, config.validation_candidates, GENOME_LENGTH).before(
             ga.generation
@@ -345,12 +346,12 @@ def run_one(
         atomic_write_bytes(run_dir / CONFIG_NAME, json_bytes(this_run))
         columns = RUN_COLUMNS
         atomic_write_bytes(run_dir / CSV_NAME, _csv_line(list(columns)).encode())
-        ga = GeneticAlgorithm(config.ga, run_seed, start=start_genome(config))
+        ga = make_strategy(*_strategy_arguments(config, run_seed))
         elapsed = 0.0
         # A checkpoint before the first generation: a kill between a generation's CSV row and
         # its checkpoint then always leaves one to resume from (rows without one mean deletion).
         arrays, ga_state = ga.state_dict()
-        save_checkpoint(run_dir, this_run, {"ga": ga_state, "elapsed_s": elapsed}, arrays)
+        save_checkpoint(run_dir, this_run, {STATE_KEY: ga_state, "elapsed_s": elapsed}, arrays)
         candidates = Candidates.empty(config.validation_candidates, GENOME_LENGTH)
 
     bar = tqdm(
@@ -387,7 +388,7 @@ def run_one(
             if ga.best_generation == generation:
                 _save_best_genome(run_dir, ga)
             arrays, ga_state = ga.state_dict()
-            save_checkpoint(run_dir, this_run, {"ga": ga_state, "elapsed_s": elapsed}, arrays)
+            save_checkpoint(run_dir, this_run, {STATE_KEY: ga_state, "elapsed_s": elapsed}, arrays)
             done = (ga.generation, ga.best_fitness, ga.best_generation)
             bar.set_postfix_str(_postfix(record), refresh=False)  # update() redraws once
             bar.update(1)
@@ -413,10 +414,34 @@ def run_one(
     )
 
 
-def _resumed(config: EvolutionConfig, checkpoint: Checkpoint) -> tuple[GeneticAlgorithm, float]:
-    """The GA and elapsed time a checkpoint holds; KeyError, TypeError or ValueError where its
-    state is malformed (load_checkpoint then takes it for corrupt)."""
-    ga = GeneticAlgorithm.from_state(config.ga, checkpoint.arrays, checkpoint.state["ga"])
+# Where a checkpoint keeps the strategy's state; "ga" in those written before the seam.
+STATE_KEY = "strategy"
+
+
+def _strategy_arguments(
+    config: EvolutionConfig, run_seed: int, resuming: bool = False
+) -> tuple[str, dict[str, Any], int, int, np.ndarray | None]:
+    """(name, settings, population, seed, start genome) of a run's strategy; the GA resumes
+    from its checkpoint's population alone, so a resumed GA run needs no start file."""
+    if config.strategy == DEFAULT_STRATEGY:
+        settings = {k: v for k, v in config.ga.to_dict().items() if k not in SHARED_GA_FIELDS}
+    else:
+        settings = dict(config.strategy_settings)
+    start = None if resuming and config.strategy == DEFAULT_STRATEGY else start_genome(config)
+    return config.strategy, settings, config.ga.population, run_seed, start
+
+
+def _resumed(
+    config: EvolutionConfig, run_seed: int, checkpoint: Checkpoint
+) -> tuple[Strategy, float]:
+    """The strategy and elapsed time a checkpoint holds; KeyError, TypeError or ValueError
+    where its state is malformed (load_checkpoint then takes it for corrupt)."""
+    state = checkpoint.state.get(STATE_KEY, checkpoint.state.get("ga"))
+    if not isinstance(state, dict):
+        raise KeyError(f"no {STATE_KEY} in the checkpoint's state")
+    ga = restore_strategy(
+        *_strategy_arguments(config, run_seed, resuming=True), checkpoint.arrays, state
+    )
     elapsed = float(checkpoint.state["elapsed_s"])
     if not 0 <= ga.generation <= config.generations or not math.isfinite(elapsed):
         raise ValueError(
@@ -485,7 +510,7 @@ def _generation_record(
     run_index: int,
     generation: int,
     result: EvaluationResult,
-    ga: GeneticAlgorithm,
+    ga: Strategy,
     elapsed: float,
     time_s: float,
 ) -> GenerationRecord:
@@ -629,7 +654,7 @@ def _check_config_file(path: Path, this_run: dict[str, Any]) -> None:
         )
 
 
-def _save_best_genome(run_dir: Path, ga: GeneticAlgorithm) -> None:
+def _save_best_genome(run_dir: Path, ga: Strategy) -> None:
     """best_genome.npy and best_genome.json (tmaze-genome v1, with fitness and generation)."""
     assert ga.best_genome is not None
     save_genome(run_dir / BEST_NPY_NAME, ga.best_genome)

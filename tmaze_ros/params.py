@@ -39,7 +39,6 @@ def descriptor(
 def declare_task(node: Node, *, read_only: bool) -> None:
     """Declare `task`, a task preset (TASK_PRESETS; default paper), and `task_set`, KNOB=VALUE
     strings applied on top of it as `--set` applies them (default none); `task_of` reads them."""
-    r = ros()
     node.declare_parameter(
         "task",
         "paper",
@@ -48,15 +47,20 @@ def declare_task(node: Node, *, read_only: bool) -> None:
         ),
     )
     text = f"KNOB=VALUE overrides of the task's knobs ({', '.join(KNOBS)})"
-    string_array = r.Parameter.Type.STRING_ARRAY
-    if node.declare_parameter("task_set", string_array, descriptor(text)).value is None:
+    declare_string_array(node, "task_set", text, read_only=read_only)
+
+
+def declare_string_array(node: Node, name: str, text: str, *, read_only: bool = False) -> None:
+    """Declare a string-array parameter whose default is the empty list."""
+    string_array = ros().Parameter.Type.STRING_ARRAY
+    if node.declare_parameter(name, string_array, descriptor(text)).value is None:
         # a value, though empty (an empty list has no type of its own): rclpy's GetParameters
         # answers nothing for a request that names a parameter without one
-        node.set_parameters([r.Parameter("task_set", string_array, [])])
+        node.set_parameters([ros().Parameter(name, string_array, [])])
     if read_only:  # only now, with its value: a read-only parameter takes no value afterwards
         fixed = descriptor(text, read_only=True)
         fixed.type = string_array.value
-        node.set_descriptor("task_set", fixed)
+        node.set_descriptor(name, fixed)
 
 
 def task_of(node: Node) -> TaskConfig:

@@ -12,7 +12,7 @@ This module imports nothing heavy: the command line's parser reads it.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
@@ -133,31 +133,47 @@ TASK_PRESETS: dict[str, TaskConfig] = {
 KNOBS: dict[str, str] = {f.name: str(f.type) for f in fields(TaskConfig)}
 
 
-def knob_value(option: str, name: str, text: str) -> float | str:
-    """A knob's value from its text, by the knob's type; a UserError, beginning with `option`,
-    for an unknown knob (naming the knobs) or a number that is none."""
-    if name not in KNOBS:
-        raise UserError(f"{option} {name}: no such task knob; the knobs are {', '.join(KNOBS)}")
-    if KNOBS[name] != "float":
-        return text
+def knob_value(
+    option: str, name: str, text: str, knobs: Mapping[str, str] = KNOBS, kind: str = "task knob"
+) -> float | int | bool | str:
+    """A knob's value from its text, by the knob's type in `knobs` (name -> "float", "int",
+    "bool" or "str"); a UserError, beginning with `option`, for an unknown knob (naming the
+    knobs) or a value that is not of its type."""
+    if name not in knobs:
+        plural = "knobs" if kind == "task knob" else "settings"
+        raise UserError(f"{option} {name}: no such {kind}; the {plural} are {', '.join(knobs)}")
     try:
-        return float(text)
+        if knobs[name] == "float":
+            return float(text)
+        if knobs[name] == "int":
+            return int(text)
     except ValueError:
-        raise UserError(f"{option} {name}={text}: {text!r} is not a number") from None
+        wanted = "an integer" if knobs[name] == "int" else "a number"
+        raise UserError(f"{option} {name}={text}: {text!r} is not {wanted}") from None
+    if knobs[name] == "bool":
+        if text.lower() not in ("true", "false"):
+            raise UserError(f"{option} {name}={text}: expected true or false")
+        return text.lower() == "true"
+    return text
 
 
-def parse_settings(items: Sequence[str], option: str = "--set") -> dict[str, float | str]:
-    """``KNOB=VALUE`` items (the command line's `--set`, the ROS nodes' `task_set`) ->
-    {knob: value}; a UserError for a malformed item, an unknown knob, a bad value or a knob
-    set twice."""
-    settings: dict[str, float | str] = {}
+def parse_settings(
+    items: Sequence[str],
+    option: str = "--set",
+    knobs: Mapping[str, str] = KNOBS,
+    kind: str = "task knob",
+) -> dict[str, float | int | bool | str]:
+    """``KNOB=VALUE`` items (the command line's `--set`, the ROS nodes' `task_set`; the same
+    form for a strategy's settings, with their `knobs`) -> {knob: value}; a UserError for a
+    malformed item, an unknown knob, a bad value or a knob set twice."""
+    settings: dict[str, float | int | bool | str] = {}
     for item in items:
         name, sep, text = item.partition("=")
         if not sep or not name or not text:
             raise UserError(f"{option} {item!r}: expected KNOB=VALUE, e.g. repeat_penalty=1.0")
         if name in settings:
             raise UserError(f"{option} {name} given twice")
-        settings[name] = knob_value(option, name, text)
+        settings[name] = knob_value(option, name, text, knobs, kind)
     return settings
 
 

@@ -20,6 +20,9 @@ Parameters
                     in each run's config.json
   init_from         a genome file or run directory whose agent the first population is bred
                     from, as `tmaze evolve --init-from` takes it ("": the random start)
+  strategy, strategy_set
+                    the search strategy (tmaze_evolver.strategy.STRATEGIES, default ga) and its
+                    KEY=VALUE settings, as `tmaze evolve --strategy/--strategy-set` take them
   out_dir           output directory (required); one run_<k> folder per run
   resume            continue from the checkpoints in out_dir
   backend           fast (in-process FastEvaluator, all cores) | ros (RosEvaluator: each trial
@@ -49,13 +52,15 @@ from tmaze_evolver.config import (
     Override,
     backend_name,
     evolution_config,
+    with_strategy,
 )
 from tmaze_evolver.evaluation import Evaluator
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.run import GenerationRecord, RunSummary, init_source, run_evolution
+from tmaze_evolver.strategy import DEFAULT_STRATEGY, STRATEGIES
 from tmaze_ros import interfaces
 from tmaze_ros.entry import node_main
-from tmaze_ros.params import declare_task, descriptor, task_of
+from tmaze_ros.params import declare_string_array, declare_task, descriptor, task_of
 
 if TYPE_CHECKING:
     from rclpy.context import Context
@@ -132,6 +137,14 @@ class EvolverNode:
             "init_from",
             "",
             descriptor("genome file or run directory to breed the first population from"),
+        )
+        n.declare_parameter(
+            "strategy",
+            DEFAULT_STRATEGY,
+            descriptor(f"the search strategy: one of {', '.join(STRATEGIES)}"),
+        )
+        declare_string_array(
+            n, "strategy_set", "KEY=VALUE settings of the strategy, as --strategy-set takes them"
         )
         n.declare_parameter("out_dir", "", descriptor("output directory (required)"))
         n.declare_parameter(
@@ -236,6 +249,9 @@ class EvolverNode:
         if start := str(get("init_from").value):
             path, sha256 = init_source(start, "parameter init_from")
             config = replace(config, init_from=path, init_sha256=sha256)
+        config = with_strategy(
+            config, str(get("strategy").value), list(get("strategy_set").value), "strategy_set"
+        )
         out_dir = str(get("out_dir").value)
         if not out_dir:
             raise ValueError("parameter out_dir is empty: set it to the output directory")
