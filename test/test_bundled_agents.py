@@ -4,6 +4,7 @@ recorded best fitness again, in the task its config.json records, on the trials 
 that found it. The earlier runs (config/agents/paper-2956b1d/, CPU-dependent numerics,
 docs/design.md §2.2) load."""
 
+import csv
 import json
 from pathlib import Path
 
@@ -97,19 +98,34 @@ def test_a_constructed_network_scores_its_recorded_validation_again(run):
 
 @pytest.mark.slow
 def test_tmaze_construct_makes_the_bundled_network_again(tmp_path):
-    """The whole search from scratch, through the command: the same genome, grid and choice."""
+    """The search through the command, on the chosen cell alone (the whole grid is 12 times the
+    trials): the same genome, tuning row and validation; the choice, from the bundled table,
+    is the one robust_choice makes."""
     from tmaze_cli.main import main
+    from tmaze_study.construct import cell_name, robust_choice
 
     run_dir = TRAINED / "run_0"
     config = json.loads((run_dir / "config.json").read_text())
-    grid = [f"--{k}={','.join(f'{v:g}' for v in vs)}" for k, vs in config["grid"].items()]
-    args = ["construct", "--out", str(tmp_path / "run"), "--quiet", *grid]
+    with open(run_dir / "construction.csv", newline="") as f:
+        table = list(csv.DictReader(f))
+    means = {
+        cell_name({k: float(r[k]) for k in config["grid"]}): float(r["mean_fitness"]) for r in table
+    }
+    assert robust_choice(config["grid"], means) == config["chosen_cell"]
+    chosen = {k: config["circuit"][k] for k in config["grid"]}
+    args = ["construct", "--out", str(tmp_path / "run"), "--quiet"]
+    args += [f"--{k}={v:g}" for k, v in chosen.items()]
     args += ["--trials", str(config["tuning_trials"]), "--seed", str(config["seed"])]
     assert main(args) == 0
-    for name in ("agent_genome.json", "construction.csv", "validation.json"):
+    for name in ("agent_genome.json", "validation.json"):
         assert (tmp_path / "run" / name).read_bytes() == (run_dir / name).read_bytes(), name
+    with open(tmp_path / "run" / "construction.csv", newline="") as f:
+        [row] = list(csv.DictReader(f))
+    [bundled] = [r for r in table if r["chosen"] == "1"]
+    assert row == bundled
     remade = json.loads((tmp_path / "run" / "config.json").read_text())
-    assert remade == config
+    grid = {k: [v] for k, v in chosen.items()}
+    assert remade == {**config, "grid": grid}
 
 
 @pytest.mark.slow

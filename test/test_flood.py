@@ -23,7 +23,7 @@ rclpy = pytest.importorskip("rclpy")
 
 REPO = Path(__file__).resolve().parents[1]
 FLOOD_RATE_HZ = 2000
-WINDOW_S = 4.0
+WINDOW_S = 2.0  # 2 s of lockstep is about a thousand steps: ratios to within a few %
 MIN_RATIO = 0.3
 DEADLINE_S = 120.0
 FLOODED = ("ps0", "camera/image_raw", "wheel_velocities", "cmd_vel", "task/events", "/clock")

@@ -26,6 +26,7 @@ from tmaze_evolver.strategy import (
 from tmaze_sim.errors import UserError
 
 GENES = 30
+POPULATION = 10  # one shape for every test: evosax compiles its steps once per shape
 TARGET = np.linspace(-0.5, 0.5, GENES)
 
 
@@ -43,14 +44,14 @@ def settings_of(name: str) -> dict:
 
 @pytest.mark.parametrize("name", STRATEGIES)
 def test_ask_is_repeatable_and_tell_checks_its_fitness(name):
-    strategy = make_strategy(name, settings_of(name), population=8, seed=1, genome_length=GENES)
+    strategy = make_strategy(name, settings_of(name), POPULATION, seed=1, genome_length=GENES)
     first = strategy.ask()
-    assert first.shape == (8, GENES) and first.dtype == np.float64
+    assert first.shape == (POPULATION, GENES) and first.dtype == np.float64
     np.testing.assert_array_equal(strategy.ask(), first)
     with pytest.raises(ValueError, match="fitness"):
-        strategy.tell(np.zeros(7))
+        strategy.tell(np.zeros(POPULATION - 1))
     with pytest.raises(ValueError, match="finite"):
-        strategy.tell(np.full(8, np.nan))
+        strategy.tell(np.full(POPULATION, np.nan))
     assert strategy.generation == 0
     strategy.tell(sphere(first))
     assert strategy.generation == 1 and strategy.best_generation == 0
@@ -63,7 +64,7 @@ def test_each_strategy_learns_a_toy_objective(name):
     settings = settings_of(name)
     if name != DEFAULT_STRATEGY:  # a step of the toy's own scale
         settings = {**settings, **{k: 0.1 for k in ("sigma0", "sigma") if k in settings}}
-    strategy = make_strategy(name, settings, population=20, seed=2, genome_length=GENES)
+    strategy = make_strategy(name, settings, POPULATION, seed=2, genome_length=GENES)
     first = float(sphere(strategy.ask()).mean())
     while strategy.generation < 40:
         strategy.tell(sphere(strategy.ask()))
@@ -74,12 +75,14 @@ def test_each_strategy_learns_a_toy_objective(name):
 def test_a_restored_strategy_continues_bit_for_bit(name):
     settings = settings_of(name)
     start = np.full(GENES, 0.05)
-    whole = make_strategy(name, settings, 10, seed=4, start=start, genome_length=GENES)
+    whole = make_strategy(name, settings, POPULATION, seed=4, start=start, genome_length=GENES)
     for _ in range(3):
         whole.tell(sphere(whole.ask()))
     arrays, meta = whole.state_dict()
     meta = json.loads(json.dumps(meta))  # as a checkpoint stores it
-    resumed = restore_strategy(name, settings, 10, 4, start, arrays, meta, genome_length=GENES)
+    resumed = restore_strategy(
+        name, settings, POPULATION, 4, start, arrays, meta, genome_length=GENES
+    )
     assert resumed.generation == whole.generation == 3
     for _ in range(3):
         asked = whole.ask()
@@ -93,14 +96,16 @@ def test_a_restored_strategy_continues_bit_for_bit(name):
 @pytest.mark.parametrize("name", [n for n in STRATEGIES if n != DEFAULT_STRATEGY])
 def test_a_checkpoint_of_another_history_is_refused(name):
     settings = settings_of(name)
-    strategy = make_strategy(name, settings, 6, seed=4, genome_length=GENES)
+    strategy = make_strategy(name, settings, POPULATION, seed=4, genome_length=GENES)
     strategy.tell(sphere(strategy.ask()))
     arrays, meta = strategy.state_dict()
     with pytest.raises(ValueError, match="best"):
-        restore_strategy(name, settings, 6, 4, None, arrays, {**meta, "best_fitness": 9.0}, GENES)
+        restore_strategy(
+            name, settings, POPULATION, 4, None, arrays, {**meta, "best_fitness": 9.0}, GENES
+        )
     with pytest.raises(ValueError, match="library"):
         restore_strategy(
-            name, settings, 6, 4, None, arrays, {**meta, "library_version": "x 0"}, GENES
+            name, settings, POPULATION, 4, None, arrays, {**meta, "library_version": "x 0"}, GENES
         )
 
 

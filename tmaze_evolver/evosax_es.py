@@ -16,6 +16,7 @@ negated fitness.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -61,11 +62,16 @@ class _EvosaxStrategy(ReplayedStrategy):
         jax.config.update("jax_enable_x64", True)
         import jax.numpy as jnp
 
-        self._es, self._params = self._algorithm(jnp.zeros(self.genome_length))
+        # One evosax object per shape and settings: its jitted ask and tell are compiled once
+        # per process (a static argument), not again by every replay or run.
+        self._es, self._params = _shared(
+            type(self), self.population, self.genome_length, self.settings
+        )
         self._key = jax.random.fold_in(jax.random.key(seed), _EVOSAX_SPAWN_KEY)
         self._state = self._es.init(self._key, jnp.asarray(mean), self._params)
 
-    def _algorithm(self, solution: Any) -> tuple[Any, Any]:
+    @classmethod
+    def _algorithm(cls, population: int, solution: Any, settings: Any) -> tuple[Any, Any]:
         """(the evosax object, its params) for a solution shaped like `solution`."""
         raise NotImplementedError
 
@@ -93,19 +99,27 @@ class _EvosaxStrategy(ReplayedStrategy):
         return f"evosax {version('evosax')}, jax {version('jax')}"
 
 
+@functools.cache
+def _shared(
+    cls: type[_EvosaxStrategy], population: int, genome_length: int, settings: Any
+) -> tuple[Any, Any]:
+    import jax.numpy as jnp
+
+    return cls._algorithm(population, jnp.zeros(genome_length), settings)
+
+
 class SNES(_EvosaxStrategy):
     """evosax's SNES (see the module doc)."""
 
     Settings = SNESSettings
 
-    def _algorithm(self, solution: Any) -> tuple[Any, Any]:
+    @classmethod
+    def _algorithm(cls, population: int, solution: Any, settings: Any) -> tuple[Any, Any]:
         import optax
         from evosax import algorithms
 
-        es = algorithms.SNES(
-            self.population, solution, optimizer=optax.sgd(self.settings.learning_rate)
-        )
-        return es, es.default_params.replace(std_init=self.settings.sigma0)
+        es = algorithms.SNES(population, solution, optimizer=optax.sgd(settings.learning_rate))
+        return es, es.default_params.replace(std_init=settings.sigma0)
 
 
 class OpenES(_EvosaxStrategy):
@@ -113,16 +127,17 @@ class OpenES(_EvosaxStrategy):
 
     Settings = OpenESSettings
 
-    def _algorithm(self, solution: Any) -> tuple[Any, Any]:
+    @classmethod
+    def _algorithm(cls, population: int, solution: Any, settings: Any) -> tuple[Any, Any]:
         import optax
         from evosax.algorithms import Open_ES
 
-        if self.population % 2:
-            raise UserError(f"open-es samples mirrored pairs: population {self.population} is odd")
+        if population % 2:
+            raise UserError(f"open-es samples mirrored pairs: population {population} is odd")
         es = Open_ES(
-            self.population,
+            population,
             solution,
-            optimizer=optax.adam(self.settings.learning_rate),
-            std_schedule=optax.constant_schedule(self.settings.sigma),
+            optimizer=optax.adam(settings.learning_rate),
+            std_schedule=optax.constant_schedule(settings.sigma),
         )
         return es, es.default_params
