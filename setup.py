@@ -41,7 +41,7 @@ setup(
     extras_require={
         # Ray back-end (tmaze evolve --backend ray); in the test extra so CI exercises it.
         "ray": ["ray>=2.61,<3"],
-        # Library search strategies (tmaze evolve --strategy; docs/design.md §7.5): pycma's
+        # Library search strategies (tmaze evolve --strategy; docs/design.md §7.1): pycma's
         # separable CMA-ES, and evosax's SNES and OpenAI-ES, which bring JAX (about 0.9 GB).
         "cma": ["cma>=4.6,<5"],
         "es": ["evosax>=0.3.2,<0.4"],

@@ -558,6 +558,7 @@ def plot_memory_forest(
     rows: Sequence[tuple[str, Mapping[str, tuple[float, float, float]]]],
     path: Path,
     bounds: tuple[float, float] = (0.0, 5.0),
+    trials: int = 20,
 ) -> Path:
     """One line per agent (top to bottom in `rows`' order): each of FOREST_SOURCES' fitness as
     a mean with its 95 % interval, (mean, low, high), beside the others; the task's bounds
@@ -581,7 +582,7 @@ def plot_memory_forest(
     for x in bounds:
         ax.axvline(x, color="black", lw=0.6, ls=":")
     ax.set_yticks(np.arange(n)[::-1], [name for name, _ in rows], fontsize=8)
-    ax.set_xlabel("fitness (paper eq. 3), mean and 95 % CI over 20 trials")
+    ax.set_xlabel(f"fitness (paper eq. 3), mean and 95 % CI over {trials} trials")
     ax.set_xlim(bounds[0] - 0.2, bounds[1] + 0.2)
     ax.grid(axis="x", alpha=0.3)
     ax.legend(fontsize=7, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=len(FOREST_SOURCES))

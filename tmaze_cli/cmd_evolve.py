@@ -67,7 +67,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--strategy",
         choices=list(STRATEGIES),
         help="; ".join(f"{n}: {entry.summary}" for n, entry in STRATEGIES.items())
-        + f" (default {DEFAULT_STRATEGY}; docs/design.md §7.5)",
+        + f" (default {DEFAULT_STRATEGY}; docs/design.md §7.1)",
     )
     e.add_argument(
         "--strategy-set",

@@ -1,4 +1,4 @@
-"""Search strategies behind one ask/tell seam, and their registry (docs/design.md §7.5).
+"""Search strategies behind one ask/tell seam, and their registry (docs/design.md §7.1).
 
     from tmaze_evolver.strategy import make_strategy
     strategy = make_strategy("sep-cma", {"sigma0": 0.05}, population=50, seed=3)
