@@ -89,7 +89,7 @@ def test_presets_keep_the_values_of_the_flat_form():
 
 def test_the_override_table_serves_the_command_line_the_node_and_the_study():
     cli = ["--runs", "2", "--generations", "3", "--population", "8", "--trials", "4"]
-    cli += ["--steps", "90", "--seed", "11"]
+    cli += ["--steps", "90", "--seed", "11", "--reevaluate-top", "2", "--reevaluate-trials", "6"]
     parser = argparse.ArgumentParser()
     add_override_arguments(parser)
     given = overrides_given(parser.parse_args(cli))
@@ -97,6 +97,7 @@ def test_the_override_table_serves_the_command_line_the_node_and_the_study():
     config = evolution_config("smoke", given)
     assert (config.runs, config.generations, config.ga.population) == (2, 3, 8)
     assert (config.trials, config.max_steps, config.seed) == (4, 90, 11)
+    assert (config.reevaluate_top, config.reevaluate_trials) == (2, 6)
     assert {o.name: override_value(config, o.name) for o in OVERRIDES} == given
     # the node's parameters arrive by the same names, unset ones as None
     node = {o.name: None for o in OVERRIDES} | {"population": 8, "max_steps": 90}

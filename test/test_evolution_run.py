@@ -404,3 +404,54 @@ def test_a_run_started_from_a_genome_resumes_bit_for_bit_and_refuses_a_changed_f
     save_genome(start, load_genome(start) + 1.0)
     with pytest.raises(UserError, match="changed"):
         run_evolution(config, tmp_path / "again", ToyEvaluator(), progress=False)
+
+
+TWO_STAGE = replace(TOY, reevaluate_top=3, reevaluate_trials=4)
+
+
+def test_two_stage_evaluation_ranks_the_leaders_on_all_their_trials(tmp_path):
+    """The best 3 of each generation play 4 more trials on seeds of their own; the strategy is
+    told their mean over all 7, and a stopped run resumes to the uninterrupted one."""
+    calls = []
+
+    class Recording(ToyEvaluator):
+        def evaluate(self, genomes, trial_seeds, max_steps):
+            result = super().evaluate(genomes, trial_seeds, max_steps)
+            calls.append((genomes.copy(), np.array(trial_seeds), result.genome_fitness))
+            return result
+
+    run_evolution(TWO_STAGE, tmp_path / "whole", Recording(), progress=False)
+    assert [(len(g), len(s)) for g, s, _ in calls[:4]] == [(12, 3), (3, 4), (12, 3), (3, 4)]
+    (population, seeds, first), (leaders, extra, second) = calls[0], calls[1]
+    assert not set(seeds.tolist()) & set(extra.tolist())
+    order = np.argsort(-first, kind="stable")[:3]
+    np.testing.assert_array_equal(leaders, population[order])
+    combined = (first[order] * 3 + second * 4) / 7
+    [row] = read_rows(tmp_path / "whole" / "run_0")[:1]
+    told = np.array(first, float)
+    told[order] = combined
+    assert float(row["best"]) == float(told.max()) and float(row["mean"]) == float(told.mean())
+
+    stop = threading.Event()
+    run_evolution(
+        TWO_STAGE,
+        tmp_path / "split",
+        ToyEvaluator(),
+        progress=False,
+        stop=stop,
+        on_generation=lambda record: stop.set(),
+    )
+    run_evolution(TWO_STAGE, tmp_path / "split", ToyEvaluator(), resume=True, progress=False)
+    assert read_rows(tmp_path / "split" / "run_0") == read_rows(tmp_path / "whole" / "run_0")
+    stored = json.loads((tmp_path / "whole" / "run_0" / "config.json").read_text())
+    assert (stored["reevaluate_top"], stored["reevaluate_trials"]) == (3, 4)
+    assert TWO_STAGE.trials_per_generation == 12 * 3 + 3 * 4
+
+
+def test_two_stage_settings_are_checked():
+    for top, trials, message in ((2, 0, "go together"), (0, 3, "go together"), (13, 2, "exceeds")):
+        with pytest.raises(UserError, match=message):
+            replace(TOY, reevaluate_top=top, reevaluate_trials=trials)
+    assert (
+        evolution_config("smoke", {"reevaluate_top": 2, "reevaluate_trials": 5}).reevaluate_top == 2
+    )

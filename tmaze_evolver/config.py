@@ -60,6 +60,10 @@ class EvolutionConfig:
     # settings are `ga`'s, its settings, every one recorded (defaults filled in).
     strategy: str = DEFAULT_STRATEGY
     strategy_settings: Mapping[str, Any] = field(default_factory=dict)
+    # Two-stage evaluation: after the generation's trials, its reevaluate_top best genomes play
+    # reevaluate_trials more (fresh seeds) before the strategy ranks them; 0, 0: one stage.
+    reevaluate_top: int = 0
+    reevaluate_trials: int = 0
 
     def __post_init__(self) -> None:
         for name in (
@@ -74,6 +78,17 @@ class EvolutionConfig:
                 raise UserError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.seed < 0:
             raise UserError(f"seed must be >= 0, got {self.seed}")
+        if (self.reevaluate_top == 0) != (self.reevaluate_trials == 0) or min(
+            self.reevaluate_top, self.reevaluate_trials
+        ) < 0:
+            raise UserError(
+                "reevaluate_top and reevaluate_trials go together: both 0 (one stage) or both "
+                f">= 1, got {self.reevaluate_top} and {self.reevaluate_trials}"
+            )
+        if self.reevaluate_top > self.ga.population:
+            raise UserError(
+                f"reevaluate_top {self.reevaluate_top} exceeds the population {self.ga.population}"
+            )
         if not isinstance(self.ga, GAConfig):
             raise TypeError(f"ga must be a GAConfig, got {type(self.ga).__name__}")
         if not isinstance(self.task, TaskConfig):
@@ -101,9 +116,14 @@ class EvolutionConfig:
         return asdict(self)
 
     @property
+    def trials_per_generation(self) -> int:
+        """Trial evaluations of one generation: every genome's, then the second stage's."""
+        return self.ga.population * self.trials + self.reevaluate_top * self.reevaluate_trials
+
+    @property
     def max_control_steps(self) -> int:
-        """Upper bound on robot control steps: runs x generations x population x trials x steps."""
-        return self.runs * self.generations * self.ga.population * self.trials * self.max_steps
+        """Upper bound on robot control steps: runs x generations x trials x steps."""
+        return self.runs * self.generations * self.trials_per_generation * self.max_steps
 
 
 # A generation costs population x trials x max_steps control steps at most (trials that finish
@@ -164,6 +184,21 @@ OVERRIDES: tuple[Override, ...] = (
         "base seed (each run's seed derives from it)",
         minimum=0,
         maximum=2**63 - 1,
+    ),
+    Override(
+        "reevaluate_top",
+        "--reevaluate-top",
+        ("reevaluate_top",),
+        "two-stage evaluation: the best N genomes of each generation play more trials "
+        "(with --reevaluate-trials; 0: one stage)",
+        minimum=0,
+    ),
+    Override(
+        "reevaluate_trials",
+        "--reevaluate-trials",
+        ("reevaluate_trials",),
+        "the second stage's trials per leader (fresh seeds; 0: one stage)",
+        minimum=0,
     ),
 )
 _BY_NAME = {o.name: o for o in OVERRIDES}
@@ -299,6 +334,8 @@ def migrate_config(document: Mapping[str, Any]) -> dict[str, Any]:
         migrated.setdefault(name, None)
     migrated.setdefault("strategy", DEFAULT_STRATEGY)  # from before the seam: the paper's GA
     migrated.setdefault("strategy_settings", {})
+    for name in ("reevaluate_top", "reevaluate_trials"):  # from before two-stage evaluation
+        migrated.setdefault(name, 0)
     if "ga" in migrated or not any(k in migrated for k in _FLAT_GA_KEYS):
         return migrated
     moved = {k: migrated.pop(k) for k in _FLAT_GA_KEYS if k in migrated}

@@ -99,3 +99,33 @@ def trial_seeds_for_generation(run_seed: int, generation: int, n_trials: int) ->
         n_trials, dtype=_TRIAL_SEED_DTYPE
     )
     return words.astype(np.int64)
+
+
+# Mixed into the re-evaluation seeds' SeedSequence: apart from the generation's own trials.
+_REEVALUATION_SPAWN_KEY = 0x7265  # "re"
+
+
+def reevaluation_seeds(run_seed: int, generation: int, n_trials: int) -> np.ndarray:
+    """(n_trials,) int64 seeds of a generation's second stage (EvolutionConfig.reevaluate_top):
+    the leaders' further trials, shared by them, none of them the generation's first five."""
+    if run_seed < 0 or generation < 0 or n_trials < 1:
+        raise ValueError(f"need run_seed, generation >= 0, n_trials >= 1; got {n_trials}")
+    sequence = np.random.SeedSequence([run_seed, generation], spawn_key=(_REEVALUATION_SPAWN_KEY,))
+    return sequence.generate_state(n_trials, dtype=_TRIAL_SEED_DTYPE).astype(np.int64)
+
+
+def two_stage_fitness(
+    first: np.ndarray,
+    first_trials: int,
+    leaders: np.ndarray,
+    second: np.ndarray,
+    second_trials: int,
+) -> np.ndarray:
+    """Genome fitness after a second stage: each leader's mean over both stages' trials (its
+    first-stage mean and its second-stage mean weighted by their trials), the rest unchanged."""
+    fitness = np.array(first, np.float64)
+    total = first_trials + second_trials
+    fitness[leaders] = (
+        fitness[leaders] * first_trials + np.asarray(second) * second_trials
+    ) / total
+    return fitness

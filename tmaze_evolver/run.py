@@ -65,7 +65,13 @@ from tmaze_evolver.checkpoint import (
     save_checkpoint,
 )
 from tmaze_evolver.config import SHARED_GA_FIELDS, EvolutionConfig, migrate_config
-from tmaze_evolver.evaluation import EvaluationResult, Evaluator, trial_seeds_for_generation
+from tmaze_evolver.evaluation import (
+    EvaluationResult,
+    Evaluator,
+    reevaluation_seeds,
+    trial_seeds_for_generation,
+    two_stage_fitness,
+)
 from tmaze_evolver.strategy import DEFAULT_STRATEGY, Strategy, make_strategy, restore_strategy
 from tmaze_evolver.validation import (
     AGENT_NAME,
@@ -99,10 +105,12 @@ _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 class GenerationRecord:
     """One row of generations.csv (run_index aside), also passed to the on_generation hook.
 
-    best/mean/median: over the population's genome fitness (mean over trials) this generation.
+    best/mean/median: over the population's genome fitness (mean over trials; a leader's over
+    both stages with two-stage evaluation) this generation.
     best_so_far: highest genome fitness ever evaluated in the run (elites are re-evaluated, so a
     generation's best can drop below it). mean_steps_best: the generation's best genome's steps,
-    mean over its trials. elapsed_s: run time so far, across resumes. time_s: this generation.
+    mean over its first-stage trials. elapsed_s: run time so far, across resumes. time_s: this
+    generation.
     rho_best, lyapunov_best, saturated_best: the best genome's dynamics on the generation's first
     trial (tmaze_controller.dynamics; None in a run begun before they were recorded).
     """
@@ -369,14 +377,14 @@ def run_one(
             started = time.perf_counter()
             generation = ga.generation
             population = ga.ask()
-            result = _evaluate(evaluator, population, config, run_seed, generation)
-            ga.tell(result.genome_fitness)
-            best = int(np.argmax(result.genome_fitness))
-            candidates.add(generation, population[best], float(result.genome_fitness[best]))
+            result, fitness = _evaluate(evaluator, population, config, run_seed, generation)
+            ga.tell(fitness)
+            best = int(np.argmax(fitness))
+            candidates.add(generation, population[best], float(fitness[best]))
             candidates.save(run_dir)
             time_s = time.perf_counter() - started
             elapsed += time_s
-            record = _generation_record(run_index, generation, result, ga, elapsed, time_s)
+            record = _generation_record(run_index, generation, fitness, result, ga, elapsed, time_s)
             if columns == RUN_COLUMNS:
                 seed = int(trial_seeds_for_generation(run_seed, generation, config.trials)[0])
                 rho, lyapunov, saturated = best_dynamics(population[best], seed, config)
@@ -463,11 +471,29 @@ def _evaluate(
     config: EvolutionConfig,
     run_seed: int,
     generation: int,
-) -> EvaluationResult:
-    """Evaluate one generation on its trial seeds and check the result's shape."""
+) -> tuple[EvaluationResult, np.ndarray]:
+    """Evaluate one generation on its trial seeds, then, with two-stage evaluation, its leaders
+    on more (`reevaluation_seeds`); (the first stage's result, every genome's fitness)."""
     seeds = trial_seeds_for_generation(run_seed, generation, config.trials)
-    result = evaluator.evaluate(population, seeds, config.max_steps)
-    expected = (config.ga.population, config.trials)
+    result = _checked(evaluator, population, seeds, config.max_steps)
+    if not config.reevaluate_top:
+        return result, result.genome_fitness
+    # Stable: of equal first-stage fitness the earlier genome leads, so the stage is repeatable.
+    leaders = np.argsort(-result.genome_fitness, kind="stable")[: config.reevaluate_top]
+    extra = reevaluation_seeds(run_seed, generation, config.reevaluate_trials)
+    second = _checked(evaluator, population[leaders], extra, config.max_steps)
+    fitness = two_stage_fitness(
+        result.genome_fitness, config.trials, leaders, second.genome_fitness, len(extra)
+    )
+    return result, fitness
+
+
+def _checked(
+    evaluator: Evaluator, genomes: np.ndarray, seeds: np.ndarray, max_steps: int
+) -> EvaluationResult:
+    """evaluator.evaluate, its result's shape checked."""
+    result = evaluator.evaluate(genomes, seeds, max_steps)
+    expected = (len(genomes), len(seeds))
     if (result.n_genomes, result.n_trials) != expected:
         raise ValueError(
             f"{type(evaluator).__name__}.evaluate returned {result.n_genomes} x "
@@ -509,12 +535,12 @@ def _validate(
 def _generation_record(
     run_index: int,
     generation: int,
+    fitness: np.ndarray,
     result: EvaluationResult,
     ga: Strategy,
     elapsed: float,
     time_s: float,
 ) -> GenerationRecord:
-    fitness = result.genome_fitness
     best = int(np.argmax(fitness))
     assert ga.best_fitness is not None  # set by the tell() that preceded this call
     return GenerationRecord(
@@ -673,11 +699,18 @@ def _save_best_genome(run_dir: Path, ga: Strategy) -> None:
 def _print_estimate(config: EvolutionConfig) -> None:
     print(
         f"Evolution: {config.runs} run(s) x {config.generations} generations x "
-        f"{config.ga.population} genomes x {config.trials} trials x <= {config.max_steps} steps = "
+        f"{config.ga.population} genomes x {config.trials} trials{_second_stage(config)} x <= "
+        f"{config.max_steps} steps = "
         f"{config.max_control_steps:,} control steps at most; about "
         f"{format_duration(estimate_duration(config))} at {DEFAULT_STEPS_PER_S:,.0f} steps/s.",
         file=sys.stderr,
     )
+
+
+def _second_stage(config: EvolutionConfig) -> str:
+    if not config.reevaluate_top:
+        return ""
+    return f" (and the best {config.reevaluate_top} {config.reevaluate_trials} more)"
 
 
 @contextmanager
