@@ -576,6 +576,8 @@ def plot_memory_forest(
                 means.append(mean)
                 low.append(mean - lo)
                 high.append(hi - mean)
+        if not ys:  # a source no row has: no legend entry either
+            continue
         ax.errorbar(
             means, ys, xerr=[low, high], fmt=marker, color=colour, ms=5, capsize=2, label=label
         )

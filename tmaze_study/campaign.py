@@ -10,7 +10,7 @@ it: what the run cost (trial evaluations, wall time), the agent's fitness with i
 interval, the smallest memory the test excludes, arm visits per trial, and the agent network's
 dynamics (spectral radius, largest Lyapunov exponent, saturated share) on the first seed.
 
-Written: docs/results/campaign/results.json (every number, per-seed fitness included, which a
+Written: docs/campaign/results.json (every number, per-seed fitness included, which a
 test re-scores from the bundled runs), curves.png (best and mean fitness per generation),
 forest.png (each agent beside its twin) and docs/evolving-memory.md, whose verdict is made
 from the numbers, not written by hand.
@@ -32,7 +32,7 @@ from tmaze_sim.task_config import TASK_PRESETS, task_config_from_dict
 
 CAMPAIGN = Path("config") / "agents" / "campaign"
 BASELINE = Path("config") / "agents" / "memory"
-RESULTS = Path("docs") / "results" / "campaign"
+RESULTS = Path("docs") / "campaign"
 PAGE = Path("docs") / "evolving-memory.md"
 # Seeds no run of the campaign met (checked in `unseen_seeds`): the demo seeds of 7 and 8.
 SEEDS = tuple(range(7000, 7020)) + tuple(range(8000, 8020))
@@ -124,6 +124,8 @@ def score_rows(repo: Path) -> dict[str, Any]:
         inputs, activity = trial_record(genome, int(seeds[0]), config["max_steps"], task)
         curve = read_generations(run_dir)
         validation = json.loads((run_dir / "validation.json").read_text())
+        per_generation = config["ga"]["population"] * config["trials"]
+        per_generation += config["reevaluate_top"] * config["reevaluate_trials"]
         out.append(
             {
                 "row": name,
@@ -132,9 +134,8 @@ def score_rows(repo: Path) -> dict[str, Any]:
                 "options": describe_options(config),
                 "task": task_name(config),
                 "generations": config["generations"],
-                "trial_evaluations": config["generations"]
-                * config["ga"]["population"]
-                * config["trials"],
+                "trial_evaluations": config["generations"] * per_generation,
+                "trials_per_generation": per_generation,
                 "validation_trials": len(validation["candidates"]) * config["validation_trials"],
                 "wall_time_s": float(curve["elapsed_s"][-1]),
                 "fitness": fitness,
@@ -212,12 +213,14 @@ def plot_curves(results: Mapping[str, Any], path: Path) -> Path:
     for k, key in enumerate(("best", "mean"), start=1):
         ax = fig.add_subplot(1, 2, k)
         for r in results["rows"]:
-            ax.plot(r[key], lw=1.2, label=r["row"])
-        ax.set_xlabel("generation")
-        ax.set_ylabel(f"{key} genome fitness of the generation (5 trials)")
+            spent = np.arange(1, len(r[key]) + 1) * r["trials_per_generation"]
+            ax.plot(spent, r[key], lw=1.2, label=r["row"])
+        ax.set_xscale("log")
+        ax.set_xlabel("trial evaluations spent (log scale)")
+        ax.set_ylabel(f"{key} genome fitness of the generation")
         ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
-    fig.suptitle("The campaign's runs, generation by generation")
+    fig.suptitle("The campaign's runs by what they spent (a generation's leaders: all trials)")
     return save(fig, path)
 
 
@@ -257,9 +260,9 @@ Budgets count the generations' trial evaluations; choosing each agent took
 
 {markdown_table(results)}
 
-![each agent beside its state-reset twin](results/campaign/forest.png)
+![each agent beside its state-reset twin](campaign/forest.png)
 
-![best and mean fitness per generation](results/campaign/curves.png)
+![best and mean fitness per generation](campaign/curves.png)
 
 How the rows were chosen, what each costs and what they say: docs/design.md §7.2.
 """
