@@ -42,7 +42,7 @@ def test_a_row_that_trained_on_a_test_seed_is_refused(tmp_path):
     run_dir = tmp_path / "run_0"
     assert tmaze(["evolve", "--preset", "smoke", "--out", str(tmp_path)]) == 0
     validation = json.loads((run_dir / "validation.json").read_text())
-    validation["seeds"][0] = campaign.SEEDS[3]
+    validation["seeds"][0] = campaign.SEEDS[23]
     (run_dir / "validation.json").write_text(json.dumps(validation))
     with pytest.raises(ValueError, match="7003"):
         campaign.unseen_seeds([run_dir])

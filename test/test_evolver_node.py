@@ -22,7 +22,8 @@ from tmaze_evolver.checkpoint import has_checkpoint, load_checkpoint  # noqa: E4
 from tmaze_evolver.config import evolution_config  # noqa: E402
 from tmaze_evolver.fast import FastEvaluator  # noqa: E402
 from tmaze_evolver.ga import initial_population  # noqa: E402
-from tmaze_evolver.run import CSV_NAME, TIMING_COLUMNS, run_config  # noqa: E402
+from tmaze_evolver.run import TIMING_COLUMNS, run_config  # noqa: E402
+from tmaze_evolver.run_directory import CSV_NAME  # noqa: E402
 from tmaze_ros.nodes.controller_node import ControllerNode  # noqa: E402
 from tmaze_ros.nodes.evolver_node import EvolverNode  # noqa: E402
 from tmaze_ros.nodes.sim_node import SimNode  # noqa: E402

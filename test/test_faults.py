@@ -31,7 +31,8 @@ from tmaze_contract import scene
 from tmaze_contract import topics as tp
 from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.ga import initial_population
-from tmaze_evolver.run import CSV_NAME, TIMING_COLUMNS, run_evolution
+from tmaze_evolver.run import TIMING_COLUMNS, run_evolution
+from tmaze_evolver.run_directory import CSV_NAME
 from tmaze_study.demo import run_demo_trials
 
 REPO = Path(__file__).resolve().parents[1]

@@ -27,8 +27,8 @@ from scipy import stats
 
 from tmaze_evolver.checkpoint import read_json
 from tmaze_evolver.config import PRESETS, migrate_config, override_value
-from tmaze_evolver.run import CONFIG_NAME
-from tmaze_evolver.run import CSV_COLUMNS as COLUMNS
+from tmaze_evolver.run_directory import CONFIG_NAME
+from tmaze_evolver.run_directory import CSV_COLUMNS as COLUMNS
 from tmaze_evolver.validation import read_validation
 from tmaze_sim.errors import UserError
 

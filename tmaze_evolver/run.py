@@ -1,4 +1,5 @@
-"""The evolution run driver: ask -> evaluate -> tell per generation, logged, checkpointed.
+"""The evolution run driver: ask -> evaluate -> tell per generation, logged, checkpointed; a
+run's files are its `RunDirectory`'s (tmaze_evolver.run_directory).
 
 Layout of an output directory, one folder per independent run k::
 
@@ -23,9 +24,6 @@ the same generations.csv (timing columns aside) as an uninterrupted one.
 
 from __future__ import annotations
 
-import csv
-import io
-import json
 import math
 import queue
 import signal
@@ -43,34 +41,24 @@ import numpy as np
 
 from tmaze_controller.genome import (
     GENOME_LENGTH,
-    JSON_FORMAT,
-    JSON_LAYOUT,
-    JSON_VERSION,
     file_sha256,
     load_genome,
-    save_genome,
 )
-from tmaze_evolver.checkpoint import (
-    Checkpoint,
-    CheckpointError,
-    ConfigMismatchError,
-    atomic_write_bytes,
-    config_differences,
-    describe_differences,
-    has_checkpoint,
-    json_bytes,
-    load_checkpoint,
-    read_json,
-    remove_temporaries,
-    save_checkpoint,
-)
-from tmaze_evolver.config import SHARED_GA_FIELDS, EvolutionConfig, migrate_config
+from tmaze_evolver.checkpoint import Checkpoint
+from tmaze_evolver.config import SHARED_GA_FIELDS, EvolutionConfig
 from tmaze_evolver.evaluation import (
     EvaluationResult,
     Evaluator,
     reevaluation_seeds,
     trial_seeds_for_generation,
     two_stage_fitness,
+)
+from tmaze_evolver.run_directory import (
+    BEST_JSON_NAME,
+    CSV_COLUMNS,
+    RUN_COLUMNS,
+    TIMING_COLUMNS,
+    RunDirectory,
 )
 from tmaze_evolver.strategy import DEFAULT_STRATEGY, Strategy, make_strategy, restore_strategy
 from tmaze_evolver.validation import (
@@ -89,11 +77,6 @@ from tmaze_sim.task_config import TaskConfig
 # the bundled paper run, whose late trials end early, reached 47,800 on a quieter machine).
 DEFAULT_STEPS_PER_S = 27_000.0
 
-CSV_NAME = "generations.csv"
-CONFIG_NAME = "config.json"
-BEST_NPY_NAME = "best_genome.npy"
-BEST_JSON_NAME = "best_genome.json"
-TIMING_COLUMNS = ("elapsed_s", "time_s")
 
 # Keeps run seeds apart from any other SeedSequence built from the same base seed.
 _RUN_SPAWN_KEY = 0x72756E  # "run"
@@ -138,20 +121,6 @@ class GenerationRecord:
         for name in columns[len(CSV_COLUMNS) :]:
             row.append(f"{getattr(self, name):.6g}")
         return row
-
-
-CSV_COLUMNS = (
-    "generation",
-    "best",
-    "mean",
-    "median",
-    "best_so_far",
-    "mean_steps_best",
-    *TIMING_COLUMNS,
-)
-# What a run begun today records beside them: whether its best network can hold a state.
-DYNAMICS_COLUMNS = ("rho_best", "lyapunov_best", "saturated_best")
-RUN_COLUMNS = (*CSV_COLUMNS, *DYNAMICS_COLUMNS)
 
 
 @dataclass(frozen=True)
@@ -336,30 +305,23 @@ def run_one(
 
     this_run = run_config(config, run_index)
     run_seed = this_run["run_seed"]
-    run_dir.mkdir(parents=True, exist_ok=True)
-    remove_temporaries(run_dir)  # what a kill mid-write left
-    if resume and has_checkpoint(run_dir):
-        checkpoint = load_checkpoint(
-            run_dir, this_run, migrate=migrate_config, check=partial(_resumed, config, run_seed)
-        )
+    folder = RunDirectory(run_dir, this_run)
+    if resume and folder.has_checkpoint():
+        checkpoint = folder.load_checkpoint(check=partial(_resumed, config, run_seed))
         ga, elapsed = _resumed(config, run_seed, checkpoint)
-        columns = _truncate_csv(run_dir / CSV_NAME, ga.generation)
+        columns = folder.resume_rows(ga.generation)
         candidates = Candidates.load(run_dir, config.validation_candidates, GENOME_LENGTH).before(
             ga.generation
         )
     else:
-        if resume:
-            _refuse_generations_without_checkpoint(run_dir / CSV_NAME)
-        _check_config_file(run_dir / CONFIG_NAME, this_run)
-        atomic_write_bytes(run_dir / CONFIG_NAME, json_bytes(this_run))
         columns = RUN_COLUMNS
-        atomic_write_bytes(run_dir / CSV_NAME, _csv_line(list(columns)).encode())
+        folder.begin(columns, resume)
         ga = make_strategy(*_strategy_arguments(config, run_seed))
         elapsed = 0.0
         # A checkpoint before the first generation: a kill between a generation's CSV row and
         # its checkpoint then always leaves one to resume from (rows without one mean deletion).
         arrays, ga_state = ga.state_dict()
-        save_checkpoint(run_dir, this_run, {STATE_KEY: ga_state, "elapsed_s": elapsed}, arrays)
+        folder.save_checkpoint({STATE_KEY: ga_state, "elapsed_s": elapsed}, arrays)
         candidates = Candidates.empty(config.validation_candidates, GENOME_LENGTH)
 
     bar = tqdm(
@@ -391,12 +353,12 @@ def run_one(
                 record = replace(
                     record, rho_best=rho, lyapunov_best=lyapunov, saturated_best=saturated
                 )
-            with open(run_dir / CSV_NAME, "a", newline="") as f:
-                f.write(_csv_line(record.csv_row(columns)))
+            folder.append_row(record.csv_row(columns))
             if ga.best_generation == generation:
-                _save_best_genome(run_dir, ga)
+                assert ga.best_genome is not None and ga.best_fitness is not None
+                folder.save_best(ga.best_genome, ga.best_fitness, generation)
             arrays, ga_state = ga.state_dict()
-            save_checkpoint(run_dir, this_run, {STATE_KEY: ga_state, "elapsed_s": elapsed}, arrays)
+            folder.save_checkpoint({STATE_KEY: ga_state, "elapsed_s": elapsed}, arrays)
             done = (ga.generation, ga.best_fitness, ga.best_generation)
             bar.set_postfix_str(_postfix(record), refresh=False)  # update() redraws once
             bar.update(1)
@@ -564,12 +526,6 @@ def _postfix(record: GenerationRecord) -> str:
     )
 
 
-def _csv_line(values: list[str]) -> str:
-    buffer = io.StringIO()
-    csv.writer(buffer, lineterminator="\n").writerow(values)
-    return buffer.getvalue()
-
-
 AGENT_GENOMES = (AGENT_NAME, BEST_JSON_NAME)  # the validated agent first
 
 
@@ -624,76 +580,6 @@ def best_dynamics(
         lyapunov_exponent(genome, inputs),
         saturated_share(activity),
     )
-
-
-def _truncate_csv(path: Path, generations_done: int) -> tuple[str, ...]:
-    """Drop rows the checkpoint does not cover (written just before a kill), keeping the header;
-    return the header's columns (a run begun before DYNAMICS_COLUMNS goes on without them)."""
-    try:
-        lines = path.read_text().splitlines(keepends=True) if path.is_file() else []
-    except UnicodeDecodeError as exc:
-        raise UserError(f"{path}: not a generations.csv tmaze wrote ({exc})") from None
-    header = tuple(lines[0].rstrip("\n").split(",")) if lines else ()
-    if header not in (CSV_COLUMNS, RUN_COLUMNS):
-        raise UserError(f"{path} is missing or has an unexpected header; cannot resume into it")
-    kept = [lines[0]]
-    for line in lines[1:]:
-        # Rows before the checkpoint's generation were complete when it was written.
-        generation = line.split(",", 1)[0]
-        try:
-            earlier = generation.isdigit() and int(generation) < generations_done
-        except ValueError:  # more digits than int() converts: no generation a run reached
-            earlier = False
-        if earlier:
-            kept.append(line)
-    atomic_write_bytes(path, "".join(kept).encode())
-    return header
-
-
-def _refuse_generations_without_checkpoint(path: Path) -> None:
-    """Resuming a run whose generations.csv has rows but whose checkpoint is gone would restart
-    it and overwrite them: refuse instead."""
-    try:
-        lines = path.read_text().splitlines() if path.is_file() else []
-    except UnicodeDecodeError as exc:
-        raise UserError(f"{path}: not a generations.csv tmaze wrote ({exc})") from None
-    if len(lines) > 1:
-        raise CheckpointError(
-            f"{path} records {len(lines) - 1} generation(s) but {path.parent} has no checkpoint "
-            "to resume them from (deleted?); move the run directory away to start it afresh"
-        )
-
-
-def _check_config_file(path: Path, this_run: dict[str, Any]) -> None:
-    """Refuse to overwrite config.json of a different configuration (resume before generation 1)."""
-    if not path.is_file():
-        return
-    try:
-        stored = migrate_config(read_json(path))
-    except (OSError, ValueError) as exc:
-        raise UserError(f"cannot read {path}: {exc}") from exc
-    if config_differences(stored, this_run):
-        raise ConfigMismatchError(
-            f"{path} belongs to a different configuration; differing keys: "
-            f"{describe_differences(stored, this_run)}. Use the original configuration or "
-            "another output directory."
-        )
-
-
-def _save_best_genome(run_dir: Path, ga: Strategy) -> None:
-    """best_genome.npy and best_genome.json (tmaze-genome v1, with fitness and generation)."""
-    assert ga.best_genome is not None
-    save_genome(run_dir / BEST_NPY_NAME, ga.best_genome)
-    # save_genome's JSON has no room for fitness and generation; load_genome ignores extra keys.
-    document = {
-        "format": JSON_FORMAT,
-        "version": JSON_VERSION,
-        "layout": JSON_LAYOUT,
-        "genome": ga.best_genome.tolist(),
-        "fitness": ga.best_fitness,
-        "generation": ga.best_generation,
-    }
-    atomic_write_bytes(run_dir / BEST_JSON_NAME, json.dumps(document).encode())
 
 
 def _print_estimate(config: EvolutionConfig) -> None:

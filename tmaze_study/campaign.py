@@ -4,7 +4,7 @@
 
 Each row is a bundled run directory (`ROWS`: the campaign's under config/agents/campaign/, the
 paper GA's memory-task runs as the baseline). Its agent and the agent's state-reset twin play
-the same 40 seeds, none of them a trial or validation seed of any row's run (checked), and the
+the same 60 seeds, none of them a trial or validation seed of any row's run (checked), and the
 paired test of docs/design.md §10.6 compares them; p is Holm-adjusted over the campaign. Beside
 it: what the run cost (trial evaluations, wall time), the agent's fitness with its bootstrap
 interval, the smallest memory the test excludes, arm visits per trial, and the agent network's
@@ -34,8 +34,9 @@ CAMPAIGN = Path("config") / "agents" / "campaign"
 BASELINE = Path("config") / "agents" / "memory"
 RESULTS = Path("docs") / "campaign"
 PAGE = Path("docs") / "evolving-memory.md"
-# Seeds no run of the campaign met (checked in `unseen_seeds`): the demo seeds of 7 and 8.
-SEEDS = tuple(range(7000, 7020)) + tuple(range(8000, 8020))
+# Seeds no run of the campaign met (checked in `unseen_seeds`): the demo seeds of 6, 7 and 8
+# (`tmaze reproduce --seed`), 60 pairs, where 20 leave partial memory unseen (docs/design.md §7.2).
+SEEDS = tuple(range(6000, 6020)) + tuple(range(7000, 7020)) + tuple(range(8000, 8020))
 ALPHA = 0.01  # the campaign's threshold on Holm p (the target)
 
 
@@ -249,7 +250,8 @@ def page(results: Mapping[str, Any]) -> str:
 **Verdict.** {verdict(results)}
 
 Each row is one bundled run (`run_dir` in results.json): its agent and the agent's state-reset
-twin on the same {n} seeds that no run evolved or validated on (7000-7019, 8000-8019); the
+twin on the same {n} seeds that no run evolved or validated on (6000-6019, 7000-7019,
+8000-8019); the
 paired test is the one of docs/design.md §10.6, its p Holm-adjusted over the {len(results["rows"])}
 rows. "Memory excluded above" is the upper end of the revisit difference's 95 % interval: an
 agent saving more revisits per lap than that would have been seen. The dynamics are the agent
