@@ -96,7 +96,7 @@ def summary_text(study: str, root: Path) -> str:
 
 
 FOREST = "memory-forest.png"  # in docs/results/, drawn from FOREST_STUDIES' results.json
-FOREST_STUDIES = ("trained", "trained-memory", "paper", "memory")
+FOREST_STUDIES = ("trained", "trained-memory", "campaign-from-built", "paper", "memory")
 
 
 def forest_rows(
