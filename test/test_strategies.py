@@ -19,6 +19,7 @@ from tmaze_evolver.run import run_config, run_evolution
 from tmaze_evolver.strategy import (
     DEFAULT_STRATEGY,
     STRATEGIES,
+    SearchSetup,
     make_strategy,
     restore_strategy,
     strategy_settings,
@@ -35,6 +36,10 @@ def sphere(genomes: np.ndarray) -> np.ndarray:
     return -np.sum((genomes - TARGET) ** 2, axis=1)
 
 
+def setup(seed: int, start: np.ndarray | None = None) -> SearchSetup:
+    return SearchSetup(POPULATION, seed, start, genome_length=GENES)
+
+
 def settings_of(name: str) -> dict:
     """A strategy's default settings (the GA's: GAConfig's own fields)."""
     if name == DEFAULT_STRATEGY:
@@ -44,7 +49,7 @@ def settings_of(name: str) -> dict:
 
 @pytest.mark.parametrize("name", STRATEGIES)
 def test_ask_is_repeatable_and_tell_checks_its_fitness(name):
-    strategy = make_strategy(name, settings_of(name), POPULATION, seed=1, genome_length=GENES)
+    strategy = make_strategy(name, settings_of(name), setup(seed=1))
     first = strategy.ask()
     assert first.shape == (POPULATION, GENES) and first.dtype == np.float64
     np.testing.assert_array_equal(strategy.ask(), first)
@@ -64,7 +69,7 @@ def test_each_strategy_learns_a_toy_objective(name):
     settings = settings_of(name)
     if name != DEFAULT_STRATEGY:  # a step of the toy's own scale
         settings = {**settings, **{k: 0.1 for k in ("sigma0", "sigma") if k in settings}}
-    strategy = make_strategy(name, settings, POPULATION, seed=2, genome_length=GENES)
+    strategy = make_strategy(name, settings, setup(seed=2))
     first = float(sphere(strategy.ask()).mean())
     while strategy.generation < 40:
         strategy.tell(sphere(strategy.ask()))
@@ -75,14 +80,12 @@ def test_each_strategy_learns_a_toy_objective(name):
 def test_a_restored_strategy_continues_bit_for_bit(name):
     settings = settings_of(name)
     start = np.full(GENES, 0.05)
-    whole = make_strategy(name, settings, POPULATION, seed=4, start=start, genome_length=GENES)
+    whole = make_strategy(name, settings, setup(seed=4, start=start))
     for _ in range(3):
         whole.tell(sphere(whole.ask()))
     arrays, meta = whole.state_dict()
     meta = json.loads(json.dumps(meta))  # as a checkpoint stores it
-    resumed = restore_strategy(
-        name, settings, POPULATION, 4, start, arrays, meta, genome_length=GENES
-    )
+    resumed = restore_strategy(name, settings, setup(seed=4, start=start), arrays, meta)
     assert resumed.generation == whole.generation == 3
     for _ in range(3):
         asked = whole.ask()
@@ -96,17 +99,13 @@ def test_a_restored_strategy_continues_bit_for_bit(name):
 @pytest.mark.parametrize("name", [n for n in STRATEGIES if n != DEFAULT_STRATEGY])
 def test_a_checkpoint_of_another_history_is_refused(name):
     settings = settings_of(name)
-    strategy = make_strategy(name, settings, POPULATION, seed=4, genome_length=GENES)
+    strategy = make_strategy(name, settings, setup(seed=4))
     strategy.tell(sphere(strategy.ask()))
     arrays, meta = strategy.state_dict()
     with pytest.raises(ValueError, match="best"):
-        restore_strategy(
-            name, settings, POPULATION, 4, None, arrays, {**meta, "best_fitness": 9.0}, GENES
-        )
+        restore_strategy(name, settings, setup(seed=4), arrays, {**meta, "best_fitness": 9.0})
     with pytest.raises(ValueError, match="library"):
-        restore_strategy(
-            name, settings, POPULATION, 4, None, arrays, {**meta, "library_version": "x 0"}, GENES
-        )
+        restore_strategy(name, settings, setup(seed=4), arrays, {**meta, "library_version": "x 0"})
 
 
 def strategy_config(name: str) -> EvolutionConfig:

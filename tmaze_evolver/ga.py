@@ -14,12 +14,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from tmaze_controller.genome import GENOME_LENGTH
 from tmaze_sim.errors import UserError
+
+if TYPE_CHECKING:
+    from tmaze_evolver.strategy import SearchSetup
 
 # Paper eq. 2: mutation_std = 0.3 * 50 / (50 + m); the 50 is the generation at which it has halved.
 MUTATION_STD_HALVING_GENERATION = 50.0
@@ -199,33 +202,21 @@ class GeneticAlgorithm:
     Settings = GAConfig  # the registry's view (tmaze_evolver.strategy)
 
     @classmethod
-    def create(
-        cls,
-        settings: Mapping[str, Any],
-        population: int,
-        genome_length: int,
-        seed: int,
-        start: np.ndarray | None,
-    ) -> GeneticAlgorithm:
+    def create(cls, settings: Mapping[str, Any], setup: SearchSetup) -> GeneticAlgorithm:
         """The registry's constructor: settings are GAConfig's other fields."""
-        config = GAConfig(**{**settings, "population": population, "genome_length": genome_length})
-        return cls(config, seed, start)
+        return cls(_config_of(settings, setup), setup.seed, setup.start)
 
     @classmethod
     def restore(
         cls,
         settings: Mapping[str, Any],
-        population: int,
-        genome_length: int,
-        seed: int,
-        start: np.ndarray | None,
+        setup: SearchSetup,
         arrays: Mapping[str, np.ndarray],
         meta: Mapping[str, Any],
     ) -> GeneticAlgorithm:
         """The registry's from_state: seed and start are in the checkpoint's generator and
         population already."""
-        config = GAConfig(**{**settings, "population": population, "genome_length": genome_length})
-        return cls.from_state(config, dict(arrays), dict(meta))
+        return cls.from_state(_config_of(settings, setup), dict(arrays), dict(meta))
 
     def ask(self) -> np.ndarray:
         """The whole current population, (P, L) float64 (elites first after generation 0)."""
@@ -312,3 +303,10 @@ class GeneticAlgorithm:
         ga.best_fitness = float(meta["best_fitness"]) if has_best else None
         ga.best_generation = int(meta["best_generation"]) if has_best else None
         return ga
+
+
+def _config_of(settings: Mapping[str, Any], setup: SearchSetup) -> GAConfig:
+    """The GAConfig of the registry's settings (every field but the setup's two)."""
+    return GAConfig(
+        **{**settings, "population": setup.population, "genome_length": setup.genome_length}
+    )

@@ -60,7 +60,13 @@ from tmaze_evolver.run_directory import (
     TIMING_COLUMNS,
     RunDirectory,
 )
-from tmaze_evolver.strategy import DEFAULT_STRATEGY, Strategy, make_strategy, restore_strategy
+from tmaze_evolver.strategy import (
+    DEFAULT_STRATEGY,
+    SearchSetup,
+    Strategy,
+    make_strategy,
+    restore_strategy,
+)
 from tmaze_evolver.validation import (
     AGENT_NAME,
     Candidates,
@@ -390,15 +396,15 @@ STATE_KEY = "strategy"
 
 def _strategy_arguments(
     config: EvolutionConfig, run_seed: int, resuming: bool = False
-) -> tuple[str, dict[str, Any], int, int, np.ndarray | None]:
-    """(name, settings, population, seed, start genome) of a run's strategy; the GA resumes
-    from its checkpoint's population alone, so a resumed GA run needs no start file."""
+) -> tuple[str, dict[str, Any], SearchSetup]:
+    """(name, settings, setup) of a run's strategy; the GA resumes from its checkpoint's
+    population alone, so a resumed GA run needs no start file."""
     if config.strategy == DEFAULT_STRATEGY:
         settings = {k: v for k, v in config.ga.to_dict().items() if k not in SHARED_GA_FIELDS}
     else:
         settings = dict(config.strategy_settings)
     start = None if resuming and config.strategy == DEFAULT_STRATEGY else start_genome(config)
-    return config.strategy, settings, config.ga.population, run_seed, start
+    return config.strategy, settings, SearchSetup(config.ga.population, run_seed, start)
 
 
 def _resumed(

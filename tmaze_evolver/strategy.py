@@ -1,7 +1,7 @@
 """Search strategies behind one ask/tell seam, and their registry (docs/design.md §7.1).
 
-    from tmaze_evolver.strategy import make_strategy
-    strategy = make_strategy("sep-cma", {"sigma0": 0.05}, population=50, seed=3)
+    from tmaze_evolver.strategy import SearchSetup, make_strategy
+    strategy = make_strategy("sep-cma", {"sigma0": 0.05}, SearchSetup(population=50, seed=3))
     while strategy.generation < 10:
         genomes = strategy.ask()                 # (population, genome length) float64
         strategy.tell(score(genomes))            # one fitness per genome, higher is better
@@ -58,12 +58,24 @@ class Strategy(Protocol):
         ...
 
 
+@dataclass(frozen=True, eq=False)
+class SearchSetup:
+    """What a strategy is built for, whatever its settings: the population it asks at a time,
+    its seed (all its randomness), the genome it starts from (None: its own random start) and
+    the genome's length."""
+
+    population: int
+    seed: int
+    start: np.ndarray | None = None
+    genome_length: int = GENOME_LENGTH
+
+
 @dataclass(frozen=True)
 class StrategyEntry:
     """One registered strategy: where its class lives and what provides its library.
 
-    The class has the classmethods create(settings, population, genome_length, seed, start)
-    and restore(the same, arrays, meta), settings a mapping of its `Settings`, a frozen
+    The class has the classmethods create(settings, setup) and restore(settings, setup, arrays,
+    meta), settings a mapping of its `Settings`, setup a `SearchSetup`; `Settings` is a frozen
     dataclass of floats, ints and bools (the GA's is GAConfig, less population and length)."""
 
     module: str
@@ -144,37 +156,21 @@ def strategy_settings(name: str, given: Mapping[str, Any] | None = None) -> dict
     return asdict(cls(**dict(given or {})))
 
 
-def make_strategy(
-    name: str,
-    settings: Mapping[str, Any],
-    population: int,
-    seed: int,
-    start: np.ndarray | None = None,
-    genome_length: int = GENOME_LENGTH,
-) -> Strategy:
+def make_strategy(name: str, settings: Mapping[str, Any], setup: SearchSetup) -> Strategy:
     """A fresh strategy (the GA's settings: GAConfig's fields)."""
-    built: Strategy = (
-        strategy_entry(name).load().create(settings, population, genome_length, seed, start)
-    )
+    built: Strategy = strategy_entry(name).load().create(settings, setup)
     return built
 
 
 def restore_strategy(
     name: str,
     settings: Mapping[str, Any],
-    population: int,
-    seed: int,
-    start: np.ndarray | None,
+    setup: SearchSetup,
     arrays: Mapping[str, np.ndarray],
     meta: Mapping[str, Any],
-    genome_length: int = GENOME_LENGTH,
 ) -> Strategy:
     """The strategy a checkpoint's state_dict() describes, continuing exactly where it was."""
-    restored: Strategy = (
-        strategy_entry(name)
-        .load()
-        .restore(settings, population, genome_length, seed, start, arrays, meta)
-    )
+    restored: Strategy = strategy_entry(name).load().restore(settings, setup, arrays, meta)
     return restored
 
 
@@ -186,31 +182,25 @@ class ReplayedStrategy(ABC):
 
     Settings: Any  # the dataclass of the subclass's settings
 
-    def __init__(
-        self,
-        settings: Any,
-        population: int,
-        genome_length: int,
-        seed: int,
-        start: np.ndarray | None,
-    ) -> None:
-        if population < 2:
-            raise UserError(f"population must be >= 2, got {population}")
-        if seed < 0:
-            raise UserError(f"seed must be >= 0, got {seed}")
-        mean = np.zeros(genome_length) if start is None else np.asarray(start, np.float64)
-        if mean.shape != (genome_length,):
-            raise UserError(f"the start genome needs {genome_length} genes, got {mean.shape}")
+    def __init__(self, settings: Any, setup: SearchSetup) -> None:
+        if setup.population < 2:
+            raise UserError(f"population must be >= 2, got {setup.population}")
+        if setup.seed < 0:
+            raise UserError(f"seed must be >= 0, got {setup.seed}")
+        length = setup.genome_length
+        mean = np.zeros(length) if setup.start is None else np.asarray(setup.start, np.float64)
+        if mean.shape != (length,):
+            raise UserError(f"the start genome needs {length} genes, got {mean.shape}")
         self.settings = settings
-        self.population = population
-        self.genome_length = genome_length
+        self.population = setup.population
+        self.genome_length = length
         self.generation = 0
         self.best_genome: np.ndarray | None = None
         self.best_fitness: float | None = None
         self.best_generation: int | None = None
         self._history: list[np.ndarray] = []
         self._asked: np.ndarray | None = None
-        self._build(mean, seed)
+        self._build(mean, setup.seed)
 
     @abstractmethod
     def _build(self, mean: np.ndarray, seed: int) -> None:
@@ -262,25 +252,15 @@ class ReplayedStrategy(ABC):
         return {"fitness_history": history}, meta
 
     @classmethod
-    def create(
-        cls,
-        settings: Mapping[str, Any],
-        population: int,
-        genome_length: int,
-        seed: int,
-        start: np.ndarray | None,
-    ) -> ReplayedStrategy:
+    def create(cls, settings: Mapping[str, Any], setup: SearchSetup) -> ReplayedStrategy:
         """A fresh strategy from its settings' mapping."""
-        return cls(cls.Settings(**settings), population, genome_length, seed, start)
+        return cls(cls.Settings(**settings), setup)
 
     @classmethod
     def restore(
         cls,
         settings: Mapping[str, Any],
-        population: int,
-        genome_length: int,
-        seed: int,
-        start: np.ndarray | None,
+        setup: SearchSetup,
         arrays: Mapping[str, np.ndarray],
         meta: Mapping[str, Any],
     ) -> ReplayedStrategy:
@@ -293,11 +273,11 @@ class ReplayedStrategy(ABC):
                 f"this is {cls.library_version()}: its replay could differ"
             )
         history = np.asarray(arrays["fitness_history"], np.float64)
-        if history.ndim != 2 or history.shape[1:] != (population,):
+        if history.ndim != 2 or history.shape[1:] != (setup.population,):
             raise ValueError(f"fitness history of shape {history.shape}")
         if history.shape[0] != int(meta["generation"]):
             raise ValueError(f"{history.shape[0]} generations of history, {meta['generation']}")
-        strategy = cls.create(settings, population, genome_length, seed, start)
+        strategy = cls.create(settings, setup)
         for fitness in history:
             strategy.tell(fitness)
         if strategy.best_fitness != meta["best_fitness"]:
