@@ -50,12 +50,14 @@ def test_a_row_that_trained_on_a_test_seed_is_refused(tmp_path):
 
 def test_verdicts_follow_the_numbers():
     row = {"row": "a", "options": "x; from trained-memory/run_0", "excluded_memory": 0.2}
+    other = {"row": "b", "options": "y; random start", "excluded_memory": 0.1, "p_holm": 0.9}
     none = {"seeds": list(campaign.SEEDS), "alpha": 0.01, "rows": [{**row, "p_holm": 0.5}]}
     assert campaign.verdict(none).startswith("No agent of the campaign carries memory")
     assert "0.20 revisits per lap" in campaign.verdict(none)
-    one = {**none, "rows": [{**row, "p_holm": 0.001}]}
-    assert campaign.verdict(one).startswith("1 of 1 agents carry memory")
-    assert "kept a memory it was given" in campaign.verdict(one)
+    one = {**none, "rows": [{**row, "p_holm": 0.001}, other]}
+    assert campaign.verdict(one).startswith("1 of 2 agents carry memory")
+    assert "It was evolved from the hand-wired network" in campaign.verdict(one)
+    assert "The other rows exclude memory saving more than 0.10 to 0.10" in campaign.verdict(one)
 
 
 BUNDLED = json.loads(RESULTS.read_text())["rows"] if RESULTS.is_file() else []

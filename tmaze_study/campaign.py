@@ -103,11 +103,13 @@ def score_rows(repo: Path) -> dict[str, Any]:
         trial_record,
     )
     from tmaze_controller.genome import load_genome
+    from tmaze_evolver.fast import FastEvaluator
     from tmaze_evolver.run import agent_genome_file
 
     named = rows(repo)
     seeds = unseen_seeds([d for _, d in named])
     out: list[dict[str, Any]] = []
+    starts: dict[str, float] = {}  # a start genome's fitness on the seeds, by its file
     for name, run_dir in named:
         config = migrate_config(json.loads((run_dir / "config.json").read_text()))
         task = task_config_from_dict(config["task"])
@@ -124,6 +126,12 @@ def score_rows(repo: Path) -> dict[str, Any]:
         twin_fitness = [o.fitness for o in reset]
         inputs, activity = trial_record(genome, int(seeds[0]), config["max_steps"], task)
         curve = read_generations(run_dir)
+        start = config.get("init_from")
+        if start is not None and start not in starts:
+            scored = FastEvaluator(task=task).evaluate(
+                load_genome(repo / start)[None], seeds, config["max_steps"]
+            )
+            starts[start] = float(scored.genome_fitness[0])
         validation = json.loads((run_dir / "validation.json").read_text())
         per_generation = config["ga"]["population"] * config["trials"]
         per_generation += config["reevaluate_top"] * config["reevaluate_trials"]
@@ -142,6 +150,7 @@ def score_rows(repo: Path) -> dict[str, Any]:
                 "fitness": fitness,
                 "fitness_mean": float(np.mean(fitness)),
                 "fitness_ci95": bootstrap_ci(fitness),
+                "start_fitness_mean": None if start is None else starts[start],
                 "twin_fitness_mean": float(np.mean(twin_fitness)),
                 "twin_fitness_ci95": bootstrap_ci(twin_fitness),
                 "arm_visits_per_trial": float(np.mean([len(o.reward_sequence) for o in intact])),
@@ -177,10 +186,18 @@ def verdict(results: Mapping[str, Any]) -> str:
         f"(Holm p < {results['alpha']:g} on {n} unseen seeds): {names}."
     )
     if len(seeded) == len(carriers):
+        subject = "It was" if len(carriers) == 1 else "Each was"
         text += (
-            " Each of them was evolved from the hand-wired network (config/agents/trained-"
-            "memory): evolution kept a memory it was given; no run from an evolved agent or a "
-            "random start found one."
+            f" {subject} evolved from the hand-wired network (config/agents/trained-memory): "
+            "evolution kept a memory it was given; no run from an evolved agent or a random "
+            "start found one."
+        )
+    others = [r for r in results["rows"] if r not in carriers]
+    if others:
+        text += (
+            f" The other rows exclude memory saving more than "
+            f"{min(r['excluded_memory'] for r in others):.2f} to "
+            f"{max(r['excluded_memory'] for r in others):.2f} revisits per lap."
         )
     return text
 
@@ -188,7 +205,7 @@ def verdict(results: Mapping[str, Any]) -> str:
 def markdown_table(results: Mapping[str, Any]) -> str:
     head = (
         "| row | strategy | options | task | budget (trials) | wall time | agent fitness [95 % CI] "
-        "| reset twin | paired p (Holm) | memory excluded above | arm visits / trial "
+        "| its start | reset twin | paired p (Holm) | memory excluded above | arm visits / trial "
         "| rho(W_rr) | Lyapunov / step |"
     )
     lines = [head, "| " + " | ".join(["---"] * (head.count("|") - 1)) + " |"]
@@ -198,11 +215,17 @@ def markdown_table(results: Mapping[str, Any]) -> str:
         lines.append(
             f"| {r['row']} | {r['strategy']} | {r['options']} | {r['task']} "
             f"| {r['trial_evaluations']:,} | {r['wall_time_s'] / 60:.0f} min "
-            f"| {r['fitness_mean']:.2f} [{low:.2f}, {high:.2f}] | {r['twin_fitness_mean']:.2f} "
+            f"| {r['fitness_mean']:.2f} [{low:.2f}, {high:.2f}] | {_start(r)} "
+            f"| {r['twin_fitness_mean']:.2f} "
             f"| {p:.4f} ({r['p_holm']:.4f}) | {r['excluded_memory']:.2f} "
             f"| {r['arm_visits_per_trial']:.1f} | {r['rho']:.2f} | {r['lyapunov']:+.3f} |"
         )
     return "\n".join(lines)
+
+
+def _start(row: Mapping[str, Any]) -> str:
+    start = row["start_fitness_mean"]
+    return "random" if start is None else f"{start:.2f}"
 
 
 def plot_curves(results: Mapping[str, Any], path: Path) -> Path:
