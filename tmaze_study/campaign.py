@@ -82,6 +82,10 @@ def describe_options(config: Mapping[str, Any]) -> str:
     origin = "random start" if start is None else f"from {Path(start).parent.parent.name}/"
     origin += "" if start is None else Path(start).parent.name
     settings = ", ".join(f"{k} {v:g}" for k, v in changed.items()) or "paper's settings"
+    if config["reevaluate_top"]:
+        settings += (
+            f", its {config['reevaluate_top']} best {config['reevaluate_trials']} trials more"
+        )
     return f"{settings}; {origin}"
 
 
