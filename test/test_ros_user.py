@@ -43,7 +43,8 @@ ROS_PACKAGES = {
 }
 # No rosdep key: docs/ros.md's pip line, import name -> distribution.
 PIP_ONLY = {"mujoco": "mujoco", "numba": "numba", "mcap": "mcap", "rosbags": "rosbags"}
-OPTIONAL = {"ray"}  # an extra (tmaze evolve --backend ray), imported only there
+# extras (--backend ray, --strategy), imported only where they run
+OPTIONAL = {"ray", "cma", "evosax", "jax", "optax"}
 
 
 def imported_modules() -> set[str]:

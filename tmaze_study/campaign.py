@@ -237,7 +237,7 @@ def plot_curves(results: Mapping[str, Any], path: Path) -> Path:
 
     from tmaze_analysis.figures import save
 
-    fig = Figure(figsize=(10, 4))
+    fig = Figure(figsize=(11, 4))
     for k, key in enumerate(("best", "mean"), start=1):
         ax = fig.add_subplot(1, 2, k)
         for r in results["rows"]:
