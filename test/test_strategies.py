@@ -11,10 +11,11 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from test_evolution_run import ToyEvaluator, read_rows
+from test_evolution_run import read_rows
 
 from tmaze_cli.main import main
 from tmaze_evolver.config import PRESETS, EvolutionConfig, migrate_config, with_strategy
+from tmaze_evolver.fast import FastEvaluator
 from tmaze_evolver.run import run_config, run_evolution
 from tmaze_evolver.strategy import (
     DEFAULT_STRATEGY,
@@ -25,6 +26,7 @@ from tmaze_evolver.strategy import (
     strategy_settings,
 )
 from tmaze_sim.errors import UserError
+from tmaze_sim.task_config import TASK_PRESETS
 
 GENES = 30
 POPULATION = 10  # one shape for every test: evosax compiles its steps once per shape
@@ -109,24 +111,29 @@ def test_a_checkpoint_of_another_history_is_refused(name):
 
 
 def strategy_config(name: str) -> EvolutionConfig:
-    return replace(with_strategy(PRESETS["smoke"], name), generations=4)
+    """The smoke preset, 4 generations, in the memory task (a task other than the paper's)."""
+    config = replace(PRESETS["smoke"], generations=4, task=TASK_PRESETS["memory"])
+    return with_strategy(config, name)
 
 
 @pytest.mark.parametrize("name", STRATEGIES)
 def test_a_run_stopped_and_resumed_equals_the_uninterrupted_run(name, tmp_path):
+    """On the fast evaluator in the memory task: stopped after generation 1, resumed, the same
+    generations.csv, best genome and agent as the run never stopped."""
     config = strategy_config(name)
-    run_evolution(config, tmp_path / "whole", ToyEvaluator(), progress=False)
+    evaluator = FastEvaluator(nthread=1, task=config.task)
+    run_evolution(config, tmp_path / "whole", evaluator, progress=False)
     stop = threading.Event()
     run_evolution(
         config,
         tmp_path / "split",
-        ToyEvaluator(),
+        evaluator,
         progress=False,
         stop=stop,
         on_generation=lambda record: stop.set() if record.generation == 1 else None,
     )
     assert len(read_rows(tmp_path / "split" / "run_0")) == 2
-    [resumed] = run_evolution(config, tmp_path / "split", ToyEvaluator(), resume=True)
+    [resumed] = run_evolution(config, tmp_path / "split", evaluator, resume=True)
     assert resumed.completed
     assert read_rows(tmp_path / "split" / "run_0") == read_rows(tmp_path / "whole" / "run_0")
     for file in ("best_genome.npy", "agent_genome.json"):
