@@ -277,13 +277,13 @@ def page(results: Mapping[str, Any]) -> str:
 **Verdict.** {verdict(results)}
 
 Each row is one bundled run (`run_dir` in results.json): its agent and the agent's state-reset
-twin on the same {n} seeds that no run evolved or validated on (6000-6019, 7000-7019,
-8000-8019); the
-paired test is the one of docs/design.md §10.6, its p Holm-adjusted over the {len(results["rows"])}
-rows. "Memory excluded above" is the upper end of the revisit difference's 95 % interval: an
-agent saving more revisits per lap than that would have been seen. The dynamics are the agent
-network's on seed {results["seeds"][0]}: the spectral radius of W_rr and the largest
-finite-time Lyapunov exponent per control step (above 0 a difference in state grows).
+twin on the same {n} seeds that no run evolved or validated on (6000-6019, 7000-7019, 8000-8019).
+The paired test is the one of docs/design.md §10.6, its p Holm-adjusted over the
+{len(results["rows"])} rows. "Memory excluded above" is the upper end of the revisit
+difference's 95 % interval: an agent saving more revisits per lap than that would have been
+seen. "Its start" is what the genome the run began from scores on the same seeds. The dynamics
+are the agent network's on seed {results["seeds"][0]}: the spectral radius of W_rr and the
+largest finite-time Lyapunov exponent per control step (above 0 a difference in state grows).
 Budgets count the generations' trial evaluations; choosing each agent took
 {results["rows"][0]["validation_trials"]} more (docs/design.md §8).
 
