@@ -27,8 +27,8 @@ from tmaze_controller.genome import GENOME_LENGTH
 from tmaze_evolver.ga import GAConfig
 from tmaze_evolver.strategy import (
     DEFAULT_STRATEGY,
-    STRATEGIES,
     settings_class,
+    strategy_entry,
     strategy_settings,
 )
 from tmaze_sim.errors import UserError
@@ -95,10 +95,7 @@ class EvolutionConfig:
             raise TypeError(f"task must be a TaskConfig, got {type(self.task).__name__}")
         if (self.init_from is None) != (self.init_sha256 is None):
             raise UserError("init_from and init_sha256 go together (tmaze_evolver.config)")
-        if self.strategy not in STRATEGIES:
-            raise UserError(
-                f"no strategy {self.strategy!r}; the strategies are {', '.join(STRATEGIES)}"
-            )
+        strategy_entry(self.strategy)  # a UserError naming the strategies for an unknown one
         if self.strategy == DEFAULT_STRATEGY:
             if self.strategy_settings:
                 raise UserError("the GA's settings are the ga section's fields, not settings")
@@ -280,8 +277,7 @@ def with_strategy(
     applied to its settings (the GA's: the ga section's own fields); a UserError, beginning with
     `option`, for an unknown strategy, setting or value."""
     name = config.strategy if name is None else name
-    if name not in STRATEGIES:
-        raise UserError(f"no strategy {name!r}; the strategies are {', '.join(STRATEGIES)}")
+    strategy_entry(name)  # a UserError naming the strategies for an unknown one
     given: dict[str, Any] = parse_settings(  # each value of its setting's type
         items, option, strategy_knobs(name), kind=f"setting of {name}"
     )

@@ -191,7 +191,9 @@ class Maze:
     def bin_distance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Distance between analysis bins in bin units (Euclidean over grid columns and rows)."""
         da = self.bin_cells[np.asarray(a)] - self.bin_cells[np.asarray(b)]
-        return np.hypot(da[..., 0], da[..., 1])
+        # Integer cells: the sum of squares is exact and sqrt correctly rounded on every CPU,
+        # where the C library's hypot may take another path on another one.
+        return np.sqrt(da[..., 0] * da[..., 0] + da[..., 1] * da[..., 1])
 
     def _segment_bins(self, segment: Segment) -> np.ndarray:
         c = self.corridor(segment.corridor)
